@@ -1,0 +1,40 @@
+#pragma once
+// Boundary conditions from options, per physical-group name:
+//   -bc_list inlet,outlet,wall_ends           boundaries that get a condition (others: stress-free)
+//   -bc_<name>_type pressure|velocity|noslip|clamped|free
+//   -bc_<name>_value "expr(t)"                pressure P(t): T_f n = −P n on the moved boundary
+//   -bc_<name>_ux/_uy/_uz "expr(x,y,z,t)"     Dirichlet velocity components (type velocity)
+//   -bc_<name>_components 0,1                 constrained components (velocity/noslip/clamped; default all)
+// Expressions use muparser syntax (include/ifsi/expression.hpp).
+#include "ifsi/expression.hpp"
+#include "ifsi/mesh.hpp"
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace ifsi {
+
+struct VelocityBC {
+  std::string             name;
+  std::vector<Expression> u; // one per component
+};
+
+struct PressureBC {
+  std::string name;
+  LabelRef    label;
+  Expression  P;
+  int         slot; // index into the kernel constants (C_PRES0 + slot)
+};
+
+struct BoundaryConditions {
+  std::vector<std::unique_ptr<VelocityBC>> velocity; // owned contexts of the essential BCs
+  std::vector<PressureBC>                  pressure;
+};
+
+// Register essential and natural conditions on the FSI DM (field 0 = velocity). Call before
+// DMCreateDS; the natural-condition kernels are attached afterwards by AttachPressureKernels.
+PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs);
+PetscErrorCode AttachPressureKernels(DM dm, const BoundaryConditions &bcs);
+
+} // namespace ifsi

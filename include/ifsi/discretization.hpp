@@ -1,0 +1,34 @@
+#pragma once
+// Finite-element spaces and DMs of the monolithic FSI step (docs/theory.md §2):
+//   dm     : fields (w P2 vector on fluid ∪ wall, p P1 on fluid vertices), essential BCs
+//   dmAux  : auxiliary fields of the step kernels (kernels/fsi.hpp: χ_f, e, d, w^n, w_mesh, η^n)
+//   dmVec  : one P2 vector field, no constraints: η, d, w_mesh and velocity histories live here
+#include "ifsi/boundary.hpp"
+#include "ifsi/mesh.hpp"
+#include "ifsi/options.hpp"
+#include "ifsi/petsc_handle.hpp"
+
+namespace ifsi {
+
+struct Discretization {
+  PetscInt  dim        = 0;
+  PetscInt  velDegree  = 2; // Taylor–Hood P2–P1
+  DMHandle  dm, dmAux, dmVec, dmExtAux;
+  VecHandle auxLoc;         // local aux vector of dm
+  VecHandle extAuxLoc;      // local aux vector of the extension problem on dmVec (χ_f)
+  VecHandle wallMaskLoc;    // dmVec local: 1 on dofs in the closure of wall cells
+  VecHandle fluidMaskLoc;   // dmVec local: 1 on dofs in the closure of fluid cells
+  LabelRef  fluid, wall, interface;
+  BoundaryConditions bcs;
+};
+
+PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc);
+
+// Copy field `fFrom` of a local vector on dmFrom into field `fTo` of a local vector on dmTo (same
+// mesh). Where the target has fewer dofs per point (P2 → P1) the leading ones are copied.
+PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo);
+
+// Set the P0 stiffness-map aux field to `value` on wall cells, 0 on fluid cells.
+PetscErrorCode SetStiffnessMap(Discretization &disc, PetscReal value);
+
+} // namespace ifsi

@@ -1,0 +1,7 @@
+#pragma once
+// `ifsi forward`: the time loop of the semi-implicit monolithic FSI solver.
+#include <petscsys.h>
+
+namespace ifsi {
+PetscErrorCode RunForward(MPI_Comm comm);
+}

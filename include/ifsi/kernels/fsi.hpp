@@ -1,0 +1,274 @@
+#pragma once
+// Pointwise kernels of the monolithic step system (paper eq. 2.5; docs/theory.md).
+//
+// Solution fields:  0: w  velocity, continuous over fluid ∪ wall (P2)
+//                      fluid: w = u^{n+1};  wall: w = (η^{n+1} − η^n)/Δt
+//                   1: p  pressure (P1), meaningful on fluid vertices only
+// Auxiliary fields: AUX_CHI  fluid indicator χ_f (P0): 1 fluid, 0 wall
+//                   AUX_E    stiffness map e(x) (P0): the wall Young modulus is C_EW·e(x)
+//                   AUX_D    mesh displacement d^n (P2): fluid geometry Ω^n = X + d^n(X)
+//                   AUX_U    velocity w^n (P2)
+//                   AUX_WM   mesh velocity (d^n − d^{n−1})/Δt (P2)
+//                   AUX_ETA  wall displacement η^n (P2)
+//
+// Fluid terms are integrated on Ω^n pulled back to the reference mesh (F = I + ∇d, J = det F,
+// ∇_x = ∇_X F^{-1}), wall terms on the reference configuration. The residual is affine in the
+// wall stiffness: r = C_BASE·(E-free terms) + C_EW·e(x)·(elastic + ring terms); assembling with
+// (C_BASE, C_EW) = (1, 0) and (0, 1) gives the pieces M0, M1 of M(E) = M0 + E M1.
+#include <petscsystypes.h>
+
+namespace ifsi::kernels {
+
+enum Aux { AUX_CHI = 0, AUX_E, AUX_D, AUX_U, AUX_WM, AUX_ETA, AUX_NUM };
+enum Const {
+  C_RHOF = 0, C_RHOS, C_MU, C_NU, C_DT, C_BETA0, C_BASE, C_EW, C_TIME, C_CONV, // C_CONV: 1 Navier–Stokes, 0 Stokes
+  C_PRES0, // C_PRES0 + slot: pressure P(t) of natural boundary `slot`
+  C_NUM = C_PRES0 + 8
+};
+constexpr int kMaxPressureSlots = 8;
+
+// --- geometry of the ALE map -------------------------------------------------------------
+struct AleMap {
+  PetscReal F[9], Finv[9], J; // row-major dim×dim
+};
+
+inline void MakeAleMap(PetscInt dim, const PetscScalar *gradD, AleMap &m)
+{
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) m.F[i * dim + k] = (i == k ? 1.0 : 0.0) + PetscRealPart(gradD[i * dim + k]);
+  const PetscReal *F = m.F;
+  if (dim == 2) {
+    m.J       = F[0] * F[3] - F[1] * F[2];
+    m.Finv[0] = F[3] / m.J;
+    m.Finv[1] = -F[1] / m.J;
+    m.Finv[2] = -F[2] / m.J;
+    m.Finv[3] = F[0] / m.J;
+  } else {
+    m.J = F[0] * (F[4] * F[8] - F[5] * F[7]) - F[1] * (F[3] * F[8] - F[5] * F[6]) + F[2] * (F[3] * F[7] - F[4] * F[6]);
+    const PetscReal iJ = 1.0 / m.J;
+    m.Finv[0] = (F[4] * F[8] - F[5] * F[7]) * iJ;
+    m.Finv[1] = (F[2] * F[7] - F[1] * F[8]) * iJ;
+    m.Finv[2] = (F[1] * F[5] - F[2] * F[4]) * iJ;
+    m.Finv[3] = (F[5] * F[6] - F[3] * F[8]) * iJ;
+    m.Finv[4] = (F[0] * F[8] - F[2] * F[6]) * iJ;
+    m.Finv[5] = (F[2] * F[3] - F[0] * F[5]) * iJ;
+    m.Finv[6] = (F[3] * F[7] - F[4] * F[6]) * iJ;
+    m.Finv[7] = (F[1] * F[6] - F[0] * F[7]) * iJ;
+    m.Finv[8] = (F[0] * F[4] - F[1] * F[3]) * iJ;
+  }
+}
+
+// physical gradient G_ij = Σ_k ∂u_i/∂X_k Finv_kj
+inline void PhysGrad(PetscInt dim, const PetscScalar *gradX, const AleMap &m, PetscReal *G)
+{
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt j = 0; j < dim; ++j) {
+      PetscReal s = 0;
+      for (PetscInt k = 0; k < dim; ++k) s += PetscRealPart(gradX[i * dim + k]) * m.Finv[k * dim + j];
+      G[i * dim + j] = s;
+    }
+}
+
+inline PetscReal Chi(const PetscScalar a[], const PetscInt aOff[]) { return PetscRealPart(a[aOff[AUX_CHI]]); }
+
+// Lamé-like factors of S_s (T_s = E S_s): S_s(η) = a (∇η + ∇ηᵀ) + b (∇·η) I
+inline void WallFactors(const PetscScalar c[], PetscReal *a, PetscReal *b)
+{
+  const PetscReal nu = PetscRealPart(c[C_NU]);
+  *a = 1.0 / (2.0 * (1.0 + nu));
+  *b = nu / ((1.0 + nu) * (1.0 - 2.0 * nu));
+}
+
+#define IFSI_KERNEL_ARGS                                                                                                     \
+  PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt uOff[], const PetscInt uOff_x[], const PetscScalar u[],           \
+    const PetscScalar u_t[], const PetscScalar u_x[], const PetscInt aOff[], const PetscInt aOff_x[], const PetscScalar a[], \
+    const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t
+#define IFSI_JAC_ARGS IFSI_KERNEL_ARGS, PetscReal u_tShift, const PetscReal x[], PetscInt numConstants, const PetscScalar c[]
+
+// ---------------------------------------------------------------- residual, velocity test
+inline void f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  const PetscReal chi = Chi(a, aOff), dt = PetscRealPart(c[C_DT]);
+  const PetscScalar *w = &u[uOff[0]], *wn = &a[aOff[AUX_U]], *etan = &a[aOff[AUX_ETA]];
+  for (PetscInt i = 0; i < dim; ++i) f0[i] = 0.0;
+  if (chi > 0.5) {
+    AleMap m;
+    PetscReal G[9];
+    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+    PhysGrad(dim, &u_x[uOff_x[0]], m, G);
+    const PetscReal rho = PetscRealPart(c[C_RHOF]);
+    PetscReal       conv[3];
+    for (PetscInt j = 0; j < dim; ++j) conv[j] = PetscRealPart(c[C_CONV] * (wn[j] - a[aOff[AUX_WM] + j]));
+    for (PetscInt i = 0; i < dim; ++i) {
+      PetscScalar s = rho / dt * (w[i] - wn[i]);
+      for (PetscInt j = 0; j < dim; ++j) s += rho * G[i * dim + j] * conv[j];
+      f0[i] = c[C_BASE] * m.J * s;
+    }
+  } else {
+    const PetscReal E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]), rho = PetscRealPart(c[C_RHOS]), beta0 = PetscRealPart(c[C_BETA0]);
+    for (PetscInt i = 0; i < dim; ++i) f0[i] = c[C_BASE] * rho / dt * (w[i] - wn[i]) + E * beta0 * (etan[i] + dt * w[i]);
+  }
+}
+
+inline void f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+{
+  const PetscReal chi = Chi(a, aOff), dt = PetscRealPart(c[C_DT]);
+  if (chi > 0.5) {
+    AleMap m;
+    PetscReal G[9], S[9];
+    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+    PhysGrad(dim, &u_x[uOff_x[0]], m, G);
+    const PetscReal mu = PetscRealPart(c[C_MU]), p = PetscRealPart(u[uOff[1]]);
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt j = 0; j < dim; ++j) S[i * dim + j] = mu * (G[i * dim + j] + G[j * dim + i]) - (i == j ? p : 0.0);
+    // Piola: f1_ik = J Σ_j S_ij Finv_kj
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt k = 0; k < dim; ++k) {
+        PetscReal s = 0;
+        for (PetscInt j = 0; j < dim; ++j) s += S[i * dim + j] * m.Finv[k * dim + j];
+        f1[i * dim + k] = c[C_BASE] * m.J * s;
+      }
+  } else {
+    PetscReal aa, bb;
+    WallFactors(c, &aa, &bb);
+    const PetscReal    E  = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]);
+    const PetscScalar *gw = &u_x[uOff_x[0]], *ge = &a_x[aOff_x[AUX_ETA]];
+    PetscReal          div = 0;
+    for (PetscInt i = 0; i < dim; ++i) div += PetscRealPart(ge[i * dim + i] + dt * gw[i * dim + i]);
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt k = 0; k < dim; ++k) {
+        const PetscReal gik = PetscRealPart(ge[i * dim + k] + dt * gw[i * dim + k]);
+        const PetscReal gki = PetscRealPart(ge[k * dim + i] + dt * gw[k * dim + i]);
+        f1[i * dim + k]     = E * (aa * (gik + gki) + (i == k ? bb * div : 0.0));
+      }
+  }
+}
+
+// ---------------------------------------------------------------- residual, pressure test
+inline void f0_p(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  f0[0] = 0.0;
+  if (Chi(a, aOff) > 0.5) {
+    AleMap m;
+    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+    PetscReal div = 0;
+    for (PetscInt g = 0; g < dim; ++g)
+      for (PetscInt k = 0; k < dim; ++k) div += PetscRealPart(u_x[uOff_x[0] + g * dim + k]) * m.Finv[k * dim + g];
+    f0[0] = -c[C_BASE] * m.J * div;
+  }
+}
+
+// ---------------------------------------------------------------- Jacobian blocks
+inline void g0_ww(IFSI_JAC_ARGS, PetscScalar g0[])
+{
+  const PetscReal dt = PetscRealPart(c[C_DT]);
+  PetscReal       s;
+  if (Chi(a, aOff) > 0.5) {
+    AleMap m;
+    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+    s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_RHOF]) / dt;
+  } else {
+    const PetscReal E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]);
+    s                 = PetscRealPart(c[C_BASE]) * PetscRealPart(c[C_RHOS]) / dt + E * PetscRealPart(c[C_BETA0]) * dt;
+  }
+  for (PetscInt i = 0; i < dim; ++i) g0[i * dim + i] = s;
+}
+
+// convection: test value, trial gradient
+inline void g1_ww(IFSI_JAC_ARGS, PetscScalar g1[])
+{
+  if (Chi(a, aOff) < 0.5) return;
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  const PetscReal rho = PetscRealPart(c[C_RHOF]);
+  PetscReal       conv[3], cx[3];
+  for (PetscInt j = 0; j < dim; ++j) conv[j] = PetscRealPart(c[C_CONV] * (a[aOff[AUX_U] + j] - a[aOff[AUX_WM] + j]));
+  for (PetscInt k = 0; k < dim; ++k) {
+    cx[k] = 0;
+    for (PetscInt j = 0; j < dim; ++j) cx[k] += m.Finv[k * dim + j] * conv[j];
+  }
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) g1[(i * dim + i) * dim + k] = PetscRealPart(c[C_BASE]) * m.J * rho * cx[k];
+}
+
+inline void g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
+{
+  if (Chi(a, aOff) > 0.5) {
+    AleMap m;
+    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+    const PetscReal s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_MU]);
+    PetscReal       Gm[9];
+    for (PetscInt k = 0; k < dim; ++k)
+      for (PetscInt l = 0; l < dim; ++l) {
+        Gm[k * dim + l] = 0;
+        for (PetscInt j = 0; j < dim; ++j) Gm[k * dim + l] += m.Finv[k * dim + j] * m.Finv[l * dim + j];
+      }
+    // ∂f1_ik/∂(∂w_g/∂X_l) = J μ (δ_ig (Finv Finvᵀ)_lk + Finv_li Finv_kg)
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt g = 0; g < dim; ++g)
+        for (PetscInt k = 0; k < dim; ++k)
+          for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * ((i == g ? Gm[l * dim + k] : 0.0) + m.Finv[l * dim + i] * m.Finv[k * dim + g]);
+  } else {
+    PetscReal aa, bb;
+    WallFactors(c, &aa, &bb);
+    const PetscReal s = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]) * PetscRealPart(c[C_DT]);
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt g = 0; g < dim; ++g)
+        for (PetscInt k = 0; k < dim; ++k)
+          for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * (aa * ((i == g && k == l ? 1.0 : 0.0) + (i == l && k == g ? 1.0 : 0.0)) + (i == k && g == l ? bb : 0.0));
+  }
+}
+
+// pressure in the momentum equation: test gradient of w, trial p
+inline void g2_wp(IFSI_JAC_ARGS, PetscScalar g2[])
+{
+  if (Chi(a, aOff) < 0.5) return;
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) g2[i * dim + k] = -PetscRealPart(c[C_BASE]) * m.J * m.Finv[k * dim + i];
+}
+
+// continuity: test p, trial gradient of w
+inline void g1_pw(IFSI_JAC_ARGS, PetscScalar g1[])
+{
+  if (Chi(a, aOff) < 0.5) return;
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  for (PetscInt g = 0; g < dim; ++g)
+    for (PetscInt k = 0; k < dim; ++k) g1[g * dim + k] = -PetscRealPart(c[C_BASE]) * m.J * m.Finv[k * dim + g];
+}
+
+// ---------------------------------------------------------------- natural boundary: pressure
+// T_f n = −P(t) n on the moved boundary; the residual term +∫ P n·v ds pulled back by Nanson's
+// formula n ds = J F^{-T} N dS. One instantiation per boundary slot (kernels carry no context).
+template <int Slot>
+void f0_pressure_bd(IFSI_KERNEL_ARGS, const PetscReal x[], const PetscReal n[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  const PetscScalar P = c[C_BASE] * c[C_PRES0 + Slot];
+  for (PetscInt i = 0; i < dim; ++i) {
+    PetscReal s = 0;
+    for (PetscInt k = 0; k < dim; ++k) s += m.Finv[k * dim + i] * n[k];
+    f0[i] = P * m.J * s;
+  }
+}
+
+// ---------------------------------------------------------------- harmonic extension (ALE)
+// Laplacian of the mesh displacement on the fluid cells of the reference mesh.
+inline void f1_ext(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+{
+  const PetscReal chi = PetscRealPart(a[aOff[0]]);
+  for (PetscInt i = 0; i < dim * dim; ++i) f1[i] = chi * u_x[i];
+}
+inline void g3_ext(IFSI_JAC_ARGS, PetscScalar g3[])
+{
+  const PetscReal chi = PetscRealPart(a[aOff[0]]);
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) g3[((i * dim + i) * dim + k) * dim + k] = chi;
+}
+
+#undef IFSI_KERNEL_ARGS
+#undef IFSI_JAC_ARGS
+} // namespace ifsi::kernels

@@ -1,0 +1,29 @@
+#pragma once
+// Mesh input: gmsh file (or .geo generated on first use), physical groups as labels,
+// METIS (default) or any PetscPartitioner for distribution, refinement by options.
+#include <petscdmplex.h>
+#include <string>
+
+namespace ifsi {
+
+struct MeshOptions {
+  std::string file;            // -mesh
+  double      h = -1.0;        // -mesh_h: size passed to gmsh when file is a .geo (<=0: .geo default)
+  std::string geoArgs;         // -mesh_geo_args: extra "-setnumber NAME VALUE ..." for gmsh
+  std::string partitioner = "metis"; // -mesh_partitioner metis|petsc (petsc: -petscpartitioner_type ...)
+};
+
+PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt);
+
+// Create the distributed, refined mesh. The result has one label per gmsh physical group name.
+PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm);
+
+// A named label of the mesh (a gmsh physical group) and its single value; errors with a clear
+// message if the mesh lacks it. `what` says why it is needed (e.g. "-bc_list").
+struct LabelRef {
+  DMLabel  label = nullptr;
+  PetscInt value = -1;
+};
+PetscErrorCode GetRequiredLabel(DM dm, const std::string &name, const std::string &what, LabelRef *ref);
+
+} // namespace ifsi

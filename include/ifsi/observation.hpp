@@ -1,0 +1,38 @@
+#pragma once
+// Wall-interface displacement in the mesh-independent observation format (DESIGN.md §3):
+// HDF5 datasets `points` (Np×d, reference coordinates), `normals` (Np×d, unit, fluid → wall),
+// `times` (Nt), `displacement` (Nt×Np×d). The points are the interface nodes of the velocity
+// space (P2: vertices and edge midpoints), sorted lexicographically so the file does not depend
+// on the partition.
+#include "ifsi/discretization.hpp"
+
+#include <string>
+#include <vector>
+
+namespace ifsi {
+
+class InterfaceRecorder {
+public:
+  PetscErrorCode Setup(Discretization &disc);
+  // Record η (dmVec local vector) at time t.
+  PetscErrorCode Record(PetscReal t, Vec etaLoc);
+  // Write all recorded instants (rank 0; temporary file then rename). attrs: name=value pairs.
+  PetscErrorCode Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const;
+  PetscInt numPoints() const { return np_; }
+  const std::vector<double> &lastDisplacement() const { return last_; } // rank 0: Np×d
+
+private:
+  MPI_Comm              comm_ = MPI_COMM_NULL;
+  PetscInt              dim_ = 0, np_ = 0;
+  std::vector<PetscInt> localOffsets_;     // offsets of owned interface points in the local dmVec vector
+  std::vector<int>      counts_, displs_;  // gather layout (rank 0), in doubles
+  std::vector<PetscInt> order_;            // rank 0: sorted position → gathered index
+  std::vector<double>   points_, normals_; // rank 0, sorted
+  std::vector<double>   times_, data_, last_;
+};
+
+// HDF5 helpers shared by the writers
+PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs);
+
+} // namespace ifsi

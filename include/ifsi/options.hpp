@@ -1,0 +1,33 @@
+#pragma once
+// Physical and time-stepping parameters (all from options; CGS units in the shipped cases).
+#include <petscsys.h>
+#include <string>
+
+namespace ifsi {
+
+struct Physics {
+  PetscReal rho_f = 1.0;    // -rho_f   fluid density
+  PetscReal rho_s = 1.1;    // -rho_s   wall density
+  PetscReal mu    = 0.035;  // -mu      dynamic viscosity
+  PetscReal E     = 1.3e6;  // -E       wall Young modulus
+  PetscReal nu    = 0.3;    // -nu      wall Poisson ratio
+  PetscReal ring_radius = 0.0; // -ring_radius R: 2D ring term β = E/((1−ν²)R²); 0 = off
+  PetscReal dt    = 1e-3;   // -dt
+  PetscReal T     = 1e-2;   // -T       final time
+  PetscBool convection = PETSC_TRUE; // -convection: Navier–Stokes (true) or Stokes (false)
+  PetscBool moving_mesh = PETSC_TRUE; // -moving_mesh: ALE geometry update (false: fixed reference geometry)
+  PetscReal beta0() const { return ring_radius > 0 ? 1.0 / ((1.0 - nu * nu) * ring_radius * ring_radius) : 0.0; }
+  PetscInt  numSteps() const { return (PetscInt)(T / dt + 0.5); }
+};
+
+struct Labels { // names of the physical groups the formulation needs (options, not literals)
+  std::string fluid = "fluid", wall = "wall", interface = "interface";
+};
+
+PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph);
+PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb);
+
+// Error if the options database holds an option that nothing queried (a typo must not be ignored).
+PetscErrorCode CheckUnusedOptions(MPI_Comm comm);
+
+} // namespace ifsi

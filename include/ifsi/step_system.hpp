@@ -1,0 +1,62 @@
+#pragma once
+// The linear system of one semi-implicit FSI step (paper eq. 2.5), in affine form
+//   M(θ) w = −r(θ),   M(θ) = M0 + Σ_i θ_i M_i,   r(θ) = r0 + Σ_i θ_i r_i,
+// with θ the wall-stiffness parameters and M_i, r_i assembled with the stiffness map e = φ_i.
+// M_i does not depend on the state: it is assembled once. M0, r0, r_i are assembled per step.
+// One numeric factorisation per solve; the symbolic analysis is reused (fixed pattern).
+#include "ifsi/discretization.hpp"
+
+#include <functional>
+#include <vector>
+
+namespace ifsi {
+
+// φ_i: fills the stiffness map of parameter i (called with the Discretization's aux vector)
+using StiffnessBasis = std::function<PetscErrorCode(Discretization &)>;
+
+class StepSystem {
+public:
+  PetscErrorCode Setup(Discretization &disc, const Physics &ph, std::vector<StiffnessBasis> basis);
+  // Assemble M0, r0, r_i at the current aux state (d^n, w^n, w_mesh^n, η^n) for time t^{n+1}.
+  PetscErrorCode Assemble(PetscReal tNext);
+  // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
+  PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w);
+  // Linearity check of the assembled pieces: ‖r(θ; x_bc + δ) − r(θ; x_bc) − M(θ) δ‖ / ‖M(θ) δ‖ for a
+  // random δ (residual and Jacobian kernels must agree; this is a test, not used in runs).
+  PetscErrorCode ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err);
+  // Local vector with the essential-BC values at tNext and zeros elsewhere + w.
+  PetscErrorCode ToLocal(Vec w, Vec wLoc) const;
+
+  Mat      M0() const { return M0_; }
+  Mat      Mi(size_t i) const { return Mi_[i]; }
+  Vec      r0() const { return r0_; }
+  Vec      ri(size_t i) const { return ri_[i]; }
+  Mat      M() const { return M_; }
+  KSP      ksp() const { return ksp_; }
+  PetscInt numParameters() const { return (PetscInt)basis_.size(); }
+  PetscInt lastIterations() const { return lastIts_; }
+  PetscReal lastRelResidual() const { return lastRes_; }
+  PetscInt numFactorizations() const { return numFactor_; }
+
+private:
+  PetscErrorCode SetConstants(PetscReal base, PetscReal ew, PetscReal t);
+  PetscErrorCode ComputeJacobian(Mat J);
+  PetscErrorCode ComputeResidual(Vec r);
+
+  Discretization             *disc_ = nullptr;
+  Physics                     ph_;
+  std::vector<StiffnessBasis> basis_;
+  MatHandle                   M0_, M_;
+  std::vector<MatHandle>      Mi_;
+  VecHandle                   r0_, rhs_, tmp_, xbcLoc_, fLoc_;
+  std::vector<VecHandle>      ri_;
+  KSPHandle                   ksp_;
+  PetscReal                   tNext_ = 0;
+  PetscInt                    lastIts_ = 0, numFactor_ = 0;
+  PetscReal                   lastRes_ = 0;
+};
+
+// The paper's parameterisation: one E on all wall cells.
+StiffnessBasis ConstantStiffness();
+
+} // namespace ifsi

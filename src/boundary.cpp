@@ -1,0 +1,141 @@
+#include "ifsi/boundary.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+#include <petscds.h>
+
+#include <array>
+#include <sstream>
+#include <utility>
+
+namespace ifsi {
+
+namespace {
+
+PetscErrorCode VelocityValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx)
+{
+  const auto *bc = static_cast<const VelocityBC *>(ctx);
+  for (PetscInt c = 0; c < Nc; ++c) u[c] = bc->u[c](x[0], dim > 1 ? x[1] : 0.0, dim > 2 ? x[2] : 0.0, time);
+  return 0;
+}
+
+using BdKernel = void (*)(PetscInt, PetscInt, PetscInt, const PetscInt[], const PetscInt[], const PetscScalar[], const PetscScalar[], const PetscScalar[], const PetscInt[], const PetscInt[], const PetscScalar[], const PetscScalar[], const PetscScalar[], PetscReal, const PetscReal[], const PetscReal[], PetscInt, const PetscScalar[], PetscScalar[]);
+
+template <int... S>
+constexpr std::array<BdKernel, sizeof...(S)> MakeSlots(std::integer_sequence<int, S...>)
+{
+  return {&kernels::f0_pressure_bd<S>...};
+}
+constexpr auto kPressureKernels = MakeSlots(std::make_integer_sequence<int, kernels::kMaxPressureSlots>{});
+
+std::vector<std::string> SplitList(const std::string &s)
+{
+  std::vector<std::string> out;
+  std::stringstream        ss(s);
+  std::string              item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+PetscErrorCode GetStringOption(const std::string &name, std::string *value, PetscBool *set)
+{
+  char buf[4096];
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetString(NULL, NULL, name.c_str(), buf, sizeof(buf), set));
+  if (*set) *value = buf;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ParseExpression(MPI_Comm comm, const std::string &opt, const std::string &text, Expression *e)
+{
+  PetscFunctionBeginUser;
+  try {
+    *e = Expression::parse(text, opt);
+  } catch (const std::exception &ex) {
+    SETERRQ(comm, PETSC_ERR_USER_INPUT, "%s", ex.what());
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs)
+{
+  MPI_Comm    comm = PetscObjectComm((PetscObject)dm);
+  PetscInt    dim;
+  std::string list;
+  PetscBool   set;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDimension(dm, &dim));
+  PetscCall(GetStringOption("-bc_list", &list, &set));
+  for (const std::string &name : SplitList(list)) {
+    const std::string pre = "-bc_" + name + "_";
+    std::string       type;
+    LabelRef          lab;
+    PetscCall(GetStringOption(pre + "type", &type, &set));
+    PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "boundary '%s' is in -bc_list but %stype is not given", name.c_str(), pre.c_str());
+    PetscCheck(type == "pressure" || type == "velocity" || type == "noslip" || type == "clamped" || type == "free", comm, PETSC_ERR_USER_INPUT,
+               "unknown boundary condition kind '%s' for %stype (pressure|velocity|noslip|clamped|free)", type.c_str(), pre.c_str());
+    PetscCall(GetRequiredLabel(dm, name, pre + "type " + type, &lab));
+    if (type == "free") continue;
+    if (type == "pressure") {
+      std::string text;
+      PressureBC  pb;
+      PetscCall(GetStringOption(pre + "value", &text, &set));
+      PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "%svalue (the pressure P(t)) is required for a pressure boundary", pre.c_str());
+      PetscCall(ParseExpression(comm, pre + "value", text, &pb.P));
+      PetscCheck(!pb.P.dependsOnSpace(), comm, PETSC_ERR_SUP, "%svalue must depend on t only (space-dependent tractions are not supported yet)", pre.c_str());
+      PetscCheck((int)bcs.pressure.size() < kernels::kMaxPressureSlots, comm, PETSC_ERR_SUP, "at most %d pressure boundaries", kernels::kMaxPressureSlots);
+      pb.name  = name;
+      pb.label = lab;
+      pb.slot  = (int)bcs.pressure.size();
+      PetscInt bd;
+      PetscCall(DMAddBoundary(dm, DM_BC_NATURAL, name.c_str(), lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
+      bcs.pressure.push_back(std::move(pb));
+      continue;
+    }
+    // essential: velocity profile, no-slip (fluid) or clamped (wall) — all on the velocity field
+    auto vb  = std::make_unique<VelocityBC>();
+    vb->name = name;
+    vb->u.assign(dim, Expression::constant(0.0));
+    if (type == "velocity") {
+      const char *comp[3] = {"ux", "uy", "uz"};
+      for (PetscInt c = 0; c < dim; ++c) {
+        std::string text;
+        PetscCall(GetStringOption(pre + comp[c], &text, &set));
+        if (set) PetscCall(ParseExpression(comm, pre + comp[c], text, &vb->u[c]));
+      }
+    }
+    PetscInt  comps[3] = {0, 1, 2}, nc = 3;
+    PetscBool cset;
+    PetscCall(PetscOptionsGetIntArray(NULL, NULL, (pre + "components").c_str(), comps, &nc, &cset));
+    if (!cset) nc = dim;
+    for (PetscInt c = 0; c < nc; ++c) PetscCheck(comps[c] >= 0 && comps[c] < dim, comm, PETSC_ERR_USER_INPUT, "%scomponents: component %d out of range", pre.c_str(), (int)comps[c]);
+    PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, name.c_str(), lab.label, 1, &lab.value, 0, nc, comps, (void (*)(void))VelocityValue, NULL, vb.get(), NULL));
+    bcs.velocity.push_back(std::move(vb));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode AttachPressureKernels(DM dm, const BoundaryConditions &bcs)
+{
+  PetscDS  ds;
+  PetscInt nb;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDS(dm, &ds));
+  PetscCall(PetscDSGetNumBoundary(ds, &nb));
+  for (const PressureBC &pb : bcs.pressure) {
+    for (PetscInt b = 0; b < nb; ++b) {
+      PetscWeakForm wf;
+      const char   *bname;
+      PetscCall(PetscDSGetBoundary(ds, b, &wf, NULL, &bname, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL));
+      if (pb.name != bname) continue;
+      PetscCall(PetscWeakFormSetIndexBdResidual(wf, pb.label.label, pb.label.value, 0, 0, 0, kPressureKernels[pb.slot], 0, NULL));
+    }
+    // boundary integrals look up the auxiliary fields under the boundary's own key
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

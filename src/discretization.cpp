@@ -1,0 +1,238 @@
+#include "ifsi/discretization.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+#include <petscsf.h>
+#include <vector>
+
+namespace ifsi {
+
+namespace {
+
+PetscErrorCode ZeroValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx)
+{
+  for (PetscInt c = 0; c < Nc; ++c) u[c] = 0.0;
+  return 0;
+}
+
+PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, const char *prefix, const char *name, PetscFE *fe)
+{
+  PetscInt       dim;
+  DMPolytopeType ct;
+  PetscInt       cStart;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDimension(dm, &dim));
+  PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, NULL));
+  PetscCall(DMPlexGetCellType(dm, cStart, &ct));
+  PetscCheck(ct == DM_POLYTOPE_TRIANGLE || ct == DM_POLYTOPE_TETRAHEDRON || ct == DM_POLYTOPE_UNKNOWN, PetscObjectComm((PetscObject)dm), PETSC_ERR_SUP, "only simplex meshes are supported");
+  PetscCall(PetscFECreateLagrange(PETSC_COMM_SELF, dim, Nc, PETSC_TRUE, degree, qorder, fe));
+  PetscCall(PetscObjectSetName((PetscObject)*fe, name));
+  (void)prefix;
+  PetscFunctionReturn(0);
+}
+
+// Mark points in the closure of the cells of `lab`; synchronised over the point SF (a point is
+// marked on every rank that holds a copy if any rank marks it).
+PetscErrorCode MarkClosure(DM dm, const LabelRef &lab, std::vector<PetscInt> &mark)
+{
+  PetscInt pStart, pEnd, cStart, cEnd;
+  PetscSF  sf;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
+  PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
+  mark.assign(pEnd - pStart, 0);
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt v;
+    PetscCall(DMLabelGetValue(lab.label, c, &v));
+    if (v != lab.value) continue;
+    PetscInt *cl = NULL, ncl;
+    PetscCall(DMPlexGetTransitiveClosure(dm, c, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt i = 0; i < ncl; ++i) mark[cl[2 * i] - pStart] = 1;
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, c, PETSC_TRUE, &ncl, &cl));
+  }
+  PetscCall(DMGetPointSF(dm, &sf));
+  std::vector<PetscInt> root(mark);
+  PetscCall(PetscSFReduceBegin(sf, MPIU_INT, mark.data(), root.data(), MPI_MAX));
+  PetscCall(PetscSFReduceEnd(sf, MPIU_INT, mark.data(), root.data(), MPI_MAX));
+  PetscCall(PetscSFBcastBegin(sf, MPIU_INT, root.data(), mark.data(), MPI_REPLACE));
+  PetscCall(PetscSFBcastEnd(sf, MPIU_INT, root.data(), mark.data(), MPI_REPLACE));
+  for (size_t i = 0; i < mark.size(); ++i) mark[i] = std::max(mark[i], root[i]);
+  PetscFunctionReturn(0);
+}
+
+// dmVec-local mask: 1 on every dof of the marked points
+PetscErrorCode MaskFromMarks(DM dmVec, const std::vector<PetscInt> &mark, Vec *mask)
+{
+  PetscSection s;
+  PetscScalar *a;
+  PetscInt     pStart, pEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateLocalVector(dmVec, mask));
+  PetscCall(DMGetLocalSection(dmVec, &s));
+  PetscCall(PetscSectionGetChart(s, &pStart, &pEnd));
+  PetscCall(VecGetArray(*mask, &a));
+  for (PetscInt p = pStart; p < pEnd; ++p) {
+    PetscInt dof, off;
+    PetscCall(PetscSectionGetDof(s, p, &dof));
+    PetscCall(PetscSectionGetOffset(s, p, &off));
+    for (PetscInt d = 0; d < dof; ++d) a[off + d] = mark[p - pStart] ? 1.0 : 0.0;
+  }
+  PetscCall(VecRestoreArray(*mask, &a));
+  PetscFunctionReturn(0);
+}
+
+// Pressure exists on fluid vertices only: constrain it to 0 on wall vertices off the interface.
+PetscErrorCode AddWallPressureConstraint(DM dm, const std::vector<PetscInt> &fluidMark, const std::vector<PetscInt> &wallMark)
+{
+  DMLabel  lab;
+  PetscInt pStart, pEnd, one = 1;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateLabel(dm, "ifsi_pressure_off"));
+  PetscCall(DMGetLabel(dm, "ifsi_pressure_off", &lab));
+  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
+  for (PetscInt p = pStart; p < pEnd; ++p)
+    if (wallMark[p - pStart] && !fluidMark[p - pStart]) PetscCall(DMLabelSetValue(lab, p, 1));
+  PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, "pressure_off_wall", lab, 1, &one, 1, 0, NULL, (void (*)(void))ZeroValue, NULL, NULL, NULL));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo)
+{
+  PetscSection       sf, st;
+  const PetscScalar *a;
+  PetscScalar       *b;
+  PetscInt           pStart, pEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(dmFrom, &sf));
+  PetscCall(DMGetLocalSection(dmTo, &st));
+  PetscCall(PetscSectionGetChart(st, &pStart, &pEnd));
+  PetscCall(VecGetArrayRead(from, &a));
+  PetscCall(VecGetArray(to, &b));
+  for (PetscInt p = pStart; p < pEnd; ++p) {
+    PetscInt dt, df, ot, of;
+    PetscCall(PetscSectionGetFieldDof(st, p, fTo, &dt));
+    if (!dt) continue;
+    PetscCall(PetscSectionGetFieldDof(sf, p, fFrom, &df));
+    PetscCheck(df >= dt, PETSC_COMM_SELF, PETSC_ERR_ARG_INCOMP, "field copy: point %d has %d < %d dofs", (int)p, (int)df, (int)dt);
+    PetscCall(PetscSectionGetFieldOffset(st, p, fTo, &ot));
+    PetscCall(PetscSectionGetFieldOffset(sf, p, fFrom, &of));
+    for (PetscInt d = 0; d < dt; ++d) b[ot + d] = a[of + d];
+  }
+  PetscCall(VecRestoreArrayRead(from, &a));
+  PetscCall(VecRestoreArray(to, &b));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SetStiffnessMap(Discretization &disc, PetscReal value)
+{
+  PetscSection s;
+  PetscScalar *a;
+  PetscInt     cStart, cEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(disc.dmAux, &s));
+  PetscCall(DMPlexGetHeightStratum(disc.dmAux, 0, &cStart, &cEnd));
+  PetscCall(VecGetArray(disc.auxLoc, &a));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt v, off;
+    PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
+    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
+    a[off] = (v == disc.wall.value) ? value : 0.0;
+  }
+  PetscCall(VecRestoreArray(disc.auxLoc, &a));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)mesh);
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDimension(mesh, &disc.dim));
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-vel_degree", &disc.velDegree, NULL));
+  PetscCheck(disc.velDegree >= 2, comm, PETSC_ERR_USER_INPUT, "-vel_degree must be >= 2 (Taylor-Hood P(k)-P(k-1))");
+  const PetscInt qorder = 2 * disc.velDegree;
+  PetscCall(DMClone(mesh, disc.dm.out()));
+  PetscCall(GetRequiredLabel(disc.dm, labels.fluid, "-label_fluid", &disc.fluid));
+  PetscCall(GetRequiredLabel(disc.dm, labels.wall, "-label_wall", &disc.wall));
+  PetscCall(GetRequiredLabel(disc.dm, labels.interface, "-label_interface", &disc.interface));
+
+  // --- FSI fields
+  FEHandle feW, feP, feChi, feE, feVecAux;
+  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "vel_", "velocity", feW.out()));
+  PetscCall(CreateFE(disc.dm, 1, disc.velDegree - 1, qorder, "pres_", "pressure", feP.out()));
+  PetscCall(PetscFECopyQuadrature(feW, feP));
+  PetscCall(DMSetField(disc.dm, 0, NULL, (PetscObject)feW.get()));
+  PetscCall(DMSetField(disc.dm, 1, NULL, (PetscObject)feP.get()));
+
+  std::vector<PetscInt> fluidMark, wallMark;
+  PetscCall(MarkClosure(disc.dm, disc.fluid, fluidMark));
+  PetscCall(MarkClosure(disc.dm, disc.wall, wallMark));
+  PetscCall(DMCreateDS(disc.dm));
+  PetscCall(AddWallPressureConstraint(disc.dm, fluidMark, wallMark));
+  PetscCall(SetupBoundaryConditions(disc.dm, disc.bcs));
+  {
+    PetscDS ds;
+    PetscCall(DMGetDS(disc.dm, &ds));
+    PetscCall(PetscDSSetResidual(ds, 0, kernels::f0_w, kernels::f1_w));
+    PetscCall(PetscDSSetResidual(ds, 1, kernels::f0_p, NULL));
+    PetscCall(PetscDSSetJacobian(ds, 0, 0, kernels::g0_ww, kernels::g1_ww, NULL, kernels::g3_ww));
+    PetscCall(PetscDSSetJacobian(ds, 0, 1, NULL, NULL, kernels::g2_wp, NULL));
+    PetscCall(PetscDSSetJacobian(ds, 1, 0, NULL, kernels::g1_pw, NULL, NULL));
+  }
+  PetscCall(AttachPressureKernels(disc.dm, disc.bcs));
+
+  // --- auxiliary fields of the step kernels
+  PetscCall(DMClone(mesh, disc.dmAux.out()));
+  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "", "fluid_indicator", feChi.out()));
+  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "", "stiffness_map", feE.out()));
+  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "", "vector", feVecAux.out()));
+  PetscCall(PetscFECopyQuadrature(feW, feChi));
+  PetscCall(PetscFECopyQuadrature(feW, feE));
+  PetscCall(DMSetField(disc.dmAux, kernels::AUX_CHI, NULL, (PetscObject)feChi.get()));
+  PetscCall(DMSetField(disc.dmAux, kernels::AUX_E, NULL, (PetscObject)feE.get()));
+  for (PetscInt f = kernels::AUX_D; f < kernels::AUX_NUM; ++f) PetscCall(DMSetField(disc.dmAux, f, NULL, (PetscObject)feVecAux.get()));
+  PetscCall(DMCreateDS(disc.dmAux));
+  PetscCall(DMCreateLocalVector(disc.dmAux, disc.auxLoc.out()));
+  PetscCall(VecSet(disc.auxLoc, 0.0));
+  {
+    PetscSection s;
+    PetscScalar *a;
+    PetscInt     cStart, cEnd;
+    PetscCall(DMGetLocalSection(disc.dmAux, &s));
+    PetscCall(DMPlexGetHeightStratum(disc.dmAux, 0, &cStart, &cEnd));
+    PetscCall(VecGetArray(disc.auxLoc, &a));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      PetscInt v, off;
+      PetscCall(DMLabelGetValue(disc.fluid.label, c, &v));
+      PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_CHI, &off));
+      a[off] = (v == disc.fluid.value) ? 1.0 : 0.0;
+    }
+    PetscCall(VecRestoreArray(disc.auxLoc, &a));
+  }
+  PetscCall(DMSetAuxiliaryVec(disc.dm, NULL, 0, 0, disc.auxLoc));
+  for (const PressureBC &pb : disc.bcs.pressure) PetscCall(DMSetAuxiliaryVec(disc.dm, pb.label.label, pb.label.value, 0, disc.auxLoc));
+
+  // --- plain vector space (η, d, w_mesh) and the harmonic-extension problem on it
+  PetscCall(DMClone(mesh, disc.dmVec.out()));
+  PetscCall(DMSetField(disc.dmVec, 0, NULL, (PetscObject)feVecAux.get()));
+  PetscCall(DMCreateDS(disc.dmVec));
+  {
+    PetscDS ds;
+    PetscCall(DMGetDS(disc.dmVec, &ds));
+    PetscCall(PetscDSSetResidual(ds, 0, NULL, kernels::f1_ext));
+    PetscCall(PetscDSSetJacobian(ds, 0, 0, NULL, NULL, NULL, kernels::g3_ext));
+  }
+  PetscCall(DMClone(mesh, disc.dmExtAux.out()));
+  PetscCall(DMSetField(disc.dmExtAux, 0, NULL, (PetscObject)feChi.get()));
+  PetscCall(DMCreateDS(disc.dmExtAux));
+  PetscCall(DMCreateLocalVector(disc.dmExtAux, disc.extAuxLoc.out()));
+  PetscCall(CopyFieldLocal(disc.dmAux, disc.auxLoc, kernels::AUX_CHI, disc.dmExtAux, disc.extAuxLoc, 0));
+  PetscCall(DMSetAuxiliaryVec(disc.dmVec, NULL, 0, 0, disc.extAuxLoc));
+
+  PetscCall(MaskFromMarks(disc.dmVec, wallMark, disc.wallMaskLoc.out()));
+  PetscCall(MaskFromMarks(disc.dmVec, fluidMark, disc.fluidMaskLoc.out()));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

@@ -1,0 +1,148 @@
+#include "ifsi/forward.hpp"
+
+#include "ifsi/ale.hpp"
+#include "ifsi/discretization.hpp"
+#include "ifsi/kernels/fsi.hpp"
+#include "ifsi/mesh.hpp"
+#include "ifsi/observation.hpp"
+#include "ifsi/output.hpp"
+#include "ifsi/step_system.hpp"
+
+#include <sys/stat.h>
+
+#include <cmath>
+#include <string>
+
+namespace ifsi {
+
+namespace {
+
+struct RunOptions {
+  std::string dir        = "ifsi-out";
+  PetscInt    every      = 1;
+  PetscBool   fields     = PETSC_TRUE;
+};
+
+PetscErrorCode ReadRunOptions(MPI_Comm comm, RunOptions &ro)
+{
+  char buf[PETSC_MAX_PATH_LEN];
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(buf, ro.dir.c_str(), sizeof(buf)));
+  PetscOptionsBegin(comm, "", "Output options", "ifsi");
+  PetscCall(PetscOptionsString("-output_dir", "directory for results", "", buf, buf, sizeof(buf), NULL));
+  PetscCall(PetscOptionsInt("-output_every", "write fields every k steps", "", ro.every, &ro.every, NULL));
+  PetscCall(PetscOptionsBool("-output_fields", "write HDF5/XDMF fields", "", ro.fields, &ro.fields, NULL));
+  PetscOptionsEnd();
+  ro.dir = buf;
+  PetscCheck(ro.every > 0, comm, PETSC_ERR_USER_INPUT, "-output_every must be positive");
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) {
+    std::string cmd = "mkdir -p '" + dir + "'";
+    err             = std::system(cmd.c_str());
+  }
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
+  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot create output directory %s", dir.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode RunForward(MPI_Comm comm)
+{
+  MeshOptions mo;
+  Physics     ph;
+  Labels      lb;
+  RunOptions  ro;
+  PetscFunctionBeginUser;
+  PetscCall(ReadMeshOptions(comm, mo));
+  PetscCall(ReadPhysics(comm, ph));
+  PetscCall(ReadLabels(comm, lb));
+  PetscCall(ReadRunOptions(comm, ro));
+
+  DMHandle mesh;
+  PetscCall(CreateMesh(comm, mo, mesh.out()));
+  Discretization disc;
+  PetscCall(CreateDiscretization(mesh, lb, disc));
+  StepSystem sys;
+  PetscCall(sys.Setup(disc, ph, {ConstantStiffness()}));
+  AleExtension ale;
+  PetscCall(ale.Setup(disc));
+  InterfaceRecorder rec;
+  PetscCall(rec.Setup(disc));
+  PetscBool checkJac = PETSC_FALSE;
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
+  PetscCall(CheckUnusedOptions(comm)); // every option has been queried by now: typos are errors
+  PetscCall(MakeDir(comm, ro.dir));
+  FieldWriter fw;
+  if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
+
+  // state: w (dm), η, d, d_prev, w_mesh (dmVec)
+  VecHandle w, wLoc, eta, d, dPrev, wm, etaLoc, dLoc, wmLoc, wVecLoc;
+  PetscCall(DMCreateGlobalVector(disc.dm, w.out()));
+  PetscCall(DMCreateLocalVector(disc.dm, wLoc.out()));
+  PetscCall(DMCreateGlobalVector(disc.dmVec, eta.out()));
+  PetscCall(VecDuplicate(eta, d.out()));
+  PetscCall(VecDuplicate(eta, dPrev.out()));
+  PetscCall(VecDuplicate(eta, wm.out()));
+  PetscCall(DMCreateLocalVector(disc.dmVec, etaLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, dLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, wmLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, wVecLoc.out()));
+  for (Vec v : {w.get(), wLoc.get(), eta.get(), d.get(), dPrev.get(), wm.get(), etaLoc.get(), dLoc.get(), wmLoc.get(), wVecLoc.get()}) PetscCall(VecZeroEntries(v));
+
+  PetscInt nDofs;
+  PetscCall(VecGetSize(w, &nDofs));
+  PetscCall(PetscPrintf(comm, "ifsi forward: %s, %d-D, %d unknowns per step, %d interface nodes, E = %g, dt = %g, %d steps\n", mo.file.c_str(), (int)disc.dim, (int)nDofs, (int)rec.numPoints(), (double)ph.E,
+                        (double)ph.dt, (int)ph.numSteps()));
+  const std::vector<PetscReal> theta = {ph.E};
+  const std::string            obsPath = ro.dir + "/interface.h5";
+  const std::vector<std::pair<std::string, double>> attrs = {{"E", ph.E}, {"nu", ph.nu}, {"dt", ph.dt}, {"rho_f", ph.rho_f}, {"rho_s", ph.rho_s}, {"mu", ph.mu}};
+  const PetscInt N = ph.numSteps();
+  for (PetscInt n = 0; n < N; ++n) {
+    const PetscReal tNext = (n + 1) * ph.dt;
+    // aux state at t^n
+    PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
+    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
+    PetscCall(CopyFieldLocal(disc.dmVec, wmLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
+    PetscCall(CopyFieldLocal(disc.dmVec, etaLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
+    PetscCall(sys.Assemble(tNext));
+    if (checkJac) {
+      PetscReal err;
+      PetscCall(sys.ConsistencyError(theta, &err));
+      PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
+    }
+    PetscCall(sys.Solve(theta, w));
+    PetscCall(sys.ToLocal(w, wLoc));
+    // wall update η^{n+1} = η^n + Δt w on wall dofs
+    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmVec, wVecLoc, 0));
+    PetscCall(VecPointwiseMult(wVecLoc, wVecLoc, disc.wallMaskLoc));
+    PetscCall(VecAXPY(etaLoc, ph.dt, wVecLoc));
+    PetscCall(DMLocalToGlobal(disc.dmVec, etaLoc, INSERT_VALUES, eta));
+    // ALE: d^{n+1} = Ext(η^{n+1}), w_mesh = (d^{n+1} − d^n)/Δt
+    PetscCall(VecCopy(d, dPrev));
+    if (ph.moving_mesh) PetscCall(ale.Extend(eta, d));
+    PetscCall(VecWAXPY(wm, -1.0, dPrev, d));
+    PetscCall(VecScale(wm, 1.0 / ph.dt));
+    PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
+    PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+    PetscCall(rec.Record(tNext, etaLoc));
+    PetscReal etaMax;
+    PetscCall(VecNorm(eta, NORM_INFINITY, &etaMax));
+    PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));
+    if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, wLoc, etaLoc, dLoc));
+    if ((n + 1) % 10 == 0 || n + 1 == N) PetscCall(rec.Write(obsPath, attrs));
+  }
+  if (ro.fields) PetscCall(fw.Finish());
+  PetscCall(PetscPrintf(comm, "ifsi forward: wrote %s%s\n", obsPath.c_str(), ro.fields ? (" and " + ro.dir + "/fields.h5/.xmf").c_str() : ""));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

@@ -1,0 +1,63 @@
+// ifsi: stiffness of a vessel wall from its measured motion (inverse FSI on PETSc).
+//   ifsi forward  -options_file options/pipe2d.opts [-E ...] [-output_dir DIR]
+#include "ifsi/forward.hpp"
+
+#include <petscsys.h>
+
+#include <cstring>
+#include <string>
+
+namespace {
+
+// User errors get one line on stderr; the error code propagates to a non-zero exit.
+PetscErrorCode OneLineErrorHandler(MPI_Comm comm, int line, const char *fun, const char *file, PetscErrorCode n, PetscErrorType p, const char *mess, void *ctx)
+{
+  if (p == PETSC_ERROR_INITIAL) {
+    PetscMPIInt rank = 0;
+    MPI_Comm_rank(comm == MPI_COMM_NULL ? PETSC_COMM_WORLD : comm, &rank);
+    if (!rank || comm == PETSC_COMM_SELF) {
+      if (n == PETSC_ERR_USER_INPUT || n == PETSC_ERR_FILE_OPEN || n == PETSC_ERR_ARG_OUTOFRANGE || n == PETSC_ERR_SUP)
+        fprintf(stderr, "ifsi: error: %s\n", mess ? mess : "");
+      else
+        fprintf(stderr, "ifsi: error: %s (PETSc error %d in %s at %s:%d)\n", mess ? mess : "", (int)n, fun, file, line);
+      fflush(stderr);
+    }
+  }
+  return n;
+}
+
+using Command = PetscErrorCode (*)(MPI_Comm);
+
+} // namespace
+
+int main(int argc, char **argv)
+{
+  const char *help = "ifsi: inverse fluid-structure interaction.\nUsage: ifsi forward -options_file FILE [options]\n";
+  std::string cmd  = (argc > 1 && argv[1][0] != '-') ? argv[1] : "";
+  if (!cmd.empty()) { // drop the sub-command before PETSc sees the arguments
+    for (int i = 1; i < argc - 1; ++i) argv[i] = argv[i + 1];
+    --argc;
+  }
+  PetscCall(PetscInitialize(&argc, &argv, NULL, help));
+  PetscBool debug = PETSC_FALSE;
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-ifsi_traceback", &debug, NULL));
+  if (!debug) PetscCall(PetscPushErrorHandler(OneLineErrorHandler, NULL));
+
+  PetscFunctionList commands = NULL;
+  PetscCall(PetscFunctionListAdd(&commands, "forward", ifsi::RunForward));
+  Command run = NULL;
+  if (cmd.empty()) cmd = "forward";
+  PetscCall(PetscFunctionListFind(commands, cmd.c_str(), &run));
+  PetscErrorCode ierr = 0;
+  if (!run) {
+    fprintf(stderr, "ifsi: error: unknown command '%s' (available: forward)\n", cmd.c_str());
+    ierr = 1;
+  } else ierr = run(PETSC_COMM_WORLD);
+  PetscCall(PetscFunctionListDestroy(&commands));
+  if (ierr) {
+    // a failed run leaves no half-written result: writers use temporary files + rename
+    PetscFinalize();
+    return 1;
+  }
+  return PetscFinalize();
+}

@@ -1,0 +1,176 @@
+#include "ifsi/mesh.hpp"
+
+#include <metis.h>
+#include <petscsf.h>
+
+#include <cstdlib>
+#include <sstream>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+namespace ifsi {
+
+namespace {
+
+bool FileExists(const std::string &p)
+{
+  struct stat st;
+  return stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+bool EndsWith(const std::string &s, const std::string &suffix)
+{
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+// Generate <dir>/<stem>[_h<h>].msh from a .geo with gmsh on rank 0 (cached; written to a
+// temporary name and renamed so a crash never leaves a partial mesh behind).
+PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *msh)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  std::string stem = opt.file.substr(0, opt.file.size() - 4);
+  std::string base = stem.substr(stem.find_last_of('/') + 1);
+  std::ostringstream tag;
+  if (opt.h > 0) tag << "_h" << opt.h;
+  for (char c : opt.geoArgs)
+    if (std::isalnum((unsigned char)c) || c == '.') tag << c;
+  const char *cache = std::getenv("IFSI_MESH_CACHE");
+  std::string dir   = cache ? cache : "ifsi-meshes";
+  *msh              = dir + "/" + base + tag.str() + ".msh";
+  int failed        = 0;
+  if (!rank && !FileExists(*msh)) {
+    std::string   tmp = *msh + ".tmp" + std::to_string(getpid());
+    std::ostringstream cmd;
+    int dim = (base.find("3d") != std::string::npos) ? 3 : 2;
+    cmd << "mkdir -p '" << dir << "' && '" << IFSI_GMSH << "' -" << dim << " -v 1 -format msh41";
+    if (opt.h > 0) cmd << " -setnumber h " << opt.h;
+    if (!opt.geoArgs.empty()) cmd << " " << opt.geoArgs;
+    cmd << " '" << opt.file << "' -o '" << tmp << "' > '" << tmp << ".log' 2>&1 && mv '" << tmp << "' '" << *msh << "' && rm -f '" << tmp << ".log'";
+    failed = std::system(cmd.str().c_str()) != 0;
+  }
+  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+  PetscCheck(!failed, comm, PETSC_ERR_FILE_UNEXPECTED, "gmsh failed to mesh %s (see %s.tmp*.log)", opt.file.c_str(), msh->c_str());
+  PetscFunctionReturn(0);
+}
+
+// Partition the cell graph (held on rank 0 after reading) with libmetis and hand the result to a
+// shell partitioner: Debian's PETSc has no ParMETIS.
+PetscErrorCode SetMetisPartition(DM dm)
+{
+  PetscMPIInt      size;
+  PetscPartitioner part;
+  PetscInt         nv, *offsets = nullptr, *adj = nullptr;
+  IS               globalNumbering;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(PetscObjectComm((PetscObject)dm), &size));
+  PetscCall(DMPlexGetPartitioner(dm, &part));
+  PetscCall(PetscPartitionerSetType(part, PETSCPARTITIONERSHELL));
+  PetscCall(DMPlexCreatePartitionerGraph(dm, 0, &nv, &offsets, &adj, &globalNumbering));
+  std::vector<PetscInt> sizes(size, 0), points;
+  if (nv > 0) {
+    std::vector<idx_t> xadj(nv + 1), adjncy(offsets[nv]), partOf(nv, 0);
+    for (PetscInt i = 0; i <= nv; ++i) xadj[i] = (idx_t)offsets[i];
+    for (PetscInt i = 0; i < offsets[nv]; ++i) adjncy[i] = (idx_t)adj[i];
+    if (size > 1) {
+      idx_t nvtx = (idx_t)nv, ncon = 1, nparts = (idx_t)size, objval;
+      idx_t metisOpts[METIS_NOPTIONS];
+      METIS_SetDefaultOptions(metisOpts);
+      metisOpts[METIS_OPTION_SEED] = 17; // reproducible partitions
+      int st = METIS_PartGraphKway(&nvtx, &ncon, xadj.data(), adjncy.data(), nullptr, nullptr, nullptr, &nparts, nullptr, nullptr, metisOpts, &objval, partOf.data());
+      PetscCheck(st == METIS_OK, PETSC_COMM_SELF, PETSC_ERR_LIB, "METIS_PartGraphKway failed (%d)", st);
+    }
+    for (PetscInt p = 0; p < size; ++p)
+      for (PetscInt i = 0; i < nv; ++i)
+        if (partOf[i] == p) {
+          points.push_back(i);
+          ++sizes[p];
+        }
+  }
+  PetscCall(PetscPartitionerShellSetPartition(part, size, sizes.data(), points.empty() ? nullptr : points.data()));
+  PetscCall(PetscFree(offsets));
+  PetscCall(PetscFree(adj));
+  PetscCall(ISDestroy(&globalNumbering));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
+{
+  char      file[PETSC_MAX_PATH_LEN] = "", args[PETSC_MAX_PATH_LEN] = "", part[64] = "metis";
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, "", "Mesh options", "ifsi");
+  PetscCall(PetscOptionsString("-mesh", "gmsh mesh (.msh) or geometry (.geo, meshed on first use)", "", file, file, sizeof(file), &set));
+  PetscCall(PetscOptionsReal("-mesh_h", "mesh size passed to gmsh for a .geo", "", opt.h, &opt.h, NULL));
+  PetscCall(PetscOptionsString("-mesh_geo_args", "extra gmsh arguments for a .geo (e.g. \"-setnumber L 30\")", "", args, args, sizeof(args), NULL));
+  PetscCall(PetscOptionsString("-mesh_partitioner", "metis (libmetis on the cell graph) or petsc (-petscpartitioner_type)", "", part, part, sizeof(part), NULL));
+  PetscOptionsEnd();
+  PetscCheck(set && file[0], comm, PETSC_ERR_USER_INPUT, "no mesh given: use -mesh FILE.msh or -mesh FILE.geo");
+  opt.file        = file;
+  opt.geoArgs     = args;
+  opt.partitioner = part;
+  PetscCheck(opt.partitioner == "metis" || opt.partitioner == "petsc", comm, PETSC_ERR_USER_INPUT, "unknown -mesh_partitioner '%s' (metis or petsc)", part);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
+{
+  std::string msh = opt.file;
+  PetscFunctionBeginUser;
+  PetscCheck(FileExists(opt.file), comm, PETSC_ERR_FILE_OPEN, "mesh file not found: %s", opt.file.c_str());
+  if (EndsWith(opt.file, ".geo")) PetscCall(MeshFromGeo(comm, opt, &msh));
+  PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_gmsh_use_regions", "true"));
+  PetscCall(DMPlexCreateFromFile(comm, msh.c_str(), "ifsi", PETSC_TRUE, dm));
+  PetscCall(PetscObjectSetName((PetscObject)*dm, "mesh"));
+  // Distribution is ours (METIS shell partition by default); refinement comes from options.
+  PetscCall(DMPlexDistributeSetDefault(*dm, PETSC_FALSE));
+  if (opt.partitioner == "metis") PetscCall(SetMetisPartition(*dm));
+  else {
+    PetscPartitioner part;
+    PetscCall(DMPlexGetPartitioner(*dm, &part));
+    PetscCall(PetscPartitionerSetFromOptions(part));
+  }
+  {
+    DM dist = nullptr;
+    PetscCall(DMPlexDistribute(*dm, 0, NULL, &dist));
+    if (dist) {
+      PetscCall(DMDestroy(dm));
+      *dm = dist;
+      PetscCall(DMPlexDistributeSetDefault(*dm, PETSC_FALSE));
+    }
+  }
+  PetscCall(DMSetFromOptions(*dm));
+  PetscCall(DMViewFromOptions(*dm, NULL, "-dm_view"));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode GetRequiredLabel(DM dm, const std::string &name, const std::string &what, LabelRef *ref)
+{
+  MPI_Comm  comm = PetscObjectComm((PetscObject)dm);
+  PetscBool has;
+  PetscInt  nv = 0, value = -1, gvalue;
+  PetscFunctionBeginUser;
+  PetscCall(DMHasLabel(dm, name.c_str(), &has));
+  PetscCheck(has, comm, PETSC_ERR_USER_INPUT, "mesh has no physical group '%s' (needed by %s)", name.c_str(), what.c_str());
+  PetscCall(DMGetLabel(dm, name.c_str(), &ref->label));
+  PetscCall(DMLabelGetNumValues(ref->label, &nv));
+  if (nv > 0) {
+    IS              vis;
+    const PetscInt *vals;
+    PetscCall(DMLabelGetValueIS(ref->label, &vis));
+    PetscCall(ISGetIndices(vis, &vals));
+    value = vals[0];
+    PetscCall(ISRestoreIndices(vis, &vals));
+    PetscCall(ISDestroy(&vis));
+  }
+  PetscCall(MPIU_Allreduce(&value, &gvalue, 1, MPIU_INT, MPI_MAX, comm));
+  PetscCheck(gvalue >= 0, comm, PETSC_ERR_USER_INPUT, "physical group '%s' (needed by %s) is empty", name.c_str(), what.c_str());
+  ref->value = gvalue;
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

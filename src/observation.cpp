@@ -1,0 +1,243 @@
+#include "ifsi/observation.hpp"
+
+#include <hdf5.h>
+#include <petscsf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <unistd.h>
+
+namespace ifsi {
+
+PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
+{
+  DM           dm = disc.dmVec;
+  PetscSection s;
+  PetscSF      sf;
+  PetscInt     pStart, pEnd, nleaves;
+  const PetscInt *leaves;
+  PetscMPIInt  size, rank;
+  PetscFunctionBeginUser;
+  comm_ = PetscObjectComm((PetscObject)dm);
+  dim_  = disc.dim;
+  PetscCallMPI(MPI_Comm_size(comm_, &size));
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  PetscCall(DMGetLocalSection(dm, &s));
+  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
+  PetscCall(DMGetPointSF(dm, &sf));
+  PetscCall(PetscSFGetGraph(sf, NULL, &nleaves, &leaves, NULL));
+  std::vector<char> ghost(pEnd - pStart, 0);
+  for (PetscInt i = 0; i < nleaves; ++i) ghost[(leaves ? leaves[i] : i) - pStart] = 1;
+
+  // accumulate fluid→wall unit normals of interface faces on their closure points
+  std::vector<PetscReal> nrm((pEnd - pStart) * dim_, 0.0), nrmRoot;
+  std::vector<char>      onIface(pEnd - pStart, 0);
+  IS                     faces;
+  PetscCall(DMLabelGetStratumIS(disc.interface.label, disc.interface.value, &faces));
+  if (faces) {
+    const PetscInt *f;
+    PetscInt        nf;
+    PetscCall(ISGetLocalSize(faces, &nf));
+    PetscCall(ISGetIndices(faces, &f));
+    for (PetscInt i = 0; i < nf; ++i) {
+      PetscReal       area, fc[3], n[3], cc[3], cvol;
+      const PetscInt *supp;
+      PetscInt        ns, fluidCell = -1;
+      PetscCall(DMPlexComputeCellGeometryFVM(dm, f[i], &area, fc, n));
+      PetscCall(DMPlexGetSupportSize(dm, f[i], &ns));
+      PetscCall(DMPlexGetSupport(dm, f[i], &supp));
+      for (PetscInt k = 0; k < ns; ++k) {
+        PetscInt v;
+        PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
+        if (v == disc.fluid.value) fluidCell = supp[k];
+      }
+      PetscReal nn = 0, dot = 0;
+      for (PetscInt d = 0; d < dim_; ++d) nn += n[d] * n[d];
+      nn = std::sqrt(nn);
+      if (fluidCell >= 0) {
+        PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
+        for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
+      } else dot = 1.0; // fluid side on another rank: orientation fixed below by the majority
+      const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
+      PetscInt *cl = NULL, ncl;
+      PetscCall(DMPlexGetTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
+      for (PetscInt j = 0; j < ncl; ++j) {
+        const PetscInt p = cl[2 * j] - pStart;
+        onIface[p]       = 1;
+        for (PetscInt d = 0; d < dim_; ++d) nrm[p * dim_ + d] += sgn * n[d] / nn;
+      }
+      PetscCall(DMPlexRestoreTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
+    }
+    PetscCall(ISRestoreIndices(faces, &f));
+    PetscCall(ISDestroy(&faces));
+  }
+  // sum over copies of each point
+  {
+    MPI_Datatype vt;
+    std::vector<PetscReal> root(nrm);
+    std::vector<PetscInt>  fl(onIface.begin(), onIface.end()), flRoot(fl);
+    PetscCallMPI(MPI_Type_contiguous((int)dim_, MPIU_REAL, &vt));
+    PetscCallMPI(MPI_Type_commit(&vt));
+    PetscCall(PetscSFReduceBegin(sf, vt, nrm.data(), root.data(), MPI_SUM));
+    PetscCall(PetscSFReduceEnd(sf, vt, nrm.data(), root.data(), MPI_SUM));
+    PetscCall(PetscSFReduceBegin(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
+    PetscCall(PetscSFReduceEnd(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
+    PetscCallMPI(MPI_Type_free(&vt));
+    nrm = root;
+    for (size_t i = 0; i < fl.size(); ++i) onIface[i] = (char)flRoot[i];
+  }
+
+  Vec                coords;
+  PetscSection       cs;
+  DM                 cdm;
+  const PetscScalar *ca;
+  PetscCall(DMGetCoordinatesLocal(dm, &coords));
+  PetscCall(DMGetCoordinateDM(dm, &cdm));
+  PetscCall(DMGetLocalSection(cdm, &cs));
+  PetscInt csStart, csEnd;
+  PetscCall(PetscSectionGetChart(cs, &csStart, &csEnd));
+  PetscCall(VecGetArrayRead(coords, &ca));
+  std::vector<double> pack; // per owned point: coords(dim), normal(dim)
+  localOffsets_.clear();
+  for (PetscInt p = pStart; p < pEnd; ++p) {
+    PetscInt dof, off;
+    if (!onIface[p - pStart] || ghost[p - pStart]) continue;
+    PetscCall(PetscSectionGetDof(s, p, &dof));
+    if (dof == 0) continue;
+    PetscCheck(dof == dim_, PETSC_COMM_SELF, PETSC_ERR_SUP, "interface observation needs one node per point (P2)");
+    PetscCall(PetscSectionGetOffset(s, p, &off));
+    localOffsets_.push_back(off);
+    // node position: vertex, or mean of the vertices of an edge (P2 midpoint)
+    double   X[3] = {0, 0, 0};
+    PetscInt *cl = NULL, ncl, nv = 0;
+    PetscCall(DMPlexGetTransitiveClosure(dm, p, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt j = 0; j < ncl; ++j) {
+      PetscInt cdof, coff;
+      if (cl[2 * j] < csStart || cl[2 * j] >= csEnd) continue;
+      PetscCall(PetscSectionGetDof(cs, cl[2 * j], &cdof));
+      if (!cdof) continue;
+      PetscCall(PetscSectionGetOffset(cs, cl[2 * j], &coff));
+      for (PetscInt d = 0; d < dim_; ++d) X[d] += PetscRealPart(ca[coff + d]);
+      ++nv;
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, p, PETSC_TRUE, &ncl, &cl));
+    double nn = 0;
+    for (PetscInt d = 0; d < dim_; ++d) nn += nrm[(p - pStart) * dim_ + d] * nrm[(p - pStart) * dim_ + d];
+    nn = nn > 0 ? std::sqrt(nn) : 1.0;
+    for (PetscInt d = 0; d < dim_; ++d) pack.push_back(X[d] / nv);
+    for (PetscInt d = 0; d < dim_; ++d) pack.push_back(nrm[(p - pStart) * dim_ + d] / nn);
+  }
+  PetscCall(VecRestoreArrayRead(coords, &ca));
+
+  int nloc = (int)localOffsets_.size();
+  std::vector<int> nper(size);
+  PetscCallMPI(MPI_Gather(&nloc, 1, MPI_INT, nper.data(), 1, MPI_INT, 0, comm_));
+  counts_.assign(size, 0);
+  displs_.assign(size, 0);
+  std::vector<int> pc(size), pd(size);
+  int total = 0;
+  if (!rank)
+    for (int r = 0; r < size; ++r) {
+      counts_[r] = nper[r] * (int)dim_;
+      displs_[r] = total * (int)dim_;
+      pc[r]      = 2 * counts_[r];
+      pd[r]      = 2 * displs_[r];
+      total += nper[r];
+    }
+  std::vector<double> all(rank ? 0 : 2 * total * dim_);
+  PetscCallMPI(MPI_Gatherv(pack.data(), (int)pack.size(), MPI_DOUBLE, all.data(), pc.data(), pd.data(), MPI_DOUBLE, 0, comm_));
+  np_ = total;
+  PetscCallMPI(MPI_Bcast(&np_, 1, MPIU_INT, 0, comm_));
+  if (!rank) {
+    order_.resize(total);
+    std::iota(order_.begin(), order_.end(), 0);
+    const PetscInt D = dim_;
+    std::sort(order_.begin(), order_.end(), [&](PetscInt a, PetscInt b) {
+      for (PetscInt d = 0; d < D; ++d) {
+        const double xa = all[2 * D * a + d], xb = all[2 * D * b + d];
+        if (std::abs(xa - xb) > 1e-12 * (1 + std::abs(xa))) return xa < xb;
+      }
+      return false;
+    });
+    points_.resize(total * D);
+    normals_.resize(total * D);
+    for (PetscInt i = 0; i < total; ++i)
+      for (PetscInt d = 0; d < D; ++d) {
+        points_[i * D + d]  = all[2 * D * order_[i] + d];
+        normals_[i * D + d] = all[2 * D * order_[i] + D + d];
+      }
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
+{
+  const PetscScalar *e;
+  PetscMPIInt        rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  std::vector<double> v;
+  PetscCall(VecGetArrayRead(etaLoc, &e));
+  for (PetscInt off : localOffsets_)
+    for (PetscInt d = 0; d < dim_; ++d) v.push_back(PetscRealPart(e[off + d]));
+  PetscCall(VecRestoreArrayRead(etaLoc, &e));
+  std::vector<double> all(rank ? 0 : np_ * dim_);
+  PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
+  if (!rank) {
+    last_.resize(np_ * dim_);
+    for (PetscInt i = 0; i < np_; ++i)
+      for (PetscInt d = 0; d < dim_; ++d) last_[i * dim_ + d] = all[order_[i] * dim_ + d];
+    times_.push_back(t);
+    data_.insert(data_.end(), last_.begin(), last_.end());
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank) PetscCall(WriteObservationFile(path, dim_, points_, normals_, times_, data_, attrs));
+  PetscCallMPI(MPI_Barrier(comm_));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs)
+{
+  PetscFunctionBeginUser;
+  const std::string tmp = path + ".tmp" + std::to_string(getpid());
+  const hsize_t     np = points.size() / dim, nt = times.size();
+  hid_t             f  = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  PetscCheck(f >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot create %s", tmp.c_str());
+  auto write = [&](const char *name, int rank, const hsize_t *dims, const double *data) {
+    hid_t sp = H5Screate_simple(rank, dims, NULL);
+    hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    herr_t st = H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data);
+    H5Dclose(ds);
+    H5Sclose(sp);
+    return st;
+  };
+  hsize_t d2[2] = {np, (hsize_t)dim}, d1[1] = {nt}, d3[3] = {nt, np, (hsize_t)dim};
+  herr_t  st = 0;
+  st |= write("points", 2, d2, points.data());
+  if (!normals.empty()) st |= write("normals", 2, d2, normals.data());
+  st |= write("times", 1, d1, times.data());
+  st |= write("displacement", 3, d3, disp.data());
+  for (const auto &a : attrs) {
+    hid_t sp = H5Screate(H5S_SCALAR);
+    hid_t at = H5Acreate2(f, a.first.c_str(), H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);
+    st |= H5Awrite(at, H5T_NATIVE_DOUBLE, &a.second);
+    H5Aclose(at);
+    H5Sclose(sp);
+  }
+  H5Fclose(f);
+  PetscCheck(st >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
+  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s to %s", tmp.c_str(), path.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

@@ -1,0 +1,71 @@
+#include "ifsi/options.hpp"
+
+#include <cmath>
+#include <string>
+
+namespace ifsi {
+
+PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
+{
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, "", "Physical parameters", "ifsi");
+  PetscCall(PetscOptionsReal("-rho_f", "fluid density", "", ph.rho_f, &ph.rho_f, NULL));
+  PetscCall(PetscOptionsReal("-rho_s", "wall density", "", ph.rho_s, &ph.rho_s, NULL));
+  PetscCall(PetscOptionsReal("-mu", "fluid dynamic viscosity", "", ph.mu, &ph.mu, NULL));
+  PetscCall(PetscOptionsReal("-E", "wall Young modulus", "", ph.E, &ph.E, NULL));
+  PetscCall(PetscOptionsReal("-nu", "wall Poisson ratio", "", ph.nu, &ph.nu, NULL));
+  PetscCall(PetscOptionsReal("-ring_radius", "radius R of the 2D ring term beta = E/((1-nu^2)R^2); 0 = off", "", ph.ring_radius, &ph.ring_radius, NULL));
+  PetscCall(PetscOptionsReal("-dt", "time step", "", ph.dt, &ph.dt, NULL));
+  PetscCall(PetscOptionsReal("-T", "final time", "", ph.T, &ph.T, NULL));
+  PetscCall(PetscOptionsBool("-convection", "Navier-Stokes convection (false: Stokes)", "", ph.convection, &ph.convection, NULL));
+  PetscCall(PetscOptionsBool("-moving_mesh", "ALE geometry update (false: fluid on the fixed reference mesh)", "", ph.moving_mesh, &ph.moving_mesh, NULL));
+  PetscOptionsEnd();
+  auto finitePos = [](PetscReal v) { return std::isfinite(v) && v > 0; };
+  PetscCheck(finitePos(ph.dt), comm, PETSC_ERR_USER_INPUT, "-dt must be positive (got %g)", (double)ph.dt);
+  PetscCheck(finitePos(ph.T), comm, PETSC_ERR_USER_INPUT, "-T must be positive (got %g)", (double)ph.T);
+  PetscCheck(finitePos(ph.E), comm, PETSC_ERR_USER_INPUT, "-E must be positive (got %g)", (double)ph.E);
+  PetscCheck(finitePos(ph.rho_f) && finitePos(ph.rho_s), comm, PETSC_ERR_USER_INPUT, "-rho_f and -rho_s must be positive");
+  PetscCheck(finitePos(ph.mu), comm, PETSC_ERR_USER_INPUT, "-mu must be positive (got %g)", (double)ph.mu);
+  PetscCheck(ph.nu > -1.0 && ph.nu < 0.5, comm, PETSC_ERR_USER_INPUT, "-nu must lie in (-1, 0.5) (got %g)", (double)ph.nu);
+  PetscCheck(ph.ring_radius >= 0, comm, PETSC_ERR_USER_INPUT, "-ring_radius must be >= 0");
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb)
+{
+  char f[256], w[256], i[256];
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(f, lb.fluid.c_str(), sizeof(f)));
+  PetscCall(PetscStrncpy(w, lb.wall.c_str(), sizeof(w)));
+  PetscCall(PetscStrncpy(i, lb.interface.c_str(), sizeof(i)));
+  PetscOptionsBegin(comm, "", "Physical group names", "ifsi");
+  PetscCall(PetscOptionsString("-label_fluid", "cell group of the fluid", "", f, f, sizeof(f), NULL));
+  PetscCall(PetscOptionsString("-label_wall", "cell group of the wall", "", w, w, sizeof(w), NULL));
+  PetscCall(PetscOptionsString("-label_interface", "face group of the fluid-wall interface", "", i, i, sizeof(i), NULL));
+  PetscOptionsEnd();
+  lb.fluid = f, lb.wall = w, lb.interface = i;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CheckUnusedOptions(MPI_Comm comm)
+{
+  PetscInt  n;
+  char    **names, **values;
+  PetscBool allow = PETSC_FALSE;
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-allow_unused_options", &allow, NULL));
+  if (allow) PetscFunctionReturn(0);
+  PetscCall(PetscOptionsLeftGet(NULL, &n, &names, &values));
+  std::string bad;
+  for (PetscInt i = 0; i < n; ++i) {
+    std::string nm = names[i];
+    // consumed by PETSc outside any query we can trigger early
+    if (nm == "log_view" || nm.rfind("log_", 0) == 0 || nm == "options_left" || nm == "malloc_debug" || nm == "help") continue;
+    bad += (bad.empty() ? "-" : ", -") + nm;
+  }
+  PetscCall(PetscOptionsLeftRestore(NULL, &n, &names, &values));
+  PetscCheck(bad.empty(), comm, PETSC_ERR_USER_INPUT, "unknown or unused option(s): %s (see -help; -allow_unused_options to ignore)", bad.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

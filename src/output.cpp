@@ -1,0 +1,80 @@
+#include "ifsi/output.hpp"
+
+#include <petscviewerhdf5.h>
+
+#include <cstdio>
+#include <fstream>
+#include <unistd.h>
+
+namespace ifsi {
+
+namespace {
+PetscErrorCode VertexDM(DM mesh, PetscInt Nc, const char *name, DM *dm)
+{
+  PetscFE  fe;
+  PetscInt dim;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDimension(mesh, &dim));
+  PetscCall(DMClone(mesh, dm));
+  PetscCall(PetscFECreateLagrange(PETSC_COMM_SELF, dim, Nc, PETSC_TRUE, 1, PETSC_DETERMINE, &fe));
+  PetscCall(PetscObjectSetName((PetscObject)fe, name));
+  PetscCall(DMSetField(*dm, 0, NULL, (PetscObject)fe));
+  PetscCall(DMCreateDS(*dm));
+  PetscCall(PetscFEDestroy(&fe));
+  PetscFunctionReturn(0);
+}
+} // namespace
+
+PetscErrorCode FieldWriter::Setup(Discretization &disc, const std::string &dir)
+{
+  PetscFunctionBeginUser;
+  disc_ = &disc;
+  dir_  = dir;
+  PetscCall(VertexDM(disc.dmVec, disc.dim, "vector", dmV_.out()));
+  PetscCall(VertexDM(disc.dmVec, 1, "scalar", dmS_.out()));
+  PetscCall(DMCreateLocalVector(dmV_, vLoc_.out()));
+  PetscCall(DMCreateLocalVector(dmS_, sLoc_.out()));
+  PetscCall(DMCreateGlobalVector(dmV_, vGlob_.out()));
+  PetscCall(DMCreateGlobalVector(dmS_, sGlob_.out()));
+  PetscCall(PetscViewerHDF5Open(PetscObjectComm((PetscObject)disc.dm.get()), (dir + "/fields.h5").c_str(), FILE_MODE_WRITE, viewer_.out()));
+  PetscCall(PetscViewerPushFormat(viewer_, PETSC_VIEWER_HDF5_VIZ));
+  PetscCall(DMView(dmV_, viewer_));
+  PetscCall(PetscViewerHDF5PushTimestepping(viewer_));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FieldWriter::Write(PetscInt step, PetscReal t, Vec wLoc, Vec etaLoc, Vec dLoc)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscViewerHDF5SetTimestep(viewer_, (PetscInt)times_.size()));
+  times_.push_back(t);
+  auto put = [&](DM from, Vec loc, PetscInt field, DM to, Vec toLoc, Vec toGlob, const char *name) {
+    PetscFunctionBeginUser;
+    PetscCall(CopyFieldLocal(from, loc, field, to, toLoc, 0));
+    PetscCall(DMLocalToGlobal(to, toLoc, INSERT_VALUES, toGlob));
+    PetscCall(PetscObjectSetName((PetscObject)toGlob, name));
+    PetscCall(VecView(toGlob, viewer_));
+    PetscFunctionReturn(0);
+  };
+  PetscCall(put(disc_->dm, wLoc, 0, dmV_, vLoc_, vGlob_, "velocity"));
+  PetscCall(put(disc_->dm, wLoc, 1, dmS_, sLoc_, sGlob_, "pressure"));
+  PetscCall(put(disc_->dmVec, etaLoc, 0, dmV_, vLoc_, vGlob_, "wall_displacement"));
+  PetscCall(put(disc_->dmVec, dLoc, 0, dmV_, vLoc_, vGlob_, "mesh_displacement"));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FieldWriter::Finish()
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  viewer_.reset();
+  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)disc_->dm.get()), &rank));
+  if (!rank) {
+    // XDMF written by PETSc's own generator (reads the HDF5 layout it wrote)
+    std::string cmd = "cd '" + dir_ + "' && /usr/bin/python3 /usr/lib/petsc/lib/petsc/bin/petsc_gen_xdmf.py fields.h5 > /dev/null 2>&1";
+    if (std::system(cmd.c_str()) != 0) PetscCall(PetscPrintf(PETSC_COMM_SELF, "warning: XDMF generation failed (%s)\n", cmd.c_str()));
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

@@ -1,0 +1,197 @@
+#include "ifsi/step_system.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+#include <cmath>
+
+namespace ifsi {
+
+StiffnessBasis ConstantStiffness()
+{
+  return [](Discretization &disc) { return SetStiffnessMap(disc, 1.0); };
+}
+
+PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal ew, PetscReal t)
+{
+  PetscDS     ds;
+  PetscScalar c[kernels::C_NUM] = {0};
+  PetscFunctionBeginUser;
+  c[kernels::C_RHOF]  = ph_.rho_f;
+  c[kernels::C_RHOS]  = ph_.rho_s;
+  c[kernels::C_MU]    = ph_.mu;
+  c[kernels::C_NU]    = ph_.nu;
+  c[kernels::C_DT]    = ph_.dt;
+  c[kernels::C_BETA0] = ph_.beta0();
+  c[kernels::C_BASE]  = base;
+  c[kernels::C_EW]    = ew;
+  c[kernels::C_TIME]  = t;
+  c[kernels::C_CONV]  = ph_.convection ? 1.0 : 0.0;
+  for (const PressureBC &pb : disc_->bcs.pressure) c[kernels::C_PRES0 + pb.slot] = pb.P(0, 0, 0, t);
+  PetscCall(DMGetDS(disc_->dm, &ds));
+  PetscCall(PetscDSSetConstants(ds, kernels::C_NUM, c));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::ComputeJacobian(Mat J)
+{
+  PetscFunctionBeginUser;
+  PetscCall(MatZeroEntries(J));
+  PetscCall(DMPlexSNESComputeJacobianFEM(disc_->dm, xbcLoc_, J, J, NULL));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::ComputeResidual(Vec r)
+{
+  PetscFunctionBeginUser;
+  PetscCall(VecZeroEntries(fLoc_));
+  PetscCall(DMPlexSNESComputeResidualFEM(disc_->dm, xbcLoc_, fLoc_, NULL));
+  PetscCall(VecZeroEntries(r));
+  PetscCall(DMLocalToGlobal(disc_->dm, fLoc_, ADD_VALUES, r));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::vector<StiffnessBasis> basis)
+{
+  PetscFunctionBeginUser;
+  disc_  = &disc;
+  ph_    = ph;
+  basis_ = std::move(basis);
+  PetscCall(DMCreateMatrix(disc.dm, M0_.out()));
+  PetscCall(DMCreateLocalVector(disc.dm, xbcLoc_.out()));
+  PetscCall(VecDuplicate(xbcLoc_, fLoc_.out()));
+  PetscCall(DMCreateGlobalVector(disc.dm, r0_.out()));
+  PetscCall(VecDuplicate(r0_, rhs_.out()));
+  PetscCall(VecDuplicate(r0_, tmp_.out()));
+  PetscCall(VecZeroEntries(xbcLoc_));
+  // First assembly fixes the (closure-based) pattern; the pieces share it.
+  PetscCall(SetConstants(1.0, 1.0, 0.0));
+  PetscCall(SetStiffnessMap(disc, 1.0));
+  PetscCall(ComputeJacobian(M0_));
+  PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, M_.out()));
+  PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  Mi_.resize(basis_.size());
+  ri_.resize(basis_.size());
+  for (size_t i = 0; i < basis_.size(); ++i) {
+    PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, Mi_[i].out()));
+    PetscCall(MatSetOption(Mi_[i], MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+    PetscCall(VecDuplicate(r0_, ri_[i].out()));
+    PetscCall(basis_[i](disc));
+    PetscCall(SetConstants(0.0, 1.0, 0.0));
+    PetscCall(ComputeJacobian(Mi_[i]));
+  }
+  PetscCall(KSPCreate(PetscObjectComm((PetscObject)disc.dm.get()), ksp_.out()));
+  PetscCall(KSPSetOptionsPrefix(ksp_, "fwd_"));
+  PetscCall(KSPSetType(ksp_, KSPPREONLY));
+  {
+    PC pc;
+    PetscCall(KSPGetPC(ksp_, &pc));
+    PetscCall(PCSetType(pc, PCLU));
+    PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERMUMPS));
+  }
+  PetscCall(KSPSetFromOptions(ksp_));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::Assemble(PetscReal tNext)
+{
+  PetscFunctionBeginUser;
+  tNext_ = tNext;
+  PetscCall(VecZeroEntries(xbcLoc_));
+  PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, xbcLoc_, tNext, NULL, NULL, NULL));
+  PetscCall(SetConstants(1.0, 0.0, tNext));
+  PetscCall(ComputeJacobian(M0_));
+  PetscCall(ComputeResidual(r0_));
+  for (size_t i = 0; i < basis_.size(); ++i) {
+    PetscCall(basis_[i](*disc_));
+    PetscCall(SetConstants(0.0, 1.0, tNext));
+    PetscCall(ComputeResidual(ri_[i]));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
+{
+  KSPConvergedReason reason;
+  PetscReal          rn, en;
+  PetscFunctionBeginUser;
+  PetscCheck(theta.size() == basis_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)basis_.size());
+  PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
+  PetscCall(VecCopy(r0_, rhs_));
+  for (size_t i = 0; i < theta.size(); ++i) {
+    PetscCall(MatAXPY(M_, theta[i], Mi_[i], SAME_NONZERO_PATTERN));
+    PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
+  }
+  PetscCall(VecScale(rhs_, -1.0));
+  PetscCall(KSPSetOperators(ksp_, M_, M_));
+  PetscCall(KSPSolve(ksp_, rhs_, w));
+  ++numFactor_;
+  PetscCall(KSPGetConvergedReason(ksp_, &reason));
+  PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
+  PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
+  PetscCall(MatMult(M_, w, tmp_));
+  PetscCall(VecAXPY(tmp_, -1.0, rhs_));
+  PetscCall(VecNorm(tmp_, NORM_2, &en));
+  PetscCall(VecNorm(rhs_, NORM_2, &rn));
+  lastRes_ = rn > 0 ? en / rn : en;
+  PetscCheck(std::isfinite(lastRes_), PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_FP, "step solve at t = %g produced a non-finite solution", (double)tNext_);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err)
+{
+  VecHandle   delta, Md, r1, r2, dLoc;
+  PetscRandom rnd;
+  PetscReal   nMd, nDiff;
+  PetscFunctionBeginUser;
+  PetscCall(VecDuplicate(r0_, delta.out()));
+  PetscCall(VecDuplicate(r0_, Md.out()));
+  PetscCall(VecDuplicate(r0_, r1.out()));
+  PetscCall(VecDuplicate(r0_, r2.out()));
+  PetscCall(VecDuplicate(xbcLoc_, dLoc.out()));
+  PetscCall(PetscRandomCreate(PetscObjectComm((PetscObject)r0_.get()), &rnd));
+  PetscCall(PetscRandomSetSeed(rnd, 1234));
+  PetscCall(PetscRandomSeed(rnd));
+  PetscCall(VecSetRandom(delta, rnd));
+  PetscCall(PetscRandomDestroy(&rnd));
+  // M(θ) δ
+  PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
+  for (size_t i = 0; i < theta.size(); ++i) PetscCall(MatAXPY(M_, theta[i], Mi_[i], SAME_NONZERO_PATTERN));
+  PetscCall(MatMult(M_, delta, Md));
+  // r(θ) at x_bc and at x_bc + δ (local δ has zero essential dofs)
+  auto residual = [&](Vec out) {
+    PetscFunctionBeginUser;
+    PetscCall(VecZeroEntries(out));
+    PetscCall(SetConstants(1.0, 0.0, tNext_));
+    PetscCall(ComputeResidual(out));
+    for (size_t i = 0; i < theta.size(); ++i) {
+      PetscCall(basis_[i](*disc_));
+      PetscCall(SetConstants(0.0, 1.0, tNext_));
+      PetscCall(ComputeResidual(tmp_));
+      PetscCall(VecAXPY(out, theta[i], tmp_));
+    }
+    PetscFunctionReturn(0);
+  };
+  PetscCall(residual(r1));
+  PetscCall(VecZeroEntries(dLoc));
+  PetscCall(DMGlobalToLocal(disc_->dm, delta, INSERT_VALUES, dLoc));
+  PetscCall(VecAXPY(xbcLoc_, 1.0, dLoc));
+  PetscCall(residual(r2));
+  PetscCall(VecAXPY(xbcLoc_, -1.0, dLoc));
+  PetscCall(VecAXPY(r2, -1.0, r1));
+  PetscCall(VecAXPY(r2, -1.0, Md));
+  PetscCall(VecNorm(r2, NORM_2, &nDiff));
+  PetscCall(VecNorm(Md, NORM_2, &nMd));
+  *err = nDiff / nMd;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::ToLocal(Vec w, Vec wLoc) const
+{
+  PetscFunctionBeginUser;
+  PetscCall(VecZeroEntries(wLoc));
+  PetscCall(DMGlobalToLocal(disc_->dm, w, INSERT_VALUES, wLoc));
+  PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, wLoc, tNext_, NULL, NULL, NULL));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

@@ -1,0 +1,3 @@
+add_executable(test_expression test_expression.cpp)
+target_link_libraries(test_expression PRIVATE ifsi_core)
+add_test(NAME expression COMMAND test_expression)
