@@ -24,7 +24,7 @@ using BdKernel = void (*)(PetscInt, PetscInt, PetscInt, const PetscInt[], const 
 template <int... S>
 constexpr std::array<BdKernel, sizeof...(S)> MakeSlots(std::integer_sequence<int, S...>)
 {
-  return {&kernels::f0_pressure_bd<S>...};
+  return {&kernels::f0_open_bd<S>...};
 }
 constexpr auto kPressureKernels = MakeSlots(std::make_integer_sequence<int, kernels::kMaxPressureSlots>{});
 
@@ -78,12 +78,14 @@ PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs)
     PetscCheck(type == "pressure" || type == "velocity" || type == "noslip" || type == "clamped" || type == "free", comm, PETSC_ERR_USER_INPUT,
                "unknown boundary condition kind '%s' for %stype (pressure|velocity|noslip|clamped|free)", type.c_str(), pre.c_str());
     PetscCall(GetRequiredLabel(dm, name, pre + "type " + type, &lab));
-    if (type == "free") continue;
-    if (type == "pressure") {
-      std::string text;
+    if (type == "pressure" || type == "free") {
+      // open boundary: pressure P(t) (0 for free) and backflow stabilisation
+      std::string text = "0";
       PressureBC  pb;
-      PetscCall(GetStringOption(pre + "value", &text, &set));
-      PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "%svalue (the pressure P(t)) is required for a pressure boundary", pre.c_str());
+      if (type == "pressure") {
+        PetscCall(GetStringOption(pre + "value", &text, &set));
+        PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "%svalue (the pressure P(t)) is required for a pressure boundary", pre.c_str());
+      }
       PetscCall(ParseExpression(comm, pre + "value", text, &pb.P));
       PetscCheck(!pb.P.dependsOnSpace(), comm, PETSC_ERR_SUP, "%svalue must depend on t only (space-dependent tractions are not supported yet)", pre.c_str());
       PetscCheck((int)bcs.pressure.size() < kernels::kMaxPressureSlots, comm, PETSC_ERR_SUP, "at most %d pressure boundaries", kernels::kMaxPressureSlots);
@@ -132,6 +134,7 @@ PetscErrorCode AttachPressureKernels(DM dm, const BoundaryConditions &bcs)
       PetscCall(PetscDSGetBoundary(ds, b, &wf, NULL, &bname, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL));
       if (pb.name != bname) continue;
       PetscCall(PetscWeakFormSetIndexBdResidual(wf, pb.label.label, pb.label.value, 0, 0, 0, kPressureKernels[pb.slot], 0, NULL));
+      PetscCall(PetscWeakFormSetIndexBdJacobian(wf, pb.label.label, pb.label.value, 0, 0, 0, 0, kernels::g0_open_bd, 0, NULL, 0, NULL, 0, NULL));
     }
     // boundary integrals look up the auxiliary fields under the boundary's own key
   }

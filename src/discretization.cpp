@@ -85,12 +85,15 @@ PetscErrorCode MaskFromMarks(DM dmVec, const std::vector<PetscInt> &mark, Vec *m
 PetscErrorCode AddWallPressureConstraint(DM dm, const std::vector<PetscInt> &fluidMark, const std::vector<PetscInt> &wallMark)
 {
   DMLabel  lab;
-  PetscInt pStart, pEnd, one = 1;
+  PetscInt pStart, vStart, vEnd, one = 1;
   PetscFunctionBeginUser;
   PetscCall(DMCreateLabel(dm, "ifsi_pressure_off"));
   PetscCall(DMGetLabel(dm, "ifsi_pressure_off", &lab));
-  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
-  for (PetscInt p = pStart; p < pEnd; ++p)
+  PetscCall(DMPlexGetChart(dm, &pStart, NULL));
+  // vertices only: PETSc completes BC labels with the closure, so a labelled wall cell would
+  // also constrain the interface vertices
+  PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+  for (PetscInt p = vStart; p < vEnd; ++p)
     if (wallMark[p - pStart] && !fluidMark[p - pStart]) PetscCall(DMLabelSetValue(lab, p, 1));
   PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, "pressure_off_wall", lab, 1, &one, 1, 0, NULL, (void (*)(void))ZeroValue, NULL, NULL, NULL));
   PetscFunctionReturn(0);

@@ -17,6 +17,7 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
   PetscCall(PetscOptionsReal("-ring_radius", "radius R of the 2D ring term beta = E/((1-nu^2)R^2); 0 = off", "", ph.ring_radius, &ph.ring_radius, NULL));
   PetscCall(PetscOptionsReal("-dt", "time step", "", ph.dt, &ph.dt, NULL));
   PetscCall(PetscOptionsReal("-T", "final time", "", ph.T, &ph.T, NULL));
+  PetscCall(PetscOptionsReal("-backflow_beta", "backflow stabilisation on open boundaries (0 = off)", "", ph.backflow_beta, &ph.backflow_beta, NULL));
   PetscCall(PetscOptionsBool("-convection", "Navier-Stokes convection (false: Stokes)", "", ph.convection, &ph.convection, NULL));
   PetscCall(PetscOptionsBool("-moving_mesh", "ALE geometry update (false: fluid on the fixed reference mesh)", "", ph.moving_mesh, &ph.moving_mesh, NULL));
   PetscOptionsEnd();

@@ -26,6 +26,7 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal ew, PetscReal 
   c[kernels::C_EW]    = ew;
   c[kernels::C_TIME]  = t;
   c[kernels::C_CONV]  = ph_.convection ? 1.0 : 0.0;
+  c[kernels::C_BACKFLOW] = ph_.backflow_beta;
   for (const PressureBC &pb : disc_->bcs.pressure) c[kernels::C_PRES0 + pb.slot] = pb.P(0, 0, 0, t);
   PetscCall(DMGetDS(disc_->dm, &ds));
   PetscCall(PetscDSSetConstants(ds, kernels::C_NUM, c));

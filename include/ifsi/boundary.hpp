@@ -2,6 +2,7 @@
 // Boundary conditions from options, per physical-group name:
 //   -bc_list inlet,outlet,wall_ends           boundaries that get a condition (others: stress-free)
 //   -bc_<name>_type pressure|velocity|noslip|clamped|free
+//                   (pressure and free are open boundaries: they carry the backflow term, -backflow_beta)
 //   -bc_<name>_value "expr(t)"                pressure P(t): T_f n = −P n on the moved boundary
 //   -bc_<name>_ux/_uy/_uz "expr(x,y,z,t)"     Dirichlet velocity components (type velocity)
 //   -bc_<name>_components 0,1                 constrained components (velocity/noslip/clamped; default all)
@@ -20,7 +21,7 @@ struct VelocityBC {
   std::vector<Expression> u; // one per component
 };
 
-struct PressureBC {
+struct PressureBC { // an open (natural) boundary: pressure P(t), 0 for `free`
   std::string name;
   LabelRef    label;
   Expression  P;

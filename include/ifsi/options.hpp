@@ -14,6 +14,7 @@ struct Physics {
   PetscReal ring_radius = 0.0; // -ring_radius R: 2D ring term β = E/((1−ν²)R²); 0 = off
   PetscReal dt    = 1e-3;   // -dt
   PetscReal T     = 1e-2;   // -T       final time
+  PetscReal backflow_beta = 1.0; // -backflow_beta: backflow stabilisation on open boundaries (0 = off)
   PetscBool convection = PETSC_TRUE; // -convection: Navier–Stokes (true) or Stokes (false)
   PetscBool moving_mesh = PETSC_TRUE; // -moving_mesh: ALE geometry update (false: fixed reference geometry)
   PetscReal beta0() const { return ring_radius > 0 ? 1.0 / ((1.0 - nu * nu) * ring_radius * ring_radius) : 0.0; }

@@ -21,7 +21,7 @@ namespace ifsi::kernels {
 
 enum Aux { AUX_CHI = 0, AUX_E, AUX_D, AUX_U, AUX_WM, AUX_ETA, AUX_NUM };
 enum Const {
-  C_RHOF = 0, C_RHOS, C_MU, C_NU, C_DT, C_BETA0, C_BASE, C_EW, C_TIME, C_CONV, // C_CONV: 1 Navier–Stokes, 0 Stokes
+  C_RHOF = 0, C_RHOS, C_MU, C_NU, C_DT, C_BETA0, C_BASE, C_EW, C_TIME, C_CONV, C_BACKFLOW, // C_CONV: 1 Navier–Stokes, 0 Stokes; C_BACKFLOW: β of the backflow term
   C_PRES0, // C_PRES0 + slot: pressure P(t) of natural boundary `slot`
   C_NUM = C_PRES0 + 8
 };
@@ -239,20 +239,46 @@ inline void g1_pw(IFSI_JAC_ARGS, PetscScalar g1[])
     for (PetscInt k = 0; k < dim; ++k) g1[g * dim + k] = -PetscRealPart(c[C_BASE]) * m.J * m.Finv[k * dim + g];
 }
 
-// ---------------------------------------------------------------- natural boundary: pressure
-// T_f n = −P(t) n on the moved boundary; the residual term +∫ P n·v ds pulled back by Nanson's
-// formula n ds = J F^{-T} N dS. One instantiation per boundary slot (kernels carry no context).
-template <int Slot>
-void f0_pressure_bd(IFSI_KERNEL_ARGS, const PetscReal x[], const PetscReal n[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+// ---------------------------------------------------------------- natural (open) boundaries
+// T_f n = −P(t) n on the moved boundary; the residual term +∫ P n·v ds is pulled back with
+// Nanson's formula n ds = J F^{-T} N dS =: ñ dS. Open boundaries also carry the backflow
+// stabilisation (Esmaily Moghadam et al. 2011) +β ρ/2 ∫ |min(c·ñ, 0)| u·v dS with the explicit
+// relative velocity c = u^n − w_mesh^n: it removes the energy that inflow through a traction
+// boundary injects by convection. One instantiation per boundary slot (kernels carry no context).
+inline void ScaledNormal(PetscInt dim, const PetscScalar a_x[], const PetscInt aOff_x[], const PetscReal n[], PetscReal nt[])
 {
   AleMap m;
   MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-  const PetscScalar P = c[C_BASE] * c[C_PRES0 + Slot];
   for (PetscInt i = 0; i < dim; ++i) {
-    PetscReal s = 0;
-    for (PetscInt k = 0; k < dim; ++k) s += m.Finv[k * dim + i] * n[k];
-    f0[i] = P * m.J * s;
+    nt[i] = 0;
+    for (PetscInt k = 0; k < dim; ++k) nt[i] += m.J * m.Finv[k * dim + i] * n[k];
   }
+}
+
+inline PetscReal BackflowCoefficient(PetscInt dim, const PetscScalar a[], const PetscInt aOff[], const PetscScalar c[], const PetscReal nt[])
+{
+  if (Chi(a, aOff) < 0.5) return 0.0;
+  PetscReal cn = 0;
+  for (PetscInt i = 0; i < dim; ++i) cn += PetscRealPart(a[aOff[AUX_U] + i] - a[aOff[AUX_WM] + i]) * nt[i];
+  return PetscRealPart(c[C_BACKFLOW] * c[C_CONV]) * 0.5 * PetscRealPart(c[C_RHOF]) * (cn < 0 ? -cn : 0.0);
+}
+
+template <int Slot>
+void f0_open_bd(IFSI_KERNEL_ARGS, const PetscReal x[], const PetscReal n[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  PetscReal nt[3];
+  ScaledNormal(dim, a_x, aOff_x, n, nt);
+  const PetscReal bf = BackflowCoefficient(dim, a, aOff, c, nt);
+  const PetscScalar P = c[C_PRES0 + Slot];
+  for (PetscInt i = 0; i < dim; ++i) f0[i] = c[C_BASE] * (P * nt[i] + bf * u[uOff[0] + i]);
+}
+
+inline void g0_open_bd(IFSI_KERNEL_ARGS, PetscReal u_tShift, const PetscReal x[], const PetscReal n[], PetscInt numConstants, const PetscScalar c[], PetscScalar g0[])
+{
+  PetscReal nt[3];
+  ScaledNormal(dim, a_x, aOff_x, n, nt);
+  const PetscReal bf = PetscRealPart(c[C_BASE]) * BackflowCoefficient(dim, a, aOff, c, nt);
+  for (PetscInt i = 0; i < dim; ++i) g0[i * dim + i] = bf;
 }
 
 // ---------------------------------------------------------------- harmonic extension (ALE)
