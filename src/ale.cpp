@@ -1,6 +1,10 @@
 #include "ifsi/ale.hpp"
 
+#include "ifsi/kernels/fsi.hpp"
+
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <sstream>
 
 namespace ifsi {
@@ -130,6 +134,256 @@ PetscErrorCode AleExtension::Extend(Vec eta, Vec d)
   PetscCall(KSPSolve(ksp_, b_, d));
   PetscCall(KSPGetConvergedReason(ksp_, &reason));
   PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "ALE extension solve failed: %s", KSPConvergedReasons[reason]);
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
+
+namespace ifsi {
+
+namespace {
+
+// P2 trace on a simplex face (edge in 2D, triangle in 3D) from the face's vertices and edges:
+// values f at quadrature point with barycentrics lam: Σ_i λ_i(2λ_i−1) f_i + Σ_(ij) 4λ_iλ_j f_ij.
+struct FaceP2 {
+  PetscInt nv = 0, ne = 0;
+  PetscInt vert[3];
+  PetscInt edge[3], ev[3][2]; // edge point and its two local vertex indices
+};
+
+PetscErrorCode GetFaceP2(DM dm, PetscInt face, PetscInt dim, FaceP2 &fp)
+{
+  PetscInt *cl = NULL, ncl, vStart, vEnd, eStart, eEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+  PetscCall(DMPlexGetDepthStratum(dm, 1, &eStart, &eEnd));
+  fp.nv = fp.ne = 0;
+  PetscCall(DMPlexGetTransitiveClosure(dm, face, PETSC_TRUE, &ncl, &cl));
+  for (PetscInt j = 0; j < ncl; ++j)
+    if (cl[2 * j] >= vStart && cl[2 * j] < vEnd) fp.vert[fp.nv++] = cl[2 * j];
+  for (PetscInt j = 0; j < ncl; ++j) {
+    const PetscInt p = cl[2 * j];
+    if (p < eStart || p >= eEnd) continue;
+    const PetscInt *cone;
+    PetscCall(DMPlexGetCone(dm, p, &cone));
+    fp.edge[fp.ne] = p;
+    for (PetscInt k = 0; k < 2; ++k)
+      for (PetscInt v = 0; v < fp.nv; ++v)
+        if (fp.vert[v] == cone[k]) fp.ev[fp.ne][k] = v;
+    ++fp.ne;
+  }
+  PetscCall(DMPlexRestoreTransitiveClosure(dm, face, PETSC_TRUE, &ncl, &cl));
+  PetscCheck(fp.nv == dim, PETSC_COMM_SELF, PETSC_ERR_SUP, "interface face is not a simplex");
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode GeometryMonitor::Setup(Discretization &disc)
+{
+  PetscDS ds;
+  PetscFE fe;
+  PetscFunctionBeginUser;
+  disc_ = &disc;
+  PetscCall(DMClone(disc.dmVec, dmGeo_.out()));
+  PetscCall(DMGetField(disc.dmVec, 0, NULL, (PetscObject *)&fe));
+  PetscCall(DMSetField(dmGeo_, 0, NULL, (PetscObject)fe));
+  PetscCall(DMSetField(dmGeo_, 1, NULL, (PetscObject)fe));
+  PetscCall(DMCreateDS(dmGeo_));
+  PetscCall(DMGetDS(dmGeo_, &ds));
+  PetscCall(PetscDSSetObjective(ds, 0, kernels::geometry::volume));
+  PetscCall(PetscDSSetObjective(ds, 1, kernels::geometry::inverted));
+  PetscCall(DMSetAuxiliaryVec(dmGeo_, NULL, 0, 0, disc.extAuxLoc));
+  {
+    IS              faces;
+    const PetscInt *f;
+    PetscInt        nf = 0;
+    PetscCall(DMCreateLabel(dmGeo_, "ifsi_iface_fluid_first"));
+    PetscCall(DMCreateLabel(dmGeo_, "ifsi_iface_wall_first"));
+    PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_fluid_first", &fluidFirst_));
+    PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_wall_first", &wallFirst_));
+    PetscCall(DMLabelGetStratumIS(disc.interface.label, disc.interface.value, &faces));
+    if (faces) {
+      PetscCall(ISGetLocalSize(faces, &nf));
+      PetscCall(ISGetIndices(faces, &f));
+      for (PetscInt i = 0; i < nf; ++i) {
+        const PetscInt *supp;
+        PetscInt        v;
+        PetscCall(DMPlexGetSupport(dmGeo_, f[i], &supp));
+        PetscCall(DMLabelGetValue(disc.fluid.label, supp[0], &v));
+        PetscCall(DMLabelSetValue(v == disc.fluid.value ? fluidFirst_ : wallFirst_, f[i], 1));
+      }
+      PetscCall(ISRestoreIndices(faces, &f));
+      PetscCall(ISDestroy(&faces));
+    }
+  }
+  PetscCall(DMCreateGlobalVector(dmGeo_, xGlob_.out()));
+  PetscCall(DMCreateLocalVector(dmGeo_, xLoc_.out()));
+  PetscCall(DMCreateLocalVector(disc.dmVec, dLoc_.out()));
+  PetscFunctionReturn(0);
+}
+
+// Δt ∫_Σ w·ñ(d_mid) with ñ dS = cof(F)N dS: the P2 traces of w and d_mid are integrated exactly
+// on each interface face (Gauss rules of degree 3 on edges, 4 on triangles), oriented fluid → wall.
+PetscErrorCode GeometryMonitor::InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal *flux)
+{
+  DM                 dm  = disc_->dmVec;
+  const PetscInt     dim = disc_->dim;
+  PetscSection       s, cs, sw;
+  Vec                coords;
+  DM                 cdm;
+  const PetscScalar *ca, *da, *wa;
+  PetscReal          local = 0;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(dm, &s));
+  PetscCall(DMGetLocalSection(disc_->dm, &sw));
+  PetscCall(DMGetCoordinatesLocal(dm, &coords));
+  PetscCall(DMGetCoordinateDM(dm, &cdm));
+  PetscCall(DMGetLocalSection(cdm, &cs));
+  PetscCall(VecGetArrayRead(coords, &ca));
+  PetscCall(VecGetArrayRead(dLoc_, &da));
+  PetscCall(VecGetArrayRead(wLoc, &wa));
+  // quadrature on the reference face (barycentrics, weights summing to 1)
+  std::vector<std::array<PetscReal, 3>> qp;
+  std::vector<PetscReal>                qw;
+  if (dim == 2) {
+    const PetscReal g = std::sqrt(0.6);
+    for (PetscReal x : {-g, 0.0, g}) qp.push_back({0.5 * (1 - x), 0.5 * (1 + x), 0});
+    qw = {5.0 / 18, 8.0 / 18, 5.0 / 18};
+  } else { // Strang–Fix 6-point rule, degree 4
+    const PetscReal a1 = 0.445948490915965, b1 = 1 - 2 * a1, w1 = 0.223381589678011;
+    const PetscReal a2 = 0.091576213509771, b2 = 1 - 2 * a2, w2 = 0.109951743655322;
+    qp = {{a1, a1, b1}, {a1, b1, a1}, {b1, a1, a1}, {a2, a2, b2}, {a2, b2, a2}, {b2, a2, a2}};
+    qw = {w1, w1, w1, w2, w2, w2};
+  }
+  auto value = [&](const PetscScalar *arr, PetscSection sec, PetscInt field, PetscInt p, PetscInt c) {
+    PetscInt off;
+    if (field < 0) PetscSectionGetOffset(sec, p, &off);
+    else PetscSectionGetFieldOffset(sec, p, field, &off);
+    return PetscRealPart(arr[off + c]);
+  };
+  for (DMLabel lab : {fluidFirst_, wallFirst_}) {
+    IS              faces;
+    const PetscInt *f;
+    PetscInt        nf;
+    PetscCall(DMLabelGetStratumIS(lab, 1, &faces));
+    if (!faces) continue;
+    PetscCall(ISGetLocalSize(faces, &nf));
+    PetscCall(ISGetIndices(faces, &f));
+    for (PetscInt i = 0; i < nf; ++i) {
+      FaceP2 fp;
+      PetscCall(GetFaceP2(dm, f[i], dim, fp));
+      PetscReal       X[3][3], cell[3] = {0, 0, 0}, fc[3] = {0, 0, 0};
+      const PetscInt *supp;
+      PetscInt        ns, fc0 = -1, cv;
+      PetscCall(DMPlexGetSupportSize(dm, f[i], &ns));
+      PetscCall(DMPlexGetSupport(dm, f[i], &supp));
+      for (PetscInt k = 0; k < ns; ++k) {
+        PetscCall(DMLabelGetValue(disc_->fluid.label, supp[k], &cv));
+        if (cv == disc_->fluid.value) fc0 = supp[k];
+      }
+      if (fc0 < 0) continue; // counted once: on the rank that holds the fluid cell
+      for (PetscInt v = 0; v < fp.nv; ++v)
+        for (PetscInt c = 0; c < dim; ++c) X[v][c] = value(ca, cs, -1, fp.vert[v], c);
+      { // orientation: away from the fluid cell
+        PetscReal vol;
+        PetscCall(DMPlexComputeCellGeometryFVM(dm, fc0, &vol, cell, NULL));
+        for (PetscInt v = 0; v < fp.nv; ++v)
+          for (PetscInt c = 0; c < dim; ++c) fc[c] += X[v][c] / fp.nv;
+      }
+      PetscReal sum = 0, sgn = 0;
+      for (size_t q = 0; q < qw.size(); ++q) {
+        const PetscReal *lam = qp[q].data();
+        // shape values and derivatives along the face parameters (λ_0 = 1 − Σ ξ_k, λ_k = ξ_k)
+        PetscReal w[3] = {0, 0, 0}, T[2][3] = {{0, 0, 0}, {0, 0, 0}};
+        auto add = [&](PetscReal N, const PetscReal dN[2], PetscInt p, bool vertex, PetscInt v) {
+          for (PetscInt c = 0; c < dim; ++c) {
+            const PetscReal wv = value(wa, sw, 0, p, c), dv = value(da, s, -1, p, c);
+            const PetscReal xv = vertex ? X[v][c] : 0.0;
+            w[c] += N * wv;
+            for (PetscInt k = 0; k < dim - 1; ++k) T[k][c] += dN[k] * (xv + dv);
+          }
+        };
+        // derivative of λ_i w.r.t. ξ_k: dλ_0 = −1, dλ_j = δ_jk
+        auto dl = [&](PetscInt i, PetscInt k) { return i == 0 ? -1.0 : (i == k + 1 ? 1.0 : 0.0); };
+        for (PetscInt v = 0; v < fp.nv; ++v) {
+          PetscReal dN[2];
+          for (PetscInt k = 0; k < dim - 1; ++k) dN[k] = (4 * lam[v] - 1) * dl(v, k);
+          add(lam[v] * (2 * lam[v] - 1), dN, fp.vert[v], true, v);
+        }
+        for (PetscInt e = 0; e < fp.ne; ++e) {
+          const PetscInt a = fp.ev[e][0], b = fp.ev[e][1];
+          PetscReal      dN[2];
+          for (PetscInt k = 0; k < dim - 1; ++k) dN[k] = 4 * (dl(a, k) * lam[b] + lam[a] * dl(b, k));
+          // the edge-midpoint node: reference position (X_a + X_b)/2 plus its displacement dof
+          for (PetscInt c = 0; c < dim; ++c) {
+            const PetscReal wv = value(wa, sw, 0, fp.edge[e], c), dv = value(da, s, -1, fp.edge[e], c);
+            w[c] += 4 * lam[a] * lam[b] * wv;
+            for (PetscInt k = 0; k < dim - 1; ++k) T[k][c] += dN[k] * (0.5 * (X[a][c] + X[b][c]) + dv);
+          }
+        }
+        PetscReal nt[3];
+        if (dim == 2) {
+          nt[0] = T[0][1];
+          nt[1] = -T[0][0];
+        } else {
+          nt[0] = T[0][1] * T[1][2] - T[0][2] * T[1][1];
+          nt[1] = T[0][2] * T[1][0] - T[0][0] * T[1][2];
+          nt[2] = T[0][0] * T[1][1] - T[0][1] * T[1][0];
+        }
+        if (q == 0) {
+          PetscReal dot = 0;
+          for (PetscInt c = 0; c < dim; ++c) dot += nt[c] * (fc[c] - cell[c]);
+          sgn = dot >= 0 ? 1.0 : -1.0;
+        }
+        PetscReal wn = 0;
+        for (PetscInt c = 0; c < dim; ++c) wn += w[c] * nt[c];
+        sum += qw[q] * (dim == 3 ? 0.5 : 1.0) * wn; // reference triangle area 1/2
+      }
+      local += sgn * sum;
+    }
+    PetscCall(ISRestoreIndices(faces, &f));
+    PetscCall(ISDestroy(&faces));
+  }
+  PetscCall(VecRestoreArrayRead(coords, &ca));
+  PetscCall(VecRestoreArrayRead(dLoc_, &da));
+  PetscCall(VecRestoreArrayRead(wLoc, &wa));
+  PetscCall(MPIU_Allreduce(&local, flux, 1, MPIU_REAL, MPI_SUM, PetscObjectComm((PetscObject)dm)));
+  *flux *= dt;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode GeometryMonitor::Evaluate(Vec dOld, Vec dNew, Vec wLoc, PetscReal dt, GeometryReport *rep)
+{
+  PetscScalar vol[2];
+  PetscFunctionBeginUser;
+  auto load = [&](Vec d, PetscReal scale) {
+    PetscFunctionBeginUser;
+    PetscCall(DMGlobalToLocal(disc_->dmVec, d, INSERT_VALUES, dLoc_));
+    PetscCall(VecScale(dLoc_, scale));
+    PetscCall(CopyFieldLocal(disc_->dmVec, dLoc_, 0, dmGeo_, xLoc_, 0));
+    PetscFunctionReturn(0);
+  };
+  PetscCall(VecZeroEntries(xLoc_));
+  PetscCall(CopyFieldLocal(disc_->dm, wLoc, 0, dmGeo_, xLoc_, 1));
+  PetscCall(load(dOld, 1.0));
+  PetscCall(DMLocalToGlobal(dmGeo_, xLoc_, INSERT_VALUES, xGlob_));
+  PetscCall(DMPlexComputeIntegralFEM(dmGeo_, xGlob_, vol, NULL));
+  rep->volumeOld = PetscRealPart(vol[0]);
+  PetscCall(load(dNew, 1.0));
+  PetscCall(DMLocalToGlobal(dmGeo_, xLoc_, INSERT_VALUES, xGlob_));
+  PetscCall(DMPlexComputeIntegralFEM(dmGeo_, xGlob_, vol, NULL));
+  rep->volumeNew = PetscRealPart(vol[0]);
+  rep->inverted  = PetscRealPart(vol[1]);
+  // midpoint configuration
+  {
+    VecHandle mid;
+    PetscCall(VecDuplicate(dNew, mid.out()));
+    PetscCall(VecAXPBYPCZ(mid, 0.5, 0.5, 0.0, dOld, dNew));
+    PetscCall(load(mid, 1.0));
+  }
+  PetscCall(DMLocalToGlobal(dmGeo_, xLoc_, INSERT_VALUES, xGlob_));
+  PetscCall(InterfaceFlux(wLoc, dt, &rep->interfaceFlux));
   PetscFunctionReturn(0);
 }
 

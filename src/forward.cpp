@@ -77,7 +77,10 @@ PetscErrorCode RunForward(MPI_Comm comm)
   PetscCall(ale.Setup(disc));
   InterfaceRecorder rec;
   PetscCall(rec.Setup(disc));
-  PetscBool checkJac = PETSC_FALSE;
+  PetscBool checkJac = PETSC_FALSE, monitorGeo = PETSC_FALSE;
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-monitor_geometry", &monitorGeo, NULL));
+  GeometryMonitor geo;
+  if (monitorGeo) PetscCall(geo.Setup(disc));
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
   PetscCall(CheckUnusedOptions(comm)); // every option has been queried by now: typos are errors
   PetscCall(MakeDir(comm, ro.dir));
@@ -134,6 +137,12 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
     PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
     PetscCall(rec.Record(tNext, etaLoc));
+    if (monitorGeo) {
+      GeometryReport g;
+      PetscCall(geo.Evaluate(dPrev, d, wLoc, ph.dt, &g));
+      PetscCall(PetscPrintf(comm, "geometry %4d  V = %.12e  dV = %.6e  interface flux = %.6e  mismatch = %.3e  inverted = %.3e\n", (int)(n + 1), (double)g.volumeNew, (double)(g.volumeNew - g.volumeOld),
+                            (double)g.interfaceFlux, (double)g.mismatch(), (double)g.inverted));
+    }
     PetscReal etaMax;
     PetscCall(VecNorm(eta, NORM_INFINITY, &etaMax));
     PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));

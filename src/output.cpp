@@ -36,7 +36,8 @@ PetscErrorCode FieldWriter::Setup(Discretization &disc, const std::string &dir)
   PetscCall(DMCreateLocalVector(dmS_, sLoc_.out()));
   PetscCall(DMCreateGlobalVector(dmV_, vGlob_.out()));
   PetscCall(DMCreateGlobalVector(dmS_, sGlob_.out()));
-  PetscCall(PetscViewerHDF5Open(PetscObjectComm((PetscObject)disc.dm.get()), (dir + "/fields.h5").c_str(), FILE_MODE_WRITE, viewer_.out()));
+  // written under a temporary name, renamed by Finish(): a failed run never clobbers earlier results
+  PetscCall(PetscViewerHDF5Open(PetscObjectComm((PetscObject)disc.dm.get()), (dir + "/fields.h5.partial").c_str(), FILE_MODE_WRITE, viewer_.out()));
   PetscCall(PetscViewerPushFormat(viewer_, PETSC_VIEWER_HDF5_VIZ));
   PetscCall(DMView(dmV_, viewer_));
   PetscCall(PetscViewerHDF5PushTimestepping(viewer_));
@@ -70,6 +71,7 @@ PetscErrorCode FieldWriter::Finish()
   viewer_.reset();
   PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)disc_->dm.get()), &rank));
   if (!rank) {
+    PetscCheck(std::rename((dir_ + "/fields.h5.partial").c_str(), (dir_ + "/fields.h5").c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s/fields.h5.partial", dir_.c_str());
     // XDMF written by PETSc's own generator (reads the HDF5 layout it wrote)
     std::string cmd = "cd '" + dir_ + "' && /usr/bin/python3 /usr/lib/petsc/lib/petsc/bin/petsc_gen_xdmf.py fields.h5 > /dev/null 2>&1";
     if (std::system(cmd.c_str()) != 0) PetscCall(PetscPrintf(PETSC_COMM_SELF, "warning: XDMF generation failed (%s)\n", cmd.c_str()));

@@ -23,4 +23,28 @@ private:
   std::vector<PetscInt> wallRows_, slideRows_; // global rows, owned
 };
 
+// Discrete geometric consistency of the ALE update (docs/theory.md §4): the fluid volume
+// V(d) = ∫ χ_f det(I + ∇d), the inverted volume (zero for a valid mesh), and the interface flux
+// Δt ∫_Σ w·cof(F(d_mid))N with d_mid = (d^n + d^{n+1})/2. In 2D V is quadratic in d, so
+// V^{n+1} − V^n equals that flux exactly when the mesh moves with the wall on Σ and slides on
+// the sections; in 3D the identity holds to O(|Δd|³).
+struct GeometryReport {
+  PetscReal volumeOld, volumeNew, interfaceFlux, inverted;
+  PetscReal mismatch() const { return (volumeNew - volumeOld) - interfaceFlux; }
+};
+
+class GeometryMonitor {
+public:
+  PetscErrorCode Setup(Discretization &disc);
+  // dOld, dNew: dmVec global; wLoc: dm local (velocity field 0); dt: step
+  PetscErrorCode Evaluate(Vec dOld, Vec dNew, Vec wLoc, PetscReal dt, GeometryReport *rep);
+
+private:
+  PetscErrorCode InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal *flux);
+  Discretization *disc_ = nullptr;
+  DMHandle        dmGeo_;
+  DMLabel         fluidFirst_ = nullptr, wallFirst_ = nullptr; // interface faces by support[0]
+  VecHandle       xGlob_, xLoc_, dLoc_;
+};
+
 } // namespace ifsi

@@ -298,3 +298,42 @@ inline void g3_ext(IFSI_JAC_ARGS, PetscScalar g3[])
 #undef IFSI_KERNEL_ARGS
 #undef IFSI_JAC_ARGS
 } // namespace ifsi::kernels
+
+// ---------------------------------------------------------------- geometry diagnostics
+// Fields of the diagnostic DM: 0 = mesh displacement d, 1 = velocity w; aux 0 = χ_f.
+namespace ifsi::kernels::geometry {
+inline void volume(PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt uOff[], const PetscInt uOff_x[], const PetscScalar u[], const PetscScalar u_t[], const PetscScalar u_x[], const PetscInt aOff[],
+                   const PetscInt aOff_x[], const PetscScalar a[], const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar obj[])
+{
+  AleMap m;
+  MakeAleMap(dim, &u_x[uOff_x[0]], m);
+  obj[0] = PetscRealPart(a[aOff[0]]) * m.J;
+}
+// volume of inverted fluid (J < 0): zero for a valid moved mesh
+inline void inverted(PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt uOff[], const PetscInt uOff_x[], const PetscScalar u[], const PetscScalar u_t[], const PetscScalar u_x[], const PetscInt aOff[],
+                     const PetscInt aOff_x[], const PetscScalar a[], const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar obj[])
+{
+  AleMap m;
+  MakeAleMap(dim, &u_x[uOff_x[0]], m);
+  obj[0] = PetscRealPart(a[aOff[0]]) * (m.J < 0 ? -m.J : 0.0);
+}
+// w·ñ with ñ = cof(F) N on the interface; N is outward from the face's first support cell, so
+// the caller integrates fluid-first and wall-first faces separately. (No aux here: PETSc 3.18's
+// DMPlexComputeBdIntegral mis-indexes auxiliary data.) cof(F)N only involves tangential
+// derivatives of d, which are continuous across Σ.
+inline void interfaceFlux(PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt uOff[], const PetscInt uOff_x[], const PetscScalar u[], const PetscScalar u_t[], const PetscScalar u_x[],
+                          const PetscInt aOff[], const PetscInt aOff_x[], const PetscScalar a[], const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t, const PetscReal x[], const PetscReal n[],
+                          PetscInt numConstants, const PetscScalar c[], PetscScalar obj[])
+{
+  AleMap m;
+  MakeAleMap(dim, &u_x[uOff_x[0]], m);
+  PetscReal s = 0;
+  for (PetscInt i = 0; i < dim; ++i) {
+    PetscReal nt = 0;
+    for (PetscInt k = 0; k < dim; ++k) nt += m.J * m.Finv[k * dim + i] * n[k];
+    s += PetscRealPart(u[uOff[1] + i]) * nt;
+  }
+  obj[0] = s;
+  obj[1]               = 0.0;
+}
+} // namespace ifsi::kernels::geometry
