@@ -95,6 +95,18 @@ PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs)
       PetscInt bd;
       PetscCall(DMAddBoundary(dm, DM_BC_NATURAL, name.c_str(), lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
       bcs.pressure.push_back(std::move(pb));
+      // optional: velocity components held at zero on the open boundary (e.g. parallel inflow)
+      PetscInt  fix[3], nfix = 3;
+      PetscBool fset;
+      PetscCall(PetscOptionsGetIntArray(NULL, NULL, (pre + "fix_components").c_str(), fix, &nfix, &fset));
+      if (fset && nfix > 0) {
+        for (PetscInt c = 0; c < nfix; ++c) PetscCheck(fix[c] >= 0 && fix[c] < dim, comm, PETSC_ERR_USER_INPUT, "%sfix_components: component %d out of range", pre.c_str(), (int)fix[c]);
+        auto zb  = std::make_unique<VelocityBC>();
+        zb->name = name + "_fixed";
+        zb->u.assign(dim, Expression::constant(0.0));
+        PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, zb->name.c_str(), lab.label, 1, &lab.value, 0, nfix, fix, (void (*)(void))VelocityValue, NULL, zb.get(), NULL));
+        bcs.velocity.push_back(std::move(zb));
+      }
       continue;
     }
     // essential: velocity profile, no-slip (fluid) or clamped (wall) — all on the velocity field

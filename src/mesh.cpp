@@ -3,6 +3,7 @@
 #include <metis.h>
 #include <petscsf.h>
 
+#include <cctype>
 #include <cstdlib>
 #include <sstream>
 #include <sys/stat.h>
@@ -106,12 +107,25 @@ PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
   PetscOptionsBegin(comm, "", "Mesh options", "ifsi");
   PetscCall(PetscOptionsString("-mesh", "gmsh mesh (.msh) or geometry (.geo, meshed on first use)", "", file, file, sizeof(file), &set));
   PetscCall(PetscOptionsReal("-mesh_h", "mesh size passed to gmsh for a .geo", "", opt.h, &opt.h, NULL));
-  PetscCall(PetscOptionsString("-mesh_geo_args", "extra gmsh arguments for a .geo (e.g. \"-setnumber L 30\")", "", args, args, sizeof(args), NULL));
+  PetscCall(PetscOptionsString("-mesh_geo_set", "gmsh parameters for a .geo, NAME=VALUE[,NAME=VALUE] (e.g. L=30)", "", args, args, sizeof(args), NULL));
   PetscCall(PetscOptionsString("-mesh_partitioner", "metis (libmetis on the cell graph) or petsc (-petscpartitioner_type)", "", part, part, sizeof(part), NULL));
   PetscOptionsEnd();
   PetscCheck(set && file[0], comm, PETSC_ERR_USER_INPUT, "no mesh given: use -mesh FILE.msh or -mesh FILE.geo");
   opt.file        = file;
-  opt.geoArgs     = args;
+  // NAME=VALUE,... → -setnumber NAME VALUE ...
+  {
+    std::stringstream ss(args);
+    std::string       item;
+    opt.geoArgs.clear();
+    while (std::getline(ss, item, ',')) {
+      if (item.empty()) continue;
+      const size_t eq = item.find('=');
+      PetscCheck(eq != std::string::npos && eq > 0, comm, PETSC_ERR_USER_INPUT, "-mesh_geo_set expects NAME=VALUE, got '%s'", item.c_str());
+      const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+      for (char c : name + value) PetscCheck(std::isalnum((unsigned char)c) || c == '_' || c == '.' || c == '-' || c == '+', comm, PETSC_ERR_USER_INPUT, "-mesh_geo_set: bad character in '%s'", item.c_str());
+      opt.geoArgs += " -setnumber " + name + " " + value;
+    }
+  }
   opt.partitioner = part;
   PetscCheck(opt.partitioner == "metis" || opt.partitioner == "petsc", comm, PETSC_ERR_USER_INPUT, "unknown -mesh_partitioner '%s' (metis or petsc)", part);
   PetscFunctionReturn(0);

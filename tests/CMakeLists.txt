@@ -1,3 +1,17 @@
+# Unit tests (C++) and verification tests (Python drivers of the ifsi binary; MPI ones on 2 ranks).
 add_executable(test_expression test_expression.cpp)
 target_link_libraries(test_expression PRIVATE ifsi_core)
 add_test(NAME expression COMMAND test_expression)
+
+set(IFSI_TEST_ENV
+  "IFSI_BIN=$<TARGET_FILE:ifsi>"
+  "IFSI_MESH_CACHE=${CMAKE_BINARY_DIR}/test-meshes"
+  "OMPI_ALLOW_RUN_AS_ROOT=1" "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+
+function(ifsi_py_test name script procs)
+  add_test(NAME ${name} COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/${script})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "${IFSI_TEST_ENV}" PROCESSORS ${procs} TIMEOUT 900)
+endfunction()
+
+ifsi_py_test(wall_static_elasticity test_wall_static.py 2)
+ifsi_py_test(fluid_channel_stokes test_fluid_channel.py 2)

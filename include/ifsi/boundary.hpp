@@ -6,6 +6,7 @@
 //   -bc_<name>_value "expr(t)"                pressure P(t): T_f n = −P n on the moved boundary
 //   -bc_<name>_ux/_uy/_uz "expr(x,y,z,t)"     Dirichlet velocity components (type velocity)
 //   -bc_<name>_components 0,1                 constrained components (velocity/noslip/clamped; default all)
+//   -bc_<name>_fix_components 1               pressure/free: also hold these velocity components at 0
 // Expressions use muparser syntax (include/ifsi/expression.hpp).
 #include "ifsi/expression.hpp"
 #include "ifsi/mesh.hpp"

@@ -9,7 +9,7 @@ namespace ifsi {
 struct MeshOptions {
   std::string file;            // -mesh
   double      h = -1.0;        // -mesh_h: size passed to gmsh when file is a .geo (<=0: .geo default)
-  std::string geoArgs;         // -mesh_geo_args: extra "-setnumber NAME VALUE ..." for gmsh
+  std::string geoArgs;         // from -mesh_geo_set NAME=VALUE,...: "-setnumber NAME VALUE ..." for gmsh
   std::string partitioner = "metis"; // -mesh_partitioner metis|petsc (petsc: -petscpartitioner_type ...)
 };
 

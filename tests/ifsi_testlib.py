@@ -1,0 +1,78 @@
+"""Small harness for the ifsi regression/verification tests (run by ctest).
+
+Each test runs the real `ifsi` binary (optionally under mpirun) on a case built from
+options, reads its HDF5 output and compares with something independent (an analytical
+solution, a rate, another run). Numbers are checked with explicit tolerances.
+"""
+import os
+import subprocess
+import sys
+import tempfile
+
+try:
+    import h5py  # noqa: F401
+    import numpy as np  # noqa: F401
+except ImportError:
+    sys.stderr.write("ifsi tests need h5py and numpy: run them with /usr/bin/python3\n")
+    sys.exit(2)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.environ.get("IFSI_BIN", os.path.join(ROOT, "build", "ifsi"))
+MESHES = os.path.join(ROOT, "meshes")
+OPTIONS = os.path.join(ROOT, "options")
+ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+           OMPI_MCA_rmaps_base_oversubscribe="1")
+ENV.setdefault("IFSI_MESH_CACHE", os.path.join(tempfile.gettempdir(), "ifsi-test-meshes"))
+
+_failures = []
+
+
+def run(args, ranks=1, cwd=None, check=True):
+    """Run `ifsi forward ARGS` on `ranks` MPI ranks; returns (returncode, stdout, stderr)."""
+    cmd = [BIN, "forward"] + [str(a) for a in args]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none"] + cmd
+    p = subprocess.run(cmd, cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if check and p.returncode != 0:
+        sys.stderr.write("command failed: %s\n%s\n%s\n" % (" ".join(cmd), p.stdout[-3000:], p.stderr[-3000:]))
+        sys.exit(1)
+    return p.returncode, p.stdout, p.stderr
+
+
+def outdir(name):
+    d = tempfile.mkdtemp(prefix="ifsi-%s-" % name)
+    return d
+
+
+def read_interface(path):
+    import h5py
+    with h5py.File(path, "r") as f:
+        return {k: f[k][...] for k in f.keys()}
+
+
+def read_fields(path, step=-1):
+    import h5py
+    with h5py.File(path, "r") as f:
+        X = f["geometry/vertices"][...]
+        out = {"X": X}
+        for name in f["vertex_fields"].keys():
+            out[name] = f["vertex_fields"][name][step]
+        return out
+
+
+def check(cond, what):
+    print(("PASS " if cond else "FAIL ") + what)
+    if not cond:
+        _failures.append(what)
+
+
+def rate(errors, hs):
+    import numpy as np
+    e, h = np.asarray(errors, float), np.asarray(hs, float)
+    return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
+
+
+def finish():
+    n_fail = len(_failures)
+    print("%d failed" % n_fail if n_fail else "all checks passed")
+    sys.exit(1 if n_fail else 0)

@@ -1,0 +1,54 @@
+#!/usr/bin/python3
+"""Fluid alone: pressure-driven flow in the rigid 2D channel (interface held at no-slip).
+
+1. Steady Poiseuille flow (one step of Δt = 1e8 s): P2–P1 reproduces u = G/(2μ)(R² − y²) and
+   the linear pressure exactly (error at round-off level).
+2. Start-up from rest under the constant gradient G: exact series solution
+     u(y,t) = G/(2μ)(R² − y²) − Σ_n 2GR²(−1)^n/(μ α_n³) cos(α_n y/R) exp(−ν α_n² t/R²),
+   α_n = (2n+1)π/2. Backward Euler in time: the error at t = T falls at rate 1 in Δt.
+Sections carry P (inlet) and 0 (outlet) with the transverse velocity held at 0.
+"""
+import numpy as np
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, rate, read_fields, run
+
+mu, rho, G, R, L = 1.0, 1.0, 8.0, 0.5, 1.0
+
+
+def exact(y, t):
+    u = G / (2 * mu) * (R**2 - y**2)
+    for n in range(200):
+        a = (2 * n + 1) * np.pi / 2
+        u -= 2 * G * R**2 * (-1) ** n / (mu * a**3) * np.cos(a * y / R) * np.exp(-mu / rho * a**2 * t / R**2)
+    return u
+
+
+def solve(dt, T):
+    out = outdir("channel")
+    run(["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.05,
+         "-mesh_geo_set", f"L={L}", "-mu", mu, "-rho_f", rho, "-convection", 0, "-dt", dt, "-T", T,
+         "-bc_list", "inlet,outlet,interface,wall_ends", "-bc_interface_type", "noslip",
+         "-bc_inlet_value", G * L, "-bc_inlet_fix_components", 1,
+         "-bc_outlet_type", "pressure", "-bc_outlet_value", 0, "-bc_outlet_fix_components", 1,
+         "-output_dir", out], ranks=2)
+    f = read_fields(f"{out}/fields.h5")
+    fluid = np.abs(f["X"][:, 1]) <= R + 1e-12
+    return f["X"][fluid], f["velocity_vector"][fluid], f["pressure_scalar"][fluid]
+
+
+X, U, p = solve(1e8, 1e8)  # one step: inertia rho R^2/(mu dt) ~ 1e-9
+e_u = np.max(np.abs(U[:, 0] - G / (2 * mu) * (R**2 - X[:, 1] ** 2))) / (G * R**2 / (2 * mu))
+e_p = np.max(np.abs(p - G * (L - X[:, 0]))) / (G * L)
+print(f"steady Poiseuille: max rel. error u {e_u:.2e}, p {e_p:.2e}, max |u_y| {np.max(np.abs(U[:, 1])):.1e}")
+check(e_u < 1e-8 and e_p < 1e-8, "steady Poiseuille reproduced to round-off (P2-P1 contains it)")
+
+T, dts, errs = 0.05, [0.01, 0.005, 0.0025], []
+for dt in dts:
+    X, U, p = solve(dt, T)
+    e = np.max(np.abs(U[:, 0] - exact(X[:, 1], T))) / np.max(exact(X[:, 1], T))
+    print(f"start-up flow, dt = {dt}: max rel. error at t = {T}: {e:.3e}")
+    errs.append(e)
+r = rate(errs, dts)
+print("observed rates in dt:", " ".join(f"{x:.2f}" for x in r))
+check(all(0.8 < x < 1.3 for x in r), "first-order convergence in time (backward Euler)")
+check(errs[-1] < 2e-2, f"start-up error {errs[-1]:.2e} < 2e-2 at dt = {dts[-1]}")
+finish()
