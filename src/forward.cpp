@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace ifsi {
@@ -147,7 +148,14 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCall(VecNorm(eta, NORM_INFINITY, &etaMax));
     PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));
     if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, wLoc, etaLoc, dLoc));
-    if ((n + 1) % 10 == 0 || n + 1 == N) PetscCall(rec.Write(obsPath, attrs));
+    // progress checkpoint under a temporary name; the result replaces any earlier one only at the end
+    if ((n + 1) % 10 == 0 && n + 1 < N) PetscCall(rec.Write(obsPath + ".partial", attrs));
+  }
+  PetscCall(rec.Write(obsPath, attrs));
+  {
+    PetscMPIInt rank;
+    PetscCallMPI(MPI_Comm_rank(comm, &rank));
+    if (!rank) std::remove((obsPath + ".partial").c_str());
   }
   if (ro.fields) PetscCall(fw.Finish());
   PetscCall(PetscPrintf(comm, "ifsi forward: wrote %s%s\n", obsPath.c_str(), ro.fields ? (" and " + ro.dir + "/fields.h5/.xmf").c_str() : ""));

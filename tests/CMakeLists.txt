@@ -15,3 +15,7 @@ endfunction()
 
 ifsi_py_test(wall_static_elasticity test_wall_static.py 2)
 ifsi_py_test(fluid_channel_stokes test_fluid_channel.py 2)
+ifsi_py_test(pulse_speed test_pulse_speed.py 2)
+ifsi_py_test(ale_geometry test_geometry.py 2)
+ifsi_py_test(parallel_1_vs_2 test_parallel.py 2)
+ifsi_py_test(bad_input test_bad_input.py 2)

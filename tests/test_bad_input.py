@@ -1,0 +1,39 @@
+#!/usr/bin/python3
+"""Bad input gives one clear error line and a non-zero exit, never a crash, and never
+destroys earlier results."""
+import os
+import shutil
+
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+
+base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 0.002]
+# an earlier good result in the output directory must survive every failed run
+good = outdir("good")
+run(base + ["-output_dir", good])
+before = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
+
+cases = [
+    ("missing mesh file", ["-mesh", "/nonexistent/pipe.msh"], "mesh file not found"),
+    ("mesh lacks a physical group", ["-label_wall", "vessel_wall"], "no physical group 'vessel_wall'"),
+    ("boundary group not in mesh", ["-bc_list", "inlet,outlet1", "-bc_outlet1_type", "free"], "no physical group 'outlet1'"),
+    ("unknown boundary condition kind", ["-bc_inlet_type", "suction"], "unknown boundary condition kind 'suction'"),
+    ("zero time step", ["-dt", 0], "-dt must be positive"),
+    ("negative time step", ["-dt", -1e-3], "-dt must be positive"),
+    ("zero Young modulus", ["-E", 0], "-E must be positive"),
+    ("negative Young modulus", ["-E", -1e6], "-E must be positive"),
+    ("bad expression", ["-bc_inlet_value", "2e4*(t<=0.005"], "invalid expression"),
+    ("unknown option", ["-rho_fluid", 1.0], "unknown or unused option(s): -rho_fluid"),
+]
+for ranks in (1, 2):
+    for what, extra, msg in cases:
+        rc, so, se = run(base + extra + ["-output_dir", good], ranks=ranks, check=False)
+        lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+        crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
+        ok = rc != 0 and len(lines) == 1 and msg in lines[0] and not crashed
+        if ranks == 1:
+            ok = ok and len([l for l in se.splitlines() if l.strip()]) == 1
+        check(ok, f"[{ranks} rank(s)] {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
+after = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
+check(after == before, "earlier results untouched by the failed runs (no partial files left)")
+shutil.rmtree(good, ignore_errors=True)
+finish()

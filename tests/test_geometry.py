@@ -1,0 +1,30 @@
+#!/usr/bin/python3
+"""ALE geometric consistency on the 2D pipe (2 ranks): the moved mesh stays valid (no
+inverted fluid volume) and the fluid volume change of each step equals the interface flux
+Δt ∫_Σ w·cof(F(d_mid))N exactly (V is quadratic in d in 2D, the sections slide in their
+plane, the wall ends are tethered axially). Also: the residual and Jacobian kernels agree
+(random perturbation of the step unknowns) at every step.
+"""
+import re
+
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+
+out = outdir("geometry")
+_, so, _ = run(["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo",
+                "-monitor_geometry", "-check_jacobian", "-output_fields", 0, "-output_dir", out], ranks=2)
+geo = [l for l in so.splitlines() if l.startswith("geometry")]
+jac = [float(l.split()[-1]) for l in so.splitlines() if "consistency" in l]
+num = r"([-+0-9.eE]+)"
+worst, worst_rel, inverted, dvmax = 0.0, 0.0, 0.0, 0.0
+for l in geo:
+    m = re.search(rf"dV = {num}\s+interface flux = {num}\s+mismatch = {num}\s+inverted = {num}", l)
+    dv, fl, mis, inv = map(float, m.groups())
+    worst, dvmax, inverted = max(worst, abs(mis)), max(dvmax, abs(dv)), max(inverted, inv)
+print(f"{len(geo)} steps: max |dV| = {dvmax:.3e}, max |dV - flux| = {worst:.3e}, inverted volume {inverted:.1e}")
+print(f"residual/Jacobian consistency: max {max(jac):.2e} over {len(jac)} steps")
+check(len(geo) == 10, "geometry monitored at every step")
+check(dvmax > 1e-3, "the wall moves (volume changes)")
+check(worst < 1e-10 * max(dvmax, 1.0) + 1e-12, "fluid volume change equals the interface flux")
+check(inverted == 0.0, "no inverted fluid cells")
+check(max(jac) < 1e-10, "residual and Jacobian kernels consistent")
+finish()
