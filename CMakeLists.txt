@@ -14,7 +14,6 @@ find_package(MPI REQUIRED COMPONENTS C CXX)
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
 find_program(GMSH_EXECUTABLE gmsh REQUIRED)
-find_program(SYSTEM_PYTHON /usr/bin/python3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 # HDF5 (the one PETSc was built with: Debian's OpenMPI flavour)
 find_path(HDF5_C_INCLUDE hdf5.h PATHS /usr/include/hdf5/openmpi REQUIRED NO_DEFAULT_PATH)
 find_library(HDF5_C_LIB NAMES hdf5_openmpi hdf5 PATHS /usr/lib/x86_64-linux-gnu/hdf5/openmpi /usr/lib/x86_64-linux-gnu REQUIRED)
@@ -40,23 +39,7 @@ target_compile_definitions(ifsi_core PUBLIC IFSI_SOURCE_DIR="${CMAKE_SOURCE_DIR}
 add_executable(ifsi src/main.cpp)
 target_link_libraries(ifsi PRIVATE ifsi_core)
 
-# Meshes: generated from meshes/*.geo at build time (default size); other sizes on first use.
-set(MESH_OUT ${CMAKE_BINARY_DIR}/meshes)
-file(MAKE_DIRECTORY ${MESH_OUT})
-set(MESH_TARGETS)
-foreach(geo pipe2d bifurcation2d tube3d)
-  if(geo STREQUAL "tube3d")
-    set(gdim -3)
-  else()
-    set(gdim -2)
-  endif()
-  add_custom_command(OUTPUT ${MESH_OUT}/${geo}.msh
-    COMMAND ${GMSH_EXECUTABLE} ${gdim} -v 2 ${CMAKE_SOURCE_DIR}/meshes/${geo}.geo -o ${MESH_OUT}/${geo}.msh
-    DEPENDS ${CMAKE_SOURCE_DIR}/meshes/${geo}.geo
-    COMMENT "gmsh ${geo}.geo")
-  list(APPEND MESH_TARGETS ${MESH_OUT}/${geo}.msh)
-endforeach()
-add_custom_target(meshes ALL DEPENDS ${MESH_TARGETS})
+# Meshes are generated from meshes/*.geo on first use (src/mesh.cpp), cached per size.
 
 enable_testing()
 add_subdirectory(tests)

@@ -6,8 +6,8 @@ Reads an ifsi "observation file" (HDF5) with datasets at the root:
   times         (Nt,)        observation times
   displacement  (Nt, Np, d)  wall displacement at the points
   normals       (Np, d)      optional, unit normals outward from the fluid
-  mask          (Nt, Np)     optional int8; points with mask != 0 are dropped
-                             (use --mask-keeps to invert: keep only mask != 0)
+  mask          (Nt, Np)     optional int8; 1 = observed, 0 = missing (dropped)
+                             (the observation format of docs/usage.md)
   sigma         (Nt, Np)     optional, ignored here
 
 The wall-normal displacement is u.n if normals exist, otherwise the last
@@ -54,7 +54,7 @@ class InputError(Exception):
 class Observation:
     """Contents of one observation file, validated."""
 
-    def __init__(self, path, mask_keeps=False):
+    def __init__(self, path):
         self.path = path
         try:
             f = h5py.File(path, "r")
@@ -90,8 +90,7 @@ class Observation:
             if mask.shape != (nt, npts):
                 raise InputError("%s: mask has shape %s, expected %s"
                                  % (path, mask.shape, (nt, npts)))
-            masked = mask != 0
-            self.valid = masked if mask_keeps else ~masked
+            self.valid = mask != 0
         else:
             self.valid = np.ones((nt, npts), dtype=bool)
 
@@ -282,8 +281,6 @@ def main(argv=None):
     ap.add_argument("--summary-selected", action="store_true",
                     help="with --summary, only the --times selection")
     ap.add_argument("--no-plot", action="store_true", help="do not write a PNG")
-    ap.add_argument("--mask-keeps", action="store_true",
-                    help="mask != 0 marks points to KEEP (default: to drop)")
     ap.add_argument("--style", choices=("auto", "line", "markers"), default="auto",
                     help="curves or markers for FILE (auto: line in 2D, markers "
                          "in 3D)")
@@ -299,8 +296,8 @@ def main(argv=None):
         if len(labels) != 2 or not all(labels):
             raise InputError("--labels: expected two comma-separated labels, "
                              "got '%s'" % args.labels)
-        obs = Observation(args.file, args.mask_keeps)
-        cmp = Observation(args.compare, args.mask_keeps) if args.compare else None
+        obs = Observation(args.file)
+        cmp = Observation(args.compare) if args.compare else None
         if args.summary:
             if args.summary_selected:
                 idx = [obs.nearest(t) for t in times_req]

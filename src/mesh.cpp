@@ -42,7 +42,9 @@ PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *m
   std::string dir   = cache ? cache : "ifsi-meshes";
   *msh              = dir + "/" + base + tag.str() + ".msh";
   int failed        = 0;
-  if (!rank && !FileExists(*msh)) {
+  struct stat sg, sm;
+  const bool  stale = stat(opt.file.c_str(), &sg) == 0 && stat(msh->c_str(), &sm) == 0 && sg.st_mtime > sm.st_mtime;
+  if (!rank && (!FileExists(*msh) || stale)) {
     std::string   tmp = *msh + ".tmp" + std::to_string(getpid());
     std::ostringstream cmd;
     int dim = (base.find("3d") != std::string::npos) ? 3 : 2;
