@@ -15,7 +15,11 @@ namespace {
 PetscErrorCode VelocityValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx)
 {
   const auto *bc = static_cast<const VelocityBC *>(ctx);
-  for (PetscInt c = 0; c < Nc; ++c) u[c] = bc->u[c](x[0], dim > 1 ? x[1] : 0.0, dim > 2 ? x[2] : 0.0, time);
+  try { // no exception may unwind through PETSc's C code
+    for (PetscInt c = 0; c < Nc; ++c) u[c] = bc->u[c](x[0], dim > 1 ? x[1] : 0.0, dim > 2 ? x[2] : 0.0, time);
+  } catch (const std::exception &e) {
+    return PetscError(PETSC_COMM_SELF, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_USER_INPUT, PETSC_ERROR_INITIAL, "boundary '%s': %s", bc->name.c_str(), e.what());
+  }
   return 0;
 }
 

@@ -153,7 +153,9 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscFunctionBeginUser;
   PetscCall(DMGetDimension(mesh, &disc.dim));
   PetscCall(PetscOptionsGetInt(NULL, NULL, "-vel_degree", &disc.velDegree, NULL));
-  PetscCheck(disc.velDegree >= 2, comm, PETSC_ERR_USER_INPUT, "-vel_degree must be >= 2 (Taylor-Hood P(k)-P(k-1))");
+  // P2–P1 only for now: a P(k>=3)–P(k−1) pair has pressure dofs on wall edges/faces without an
+  // equation, and the interface observations assume one node per point
+  PetscCheck(disc.velDegree == 2, comm, PETSC_ERR_SUP, "-vel_degree %d: only Taylor-Hood P2-P1 (2) is supported", (int)disc.velDegree);
   const PetscInt qorder = 2 * disc.velDegree;
   PetscCall(DMClone(mesh, disc.dm.out()));
   PetscCall(GetRequiredLabel(disc.dm, labels.fluid, "-label_fluid", &disc.fluid));

@@ -5,6 +5,7 @@
 
 #include <cctype>
 #include <cstdlib>
+#include <functional>
 #include <sstream>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -34,10 +35,11 @@ PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *m
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   std::string stem = opt.file.substr(0, opt.file.size() - 4);
   std::string base = stem.substr(stem.find_last_of('/') + 1);
-  std::ostringstream tag;
+  std::ostringstream tag, key;
+  key.precision(17);
+  key << opt.h << "|" << opt.geoArgs;
   if (opt.h > 0) tag << "_h" << opt.h;
-  for (char c : opt.geoArgs)
-    if (std::isalnum((unsigned char)c) || c == '.') tag << c;
+  if (!opt.geoArgs.empty()) tag << "_" << std::hex << std::hash<std::string>{}(key.str()); // exact parameters, no collisions by rounding
   const char *cache = std::getenv("IFSI_MESH_CACHE");
   std::string dir   = cache ? cache : "ifsi-meshes";
   *msh              = dir + "/" + base + tag.str() + ".msh";
@@ -160,6 +162,11 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
     }
   }
   PetscCall(DMSetFromOptions(*dm));
+  {
+    PetscInt overlap;
+    PetscCall(DMPlexGetOverlap(*dm, &overlap));
+    PetscCheck(overlap == 0, comm, PETSC_ERR_SUP, "overlapping distributions are not supported (got overlap %d)", (int)overlap);
+  }
   PetscCall(DMViewFromOptions(*dm, NULL, "-dm_view"));
   PetscFunctionReturn(0);
 }

@@ -53,13 +53,13 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
         PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
         if (v == disc.fluid.value) fluidCell = supp[k];
       }
+      // each face counts once, on the rank holding its fluid cell (overlap 0), oriented away from it
+      if (fluidCell < 0) continue;
       PetscReal nn = 0, dot = 0;
       for (PetscInt d = 0; d < dim_; ++d) nn += n[d] * n[d];
       nn = std::sqrt(nn);
-      if (fluidCell >= 0) {
-        PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
-        for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
-      } else dot = 1.0; // fluid side on another rank: orientation fixed below by the majority
+      PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
+      for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
       const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
       PetscInt *cl = NULL, ncl;
       PetscCall(DMPlexGetTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
@@ -154,12 +154,9 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
     order_.resize(total);
     std::iota(order_.begin(), order_.end(), 0);
     const PetscInt D = dim_;
+    // node coordinates are computed identically on every partition: exact lexicographic order
     std::sort(order_.begin(), order_.end(), [&](PetscInt a, PetscInt b) {
-      for (PetscInt d = 0; d < D; ++d) {
-        const double xa = all[2 * D * a + d], xb = all[2 * D * b + d];
-        if (std::abs(xa - xb) > 1e-12 * (1 + std::abs(xa))) return xa < xb;
-      }
-      return false;
+      return std::lexicographical_compare(&all[2 * D * a], &all[2 * D * a + D], &all[2 * D * b], &all[2 * D * b + D]);
     });
     points_.resize(total * D);
     normals_.resize(total * D);
@@ -200,8 +197,14 @@ PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vect
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm_, &rank));
-  if (!rank) PetscCall(WriteObservationFile(path, dim_, points_, normals_, times_, data_, attrs));
-  PetscCallMPI(MPI_Barrier(comm_));
+  int failed = 0;
+  if (!rank) {
+    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // report once, below, on comm_
+    failed = WriteObservationFile(path, dim_, points_, normals_, times_, data_, attrs) != 0;
+    PetscCall(PetscPopErrorHandler());
+  }
+  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
+  PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
   PetscFunctionReturn(0);
 }
 
@@ -234,7 +237,8 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
     H5Aclose(at);
     H5Sclose(sp);
   }
-  H5Fclose(f);
+  if (H5Fclose(f) < 0) st = -1; // data are flushed here
+  if (st < 0) unlink(tmp.c_str());
   PetscCheck(st >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
   PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s to %s", tmp.c_str(), path.c_str());
   PetscFunctionReturn(0);

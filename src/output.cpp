@@ -66,16 +66,37 @@ PetscErrorCode FieldWriter::Write(PetscInt step, PetscReal t, Vec wLoc, Vec etaL
 
 PetscErrorCode FieldWriter::Finish()
 {
+  MPI_Comm    comm = PetscObjectComm((PetscObject)disc_->dm.get());
   PetscMPIInt rank;
   PetscFunctionBeginUser;
-  viewer_.reset();
-  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)disc_->dm.get()), &rank));
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  // the time of each output step, as /time (read by petsc_gen_xdmf.py for the XDMF time series)
+  {
+    VecHandle   tv;
+    PetscScalar *a;
+    PetscCall(PetscViewerHDF5PopTimestepping(viewer_));
+    PetscCall(VecCreateMPI(comm, rank ? 0 : (PetscInt)times_.size(), PETSC_DETERMINE, tv.out()));
+    PetscCall(PetscObjectSetName((PetscObject)tv.get(), "time"));
+    PetscCall(VecGetArray(tv, &a));
+    if (!rank)
+      for (size_t i = 0; i < times_.size(); ++i) a[i] = times_[i];
+    PetscCall(VecRestoreArray(tv, &a));
+    PetscCall(VecView(tv, viewer_));
+  }
+  {
+    PetscViewer v = viewer_.release(); // destroyed here, with error checking
+    PetscCall(PetscViewerPopFormat(v));
+    PetscCall(PetscViewerDestroy(&v)); // flushes: an error here must not publish the file
+  }
+  int failed = 0;
   if (!rank) {
-    PetscCheck(std::rename((dir_ + "/fields.h5.partial").c_str(), (dir_ + "/fields.h5").c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s/fields.h5.partial", dir_.c_str());
+    failed = std::rename((dir_ + "/fields.h5.partial").c_str(), (dir_ + "/fields.h5").c_str()) != 0;
     // XDMF written by PETSc's own generator (reads the HDF5 layout it wrote)
     std::string cmd = "cd '" + dir_ + "' && /usr/bin/python3 /usr/lib/petsc/lib/petsc/bin/petsc_gen_xdmf.py fields.h5 > /dev/null 2>&1";
-    if (std::system(cmd.c_str()) != 0) PetscCall(PetscPrintf(PETSC_COMM_SELF, "warning: XDMF generation failed (%s)\n", cmd.c_str()));
+    if (!failed && std::system(cmd.c_str()) != 0) PetscCall(PetscPrintf(PETSC_COMM_SELF, "warning: XDMF generation failed (%s)\n", cmd.c_str()));
   }
+  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+  PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot rename %s/fields.h5.partial", dir_.c_str());
   PetscFunctionReturn(0);
 }
 

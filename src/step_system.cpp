@@ -27,7 +27,14 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal ew, PetscReal 
   c[kernels::C_TIME]  = t;
   c[kernels::C_CONV]  = ph_.convection ? 1.0 : 0.0;
   c[kernels::C_BACKFLOW] = ph_.backflow_beta;
-  for (const PressureBC &pb : disc_->bcs.pressure) c[kernels::C_PRES0 + pb.slot] = pb.P(0, 0, 0, t);
+  for (const PressureBC &pb : disc_->bcs.pressure) {
+    try {
+      c[kernels::C_PRES0 + pb.slot] = pb.P(0, 0, 0, t);
+    } catch (const std::exception &e) {
+      SETERRQ(PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "boundary '%s': %s", pb.name.c_str(), e.what());
+    }
+    PetscCheck(std::isfinite(PetscRealPart(c[kernels::C_PRES0 + pb.slot])), PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "boundary '%s': pressure is not finite at t = %g", pb.name.c_str(), (double)t);
+  }
   PetscCall(DMGetDS(disc_->dm, &ds));
   PetscCall(PetscDSSetConstants(ds, kernels::C_NUM, c));
   PetscFunctionReturn(0);
@@ -141,7 +148,7 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
 PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err)
 {
   VecHandle   delta, Md, r1, r2, dLoc;
-  PetscRandom rnd;
+  RandomHandle rnd;
   PetscReal   nMd, nDiff;
   PetscFunctionBeginUser;
   PetscCall(VecDuplicate(r0_, delta.out()));
@@ -149,11 +156,10 @@ PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta,
   PetscCall(VecDuplicate(r0_, r1.out()));
   PetscCall(VecDuplicate(r0_, r2.out()));
   PetscCall(VecDuplicate(xbcLoc_, dLoc.out()));
-  PetscCall(PetscRandomCreate(PetscObjectComm((PetscObject)r0_.get()), &rnd));
+  PetscCall(PetscRandomCreate(PetscObjectComm((PetscObject)r0_.get()), rnd.out()));
   PetscCall(PetscRandomSetSeed(rnd, 1234));
   PetscCall(PetscRandomSeed(rnd));
   PetscCall(VecSetRandom(delta, rnd));
-  PetscCall(PetscRandomDestroy(&rnd));
   // M(θ) δ
   PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
   for (size_t i = 0; i < theta.size(); ++i) PetscCall(MatAXPY(M_, theta[i], Mi_[i], SAME_NONZERO_PATTERN));

@@ -33,7 +33,8 @@ public:
     }
   }
   T    get() const { return h_; }
-  T   *out() { reset(); return &h_; } // for Create(..., h.out())
+  T   *out() { reset(); return &h_; } // for Create(..., h.out()): destroys what it held
+  T    release() { return std::exchange(h_, nullptr); } // give up ownership (caller destroys)
   operator T() const { return h_; }
   explicit operator bool() const { return h_ != nullptr; }
 
@@ -48,5 +49,6 @@ using KSPHandle  = Handle<KSP, KSPDestroy>;
 using ISHandle   = Handle<IS, ISDestroy>;
 using FEHandle   = Handle<PetscFE, PetscFEDestroy>;
 using ViewerHandle = Handle<PetscViewer, PetscViewerDestroy>;
+using RandomHandle = Handle<PetscRandom, PetscRandomDestroy>;
 
 } // namespace ifsi

@@ -334,6 +334,5 @@ inline void interfaceFlux(PetscInt dim, PetscInt Nf, PetscInt NfAux, const Petsc
     s += PetscRealPart(u[uOff[1] + i]) * nt;
   }
   obj[0] = s;
-  obj[1]               = 0.0;
 }
 } // namespace ifsi::kernels::geometry
