@@ -1,18 +1,29 @@
 #!/usr/bin/python3
-"""1 rank vs 2 ranks (METIS partition) give the same interface displacement on the 2D pipe."""
+"""1 rank vs 2 ranks give the same interface observations on the 2D pipe, for the METIS
+partition and for PETSc's 'simple' partition (which cuts along the interface, so faces whose
+fluid and wall cells live on different ranks are exercised)."""
 import numpy as np
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
 
+cases = {"1 rank": (1, []), "2 ranks METIS": (2, []),
+         "2 ranks simple": (2, ["-mesh_partitioner", "petsc", "-petscpartitioner_type", "simple"])}
 res = {}
-for n in (1, 2):
-    out = outdir(f"par{n}")
+for name, (n, extra) in cases.items():
+    out = outdir("par")
     run(["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-output_fields", 0,
-         "-output_dir", out], ranks=n)
-    res[n] = read_interface(f"{out}/interface.h5")
-same_pts = res[1]["points"].shape == res[2]["points"].shape and np.allclose(res[1]["points"], res[2]["points"], atol=1e-14)
-check(same_pts, "same interface points (sorted, partition independent)")
-d1, d2 = res[1]["displacement"], res[2]["displacement"]
-diff = np.max(np.abs(d1 - d2)) / np.max(np.abs(d1))
-print(f"max |eta_1rank - eta_2ranks| / max|eta| = {diff:.2e}")
-check(diff < 1e-9, "interface displacement agrees to solver precision")
+         "-output_dir", out] + extra, ranks=n)
+    res[name] = read_interface(f"{out}/interface.h5")
+ref = res["1 rank"]
+check(np.allclose(np.linalg.norm(ref["normals"], axis=1), 1.0), "unit normals on 1 rank")
+for name in ("2 ranks METIS", "2 ranks simple"):
+    r = res[name]
+    same = r["points"].shape == ref["points"].shape and np.array_equal(r["points"], ref["points"])
+    check(same, f"{name}: same interface points (sorted, partition independent)")
+    if not same:
+        continue
+    nd = np.max(np.abs(r["normals"] - ref["normals"]))
+    dd = np.max(np.abs(r["displacement"] - ref["displacement"])) / np.max(np.abs(ref["displacement"]))
+    print(f"{name}: max normal difference {nd:.1e}, max |eta - eta_1| / max|eta_1| = {dd:.2e}")
+    check(nd < 1e-12, f"{name}: same normals")
+    check(dd < 1e-9, f"{name}: displacement agrees to solver precision")
 finish()
