@@ -188,6 +188,9 @@ Physical Curve("wall_outer", 15) = {21, 22, 23, 24, 25, 27, 28, 29, 30,
                                     121, 122, 123, 124, 125, 127, 128, 129};
 Physical Curve("wall_ends", 16)  = {41, 42, 43, 141, 142, 143};
 
+// surfaces 1, 2, 4 come out clockwise from the point-by-point construction: orient every cell
+// counter-clockwise (PETSc integrates with the signed Jacobian determinant)
+ReverseMesh Surface{1, 2, 4};
 Mesh.ElementOrder   = 1;
 Mesh.RecombineAll   = 0;
 Mesh.MshFileVersion = mshver;

@@ -83,10 +83,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
   GeometryMonitor geo;
   if (monitorGeo) PetscCall(geo.Setup(disc));
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
-  PetscCall(CheckUnusedOptions(comm)); // every option has been queried by now: typos are errors
-  PetscCall(MakeDir(comm, ro.dir));
   FieldWriter fw;
-  if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
 
   // state: w (dm), η, d, d_prev, w_mesh (dmVec)
   VecHandle w, wLoc, eta, d, dPrev, wm, etaLoc, dLoc, wmLoc, wVecLoc;
@@ -124,6 +121,13 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
     }
     PetscCall(sys.Solve(theta, w));
+    if (n == 0) {
+      // every option has been queried once the first step is solved (solver options are read at
+      // the first factorisation): unused ones are typos and stop the run before anything is written
+      PetscCall(CheckUnusedOptions(comm));
+      PetscCall(MakeDir(comm, ro.dir));
+      if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
+    }
     PetscCall(sys.ToLocal(w, wLoc));
     // wall update η^{n+1} = η^n + Δt w on wall dofs
     PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmVec, wVecLoc, 0));

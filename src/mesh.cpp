@@ -167,6 +167,21 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
     PetscCall(DMPlexGetOverlap(*dm, &overlap));
     PetscCheck(overlap == 0, comm, PETSC_ERR_SUP, "overlapping distributions are not supported (got overlap %d)", (int)overlap);
   }
+  { // PETSc integrates with the signed Jacobian determinant: an inverted cell would enter the
+    // system with the wrong sign (seen with a .geo whose surfaces came out clockwise)
+    PetscInt cStart, cEnd, bad = 0, gbad, first = -1;
+    PetscCall(DMPlexGetHeightStratum(*dm, 0, &cStart, &cEnd));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      PetscReal v0[3], J[9], invJ[9], detJ;
+      PetscCall(DMPlexComputeCellGeometryAffineFEM(*dm, c, v0, J, invJ, &detJ));
+      if (detJ <= 0) {
+        if (!bad) first = c;
+        ++bad;
+      }
+    }
+    PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+    PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "mesh %s has %d inverted (clockwise) cells, e.g. cell %d: reorient them in gmsh (ReverseMesh)", msh.c_str(), (int)gbad, (int)first);
+  }
   PetscCall(DMViewFromOptions(*dm, NULL, "-dm_view"));
   PetscFunctionReturn(0);
 }

@@ -4,7 +4,7 @@ destroys earlier results."""
 import os
 import shutil
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, ROOT, check, finish, outdir, run
 
 base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 0.002]
 # an earlier good result in the output directory must survive every failed run
@@ -23,6 +23,7 @@ cases = [
     ("negative Young modulus", ["-E", -1e6], "-E must be positive"),
     ("bad expression", ["-bc_inlet_value", "2e4*(t<=0.005"], "invalid expression"),
     ("unknown option", ["-rho_fluid", 1.0], "unknown or unused option(s): -rho_fluid"),
+    ("inverted mesh cells", ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo"], "inverted (clockwise) cells"),
 ]
 for ranks in (1, 2):
     for what, extra, msg in cases:
