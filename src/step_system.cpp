@@ -71,10 +71,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
   PetscCall(VecDuplicate(r0_, rhs_.out()));
   PetscCall(VecDuplicate(r0_, tmp_.out()));
   PetscCall(VecZeroEntries(xbcLoc_));
-  // First assembly fixes the (closure-based) pattern; the pieces share it.
-  PetscCall(SetConstants(1.0, 1.0, 0.0));
-  PetscCall(SetStiffnessMap(disc, 1.0));
-  PetscCall(ComputeJacobian(M0_));
+  // DMCreateMatrix fills the closure-based pattern with zeros: the pieces share it exactly.
   PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, M_.out()));
   PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
   Mi_.resize(basis_.size());
@@ -86,6 +83,10 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(basis_[i](disc));
     PetscCall(SetConstants(0.0, 1.0, 0.0));
     PetscCall(ComputeJacobian(Mi_[i]));
+    MatInfo a, b;
+    PetscCall(MatGetInfo(M0_, MAT_GLOBAL_SUM, &a));
+    PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
+    PetscCheck(a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
   }
   PetscCall(KSPCreate(PetscObjectComm((PetscObject)disc.dm.get()), ksp_.out()));
   PetscCall(KSPSetOptionsPrefix(ksp_, "fwd_"));
