@@ -30,6 +30,7 @@ add_library(ifsi_core
   src/ale.cpp
   src/observation.cpp
   src/output.cpp
+  src/checkpoint.cpp
   src/forward.cpp
 )
 target_include_directories(ifsi_core PUBLIC ${CMAKE_SOURCE_DIR}/include ${METIS_INCLUDE_DIR} ${HDF5_C_INCLUDE})

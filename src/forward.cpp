@@ -1,6 +1,7 @@
 #include "ifsi/forward.hpp"
 
 #include "ifsi/ale.hpp"
+#include "ifsi/checkpoint.hpp"
 #include "ifsi/discretization.hpp"
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/mesh.hpp"
@@ -22,6 +23,9 @@ struct RunOptions {
   std::string dir        = "ifsi-out";
   PetscInt    every      = 1;
   PetscBool   fields     = PETSC_TRUE;
+  PetscInt    checkpointEvery = 10;
+  PetscBool   restart    = PETSC_FALSE;
+  PetscInt    maxSteps   = -1; // stop after this many steps of this invocation (batch time limits)
 };
 
 PetscErrorCode ReadRunOptions(MPI_Comm comm, RunOptions &ro)
@@ -33,9 +37,13 @@ PetscErrorCode ReadRunOptions(MPI_Comm comm, RunOptions &ro)
   PetscCall(PetscOptionsString("-output_dir", "directory for results", "", buf, buf, sizeof(buf), NULL));
   PetscCall(PetscOptionsInt("-output_every", "write fields every k steps", "", ro.every, &ro.every, NULL));
   PetscCall(PetscOptionsBool("-output_fields", "write HDF5/XDMF fields", "", ro.fields, &ro.fields, NULL));
+  PetscCall(PetscOptionsInt("-checkpoint_every", "write a restart file every k steps (0 = never)", "", ro.checkpointEvery, &ro.checkpointEvery, NULL));
+  PetscCall(PetscOptionsBool("-restart", "resume from <output_dir>/checkpoint.h5", "", ro.restart, &ro.restart, NULL));
+  PetscCall(PetscOptionsInt("-max_steps", "stop after k steps of this invocation, with a checkpoint to -restart from", "", ro.maxSteps, &ro.maxSteps, NULL));
   PetscOptionsEnd();
   ro.dir = buf;
   PetscCheck(ro.every > 0, comm, PETSC_ERR_USER_INPUT, "-output_every must be positive");
+  PetscCheck(ro.checkpointEvery >= 0, comm, PETSC_ERR_USER_INPUT, "-checkpoint_every must be >= 0");
   PetscFunctionReturn(0);
 }
 
@@ -106,8 +114,24 @@ PetscErrorCode RunForward(MPI_Comm comm)
   const std::vector<PetscReal> theta = {ph.E};
   const std::string            obsPath = ro.dir + "/interface.h5";
   const std::vector<std::pair<std::string, double>> attrs = {{"E", ph.E}, {"nu", ph.nu}, {"dt", ph.dt}, {"rho_f", ph.rho_f}, {"rho_s", ph.rho_s}, {"mu", ph.mu}};
-  const PetscInt N = ph.numSteps();
-  for (PetscInt n = 0; n < N; ++n) {
+  const PetscInt                                     N        = ph.numSteps();
+  const std::string                                  ckptPath = ro.dir + "/checkpoint.h5";
+  const std::vector<std::pair<std::string, Vec>>     state    = {{"w", w}, {"eta", eta}, {"d", d}, {"d_prev", dPrev}, {"w_mesh", wm}};
+  PetscInt                                           n0       = 0;
+  if (ro.restart) {
+    CheckpointHeader hdr;
+    PetscCall(ReadCheckpoint(comm, ckptPath, &hdr, state));
+    n0 = hdr.step;
+    PetscCheck(n0 < N, comm, PETSC_ERR_USER_INPUT, "checkpoint is at step %d, the run has %d steps (raise -T)", (int)n0, (int)N);
+    PetscCall(DMGlobalToLocal(disc.dm, w, INSERT_VALUES, wLoc));
+    PetscCall(DMPlexInsertBoundaryValues(disc.dm, PETSC_TRUE, wLoc, n0 * ph.dt, NULL, NULL, NULL));
+    PetscCall(DMGlobalToLocal(disc.dmVec, eta, INSERT_VALUES, etaLoc));
+    PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
+    PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+    PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));
+    PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
+  }
+  for (PetscInt n = n0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
     // aux state at t^n
     PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
@@ -121,7 +145,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
     }
     PetscCall(sys.Solve(theta, w));
-    if (n == 0) {
+    if (n == n0) {
       // every option has been queried once the first step is solved (solver options are read at
       // the first factorisation): unused ones are typos and stop the run before anything is written
       PetscCall(CheckUnusedOptions(comm));
@@ -152,14 +176,25 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCall(VecNorm(eta, NORM_INFINITY, &etaMax));
     PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));
     if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, wLoc, etaLoc, dLoc));
-    // progress checkpoint under a temporary name; the result replaces any earlier one only at the end
-    if ((n + 1) % 10 == 0 && n + 1 < N) PetscCall(rec.Write(obsPath + ".partial", attrs));
+    // restart point: state + observations so far (the result replaces earlier ones only at the end)
+    const bool stopHere = ro.maxSteps > 0 && n + 1 - n0 == ro.maxSteps && n + 1 < N;
+    if ((ro.checkpointEvery && (n + 1) % ro.checkpointEvery == 0 && n + 1 < N) || stopHere) {
+      PetscCall(rec.Write(obsPath + ".partial", attrs));
+      PetscCall(WriteCheckpoint(comm, ckptPath, {n + 1, tNext}, state));
+    }
+    if (stopHere) {
+      PetscCall(PetscPrintf(comm, "ifsi forward: stopped after %d steps (-max_steps); resume with -restart\n", (int)ro.maxSteps));
+      PetscFunctionReturn(0);
+    }
   }
   PetscCall(rec.Write(obsPath, attrs));
   {
     PetscMPIInt rank;
     PetscCallMPI(MPI_Comm_rank(comm, &rank));
-    if (!rank) std::remove((obsPath + ".partial").c_str());
+    if (!rank) {
+      std::remove((obsPath + ".partial").c_str());
+      std::remove(ckptPath.c_str());
+    }
   }
   if (ro.fields) PetscCall(fw.Finish());
   PetscCall(PetscPrintf(comm, "ifsi forward: wrote %s%s\n", obsPath.c_str(), ro.fields ? (" and " + ro.dir + "/fields.h5/.xmf").c_str() : ""));

@@ -208,6 +208,49 @@ PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vect
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMax)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank) {
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (f < 0) err = 1;
+    else {
+      hid_t   dt = H5Dopen2(f, "times", H5P_DEFAULT), dd = H5Dopen2(f, "displacement", H5P_DEFAULT);
+      hid_t   st = H5Dget_space(dt), sd = H5Dget_space(dd);
+      hsize_t nt, dims[3];
+      H5Sget_simple_extent_dims(st, &nt, NULL);
+      if (H5Sget_simple_extent_ndims(sd) != 3) err = 2;
+      else {
+        H5Sget_simple_extent_dims(sd, dims, NULL);
+        if (dims[1] != (hsize_t)np_ || dims[2] != (hsize_t)dim_) err = 2;
+      }
+      if (!err) {
+        std::vector<double> t(nt), d(nt * np_ * dim_);
+        if (H5Dread(dt, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()) < 0 || H5Dread(dd, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, d.data()) < 0) err = 1;
+        times_.clear();
+        data_.clear();
+        for (hsize_t k = 0; k < nt && !err; ++k) {
+          if (t[k] > tMax * (1 + 1e-12)) break;
+          times_.push_back(t[k]);
+          data_.insert(data_.end(), d.begin() + k * np_ * dim_, d.begin() + (k + 1) * np_ * dim_);
+        }
+      }
+      H5Sclose(st);
+      H5Sclose(sd);
+      H5Dclose(dt);
+      H5Dclose(dd);
+      H5Fclose(f);
+    }
+  }
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+  PetscCheck(err != 1, comm_, PETSC_ERR_FILE_OPEN, "cannot read the observations to restart from: %s", path.c_str());
+  PetscCheck(err != 2, comm_, PETSC_ERR_USER_INPUT, "observations in %s do not match this mesh", path.c_str());
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
                                     const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs)
 {

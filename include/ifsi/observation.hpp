@@ -18,6 +18,8 @@ public:
   PetscErrorCode Record(PetscReal t, Vec etaLoc);
   // Write all recorded instants (rank 0; temporary file then rename). attrs: name=value pairs.
   PetscErrorCode Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const;
+  // Restart: take back the instants t <= tMax recorded in an earlier file of the same run.
+  PetscErrorCode Restore(const std::string &path, PetscReal tMax);
   PetscInt numPoints() const { return np_; }
   const std::vector<double> &lastDisplacement() const { return last_; } // rank 0: Np×d
 
