@@ -116,7 +116,15 @@ class Observation:
                      r"lower wall ($%s<\bar %s$)" % (comp, comp),
                      r"$%s=\bar %s$" % (comp, comp))
         tol = NORMAL_TOL * max(1.0, float(np.abs(key).max()))
-        sel = (key > tol, key < -tol, np.abs(key) <= tol)
+        sel = [key > tol, key < -tol, np.abs(key) <= tol]
+        if self.normals is not None:
+            # a wall whose normal points towards the mid-plane is an inner wall (e.g. the apex
+            # side of a bifurcation's branches): split it off so each curve is one wall
+            side = self.points[:, -1] - 0.5 * (self.points[:, -1].max() + self.points[:, -1].min())
+            inner_up, inner_lo = sel[1] & (side > tol), sel[0] & (side < -tol)
+            if inner_up.any() or inner_lo.any():
+                sel = [sel[0] & ~inner_lo, sel[1] & ~inner_up, sel[2], inner_up, inner_lo]
+                names = names + (r"inner wall, upper branch", r"inner wall, lower branch")
         x = self.points[:, 0]
         self.groups = []
         for name, s in zip(names, sel):
