@@ -2,8 +2,8 @@
 
 #include "ifsi/ale.hpp"
 #include "ifsi/checkpoint.hpp"
+#include "ifsi/fsi_state.hpp"
 #include "ifsi/discretization.hpp"
-#include "ifsi/kernels/fsi.hpp"
 #include "ifsi/mesh.hpp"
 #include "ifsi/observation.hpp"
 #include "ifsi/output.hpp"
@@ -93,22 +93,11 @@ PetscErrorCode RunForward(MPI_Comm comm)
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
   FieldWriter fw;
 
-  // state: w (dm), η, d, d_prev, w_mesh (dmVec)
-  VecHandle w, wLoc, eta, d, dPrev, wm, etaLoc, dLoc, wmLoc, wVecLoc;
-  PetscCall(DMCreateGlobalVector(disc.dm, w.out()));
-  PetscCall(DMCreateLocalVector(disc.dm, wLoc.out()));
-  PetscCall(DMCreateGlobalVector(disc.dmVec, eta.out()));
-  PetscCall(VecDuplicate(eta, d.out()));
-  PetscCall(VecDuplicate(eta, dPrev.out()));
-  PetscCall(VecDuplicate(eta, wm.out()));
-  PetscCall(DMCreateLocalVector(disc.dmVec, etaLoc.out()));
-  PetscCall(VecDuplicate(etaLoc, dLoc.out()));
-  PetscCall(VecDuplicate(etaLoc, wmLoc.out()));
-  PetscCall(VecDuplicate(etaLoc, wVecLoc.out()));
-  for (Vec v : {w.get(), wLoc.get(), eta.get(), d.get(), dPrev.get(), wm.get(), etaLoc.get(), dLoc.get(), wmLoc.get(), wVecLoc.get()}) PetscCall(VecZeroEntries(v));
+  FsiState st;
+  PetscCall(st.Setup(disc));
 
   PetscInt nDofs;
-  PetscCall(VecGetSize(w, &nDofs));
+  PetscCall(VecGetSize(st.w, &nDofs));
   PetscCall(PetscPrintf(comm, "ifsi forward: %s, %d-D, %d unknowns per step, %d interface nodes, E = %g, dt = %g, %d steps\n", mo.file.c_str(), (int)disc.dim, (int)nDofs, (int)rec.numPoints(), (double)ph.E,
                         (double)ph.dt, (int)ph.numSteps()));
   const std::vector<PetscReal> theta = {ph.E};
@@ -116,35 +105,27 @@ PetscErrorCode RunForward(MPI_Comm comm)
   const std::vector<std::pair<std::string, double>> attrs = {{"E", ph.E}, {"nu", ph.nu}, {"dt", ph.dt}, {"rho_f", ph.rho_f}, {"rho_s", ph.rho_s}, {"mu", ph.mu}};
   const PetscInt                                     N        = ph.numSteps();
   const std::string                                  ckptPath = ro.dir + "/checkpoint.h5";
-  const std::vector<std::pair<std::string, Vec>>     state    = {{"w", w}, {"eta", eta}, {"d", d}, {"d_prev", dPrev}, {"w_mesh", wm}};
+  const std::vector<std::pair<std::string, Vec>>     state    = st.Named();
   PetscInt                                           n0       = 0;
   if (ro.restart) {
     CheckpointHeader hdr;
     PetscCall(ReadCheckpoint(comm, ckptPath, &hdr, state));
     n0 = hdr.step;
     PetscCheck(n0 < N, comm, PETSC_ERR_USER_INPUT, "checkpoint is at step %d, the run has %d steps (raise -T)", (int)n0, (int)N);
-    PetscCall(DMGlobalToLocal(disc.dm, w, INSERT_VALUES, wLoc));
-    PetscCall(DMPlexInsertBoundaryValues(disc.dm, PETSC_TRUE, wLoc, n0 * ph.dt, NULL, NULL, NULL));
-    PetscCall(DMGlobalToLocal(disc.dmVec, eta, INSERT_VALUES, etaLoc));
-    PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
-    PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+    PetscCall(st.RestoreLocals(disc, n0 * ph.dt));
     PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
   for (PetscInt n = n0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
-    // aux state at t^n
-    PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
-    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
-    PetscCall(CopyFieldLocal(disc.dmVec, wmLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
-    PetscCall(CopyFieldLocal(disc.dmVec, etaLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
+    PetscCall(st.LoadAux(disc)); // aux state at t^n
     PetscCall(sys.Assemble(tNext));
     if (checkJac) {
       PetscReal err;
       PetscCall(sys.ConsistencyError(theta, &err));
       PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
     }
-    PetscCall(sys.Solve(theta, w));
+    PetscCall(sys.Solve(theta, st.w));
     if (n == n0) {
       // every option has been queried once the first step is solved (solver options are read at
       // the first factorisation): unused ones are typos and stop the run before anything is written
@@ -152,30 +133,18 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscCall(MakeDir(comm, ro.dir));
       if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
     }
-    PetscCall(sys.ToLocal(w, wLoc));
-    // wall update η^{n+1} = η^n + Δt w on wall dofs
-    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmVec, wVecLoc, 0));
-    PetscCall(VecPointwiseMult(wVecLoc, wVecLoc, disc.wallMaskLoc));
-    PetscCall(VecAXPY(etaLoc, ph.dt, wVecLoc));
-    PetscCall(DMLocalToGlobal(disc.dmVec, etaLoc, INSERT_VALUES, eta));
-    // ALE: d^{n+1} = Ext(η^{n+1}), w_mesh = (d^{n+1} − d^n)/Δt
-    PetscCall(VecCopy(d, dPrev));
-    if (ph.moving_mesh) PetscCall(ale.Extend(eta, d));
-    PetscCall(VecWAXPY(wm, -1.0, dPrev, d));
-    PetscCall(VecScale(wm, 1.0 / ph.dt));
-    PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
-    PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
-    PetscCall(rec.Record(tNext, etaLoc));
+    PetscCall(st.Commit(disc, sys, ale, ph));
+    PetscCall(rec.Record(tNext, st.etaLoc));
     if (monitorGeo) {
       GeometryReport g;
-      PetscCall(geo.Evaluate(dPrev, d, wLoc, ph.dt, &g));
+      PetscCall(geo.Evaluate(st.dPrev, st.d, st.wLoc, ph.dt, &g));
       PetscCall(PetscPrintf(comm, "geometry %4d  V = %.12e  dV = %.6e  interface flux = %.6e  mismatch = %.3e  inverted = %.3e\n", (int)(n + 1), (double)g.volumeNew, (double)(g.volumeNew - g.volumeOld),
                             (double)g.interfaceFlux, (double)g.mismatch(), (double)g.inverted));
     }
     PetscReal etaMax;
-    PetscCall(VecNorm(eta, NORM_INFINITY, &etaMax));
+    PetscCall(VecNorm(st.eta, NORM_INFINITY, &etaMax));
     PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));
-    if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, wLoc, etaLoc, dLoc));
+    if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, st.wLoc, st.etaLoc, st.dLoc));
     // restart point: state + observations so far (the result replaces earlier ones only at the end)
     const bool stopHere = ro.maxSteps > 0 && n + 1 - n0 == ro.maxSteps && n + 1 < N;
     if ((ro.checkpointEvery && (n + 1) % ro.checkpointEvery == 0 && n + 1 < N) || stopHere) {

@@ -1,0 +1,67 @@
+#include "ifsi/fsi_state.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+namespace ifsi {
+
+PetscErrorCode FsiState::Setup(Discretization &disc)
+{
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateGlobalVector(disc.dm, w.out()));
+  PetscCall(DMCreateLocalVector(disc.dm, wLoc.out()));
+  PetscCall(DMCreateGlobalVector(disc.dmVec, eta.out()));
+  PetscCall(VecDuplicate(eta, d.out()));
+  PetscCall(VecDuplicate(eta, dPrev.out()));
+  PetscCall(VecDuplicate(eta, wm.out()));
+  PetscCall(DMCreateLocalVector(disc.dmVec, etaLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, dLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, wmLoc.out()));
+  PetscCall(VecDuplicate(etaLoc, wVecLoc.out()));
+  for (Vec v : {w.get(), wLoc.get(), eta.get(), d.get(), dPrev.get(), wm.get(), etaLoc.get(), dLoc.get(), wmLoc.get(), wVecLoc.get()}) PetscCall(VecZeroEntries(v));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::LoadAux(Discretization &disc) const
+{
+  PetscFunctionBeginUser;
+  PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
+  PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
+  PetscCall(CopyFieldLocal(disc.dmVec, wmLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
+  PetscCall(CopyFieldLocal(disc.dmVec, etaLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph)
+{
+  PetscFunctionBeginUser;
+  PetscCall(sys.ToLocal(w, wLoc));
+  PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmVec, wVecLoc, 0));
+  PetscCall(VecPointwiseMult(wVecLoc, wVecLoc, disc.wallMaskLoc));
+  PetscCall(VecAXPY(etaLoc, ph.dt, wVecLoc));
+  PetscCall(DMLocalToGlobal(disc.dmVec, etaLoc, INSERT_VALUES, eta));
+  PetscCall(VecCopy(d, dPrev));
+  if (ph.moving_mesh) PetscCall(ale.Extend(eta, d));
+  PetscCall(VecWAXPY(wm, -1.0, dPrev, d));
+  PetscCall(VecScale(wm, 1.0 / ph.dt));
+  PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
+  PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+  PetscFunctionReturn(0);
+}
+
+std::vector<std::pair<std::string, Vec>> FsiState::Named() const
+{
+  return {{"w", w}, {"eta", eta}, {"d", d}, {"d_prev", dPrev}, {"w_mesh", wm}};
+}
+
+PetscErrorCode FsiState::RestoreLocals(Discretization &disc, PetscReal t)
+{
+  PetscFunctionBeginUser;
+  PetscCall(DMGlobalToLocal(disc.dm, w, INSERT_VALUES, wLoc));
+  PetscCall(DMPlexInsertBoundaryValues(disc.dm, PETSC_TRUE, wLoc, t, NULL, NULL, NULL));
+  PetscCall(DMGlobalToLocal(disc.dmVec, eta, INSERT_VALUES, etaLoc));
+  PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
+  PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

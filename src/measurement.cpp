@@ -1,0 +1,225 @@
+#include "ifsi/measurement.hpp"
+
+#include <hdf5.h>
+#include <petscsf.h>
+
+#include <cmath>
+
+namespace ifsi {
+
+namespace {
+
+// read a float64 dataset of the expected rank on rank 0; returns 0 ok, 1 missing, 2 wrong rank
+int ReadDataset(hid_t f, const char *name, int rank, std::vector<hsize_t> &dims, std::vector<double> &data)
+{
+  if (H5Lexists(f, name, H5P_DEFAULT) <= 0) return 1;
+  hid_t ds = H5Dopen2(f, name, H5P_DEFAULT);
+  hid_t sp = H5Dget_space(ds);
+  int   r  = H5Sget_simple_extent_ndims(sp);
+  int   st = 0;
+  if (r != rank) st = 2;
+  else {
+    dims.resize(r);
+    H5Sget_simple_extent_dims(sp, dims.data(), NULL);
+    hsize_t n = 1;
+    for (hsize_t d : dims) n *= d;
+    data.resize(n);
+    if (n && H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0) st = 3;
+  }
+  H5Sclose(sp);
+  H5Dclose(ds);
+  return st;
+}
+
+} // namespace
+
+PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt dim, PetscReal T, Measurements *m)
+{
+  PetscMPIInt rank;
+  char        msg[512] = "";
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  m->path = path;
+  m->dim  = dim;
+  if (!rank) {
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL); // our own messages, not HDF5's stack dump
+    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (f < 0) snprintf(msg, sizeof(msg), "cannot open measurement file %s", path.c_str());
+    else {
+      std::vector<hsize_t> dp, dt, dd, dmk, dsg;
+      std::vector<double>  mask, sigma;
+      int                  sp = ReadDataset(f, "points", 2, dp, m->points), st = ReadDataset(f, "times", 1, dt, m->times), sd = ReadDataset(f, "displacement", 3, dd, m->disp);
+      int                  smk = ReadDataset(f, "mask", 2, dmk, mask), ssg = ReadDataset(f, "sigma", 2, dsg, sigma);
+      H5Fclose(f);
+      if (sp || st || sd)
+        snprintf(msg, sizeof(msg), "%s: need datasets points (Np x d), times (Nt), displacement (Nt x Np x d)%s%s%s", path.c_str(), sp ? " [points missing or not 2-D]" : "", st ? " [times missing or not 1-D]" : "",
+                 sd ? " [displacement missing or not 3-D]" : "");
+      else {
+        m->np = (PetscInt)dp[0];
+        m->nt = (PetscInt)dt[0];
+        if ((PetscInt)dp[1] != dim) snprintf(msg, sizeof(msg), "%s: points are %d-D, the mesh is %d-D", path.c_str(), (int)dp[1], (int)dim);
+        else if (dd[0] != dt[0] || dd[1] != dp[0] || (PetscInt)dd[2] != dim)
+          snprintf(msg, sizeof(msg), "%s: displacement is %dx%dx%d, expected %dx%dx%d (times x points x dim)", path.c_str(), (int)dd[0], (int)dd[1], (int)dd[2], (int)m->nt, (int)m->np, (int)dim);
+        else if (m->np == 0 || m->nt == 0) snprintf(msg, sizeof(msg), "%s: no points or no times", path.c_str());
+        else if ((smk != 1 && (smk || dmk[0] != dt[0] || dmk[1] != dp[0])) || (ssg != 1 && (ssg || dsg[0] != dt[0] || dsg[1] != dp[0])))
+          snprintf(msg, sizeof(msg), "%s: mask and sigma must be Nt x Np (%d x %d)", path.c_str(), (int)m->nt, (int)m->np);
+        else {
+          for (size_t i = 0; i < m->points.size() && !msg[0]; ++i)
+            if (!std::isfinite(m->points[i])) snprintf(msg, sizeof(msg), "%s: points[%d] is not finite", path.c_str(), (int)(i / dim));
+          for (PetscInt k = 0; k < m->nt && !msg[0]; ++k) {
+            if (!std::isfinite(m->times[k])) snprintf(msg, sizeof(msg), "%s: times[%d] is not finite", path.c_str(), (int)k);
+            else if (m->times[k] <= 0 || m->times[k] > T * (1 + 1e-12)) snprintf(msg, sizeof(msg), "%s: times[%d] = %g lies outside the run (0, T = %g]", path.c_str(), (int)k, m->times[k], (double)T);
+            else if (k && m->times[k] <= m->times[k - 1]) snprintf(msg, sizeof(msg), "%s: times must increase (times[%d] = %g)", path.c_str(), (int)k, m->times[k]);
+          }
+          m->weight.assign(m->nt * m->np, 1.0);
+          for (PetscInt k = 0; k < m->nt && !msg[0]; ++k)
+            for (PetscInt i = 0; i < m->np && !msg[0]; ++i) {
+              const size_t ki = k * m->np + i;
+              if (!mask.empty()) {
+                if (!(mask[ki] == 0 || mask[ki] == 1)) snprintf(msg, sizeof(msg), "%s: mask[%d][%d] = %g (must be 0 or 1)", path.c_str(), (int)k, (int)i, mask[ki]);
+                m->weight[ki] = mask[ki];
+              }
+              if (!sigma.empty() && m->weight[ki] > 0) {
+                if (!(std::isfinite(sigma[ki]) && sigma[ki] > 0)) snprintf(msg, sizeof(msg), "%s: sigma[%d][%d] = %g (must be positive)", path.c_str(), (int)k, (int)i, sigma[ki]);
+                else m->weight[ki] /= sigma[ki] * sigma[ki];
+              }
+              for (PetscInt c = 0; c < dim && !msg[0] && m->weight[ki] > 0; ++c)
+                if (!std::isfinite(m->disp[ki * dim + c])) snprintf(msg, sizeof(msg), "%s: displacement[%d][%d] is not finite (NaN/Inf; mask it out instead)", path.c_str(), (int)k, (int)i);
+            }
+        }
+      }
+    }
+  }
+  PetscCallMPI(MPI_Bcast(msg, sizeof(msg), MPI_CHAR, 0, comm));
+  PetscCheck(!msg[0], comm, PETSC_ERR_USER_INPUT, "%s", msg);
+  PetscInt sz[2] = {m->np, m->nt};
+  PetscCallMPI(MPI_Bcast(sz, 2, MPIU_INT, 0, comm));
+  m->np = sz[0], m->nt = sz[1];
+  m->points.resize(m->np * dim);
+  m->times.resize(m->nt);
+  m->disp.resize(m->nt * m->np * dim);
+  m->weight.resize(m->nt * m->np);
+  PetscCallMPI(MPI_Bcast(m->points.data(), (int)m->points.size(), MPI_DOUBLE, 0, comm));
+  PetscCallMPI(MPI_Bcast(m->times.data(), (int)m->times.size(), MPI_DOUBLE, 0, comm));
+  PetscCallMPI(MPI_Bcast(m->disp.data(), (int)m->disp.size(), MPI_DOUBLE, 0, comm));
+  PetscCallMPI(MPI_Bcast(m->weight.data(), (int)m->weight.size(), MPI_DOUBLE, 0, comm));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ObservationOperator::CreateObservationVec(Vec *v) const
+{
+  PetscFunctionBeginUser;
+  PetscCall(MatCreateVecs(Bw_, NULL, v));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measurements &m)
+{
+  DM           dm  = disc.dm;
+  MPI_Comm     comm = PetscObjectComm((PetscObject)dm);
+  const PetscInt dim = disc.dim, np = m.np;
+  PetscMPIInt  rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  // locate all points among the local cells
+  std::vector<PetscInt> cellOf(np, -1);
+  {
+    Vec          pv;
+    PetscSF      cellSF = NULL;
+    PetscScalar *a;
+    PetscCall(VecCreateSeq(PETSC_COMM_SELF, np * dim, &pv));
+    PetscCall(VecSetBlockSize(pv, dim));
+    PetscCall(VecGetArray(pv, &a));
+    for (PetscInt i = 0; i < np * dim; ++i) a[i] = m.points[i];
+    PetscCall(VecRestoreArray(pv, &a));
+    PetscCall(DMLocatePoints(dm, pv, DM_POINTLOCATION_NONE, &cellSF));
+    const PetscSFNode *cells;
+    const PetscInt    *found;
+    PetscInt           nfound;
+    PetscCall(PetscSFGetGraph(cellSF, NULL, &nfound, &found, &cells));
+    for (PetscInt j = 0; j < nfound; ++j) {
+      const PetscInt i = found ? found[j] : j;
+      if (cells[j].index >= 0) cellOf[i] = cells[j].index;
+    }
+    PetscCall(PetscSFDestroy(&cellSF));
+    PetscCall(VecDestroy(&pv));
+  }
+  // each point is owned by the lowest rank that found it
+  std::vector<PetscMPIInt> mine(np), owner(np);
+  for (PetscInt i = 0; i < np; ++i) mine[i] = cellOf[i] >= 0 ? rank : PETSC_MPI_INT_MAX;
+  PetscCallMPI(MPIU_Allreduce(mine.data(), owner.data(), (PetscMPIInt)np, MPI_INT, MPI_MIN, comm));
+  for (PetscInt i = 0; i < np; ++i)
+    PetscCheck(owner[i] != PETSC_MPI_INT_MAX, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) lies outside the mesh", m.path.c_str(), (int)i, m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "");
+
+  // B_w: P2 basis of the velocity at the point, wall dofs only
+  PetscInt nLoc;
+  {
+    Vec g;
+    PetscCall(DMGetGlobalVector(dm, &g));
+    PetscCall(VecGetLocalSize(g, &nLoc));
+    PetscCall(DMRestoreGlobalVector(dm, &g));
+  }
+  PetscCall(MatCreateAIJ(comm, rank ? 0 : np * dim, nLoc, np * dim, PETSC_DETERMINE, 0, NULL, 0, NULL, Bw_.out()));
+  PetscCall(MatSetOption(Bw_, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_FALSE));
+  PetscCall(MatSetUp(Bw_));
+  PetscSection ls, gs, vs;
+  PetscFE      fe;
+  PetscInt     Nb;
+  PetscCall(DMGetLocalSection(dm, &ls));
+  PetscCall(DMGetGlobalSection(dm, &gs));
+  PetscCall(DMGetLocalSection(disc.dmVec, &vs));
+  PetscCall(DMGetField(dm, 0, NULL, (PetscObject *)&fe));
+  PetscCall(PetscFEGetDimension(fe, &Nb));
+  const PetscScalar *wm;
+  PetscCall(VecGetArrayRead(disc.wallMaskLoc, &wm));
+  int offWall = -1;
+  for (PetscInt i = 0; i < np; ++i) {
+    if (owner[i] != rank) continue;
+    const PetscInt cell = cellOf[i];
+    PetscReal      ref[3];
+    PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, &m.points[i * dim], ref));
+    PetscTabulation T;
+    PetscCall(PetscFECreateTabulation(fe, 1, 1, ref, 0, &T));
+    PetscInt *idx = NULL, nidx, offsets[3];
+    PetscCall(DMPlexGetClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
+    // wall flag per closure dof of field 0, in closure order
+    std::vector<char> wallDof;
+    {
+      PetscInt *cl = NULL, ncl;
+      PetscCall(DMPlexGetTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
+      for (PetscInt j = 0; j < ncl; ++j) {
+        PetscInt dof, off;
+        PetscCall(PetscSectionGetFieldDof(ls, cl[2 * j], 0, &dof));
+        PetscCall(PetscSectionGetOffset(vs, cl[2 * j], &off));
+        for (PetscInt k = 0; k < dof; ++k) wallDof.push_back(PetscRealPart(wm[off]) > 0.5);
+      }
+      PetscCall(DMPlexRestoreTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
+    }
+    PetscCheck((PetscInt)wallDof.size() == Nb && offsets[1] - offsets[0] == Nb, PETSC_COMM_SELF, PETSC_ERR_PLIB, "closure layout mismatch");
+    PetscReal onWall = 0, total = 0;
+    for (PetscInt c = 0; c < dim; ++c) {
+      const PetscInt row = i * dim + c;
+      for (PetscInt b = 0; b < Nb; ++b) {
+        const PetscReal v = T->T[0][b * dim + c];
+        total += PetscAbsReal(v);
+        if (!wallDof[b]) continue;
+        onWall += PetscAbsReal(v);
+        const PetscInt col = idx[offsets[0] + b];
+        if (col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
+        PetscCall(MatSetValue(Bw_, row, col, v, ADD_VALUES));
+      }
+    }
+    if (onWall < (1 - 1e-6) * total && offWall < 0) offWall = (int)i;
+    PetscCall(DMPlexRestoreClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
+    PetscCall(PetscTabulationDestroy(&T));
+  }
+  PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wm));
+  PetscCall(MatAssemblyBegin(Bw_, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(Bw_, MAT_FINAL_ASSEMBLY));
+  int gOff;
+  PetscCallMPI(MPIU_Allreduce(&offWall, &gOff, 1, MPI_INT, MPI_MAX, comm));
+  PetscCheck(gOff < 0, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall (observations must lie on the interface or in the wall)", m.path.c_str(), gOff, m.points[gOff * dim], m.points[gOff * dim + 1], dim > 2 ? ", ..." : "");
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
