@@ -1,0 +1,345 @@
+#include "ifsi/estimate.hpp"
+
+#include "ifsi/ale.hpp"
+#include "ifsi/fsi_state.hpp"
+#include "ifsi/measurement.hpp"
+#include "ifsi/mesh.hpp"
+#include "ifsi/step_system.hpp"
+
+#include <petsctao.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <unistd.h>
+
+namespace ifsi {
+
+namespace {
+
+struct EstimateOptions {
+  std::string data, dir = "ifsi-out";
+  PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
+  std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
+  PetscBool   taylor = PETSC_FALSE;
+  PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
+};
+
+PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
+{
+  char      data[PETSC_MAX_PATH_LEN] = "", dir[PETSC_MAX_PATH_LEN], var[32];
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(dir, eo.dir.c_str(), sizeof(dir)));
+  PetscCall(PetscStrncpy(var, eo.variable.c_str(), sizeof(var)));
+  PetscOptionsBegin(comm, "", "Estimation options", "ifsi");
+  PetscCall(PetscOptionsString("-data", "measurement file (HDF5: points, times, displacement[, mask, sigma])", "", data, data, sizeof(data), &set));
+  PetscCall(PetscOptionsString("-output_dir", "directory for results", "", dir, dir, sizeof(dir), NULL));
+  PetscCall(PetscOptionsReal("-E0", "initial guess of E at the first instant", "", eo.E0, &eo.E0, NULL));
+  PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
+  PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
+  PetscCall(PetscOptionsReal("-E_ref", "scale of E seen by the optimiser (default E0)", "", eo.Eref, &eo.Eref, NULL));
+  PetscCall(PetscOptionsString("-estimate_variable", "scaled (E/E_ref) or log (log(E/E_ref))", "", var, var, sizeof(var), NULL));
+  PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
+  PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
+  PetscOptionsEnd();
+  PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
+  eo.data = data, eo.dir = dir, eo.variable = var;
+  if (eo.Eref <= 0) eo.Eref = eo.E0;
+  PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
+  PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
+  PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", var);
+  PetscFunctionReturn(0);
+}
+
+// One instant's misfit and its adjoint gradient, as seen by TAO.
+struct InstantProblem {
+  StepSystem          *sys = nullptr;
+  Mat                  Bw  = nullptr;
+  PetscReal            dt = 0, Eref = 1;
+  bool                 logVar = false;
+  Vec                  w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
+  VecHandle            res, wres, rhs, lambda, tmp;
+  PetscInt             stateSolves = 0, adjointSolves = 0;
+  PetscReal            lastE = -1, lastJ = 0;
+
+  PetscReal E(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
+  PetscReal dEdx(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref; }
+
+  PetscErrorCode Setup()
+  {
+    PetscFunctionBeginUser;
+    PetscCall(VecDuplicate(data, res.out()));
+    PetscCall(VecDuplicate(data, wres.out()));
+    PetscCall(VecDuplicate(w, rhs.out()));
+    PetscCall(VecDuplicate(w, lambda.out()));
+    PetscCall(VecDuplicate(w, tmp.out()));
+    PetscFunctionReturn(0);
+  }
+  // state solve at E, misfit J
+  PetscErrorCode Misfit(PetscReal e, PetscReal *J)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(sys->Solve({e}, w));
+    ++stateSolves;
+    PetscCall(MatMult(Bw, w, res));
+    PetscCall(VecAYPX(res, dt, bPrev)); // res = bPrev + Δt B_w w
+    PetscCall(VecAXPY(res, -1.0, data));
+    PetscCall(VecPointwiseMult(wres, weight, res));
+    PetscScalar j;
+    PetscCall(VecDot(res, wres, &j));
+    *J    = 0.5 * PetscRealPart(j);
+    lastE = e;
+    lastJ = *J;
+    PetscFunctionReturn(0);
+  }
+  // adjoint gradient dJ/dE at the last Misfit point (same factorisation, transpose solve)
+  PetscErrorCode Gradient(PetscReal *g)
+  {
+    KSPConvergedReason reason;
+    PetscScalar        v;
+    PetscFunctionBeginUser;
+    PetscCall(MatMultTranspose(Bw, wres, rhs));
+    PetscCall(VecScale(rhs, dt));
+    PetscCall(KSPSolveTranspose(sys->ksp(), rhs, lambda));
+    ++adjointSolves;
+    PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
+    PetscCheck(reason >= 0, PetscObjectComm((PetscObject)w), PETSC_ERR_NOT_CONVERGED, "adjoint solve failed: %s", KSPConvergedReasons[reason]);
+    PetscCall(MatMult(sys->Mi(0), w, tmp)); // M_1 w + r_1
+    PetscCall(VecAXPY(tmp, 1.0, sys->ri(0)));
+    PetscCall(VecDot(lambda, tmp, &v));
+    *g = -PetscRealPart(v);
+    PetscFunctionReturn(0);
+  }
+};
+
+PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *ctx)
+{
+  auto              *P = static_cast<InstantProblem *>(ctx);
+  const PetscScalar *x;
+  PetscReal          xv, g;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetArrayRead(X, &x));
+  xv = PetscRealPart(x[0]); // one parameter, replicated on every rank
+  PetscCall(VecRestoreArrayRead(X, &x));
+  PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, PetscObjectComm((PetscObject)tao)));
+  PetscCall(P->Misfit(P->E(xv), f));
+  PetscCall(P->Gradient(&g));
+  PetscCall(VecSet(G, g * P->dEdx(xv)));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode VecFromArray(Vec v, const double *a)
+{
+  PetscScalar *b;
+  PetscInt     n;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetLocalSize(v, &n));
+  PetscCall(VecGetArray(v, &b));
+  for (PetscInt i = 0; i < n; ++i) b[i] = a[i]; // obs-space vectors live on rank 0
+  PetscCall(VecRestoreArray(v, &b));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) err = std::system(("mkdir -p '" + dir + "'").c_str());
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
+  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot create output directory %s", dir.c_str());
+  PetscFunctionReturn(0);
+}
+
+struct InstantResult {
+  PetscReal t, E, J, gnorm;
+  PetscInt  its, stateSolves, adjointSolves;
+};
+
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const std::vector<InstantResult> &res)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (rank) PetscFunctionReturn(0);
+  double mean = 0, var = 0;
+  for (const auto &r : res) mean += r.E / res.size();
+  for (const auto &r : res) var += (r.E - mean) * (r.E - mean) / std::max<size_t>(1, res.size() - 1);
+  const std::string tmp = path + ".tmp" + std::to_string(getpid());
+  {
+    std::ofstream f(tmp);
+    f.precision(10);
+    f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"per-instant\",\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n";
+    f << "  \"E_mean\": " << mean << ",\n  \"E_std_over_instants\": " << std::sqrt(var) << ",\n  \"instants\": [\n";
+    for (size_t k = 0; k < res.size(); ++k) {
+      const auto &r = res[k];
+      f << "    {\"t\": " << r.t << ", \"E\": " << r.E << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
+        << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
+    }
+    f << "  ]\n}\n";
+  }
+  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode RunEstimate(MPI_Comm comm)
+{
+  MeshOptions     mo;
+  Physics         ph;
+  Labels          lb;
+  EstimateOptions eo;
+  PetscMPIInt     rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCall(ReadMeshOptions(comm, mo));
+  PetscCall(ReadPhysics(comm, ph));
+  PetscCall(ReadLabels(comm, lb));
+  PetscCall(ReadEstimateOptions(comm, eo));
+
+  DMHandle mesh;
+  PetscCall(CreateMesh(comm, mo, mesh.out()));
+  Discretization disc;
+  PetscCall(CreateDiscretization(mesh, lb, disc));
+  Measurements meas;
+  PetscCall(ReadMeasurements(comm, eo.data, disc.dim, ph.T, &meas));
+  ObservationOperator obs;
+  PetscCall(obs.Setup(disc, meas));
+  StepSystem sys;
+  PetscCall(sys.Setup(disc, ph, {ConstantStiffness()}));
+  AleExtension ale;
+  PetscCall(ale.Setup(disc));
+  FsiState st;
+  PetscCall(st.Setup(disc));
+
+  // measurement instants on the time grid; others are not used (reported)
+  std::map<PetscInt, PetscInt> instantOfStep;
+  PetscInt                     offGrid = 0;
+  for (PetscInt k = 0; k < meas.nt; ++k) {
+    const PetscInt n = (PetscInt)std::llround(meas.times[k] / ph.dt);
+    if (std::abs(meas.times[k] - n * ph.dt) <= 1e-6 * ph.dt && n >= 1) instantOfStep[n] = k;
+    else ++offGrid;
+  }
+  PetscCheck(!instantOfStep.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant falls on the time grid t = n*%g", eo.data.c_str(), (double)ph.dt);
+  const PetscInt N = instantOfStep.rbegin()->first;
+
+  // observation-space vectors (rank 0 holds all entries)
+  VecHandle bPrev, dataK, weightK;
+  PetscCall(obs.CreateObservationVec(bPrev.out()));
+  PetscCall(VecDuplicate(bPrev, dataK.out()));
+  PetscCall(VecDuplicate(bPrev, weightK.out()));
+  PetscCall(VecZeroEntries(bPrev));
+  InstantProblem prob;
+  prob.sys = &sys, prob.Bw = obs.Bw(), prob.dt = ph.dt, prob.Eref = eo.Eref, prob.logVar = eo.variable == "log";
+  prob.w = st.w, prob.bPrev = bPrev, prob.data = dataK, prob.weight = weightK;
+  PetscCall(prob.Setup());
+
+  // TAO on one variable (owned by rank 0)
+  Tao       tao;
+  VecHandle x, lo, hi;
+  PetscCall(VecCreateMPI(comm, rank ? 0 : 1, 1, x.out()));
+  PetscCall(VecDuplicate(x, lo.out()));
+  PetscCall(VecDuplicate(x, hi.out()));
+  auto toX = [&](PetscReal e) { return prob.logVar ? std::log(e / eo.Eref) : e / eo.Eref; };
+  PetscCall(VecSet(lo, toX(eo.Emin)));
+  PetscCall(VecSet(hi, toX(eo.Emax)));
+  PetscCall(TaoCreate(comm, &tao));
+  PetscCall(TaoSetOptionsPrefix(tao, "inv_"));
+  PetscCall(TaoSetType(tao, TAOBLMVM));
+  PetscCall(TaoSetSolution(tao, x));
+  PetscCall(TaoSetVariableBounds(tao, lo, hi));
+  PetscCall(TaoSetObjectiveAndGradient(tao, NULL, FormObjectiveGradient, &prob));
+  PetscCall(TaoSetMaximumIterations(tao, 50));
+
+  PetscInt nDofs;
+  PetscCall(VecGetSize(st.w, &nDofs));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d points x %d instants on the time grid (%d off-grid, not used), E0 = %g, bounds [%g, %g], %s variable\n", eo.data.c_str(), (int)nDofs,
+                        (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
+  PetscReal                  E = eo.E0;
+  std::vector<InstantResult> results;
+  for (PetscInt n = 0; n < N; ++n) {
+    const PetscReal tNext = (n + 1) * ph.dt;
+    PetscCall(st.LoadAux(disc));
+    PetscCall(sys.Assemble(tNext));
+    auto it = instantOfStep.find(n + 1);
+    if (it == instantOfStep.end()) {
+      PetscCall(sys.Solve({E}, st.w)); // between instants: forward step with the last estimate
+    } else {
+      const PetscInt k = it->second;
+      std::vector<double> dk(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim), wk(meas.np * meas.dim);
+      for (PetscInt i = 0; i < meas.np; ++i)
+        for (PetscInt c = 0; c < meas.dim; ++c) wk[i * meas.dim + c] = meas.weight[k * meas.np + i];
+      PetscCall(VecFromArray(dataK, dk.data()));
+      PetscCall(VecFromArray(weightK, wk.data()));
+      if (eo.taylor && results.empty()) {
+        PetscReal J0, g0, Jh;
+        PetscCall(prob.Misfit(E, &J0));
+        PetscCall(prob.Gradient(&g0));
+        PetscCall(PetscPrintf(comm, "taylor test at E = %g: J = %.10e, dJ/dE (adjoint) = %.10e\n", (double)E, (double)J0, (double)g0));
+        PetscReal prev = -1;
+        for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+          PetscCall(prob.Misfit(E * (1 + h), &Jh));
+          const PetscReal r = PetscAbsReal(Jh - J0 - g0 * E * h);
+          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)(h * E), (double)PetscAbsReal(Jh - J0), (double)r,
+                                prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
+          prev = r;
+        }
+      }
+      prob.stateSolves = prob.adjointSolves = 0;
+      {
+        PetscScalar dn;
+        VecHandle   wd;
+        PetscCall(VecDuplicate(dataK, wd.out()));
+        PetscCall(VecPointwiseMult(wd, weightK, dataK));
+        PetscCall(VecDot(dataK, wd, &dn));
+        PetscCall(TaoSetTolerances(tao, eo.gatolRel * 0.5 * PetscRealPart(dn), 0.0, 0.0));
+        if (n == instantOfStep.begin()->first - 1) PetscCall(TaoSetFromOptions(tao)); // user's -inv_tao_* override
+      }
+      PetscCall(VecSet(x, toX(E)));
+      PetscCall(TaoSolve(tao));
+      TaoConvergedReason reason;
+      PetscInt           its;
+      PetscReal          J, gnorm, cnorm, xdiff;
+      PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
+      PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);
+      {
+        const PetscScalar *xa;
+        PetscReal          xv = 0;
+        PetscCall(VecGetArrayRead(x, &xa));
+        if (!rank) xv = PetscRealPart(xa[0]);
+        PetscCall(VecRestoreArrayRead(x, &xa));
+        PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, comm));
+        E = prob.E(xv);
+      }
+      if (prob.lastE != E) PetscCall(prob.Misfit(E, &J)); // state at the accepted estimate
+      results.push_back({tNext, E, prob.lastJ, gnorm, its, prob.stateSolves, prob.adjointSolves});
+      PetscCall(PetscPrintf(comm, "instant t = %.5f  E = %.8e  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, (double)E, (double)prob.lastJ, (double)gnorm, (int)its,
+                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
+    }
+    if (n == 0) {
+      PetscCall(CheckUnusedOptions(comm));
+      PetscCall(MakeDir(comm, eo.dir));
+    }
+    // B η^{n+1} = B η^n + Δt B_w w^{n+1}, then advance the state
+    {
+      VecHandle inc;
+      PetscCall(VecDuplicate(bPrev, inc.out()));
+      PetscCall(MatMult(obs.Bw(), st.w, inc));
+      PetscCall(VecAXPY(bPrev, ph.dt, inc));
+    }
+    PetscCall(st.Commit(disc, sys, ale, ph));
+  }
+  PetscCall(TaoDestroy(&tao));
+  double mean = 0;
+  for (const auto &r : results) mean += r.E / results.size();
+  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, results));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: mean E over %d instants = %.8e; wrote %s/estimate.json\n", (int)results.size(), mean, eo.dir.c_str()));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
