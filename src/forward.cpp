@@ -75,6 +75,8 @@ PetscErrorCode RunForward(MPI_Comm comm)
   PetscCall(ReadPhysics(comm, ph));
   PetscCall(ReadLabels(comm, lb));
   PetscCall(ReadRunOptions(comm, ro));
+  SyntheticOptions syn;
+  PetscCall(ReadSyntheticOptions(comm, syn));
 
   DMHandle mesh;
   PetscCall(CreateMesh(comm, mo, mesh.out()));
@@ -157,6 +159,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     }
   }
   PetscCall(rec.Write(obsPath, attrs));
+  if (!syn.path.empty()) PetscCall(rec.WriteSynthetic(syn, attrs));
   {
     PetscMPIInt rank;
     PetscCallMPI(MPI_Comm_rank(comm, &rank));

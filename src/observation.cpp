@@ -4,6 +4,8 @@
 #include <petscsf.h>
 
 #include <algorithm>
+#include <map>
+#include <random>
 #include <cmath>
 #include <cstdio>
 #include <numeric>
@@ -208,6 +210,79 @@ PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vect
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode ReadSyntheticOptions(MPI_Comm comm, SyntheticOptions &so)
+{
+  char path[PETSC_MAX_PATH_LEN] = "", type[32], scale[32];
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(type, so.type.c_str(), sizeof(type)));
+  PetscCall(PetscStrncpy(scale, so.scale.c_str(), sizeof(scale)));
+  PetscOptionsBegin(comm, "", "Synthetic measurements", "ifsi");
+  PetscCall(PetscOptionsString("-synthetic_data", "write noisy, subsampled measurements to FILE", "", path, path, sizeof(path), NULL));
+  PetscCall(PetscOptionsReal("-noise_level", "noise level P (fraction of the maximum displacement)", "", so.level, &so.level, NULL));
+  PetscCall(PetscOptionsString("-noise_type", "uniform (P M U(-1/2,1/2)) or gaussian (P M N(0,1))", "", type, type, sizeof(type), NULL));
+  PetscCall(PetscOptionsString("-noise_scale", "M per instant or global (space and time)", "", scale, scale, sizeof(scale), NULL));
+  PetscCall(PetscOptionsInt("-noise_seed", "random seed", "", so.seed, &so.seed, NULL));
+  PetscCall(PetscOptionsInt("-sample_points", "keep every p-th point along each wall", "", so.p, &so.p, NULL));
+  PetscCall(PetscOptionsInt("-sample_steps", "keep every q-th instant", "", so.q, &so.q, NULL));
+  PetscOptionsEnd();
+  so.path = path, so.type = type, so.scale = scale;
+  PetscCheck(so.level >= 0 && std::isfinite(so.level), comm, PETSC_ERR_USER_INPUT, "-noise_level must be >= 0");
+  PetscCheck(so.type == "uniform" || so.type == "gaussian", comm, PETSC_ERR_USER_INPUT, "-noise_type must be uniform or gaussian (got %s)", type);
+  PetscCheck(so.scale == "instant" || so.scale == "global", comm, PETSC_ERR_USER_INPUT, "-noise_scale must be instant or global (got %s)", scale);
+  PetscCheck(so.p >= 1 && so.q >= 1, comm, PETSC_ERR_USER_INPUT, "-sample_points and -sample_steps must be >= 1");
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::WriteSynthetic(const SyntheticOptions &so, const std::vector<std::pair<std::string, double>> &attrs) const
+{
+  PetscMPIInt rank;
+  int         failed = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank) {
+    const PetscInt D = dim_, nt = (PetscInt)times_.size();
+    // every p-th point along each wall: walls = groups of the normal's last component sign
+    std::vector<PetscInt> keep;
+    std::map<int, PetscInt> count;
+    for (PetscInt i = 0; i < np_; ++i) {
+      const double nz  = normals_[i * D + D - 1];
+      const int    grp = nz > 1e-8 ? 1 : (nz < -1e-8 ? -1 : 0);
+      if (count[grp]++ % so.p == 0) keep.push_back(i);
+    }
+    std::vector<double> pts, nrm, t, disp, sigma;
+    for (PetscInt i : keep)
+      for (PetscInt d = 0; d < D; ++d) pts.push_back(points_[i * D + d]), nrm.push_back(normals_[i * D + d]);
+    double Mglobal = 0;
+    for (double v : data_) Mglobal = std::max(Mglobal, std::abs(v));
+    std::mt19937_64                        gen((unsigned long long)so.seed);
+    std::uniform_real_distribution<double> U(-0.5, 0.5);
+    std::normal_distribution<double>       G(0.0, 1.0);
+    for (PetscInt k = so.q - 1; k < nt; k += so.q) {
+      double M = Mglobal;
+      if (so.scale == "instant") {
+        M = 0;
+        for (PetscInt i = 0; i < np_ * D; ++i) M = std::max(M, std::abs(data_[k * np_ * D + i]));
+      }
+      t.push_back(times_[k]);
+      for (PetscInt i : keep) {
+        for (PetscInt d = 0; d < D; ++d) disp.push_back(data_[(k * np_ + i) * D + d] + so.level * M * (so.type == "uniform" ? U(gen) : G(gen)));
+        sigma.push_back(so.level * M * (so.type == "uniform" ? 1.0 / std::sqrt(12.0) : 1.0));
+      }
+    }
+    std::vector<std::pair<std::string, double>> a(attrs);
+    a.push_back({"noise_level", so.level});
+    a.push_back({"noise_seed", (double)so.seed});
+    a.push_back({"sample_points", (double)so.p});
+    a.push_back({"sample_steps", (double)so.q});
+    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+    failed = WriteObservationFile(so.path, D, pts, nrm, t, disp, a, so.level > 0 ? &sigma : nullptr) != 0;
+    PetscCall(PetscPopErrorHandler());
+  }
+  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
+  PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot write %s", so.path.c_str());
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMax)
 {
   PetscMPIInt rank;
@@ -252,7 +327,7 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
 }
 
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
-                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs)
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma)
 {
   PetscFunctionBeginUser;
   const std::string tmp = path + ".tmp" + std::to_string(getpid());
@@ -273,6 +348,10 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   if (!normals.empty()) st |= write("normals", 2, d2, normals.data());
   st |= write("times", 1, d1, times.data());
   st |= write("displacement", 3, d3, disp.data());
+  if (sigma) {
+    hsize_t ds[2] = {nt, np};
+    st |= write("sigma", 2, ds, sigma->data());
+  }
   for (const auto &a : attrs) {
     hid_t sp = H5Screate(H5S_SCALAR);
     hid_t at = H5Acreate2(f, a.first.c_str(), H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);

@@ -11,6 +11,18 @@
 
 namespace ifsi {
 
+// Synthetic measurements from a forward run (paper §5): η_meas = η + P·M·U(−½, ½) per component
+// (or P·M·N(0, 1)), M = max |η| over the points at each instant ("instant") or over all
+// instants ("global"); every p-th point along each wall and every q-th instant; seeded.
+struct SyntheticOptions {
+  std::string path;             // -synthetic_data FILE ("" = none)
+  PetscReal   level = 0;        // -noise_level P (fraction)
+  std::string type  = "uniform"; // -noise_type uniform|gaussian
+  std::string scale = "instant"; // -noise_scale instant|global
+  PetscInt    seed = 1, p = 1, q = 1; // -noise_seed, -sample_points p, -sample_steps q
+};
+PetscErrorCode ReadSyntheticOptions(MPI_Comm comm, SyntheticOptions &so);
+
 class InterfaceRecorder {
 public:
   PetscErrorCode Setup(Discretization &disc);
@@ -20,6 +32,8 @@ public:
   PetscErrorCode Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const;
   // Restart: take back the instants t <= tMax recorded in an earlier file of the same run.
   PetscErrorCode Restore(const std::string &path, PetscReal tMax);
+  // Write synthetic measurements (rank 0) from everything recorded.
+  PetscErrorCode WriteSynthetic(const SyntheticOptions &so, const std::vector<std::pair<std::string, double>> &attrs) const;
   PetscInt numPoints() const { return np_; }
   const std::vector<double> &lastDisplacement() const { return last_; } // rank 0: Np×d
 
@@ -35,6 +49,6 @@ private:
 
 // HDF5 helpers shared by the writers
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
-                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs);
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma = nullptr);
 
 } // namespace ifsi
