@@ -121,8 +121,10 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   const PetscScalar *x;
   PetscReal          xv, g;
   PetscFunctionBeginUser;
+  PetscMPIInt        rank;
+  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)tao), &rank));
   PetscCall(VecGetArrayRead(X, &x));
-  xv = PetscRealPart(x[0]); // one parameter, replicated on every rank
+  xv = rank ? 0.0 : PetscRealPart(x[0]); // the one parameter lives on rank 0
   PetscCall(VecRestoreArrayRead(X, &x));
   PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, PetscObjectComm((PetscObject)tao)));
   PetscCall(P->Misfit(P->E(xv), f));

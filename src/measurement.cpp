@@ -148,6 +148,36 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
   std::vector<PetscMPIInt> mine(np), owner(np);
   for (PetscInt i = 0; i < np; ++i) mine[i] = cellOf[i] >= 0 ? rank : PETSC_MPI_INT_MAX;
   PetscCallMPI(MPIU_Allreduce(mine.data(), owner.data(), (PetscMPIInt)np, MPI_INT, MPI_MIN, comm));
+  // points on a face between ranks can be missed by both (rounding in the inside test): take the
+  // local cell with the smallest barycentric violation, the best over ranks, if it is ~0
+  {
+    PetscInt cStart, cEnd;
+    PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
+    for (PetscInt i = 0; i < np; ++i) {
+      if (owner[i] != PETSC_MPI_INT_MAX) continue;
+      struct {
+        double v;
+        int    r;
+      } best = {1e300, rank}, gbest;
+      PetscInt bestCell = -1;
+      for (PetscInt c = cStart; c < cEnd; ++c) {
+        PetscReal ref[3], lam0 = 1, viol = 0;
+        PetscCall(DMPlexCoordinatesToReference(dm, c, 1, &m.points[i * dim], ref));
+        for (PetscInt d = 0; d < dim; ++d) {
+          const PetscReal l = 0.5 * (ref[d] + 1);
+          lam0 -= l;
+          viol = PetscMax(viol, -l);
+        }
+        viol = PetscMax(viol, -lam0);
+        if (viol < best.v) best.v = viol, bestCell = c;
+      }
+      PetscCallMPI(MPIU_Allreduce(&best, &gbest, 1, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+      if (gbest.v < 1e-8) {
+        owner[i] = gbest.r;
+        if (gbest.r == rank) cellOf[i] = bestCell;
+      }
+    }
+  }
   for (PetscInt i = 0; i < np; ++i)
     PetscCheck(owner[i] != PETSC_MPI_INT_MAX, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) lies outside the mesh", m.path.c_str(), (int)i, m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "");
 

@@ -1,0 +1,81 @@
+#!/usr/bin/python3
+"""ifsi estimate on the 2D pipe (2 ranks):
+- Taylor test of the adjoint gradient: remainder |J(E+h) − J(E) − h dJ/dE| = O(h²);
+- consistency ("inverse crime"): noise-free data made on the inversion's own mesh give E to
+  better than 0.01 % at every instant from E0 = 1e4 and 1e7;
+- bad bounds and bad measurement files give one clear error line and a non-zero exit."""
+import json
+import shutil
+
+import h5py
+import numpy as np
+from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+import subprocess
+
+E_true = 1.3e6
+base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
+
+
+def estimate(args, ranks=2, check_rc=True):
+    cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none", BIN, "estimate"] + base + [str(a) for a in args]
+    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if check_rc and p.returncode:
+        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
+    return p.returncode, p.stdout, p.stderr
+
+
+data_dir = outdir("data")
+run(base + ["-output_fields", 0, "-output_dir", data_dir], ranks=2)
+data = f"{data_dir}/interface.h5"
+
+# Taylor test
+_, so, _ = estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", outdir("est"), "-taylor_test"])
+rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+print("Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
+check(len(rates) >= 3 and min(rates) > 1.9, "adjoint gradient: Taylor remainder O(h^2)")
+
+# consistency from far initial guesses
+for E0 in (1e4, 1e7):
+    out = outdir("est")
+    estimate(["-data", data, "-E0", E0, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out])
+    with open(f"{out}/estimate.json") as f:
+        s = json.load(f)
+    errs = [abs(i["E"] / E_true - 1) for i in s["instants"]]
+    its = [i["iterations"] for i in s["instants"]]
+    print(f"E0 = {E0:g}: max rel. error {max(errs):.2e} over {len(errs)} instants, iterations {its}")
+    check(len(errs) == 10 and max(errs) < 1e-4, f"E0 = {E0:g}: E recovered to better than 0.01% at every instant")
+
+# bad input
+bad_dir = outdir("bad")
+def variant(name, fn):
+    path = f"{bad_dir}/{name}.h5"
+    shutil.copy(data, path)
+    with h5py.File(path, "r+") as f:
+        fn(f)
+    return path
+
+def nan_disp(f):
+    d = f["displacement"][...]; d[3, 5, 1] = np.nan; f["displacement"][...] = d
+def late_time(f):
+    t = f["times"][...]; t[-1] = 1.0; f["times"][...] = t
+def off_wall(f):
+    p = f["points"][...]; p[7] = [3.0, 0.0]; f["points"][...] = p
+def wrong_dim(f):
+    d = f["displacement"][...]; del f["displacement"]; f["displacement"] = d[:, :, :1]
+
+cases = [
+    ("E_min >= E_max", ["-data", data, "-E_min", 1e7, "-E_max", 1e6], "0 < -E_min < -E_max"),
+    ("E_min <= 0", ["-data", data, "-E_min", 0, "-E_max", 1e6], "0 < -E_min < -E_max"),
+    ("E0 outside the bounds", ["-data", data, "-E0", 1e9, "-E_min", 1e3, "-E_max", 1e8], "outside [-E_min, -E_max]"),
+    ("missing measurement file", ["-data", f"{bad_dir}/none.h5"], "cannot open measurement file"),
+    ("NaN in the data", ["-data", variant("nan", nan_disp)], "is not finite"),
+    ("time outside the run", ["-data", variant("late", late_time)], "lies outside the run"),
+    ("point off the wall", ["-data", variant("off", off_wall)], "is not on the wall"),
+    ("wrong displacement shape", ["-data", variant("dim", wrong_dim)], "expected"),
+]
+for what, args, msg in cases:
+    rc, so, se = estimate(args + ["-output_dir", f"{bad_dir}/out"], check_rc=False)
+    lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    ok = rc != 0 and len(lines) == 1 and msg in lines[0] and "Caught signal" not in se
+    check(ok, f"{what}: " + (lines[0] if lines else se[-300:]))
+finish()
