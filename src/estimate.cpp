@@ -68,6 +68,30 @@ struct InstantProblem {
   PetscReal E(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
   PetscReal dEdx(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref; }
 
+  // Gauss–Newton (Laplace) standard deviation of E at the last Misfit point: S = ∂res/∂E =
+  // Δt B_w ∂w/∂E with M ∂w/∂E = −(M_1 w + r_1) (one more back-substitution with the same
+  // factors); var E = σ² / (Sᵀ W S), σ² = 1 when W holds 1/σ² from the data, else the residual
+  // variance 2J/(n_obs − 1).
+  PetscErrorCode LaplaceStd(bool haveSigma, PetscInt nObs, PetscReal *std)
+  {
+    PetscScalar sws;
+    VecHandle   S, WS;
+    PetscFunctionBeginUser;
+    PetscCall(MatMult(sys->Mi(0), w, tmp));
+    PetscCall(VecAXPY(tmp, 1.0, sys->ri(0)));
+    PetscCall(VecScale(tmp, -1.0));
+    PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
+    PetscCall(VecDuplicate(res, S.out()));
+    PetscCall(VecDuplicate(res, WS.out()));
+    PetscCall(MatMult(Bw, lambda, S));
+    PetscCall(VecScale(S, dt));
+    PetscCall(VecPointwiseMult(WS, weight, S));
+    PetscCall(VecDot(S, WS, &sws));
+    const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - 1);
+    *std                   = PetscRealPart(sws) > 0 ? std::sqrt(sigma2 / PetscRealPart(sws)) : INFINITY;
+    PetscFunctionReturn(0);
+  }
+
   PetscErrorCode Setup()
   {
     PetscFunctionBeginUser;
@@ -158,7 +182,7 @@ PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
 }
 
 struct InstantResult {
-  PetscReal t, E, J, gnorm;
+  PetscReal t, E, J, gnorm, std;
   PetscInt  its, stateSolves, adjointSolves;
 };
 
@@ -179,7 +203,7 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
     f << "  \"E_mean\": " << mean << ",\n  \"E_std_over_instants\": " << std::sqrt(var) << ",\n  \"instants\": [\n";
     for (size_t k = 0; k < res.size(); ++k) {
       const auto &r = res[k];
-      f << "    {\"t\": " << r.t << ", \"E\": " << r.E << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
+      f << "    {\"t\": " << r.t << ", \"E\": " << r.E << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"laplace_std\": " << r.std << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
         << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
     }
     f << "  ]\n}\n";
@@ -319,9 +343,13 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
         E = prob.E(xv);
       }
       if (prob.lastE != E) PetscCall(prob.Misfit(E, &J)); // state at the accepted estimate
-      results.push_back({tNext, E, prob.lastJ, gnorm, its, prob.stateSolves, prob.adjointSolves});
-      PetscCall(PetscPrintf(comm, "instant t = %.5f  E = %.8e  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, (double)E, (double)prob.lastJ, (double)gnorm, (int)its,
-                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
+      PetscReal std;
+      PetscInt  nObs = 0;
+      for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
+      PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, &std));
+      results.push_back({tNext, E, prob.lastJ, gnorm, std, its, prob.stateSolves, prob.adjointSolves});
+      PetscCall(PetscPrintf(comm, "instant t = %.5f  E = %.8e +- %.2e  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, (double)E, (double)std, (double)prob.lastJ,
+                            (double)gnorm, (int)its, (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
     }
     if (n == 0) {
       PetscCall(CheckUnusedOptions(comm));

@@ -50,6 +50,7 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
       std::vector<double>  mask, sigma;
       int                  sp = ReadDataset(f, "points", 2, dp, m->points), st = ReadDataset(f, "times", 1, dt, m->times), sd = ReadDataset(f, "displacement", 3, dd, m->disp);
       int                  smk = ReadDataset(f, "mask", 2, dmk, mask), ssg = ReadDataset(f, "sigma", 2, dsg, sigma);
+      m->hasSigma              = ssg == 0;
       H5Fclose(f);
       if (sp || st || sd)
         snprintf(msg, sizeof(msg), "%s: need datasets points (Np x d), times (Nt), displacement (Nt x Np x d)%s%s%s", path.c_str(), sp ? " [points missing or not 2-D]" : "", st ? " [times missing or not 1-D]" : "",
@@ -92,9 +93,9 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
   }
   PetscCallMPI(MPI_Bcast(msg, sizeof(msg), MPI_CHAR, 0, comm));
   PetscCheck(!msg[0], comm, PETSC_ERR_USER_INPUT, "%s", msg);
-  PetscInt sz[2] = {m->np, m->nt};
-  PetscCallMPI(MPI_Bcast(sz, 2, MPIU_INT, 0, comm));
-  m->np = sz[0], m->nt = sz[1];
+  PetscInt sz[3] = {m->np, m->nt, m->hasSigma ? 1 : 0};
+  PetscCallMPI(MPI_Bcast(sz, 3, MPIU_INT, 0, comm));
+  m->np = sz[0], m->nt = sz[1], m->hasSigma = sz[2] != 0;
   m->points.resize(m->np * dim);
   m->times.resize(m->nt);
   m->disp.resize(m->nt * m->np * dim);

@@ -20,6 +20,7 @@ struct Measurements {
   PetscInt            dim = 0, np = 0, nt = 0;
   std::vector<double> points, times, disp, weight; // weight = mask / sigma² (Nt×Np), 1 by default
   std::string         path;
+  bool                hasSigma = false; // weights include 1/σ² from the file
 };
 
 // Read and validate (dimension, shapes, NaN/Inf, mask/sigma values, times within (0, T]).
