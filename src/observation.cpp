@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <map>
 #include <random>
+#include <sstream>
 #include <cmath>
 #include <cstdio>
 #include <numeric>
@@ -218,15 +219,27 @@ PetscErrorCode ReadSyntheticOptions(MPI_Comm comm, SyntheticOptions &so)
   PetscCall(PetscStrncpy(scale, so.scale.c_str(), sizeof(scale)));
   PetscOptionsBegin(comm, "", "Synthetic measurements", "ifsi");
   PetscCall(PetscOptionsString("-synthetic_data", "write noisy, subsampled measurements to FILE", "", path, path, sizeof(path), NULL));
-  PetscCall(PetscOptionsReal("-noise_level", "noise level P (fraction of the maximum displacement)", "", so.level, &so.level, NULL));
+  {
+    PetscReal lv[64];
+    PetscInt  n = 64;
+    PetscBool set;
+    PetscCall(PetscOptionsRealArray("-noise_level", "noise level(s) P (fraction of the maximum displacement)", "", lv, &n, &set));
+    if (set) so.levels.assign(lv, lv + n);
+  }
   PetscCall(PetscOptionsString("-noise_type", "uniform (P M U(-1/2,1/2)) or gaussian (P M N(0,1))", "", type, type, sizeof(type), NULL));
   PetscCall(PetscOptionsString("-noise_scale", "M per instant or global (space and time)", "", scale, scale, sizeof(scale), NULL));
-  PetscCall(PetscOptionsInt("-noise_seed", "random seed", "", so.seed, &so.seed, NULL));
+  {
+    PetscInt  sd[64], n = 64;
+    PetscBool set;
+    PetscCall(PetscOptionsIntArray("-noise_seed", "random seed(s)", "", sd, &n, &set));
+    if (set) so.seeds.assign(sd, sd + n);
+  }
   PetscCall(PetscOptionsInt("-sample_points", "keep every p-th point along each wall", "", so.p, &so.p, NULL));
   PetscCall(PetscOptionsInt("-sample_steps", "keep every q-th instant", "", so.q, &so.q, NULL));
   PetscOptionsEnd();
   so.path = path, so.type = type, so.scale = scale;
-  PetscCheck(so.level >= 0 && std::isfinite(so.level), comm, PETSC_ERR_USER_INPUT, "-noise_level must be >= 0");
+  for (PetscReal l : so.levels) PetscCheck(l >= 0 && std::isfinite(l), comm, PETSC_ERR_USER_INPUT, "-noise_level must be >= 0");
+  PetscCheck(!so.levels.empty() && !so.seeds.empty(), comm, PETSC_ERR_USER_INPUT, "-noise_level and -noise_seed need at least one value");
   PetscCheck(so.type == "uniform" || so.type == "gaussian", comm, PETSC_ERR_USER_INPUT, "-noise_type must be uniform or gaussian (got %s)", type);
   PetscCheck(so.scale == "instant" || so.scale == "global", comm, PETSC_ERR_USER_INPUT, "-noise_scale must be instant or global (got %s)", scale);
   PetscCheck(so.p >= 1 && so.q >= 1, comm, PETSC_ERR_USER_INPUT, "-sample_points and -sample_steps must be >= 1");
@@ -249,34 +262,46 @@ PetscErrorCode InterfaceRecorder::WriteSynthetic(const SyntheticOptions &so, con
       const int    grp = nz > 1e-8 ? 1 : (nz < -1e-8 ? -1 : 0);
       if (count[grp]++ % so.p == 0) keep.push_back(i);
     }
-    std::vector<double> pts, nrm, t, disp, sigma;
+    std::vector<double> pts, nrm;
     for (PetscInt i : keep)
       for (PetscInt d = 0; d < D; ++d) pts.push_back(points_[i * D + d]), nrm.push_back(normals_[i * D + d]);
     double Mglobal = 0;
     for (double v : data_) Mglobal = std::max(Mglobal, std::abs(v));
-    std::mt19937_64                        gen((unsigned long long)so.seed);
-    std::uniform_real_distribution<double> U(-0.5, 0.5);
-    std::normal_distribution<double>       G(0.0, 1.0);
-    for (PetscInt k = so.q - 1; k < nt; k += so.q) {
-      double M = Mglobal;
-      if (so.scale == "instant") {
-        M = 0;
-        for (PetscInt i = 0; i < np_ * D; ++i) M = std::max(M, std::abs(data_[k * np_ * D + i]));
+    const bool many = so.levels.size() * so.seeds.size() > 1;
+    for (PetscReal level : so.levels)
+      for (PetscInt seed : so.seeds) {
+        std::vector<double>                    t, disp, sigma;
+        std::mt19937_64                        gen((unsigned long long)seed);
+        std::uniform_real_distribution<double> U(-0.5, 0.5);
+        std::normal_distribution<double>       G(0.0, 1.0);
+        for (PetscInt k = so.q - 1; k < nt; k += so.q) {
+          double M = Mglobal;
+          if (so.scale == "instant") {
+            M = 0;
+            for (PetscInt i = 0; i < np_ * D; ++i) M = std::max(M, std::abs(data_[k * np_ * D + i]));
+          }
+          t.push_back(times_[k]);
+          for (PetscInt i : keep) {
+            for (PetscInt d = 0; d < D; ++d) disp.push_back(data_[(k * np_ + i) * D + d] + level * M * (so.type == "uniform" ? U(gen) : G(gen)));
+            sigma.push_back(level * M * (so.type == "uniform" ? 1.0 / std::sqrt(12.0) : 1.0));
+          }
+        }
+        std::vector<std::pair<std::string, double>> a(attrs);
+        a.push_back({"noise_level", level});
+        a.push_back({"noise_seed", (double)seed});
+        a.push_back({"sample_points", (double)so.p});
+        a.push_back({"sample_steps", (double)so.q});
+        std::string path = so.path;
+        if (many) { // <stem>_P<level>_s<seed>.h5
+          std::ostringstream suffix;
+          suffix << "_P" << level << "_s" << seed;
+          const size_t dot = path.rfind(".h5");
+          path             = dot == std::string::npos ? path + suffix.str() : path.substr(0, dot) + suffix.str() + ".h5";
+        }
+        PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+        failed |= WriteObservationFile(path, D, pts, nrm, t, disp, a, level > 0 ? &sigma : nullptr) != 0;
+        PetscCall(PetscPopErrorHandler());
       }
-      t.push_back(times_[k]);
-      for (PetscInt i : keep) {
-        for (PetscInt d = 0; d < D; ++d) disp.push_back(data_[(k * np_ + i) * D + d] + so.level * M * (so.type == "uniform" ? U(gen) : G(gen)));
-        sigma.push_back(so.level * M * (so.type == "uniform" ? 1.0 / std::sqrt(12.0) : 1.0));
-      }
-    }
-    std::vector<std::pair<std::string, double>> a(attrs);
-    a.push_back({"noise_level", so.level});
-    a.push_back({"noise_seed", (double)so.seed});
-    a.push_back({"sample_points", (double)so.p});
-    a.push_back({"sample_steps", (double)so.q});
-    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-    failed = WriteObservationFile(so.path, D, pts, nrm, t, disp, a, so.level > 0 ? &sigma : nullptr) != 0;
-    PetscCall(PetscPopErrorHandler());
   }
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
   PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot write %s", so.path.c_str());

@@ -16,10 +16,11 @@ namespace ifsi {
 // instants ("global"); every p-th point along each wall and every q-th instant; seeded.
 struct SyntheticOptions {
   std::string path;             // -synthetic_data FILE ("" = none)
-  PetscReal   level = 0;        // -noise_level P (fraction)
+  std::vector<PetscReal> levels = {0}; // -noise_level P[,P2,...] (fraction)
   std::string type  = "uniform"; // -noise_type uniform|gaussian
   std::string scale = "instant"; // -noise_scale instant|global
-  PetscInt    seed = 1, p = 1, q = 1; // -noise_seed, -sample_points p, -sample_steps q
+  std::vector<PetscInt>  seeds  = {1}; // -noise_seed s[,s2,...]: one file per (level, seed) if several
+  PetscInt    p = 1, q = 1;     // -sample_points p, -sample_steps q
 };
 PetscErrorCode ReadSyntheticOptions(MPI_Comm comm, SyntheticOptions &so);
 
