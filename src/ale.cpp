@@ -73,8 +73,7 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
       IS              faces;
       const PetscInt *f;
       PetscInt        nf;
-      PetscCall(DMLabelGetStratumIS(lab.label, lab.value, &faces));
-      if (!faces) continue;
+      PetscCall(GetLabelFaces(dm, lab, &faces));
       PetscCall(ISGetLocalSize(faces, &nf));
       PetscCall(ISGetIndices(faces, &f));
       for (PetscInt i = 0; i < nf; ++i) {
@@ -202,7 +201,7 @@ PetscErrorCode GeometryMonitor::Setup(Discretization &disc)
     PetscCall(DMCreateLabel(dmGeo_, "ifsi_iface_wall_first"));
     PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_fluid_first", &fluidFirst_));
     PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_wall_first", &wallFirst_));
-    PetscCall(DMLabelGetStratumIS(disc.interface.label, disc.interface.value, &faces));
+    PetscCall(GetLabelFaces(dmGeo_, disc.interface, &faces));
     if (faces) {
       PetscCall(ISGetLocalSize(faces, &nf));
       PetscCall(ISGetIndices(faces, &f));

@@ -4,6 +4,7 @@
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/measurement.hpp"
 #include "ifsi/mesh.hpp"
+#include "ifsi/observation.hpp"
 #include "ifsi/step_system.hpp"
 
 #include <petsctao.h>
@@ -139,6 +140,32 @@ struct InstantProblem {
   }
 };
 
+// E after each optimiser iteration (for the convergence-history figure, paper Fig. 5.1)
+struct History {
+  InstantProblem        *prob = nullptr;
+  bool                   active = false;
+  std::vector<PetscReal> E;
+};
+
+PetscErrorCode HistoryMonitor(Tao tao, void *ctx)
+{
+  auto              *h = static_cast<History *>(ctx);
+  Vec                X;
+  const PetscScalar *x;
+  PetscReal          xv = 0;
+  PetscMPIInt        rank;
+  PetscFunctionBeginUser;
+  if (!h->active) PetscFunctionReturn(0);
+  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)tao), &rank));
+  PetscCall(TaoGetSolution(tao, &X));
+  PetscCall(VecGetArrayRead(X, &x));
+  if (!rank) xv = PetscRealPart(x[0]);
+  PetscCall(VecRestoreArrayRead(X, &x));
+  PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, PetscObjectComm((PetscObject)tao)));
+  h->E.push_back(h->prob->E(xv));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *ctx)
 {
   auto              *P = static_cast<InstantProblem *>(ctx);
@@ -186,7 +213,7 @@ struct InstantResult {
   PetscInt  its, stateSolves, adjointSolves;
 };
 
-PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const std::vector<InstantResult> &res)
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const std::vector<InstantResult> &res, const std::vector<PetscReal> &history)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
@@ -200,7 +227,9 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
     std::ofstream f(tmp);
     f.precision(10);
     f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"per-instant\",\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n";
-    f << "  \"E_mean\": " << mean << ",\n  \"E_std_over_instants\": " << std::sqrt(var) << ",\n  \"instants\": [\n";
+    f << "  \"E_mean\": " << mean << ",\n  \"E_std_over_instants\": " << std::sqrt(var) << ",\n  \"first_instant_history\": [";
+    for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << history[i];
+    f << "],\n  \"instants\": [\n";
     for (size_t k = 0; k < res.size(); ++k) {
       const auto &r = res[k];
       f << "    {\"t\": " << r.t << ", \"E\": " << r.E << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"laplace_std\": " << r.std << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
@@ -281,6 +310,9 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscCall(TaoSetVariableBounds(tao, lo, hi));
   PetscCall(TaoSetObjectiveAndGradient(tao, NULL, FormObjectiveGradient, &prob));
   PetscCall(TaoSetMaximumIterations(tao, 50));
+  History hist;
+  hist.prob = &prob;
+  PetscCall(TaoSetMonitor(tao, HistoryMonitor, &hist, NULL));
 
   PetscInt nDofs;
   PetscCall(VecGetSize(st.w, &nDofs));
@@ -288,6 +320,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
                         (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
   PetscReal                  E = eo.E0;
   std::vector<InstantResult> results;
+  std::vector<double>        fit, fitTimes; // B η at the measurement instants (rank 0)
   for (PetscInt n = 0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
     PetscCall(st.LoadAux(disc));
@@ -327,6 +360,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
         if (n == instantOfStep.begin()->first - 1) PetscCall(TaoSetFromOptions(tao)); // user's -inv_tao_* override
       }
       PetscCall(VecSet(x, toX(E)));
+      hist.active = results.empty();
       PetscCall(TaoSolve(tao));
       TaoConvergedReason reason;
       PetscInt           its;
@@ -362,12 +396,23 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       PetscCall(MatMult(obs.Bw(), st.w, inc));
       PetscCall(VecAXPY(bPrev, ph.dt, inc));
     }
+    if (it != instantOfStep.end()) { // the model's displacement at the points, for fit.h5
+      const PetscScalar *b;
+      PetscInt           nb;
+      PetscCall(VecGetLocalSize(bPrev, &nb));
+      PetscCall(VecGetArrayRead(bPrev, &b));
+      for (PetscInt i = 0; i < nb; ++i) fit.push_back(PetscRealPart(b[i]));
+      PetscCall(VecRestoreArrayRead(bPrev, &b));
+      fitTimes.push_back(tNext);
+    }
     PetscCall(st.Commit(disc, sys, ale, ph));
   }
   PetscCall(TaoDestroy(&tao));
   double mean = 0;
   for (const auto &r : results) mean += r.E / results.size();
-  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, results));
+  // the fitted displacement at the data points, in the observation format (normals from the data)
+  if (!rank) PetscCall(WriteObservationFile(eo.dir + "/fit.h5", disc.dim, meas.points, meas.normals, fitTimes, fit, {{"E_mean", mean}}));
+  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, results, hist.E));
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean E over %d instants = %.8e; wrote %s/estimate.json\n", (int)results.size(), mean, eo.dir.c_str()));
   PetscFunctionReturn(0);
 }

@@ -50,6 +50,8 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
       std::vector<double>  mask, sigma;
       int                  sp = ReadDataset(f, "points", 2, dp, m->points), st = ReadDataset(f, "times", 1, dt, m->times), sd = ReadDataset(f, "displacement", 3, dd, m->disp);
       int                  smk = ReadDataset(f, "mask", 2, dmk, mask), ssg = ReadDataset(f, "sigma", 2, dsg, sigma);
+      std::vector<hsize_t> dn;
+      if (ReadDataset(f, "normals", 2, dn, m->normals) != 0 || dn[0] != dp[0] || dn[1] != dp[1]) m->normals.clear();
       m->hasSigma              = ssg == 0;
       H5Fclose(f);
       if (sp || st || sd)

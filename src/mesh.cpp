@@ -211,4 +211,25 @@ PetscErrorCode GetRequiredLabel(DM dm, const std::string &name, const std::strin
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode GetLabelFaces(DM dm, const LabelRef &ref, IS *faces)
+{
+  IS       pts;
+  PetscInt fStart, fEnd, n = 0;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetHeightStratum(dm, 1, &fStart, &fEnd));
+  PetscCall(DMLabelGetStratumIS(ref.label, ref.value, &pts));
+  std::vector<PetscInt> f;
+  if (pts) {
+    const PetscInt *p;
+    PetscCall(ISGetLocalSize(pts, &n));
+    PetscCall(ISGetIndices(pts, &p));
+    for (PetscInt i = 0; i < n; ++i)
+      if (p[i] >= fStart && p[i] < fEnd) f.push_back(p[i]);
+    PetscCall(ISRestoreIndices(pts, &p));
+    PetscCall(ISDestroy(&pts));
+  }
+  PetscCall(ISCreateGeneral(PETSC_COMM_SELF, (PetscInt)f.size(), f.data(), PETSC_COPY_VALUES, faces));
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi

@@ -38,7 +38,7 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
   std::vector<PetscReal> nrm((pEnd - pStart) * dim_, 0.0), nrmRoot;
   std::vector<char>      onIface(pEnd - pStart, 0);
   IS                     faces;
-  PetscCall(DMLabelGetStratumIS(disc.interface.label, disc.interface.value, &faces));
+  PetscCall(GetLabelFaces(dm, disc.interface, &faces));
   if (faces) {
     const PetscInt *f;
     PetscInt        nf;

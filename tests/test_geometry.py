@@ -27,4 +27,16 @@ check(dvmax > 1e-3, "the wall moves (volume changes)")
 check(worst < 1e-10 * max(dvmax, 1.0) + 1e-12, "fluid volume change equals the interface flux")
 check(inverted == 0.0, "no inverted fluid cells")
 check(max(jac) < 1e-10, "residual and Jacobian kernels consistent")
+
+# after -dm_refine the face labels also hold the new vertices: faces must still be found right
+import numpy as np
+from ifsi_testlib import read_interface
+out = outdir("geometry-refined")
+_, so, _ = run(["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-dm_refine", 1, "-T", 0.003,
+                "-monitor_geometry", "-output_fields", 0, "-output_dir", out], ranks=2)
+mis = [abs(float(re.search(rf"mismatch = {num}", l).group(1))) for l in so.splitlines() if l.startswith("geometry")]
+N = read_interface(f"{out}/interface.h5")["normals"]
+print(f"refined mesh: max |dV - flux| = {max(mis):.2e}, max |n_x| of the pipe's wall normals = {np.abs(N[:, 0]).max():.1e}")
+check(len(mis) == 3 and max(mis) < 1e-12, "refined mesh: volume change equals interface flux")
+check(np.abs(N[:, 0]).max() < 1e-12 and np.allclose(np.abs(N[:, 1]), 1.0), "refined mesh: interface normals are the walls' normals")
 finish()

@@ -18,7 +18,7 @@ namespace ifsi {
 
 struct Measurements {
   PetscInt            dim = 0, np = 0, nt = 0;
-  std::vector<double> points, times, disp, weight; // weight = mask / sigma² (Nt×Np), 1 by default
+  std::vector<double> points, normals, times, disp, weight; // normals: optional (plots) // weight = mask / sigma² (Nt×Np), 1 by default
   std::string         path;
   bool                hasSigma = false; // weights include 1/σ² from the file
 };

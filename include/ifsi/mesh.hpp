@@ -26,4 +26,8 @@ struct LabelRef {
 };
 PetscErrorCode GetRequiredLabel(DM dm, const std::string &name, const std::string &what, LabelRef *ref);
 
+// The faces (height-1 points) of a face group. After refinement a face label also holds the
+// new vertices (and in 3D edges) inside the labelled faces: they must not be taken for faces.
+PetscErrorCode GetLabelFaces(DM dm, const LabelRef &ref, IS *faces);
+
 } // namespace ifsi
