@@ -69,6 +69,9 @@ Transfinite Surface {3} = {3, 7, 8, 4} Alternate;
 
 Physical Surface("fluid", 1) = {2};
 Physical Surface("wall", 2)  = {1, 3};
+// the two strips as their own groups (per-group stiffness, e.g. -E_param groups)
+Physical Surface("wall_lower", 3) = {1};
+Physical Surface("wall_upper", 4) = {3};
 Physical Curve("interface", 11)  = {2, 3};
 Physical Curve("inlet", 12)      = {6};
 Physical Curve("outlet", 13)     = {9};

@@ -5,6 +5,7 @@
 #include "ifsi/measurement.hpp"
 #include "ifsi/mesh.hpp"
 #include "ifsi/observation.hpp"
+#include "ifsi/parameterization.hpp"
 #include "ifsi/step_system.hpp"
 
 #include <petsctao.h>
@@ -12,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <sstream>
 #include <unistd.h>
@@ -55,43 +57,22 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscFunctionReturn(0);
 }
 
-// One instant's misfit and its adjoint gradient, as seen by TAO.
+// One instant's misfit and its adjoint gradient in the n parameters θ, as seen by TAO.
 struct InstantProblem {
-  StepSystem          *sys = nullptr;
-  Mat                  Bw  = nullptr;
-  PetscReal            dt = 0, Eref = 1;
-  bool                 logVar = false;
-  Vec                  w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
-  VecHandle            res, wres, rhs, lambda, tmp;
-  PetscInt             stateSolves = 0, adjointSolves = 0;
-  PetscReal            lastE = -1, lastJ = 0;
+  StepSystem            *sys = nullptr;
+  Mat                    Bw  = nullptr;
+  PetscReal              dt = 0, Eref = 1;
+  bool                   logVar = false;
+  Vec                    w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
+  VecHandle              res, wres, rhs, lambda, tmp;
+  PetscInt               stateSolves = 0, adjointSolves = 0;
+  std::vector<PetscReal> lastTheta;
+  PetscReal              lastJ = 0;
 
-  PetscReal E(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
-  PetscReal dEdx(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref; }
-
-  // Gauss–Newton (Laplace) standard deviation of E at the last Misfit point: S = ∂res/∂E =
-  // Δt B_w ∂w/∂E with M ∂w/∂E = −(M_1 w + r_1) (one more back-substitution with the same
-  // factors); var E = σ² / (Sᵀ W S), σ² = 1 when W holds 1/σ² from the data, else the residual
-  // variance 2J/(n_obs − 1).
-  PetscErrorCode LaplaceStd(bool haveSigma, PetscInt nObs, PetscReal *std)
-  {
-    PetscScalar sws;
-    VecHandle   S, WS;
-    PetscFunctionBeginUser;
-    PetscCall(MatMult(sys->Mi(0), w, tmp));
-    PetscCall(VecAXPY(tmp, 1.0, sys->ri(0)));
-    PetscCall(VecScale(tmp, -1.0));
-    PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
-    PetscCall(VecDuplicate(res, S.out()));
-    PetscCall(VecDuplicate(res, WS.out()));
-    PetscCall(MatMult(Bw, lambda, S));
-    PetscCall(VecScale(S, dt));
-    PetscCall(VecPointwiseMult(WS, weight, S));
-    PetscCall(VecDot(S, WS, &sws));
-    const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - 1);
-    *std                   = PetscRealPart(sws) > 0 ? std::sqrt(sigma2 / PetscRealPart(sws)) : INFINITY;
-    PetscFunctionReturn(0);
-  }
+  PetscInt  n() const { return sys->numParameters(); }
+  PetscReal Theta(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
+  PetscReal dThetadx(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref; }
+  PetscReal ToX(PetscReal e) const { return logVar ? std::log(e / Eref) : e / Eref; }
 
   PetscErrorCode Setup()
   {
@@ -103,28 +84,35 @@ struct InstantProblem {
     PetscCall(VecDuplicate(w, tmp.out()));
     PetscFunctionReturn(0);
   }
-  // state solve at E, misfit J
-  PetscErrorCode Misfit(PetscReal e, PetscReal *J)
+  // (M_i w + r_i) at the last state solve
+  PetscErrorCode Piece(PetscInt i, Vec out)
   {
     PetscFunctionBeginUser;
-    PetscCall(sys->Solve({e}, w));
-    ++stateSolves;
-    PetscCall(MatMult(Bw, w, res));
-    PetscCall(VecAYPX(res, dt, bPrev)); // res = bPrev + Δt B_w w
-    PetscCall(VecAXPY(res, -1.0, data));
-    PetscCall(VecPointwiseMult(wres, weight, res));
-    PetscScalar j;
-    PetscCall(VecDot(res, wres, &j));
-    *J    = 0.5 * PetscRealPart(j);
-    lastE = e;
-    lastJ = *J;
+    PetscCall(MatMult(sys->Mi(i), w, out));
+    PetscCall(VecAXPY(out, 1.0, sys->ri(i)));
     PetscFunctionReturn(0);
   }
-  // adjoint gradient dJ/dE at the last Misfit point (same factorisation, transpose solve)
-  PetscErrorCode Gradient(PetscReal *g)
+  // state solve at θ, misfit J
+  PetscErrorCode Misfit(const std::vector<PetscReal> &theta, PetscReal *J)
+  {
+    PetscScalar j;
+    PetscFunctionBeginUser;
+    PetscCall(sys->Solve(theta, w));
+    ++stateSolves;
+    PetscCall(MatMult(Bw, w, res));
+    PetscCall(VecAYPX(res, dt, bPrev)); // res = bPrev + Δt B_w w − d
+    PetscCall(VecAXPY(res, -1.0, data));
+    PetscCall(VecPointwiseMult(wres, weight, res));
+    PetscCall(VecDot(res, wres, &j));
+    *J        = 0.5 * PetscRealPart(j);
+    lastTheta = theta;
+    lastJ     = *J;
+    PetscFunctionReturn(0);
+  }
+  // adjoint gradient dJ/dθ_i = −λᵀ(M_i w + r_i), Mᵀλ = Δt B_wᵀ W res (same factors, transpose solve)
+  PetscErrorCode Gradient(std::vector<PetscReal> &g)
   {
     KSPConvergedReason reason;
-    PetscScalar        v;
     PetscFunctionBeginUser;
     PetscCall(MatMultTranspose(Bw, wres, rhs));
     PetscCall(VecScale(rhs, dt));
@@ -132,55 +120,129 @@ struct InstantProblem {
     ++adjointSolves;
     PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)w), PETSC_ERR_NOT_CONVERGED, "adjoint solve failed: %s", KSPConvergedReasons[reason]);
-    PetscCall(MatMult(sys->Mi(0), w, tmp)); // M_1 w + r_1
-    PetscCall(VecAXPY(tmp, 1.0, sys->ri(0)));
-    PetscCall(VecDot(lambda, tmp, &v));
-    *g = -PetscRealPart(v);
+    g.resize(n());
+    for (PetscInt i = 0; i < n(); ++i) {
+      PetscScalar v;
+      PetscCall(Piece(i, tmp));
+      PetscCall(VecDot(lambda, tmp, &v));
+      g[i] = -PetscRealPart(v);
+    }
+    PetscFunctionReturn(0);
+  }
+  // Gauss–Newton (Laplace) standard deviations at the last state: S_i = Δt B_w ∂w/∂θ_i with
+  // M ∂w/∂θ_i = −(M_i w + r_i) (n back-substitutions with the same factors), covariance
+  // σ² (SᵀWS)⁻¹, σ² = 1 when W holds 1/σ² from the data, else the residual variance.
+  PetscErrorCode LaplaceStd(bool haveSigma, PetscInt nObs, std::vector<PetscReal> &std)
+  {
+    const PetscInt         m = n();
+    std::vector<VecHandle> S(m);
+    VecHandle              WS;
+    PetscFunctionBeginUser;
+    PetscCall(VecDuplicate(res, WS.out()));
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(Piece(i, tmp));
+      PetscCall(VecScale(tmp, -1.0));
+      PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
+      PetscCall(VecDuplicate(res, S[i].out()));
+      PetscCall(MatMult(Bw, lambda, S[i]));
+      PetscCall(VecScale(S[i], dt));
+    }
+    // H = SᵀWS (m × m, small): invert by Gauss–Jordan
+    std::vector<PetscReal> H(m * m), Hinv(m * m, 0.0);
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(VecPointwiseMult(WS, weight, S[i]));
+      for (PetscInt j = 0; j < m; ++j) {
+        PetscScalar v;
+        PetscCall(VecDot(S[j], WS, &v));
+        H[i * m + j] = PetscRealPart(v);
+      }
+      Hinv[i * m + i] = 1.0;
+    }
+    bool singular = false;
+    for (PetscInt c = 0; c < m && !singular; ++c) {
+      PetscInt piv = c;
+      for (PetscInt r = c + 1; r < m; ++r)
+        if (PetscAbsReal(H[r * m + c]) > PetscAbsReal(H[piv * m + c])) piv = r;
+      if (H[piv * m + c] == 0.0) singular = true;
+      else {
+        for (PetscInt k = 0; k < m; ++k) std::swap(H[c * m + k], H[piv * m + k]), std::swap(Hinv[c * m + k], Hinv[piv * m + k]);
+        const PetscReal d = H[c * m + c];
+        for (PetscInt k = 0; k < m; ++k) H[c * m + k] /= d, Hinv[c * m + k] /= d;
+        for (PetscInt r = 0; r < m; ++r)
+          if (r != c) {
+            const PetscReal f = H[r * m + c];
+            for (PetscInt k = 0; k < m; ++k) H[r * m + k] -= f * H[c * m + k], Hinv[r * m + k] -= f * Hinv[c * m + k];
+          }
+      }
+    }
+    const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - m);
+    std.assign(m, INFINITY);
+    if (!singular)
+      for (PetscInt i = 0; i < m; ++i) std[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
     PetscFunctionReturn(0);
   }
 };
 
-// E after each optimiser iteration (for the convergence-history figure, paper Fig. 5.1)
+// the parameter vector lives on rank 0; every rank needs θ
+PetscErrorCode GatherX(Vec X, const InstantProblem &P, std::vector<PetscReal> &x)
+{
+  const PetscScalar *a;
+  PetscMPIInt        rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)X), &rank));
+  x.assign(P.n(), 0.0);
+  PetscCall(VecGetArrayRead(X, &a));
+  if (!rank)
+    for (PetscInt i = 0; i < P.n(); ++i) x[i] = PetscRealPart(a[i]);
+  PetscCall(VecRestoreArrayRead(X, &a));
+  PetscCallMPI(MPI_Bcast(x.data(), (int)P.n(), MPIU_REAL, 0, PetscObjectComm((PetscObject)X)));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SetX(Vec X, const std::vector<PetscReal> &x)
+{
+  PetscScalar *a;
+  PetscInt     nl;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetLocalSize(X, &nl));
+  PetscCall(VecGetArray(X, &a));
+  for (PetscInt i = 0; i < nl; ++i) a[i] = x[i];
+  PetscCall(VecRestoreArray(X, &a));
+  PetscFunctionReturn(0);
+}
+
+// θ after each optimiser iteration (for the convergence-history figure, paper Fig. 5.1)
 struct History {
-  InstantProblem        *prob = nullptr;
-  bool                   active = false;
-  std::vector<PetscReal> E;
+  InstantProblem                     *prob = nullptr;
+  bool                                active = false;
+  std::vector<std::vector<PetscReal>> theta;
 };
 
 PetscErrorCode HistoryMonitor(Tao tao, void *ctx)
 {
-  auto              *h = static_cast<History *>(ctx);
-  Vec                X;
-  const PetscScalar *x;
-  PetscReal          xv = 0;
-  PetscMPIInt        rank;
+  auto                  *h = static_cast<History *>(ctx);
+  Vec                    X;
+  std::vector<PetscReal> x;
   PetscFunctionBeginUser;
   if (!h->active) PetscFunctionReturn(0);
-  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)tao), &rank));
   PetscCall(TaoGetSolution(tao, &X));
-  PetscCall(VecGetArrayRead(X, &x));
-  if (!rank) xv = PetscRealPart(x[0]);
-  PetscCall(VecRestoreArrayRead(X, &x));
-  PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, PetscObjectComm((PetscObject)tao)));
-  h->E.push_back(h->prob->E(xv));
+  PetscCall(GatherX(X, *h->prob, x));
+  for (auto &v : x) v = h->prob->Theta(v);
+  h->theta.push_back(x);
   PetscFunctionReturn(0);
 }
 
 PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *ctx)
 {
-  auto              *P = static_cast<InstantProblem *>(ctx);
-  const PetscScalar *x;
-  PetscReal          xv, g;
+  auto                  *P = static_cast<InstantProblem *>(ctx);
+  std::vector<PetscReal> x, theta, g;
   PetscFunctionBeginUser;
-  PetscMPIInt        rank;
-  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)tao), &rank));
-  PetscCall(VecGetArrayRead(X, &x));
-  xv = rank ? 0.0 : PetscRealPart(x[0]); // the one parameter lives on rank 0
-  PetscCall(VecRestoreArrayRead(X, &x));
-  PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, PetscObjectComm((PetscObject)tao)));
-  PetscCall(P->Misfit(P->E(xv), f));
-  PetscCall(P->Gradient(&g));
-  PetscCall(VecSet(G, g * P->dEdx(xv)));
+  PetscCall(GatherX(X, *P, x));
+  for (PetscReal v : x) theta.push_back(P->Theta(v));
+  PetscCall(P->Misfit(theta, f));
+  PetscCall(P->Gradient(g));
+  for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
+  PetscCall(SetX(G, g));
   PetscFunctionReturn(0);
 }
 
@@ -209,31 +271,48 @@ PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
 }
 
 struct InstantResult {
-  PetscReal t, E, J, gnorm, std;
-  PetscInt  its, stateSolves, adjointSolves;
+  PetscReal              t, J, gnorm;
+  std::vector<PetscReal> theta, std;
+  PetscInt               its, stateSolves, adjointSolves;
 };
 
-PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const std::vector<InstantResult> &res, const std::vector<PetscReal> &history)
+std::string JsonList(const std::vector<PetscReal> &v)
+{
+  std::ostringstream o;
+  o.precision(10);
+  o << "[";
+  for (size_t i = 0; i < v.size(); ++i) o << (i ? ", " : "") << (std::isfinite(v[i]) ? v[i] : -1.0);
+  o << "]";
+  return o.str();
+}
+
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const Parameterization &par, const std::vector<InstantResult> &res, const std::vector<std::vector<PetscReal>> &history)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   if (rank) PetscFunctionReturn(0);
-  double mean = 0, var = 0;
-  for (const auto &r : res) mean += r.E / res.size();
-  for (const auto &r : res) var += (r.E - mean) * (r.E - mean) / std::max<size_t>(1, res.size() - 1);
+  const size_t           m = par.basis.size();
+  std::vector<PetscReal> mean(m, 0.0), var(m, 0.0);
+  for (const auto &r : res)
+    for (size_t i = 0; i < m; ++i) mean[i] += r.theta[i] / res.size();
+  for (const auto &r : res)
+    for (size_t i = 0; i < m; ++i) var[i] += (r.theta[i] - mean[i]) * (r.theta[i] - mean[i]) / std::max<size_t>(1, res.size() - 1);
+  for (auto &v : var) v = std::sqrt(v);
   const std::string tmp = path + ".tmp" + std::to_string(getpid());
   {
     std::ofstream f(tmp);
     f.precision(10);
-    f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"per-instant\",\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n";
-    f << "  \"E_mean\": " << mean << ",\n  \"E_std_over_instants\": " << std::sqrt(var) << ",\n  \"first_instant_history\": [";
-    for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << history[i];
+    f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"per-instant\",\n  \"parameterization\": \"" << par.kind << "\",\n  \"parameters\": [";
+    for (size_t i = 0; i < m; ++i) f << (i ? ", " : "") << "\"" << par.names[i] << "\"";
+    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n";
+    f << "  \"E_mean\": " << mean[0] << ",\n  \"E_std_over_instants\": " << var[0] << ",\n  \"theta_mean\": " << JsonList(mean) << ",\n  \"theta_std_over_instants\": " << JsonList(var) << ",\n  \"first_instant_history\": [";
+    for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << (m == 1 ? std::to_string(history[i][0]) : JsonList(history[i]));
     f << "],\n  \"instants\": [\n";
     for (size_t k = 0; k < res.size(); ++k) {
       const auto &r = res[k];
-      f << "    {\"t\": " << r.t << ", \"E\": " << r.E << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"laplace_std\": " << r.std << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
-        << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
+      f << "    {\"t\": " << r.t << ", \"E\": " << r.theta[0] << ", \"laplace_std\": " << (std::isfinite(r.std[0]) ? r.std[0] : -1.0) << ", \"theta\": " << JsonList(r.theta) << ", \"theta_std\": " << JsonList(r.std)
+        << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
     }
     f << "  ]\n}\n";
   }
@@ -265,8 +344,11 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscCall(ReadMeasurements(comm, eo.data, disc.dim, ph.T, &meas));
   ObservationOperator obs;
   PetscCall(obs.Setup(disc, meas));
-  StepSystem sys;
-  PetscCall(sys.Setup(disc, ph, {ConstantStiffness()}));
+  Parameterization par;
+  PetscCall(CreateParameterization(disc, &par));
+  const PetscInt nTheta = (PetscInt)par.basis.size();
+  StepSystem     sys;
+  PetscCall(sys.Setup(disc, ph, par.basis));
   AleExtension ale;
   PetscCall(ale.Setup(disc));
   FsiState st;
@@ -294,15 +376,14 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   prob.w = st.w, prob.bPrev = bPrev, prob.data = dataK, prob.weight = weightK;
   PetscCall(prob.Setup());
 
-  // TAO on one variable (owned by rank 0)
+  // TAO on the n parameters (owned by rank 0), same bounds for each
   Tao       tao;
   VecHandle x, lo, hi;
-  PetscCall(VecCreateMPI(comm, rank ? 0 : 1, 1, x.out()));
+  PetscCall(VecCreateMPI(comm, rank ? 0 : nTheta, nTheta, x.out()));
   PetscCall(VecDuplicate(x, lo.out()));
   PetscCall(VecDuplicate(x, hi.out()));
-  auto toX = [&](PetscReal e) { return prob.logVar ? std::log(e / eo.Eref) : e / eo.Eref; };
-  PetscCall(VecSet(lo, toX(eo.Emin)));
-  PetscCall(VecSet(hi, toX(eo.Emax)));
+  PetscCall(VecSet(lo, prob.ToX(eo.Emin)));
+  PetscCall(VecSet(hi, prob.ToX(eo.Emax)));
   PetscCall(TaoCreate(comm, &tao));
   PetscCall(TaoSetOptionsPrefix(tao, "inv_"));
   PetscCall(TaoSetType(tao, TAOBLMVM));
@@ -316,9 +397,9 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
 
   PetscInt nDofs;
   PetscCall(VecGetSize(st.w, &nDofs));
-  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d points x %d instants on the time grid (%d off-grid, not used), E0 = %g, bounds [%g, %g], %s variable\n", eo.data.c_str(), (int)nDofs,
-                        (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
-  PetscReal                  E = eo.E0;
+  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants on the time grid (%d off-grid, not used), E0 = %g, bounds [%g, %g], %s variable\n",
+                        eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
+  std::vector<PetscReal>     theta(nTheta, eo.E0);
   std::vector<InstantResult> results;
   std::vector<double>        fit, fitTimes; // B η at the measurement instants (rank 0)
   for (PetscInt n = 0; n < N; ++n) {
@@ -327,7 +408,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     PetscCall(sys.Assemble(tNext));
     auto it = instantOfStep.find(n + 1);
     if (it == instantOfStep.end()) {
-      PetscCall(sys.Solve({E}, st.w)); // between instants: forward step with the last estimate
+      PetscCall(sys.Solve(theta, st.w)); // between instants: forward step with the last estimate
     } else {
       const PetscInt k = it->second;
       std::vector<double> dk(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim), wk(meas.np * meas.dim);
@@ -336,15 +417,22 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       PetscCall(VecFromArray(dataK, dk.data()));
       PetscCall(VecFromArray(weightK, wk.data()));
       if (eo.taylor && results.empty()) {
-        PetscReal J0, g0, Jh;
-        PetscCall(prob.Misfit(E, &J0));
-        PetscCall(prob.Gradient(&g0));
-        PetscCall(PetscPrintf(comm, "taylor test at E = %g: J = %.10e, dJ/dE (adjoint) = %.10e\n", (double)E, (double)J0, (double)g0));
+        // J(θ + h δ) − J(θ) − h ∇J·δ = O(h²) along a fixed direction δ (relative to θ)
+        PetscReal              J0, Jh;
+        std::vector<PetscReal> g0, dir(nTheta);
+        for (PetscInt i = 0; i < nTheta; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (nTheta - 1));
+        PetscCall(prob.Misfit(theta, &J0));
+        PetscCall(prob.Gradient(g0));
+        PetscReal gd = 0;
+        for (PetscInt i = 0; i < nTheta; ++i) gd += g0[i] * dir[i];
+        PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)nTheta, (double)J0, (double)gd));
         PetscReal prev = -1;
         for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
-          PetscCall(prob.Misfit(E * (1 + h), &Jh));
-          const PetscReal r = PetscAbsReal(Jh - J0 - g0 * E * h);
-          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)(h * E), (double)PetscAbsReal(Jh - J0), (double)r,
+          std::vector<PetscReal> th(theta);
+          for (PetscInt i = 0; i < nTheta; ++i) th[i] += h * dir[i];
+          PetscCall(prob.Misfit(th, &Jh));
+          const PetscReal r = PetscAbsReal(Jh - J0 - h * gd);
+          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(Jh - J0), (double)r,
                                 prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
           prev = r;
         }
@@ -359,7 +447,11 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
         PetscCall(TaoSetTolerances(tao, eo.gatolRel * 0.5 * PetscRealPart(dn), 0.0, 0.0));
         if (n == instantOfStep.begin()->first - 1) PetscCall(TaoSetFromOptions(tao)); // user's -inv_tao_* override
       }
-      PetscCall(VecSet(x, toX(E)));
+      {
+        std::vector<PetscReal> x0;
+        for (PetscReal t : theta) x0.push_back(prob.ToX(t));
+        PetscCall(SetX(x, x0));
+      }
       hist.active = results.empty();
       PetscCall(TaoSolve(tao));
       TaoConvergedReason reason;
@@ -368,22 +460,21 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
       PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);
       {
-        const PetscScalar *xa;
-        PetscReal          xv = 0;
-        PetscCall(VecGetArrayRead(x, &xa));
-        if (!rank) xv = PetscRealPart(xa[0]);
-        PetscCall(VecRestoreArrayRead(x, &xa));
-        PetscCallMPI(MPI_Bcast(&xv, 1, MPIU_REAL, 0, comm));
-        E = prob.E(xv);
+        std::vector<PetscReal> xs;
+        PetscCall(GatherX(x, prob, xs));
+        for (PetscInt i = 0; i < nTheta; ++i) theta[i] = prob.Theta(xs[i]);
       }
-      if (prob.lastE != E) PetscCall(prob.Misfit(E, &J)); // state at the accepted estimate
-      PetscReal std;
-      PetscInt  nObs = 0;
+      if (prob.lastTheta != theta) PetscCall(prob.Misfit(theta, &J)); // state at the accepted estimate
+      std::vector<PetscReal> std;
+      PetscInt               nObs = 0;
       for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
-      PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, &std));
-      results.push_back({tNext, E, prob.lastJ, gnorm, std, its, prob.stateSolves, prob.adjointSolves});
-      PetscCall(PetscPrintf(comm, "instant t = %.5f  E = %.8e +- %.2e  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, (double)E, (double)std, (double)prob.lastJ,
-                            (double)gnorm, (int)its, (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
+      PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
+      results.push_back({tNext, prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves});
+      std::ostringstream est;
+      est.precision(8);
+      for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
+      PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
+                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
     }
     if (n == 0) {
       PetscCall(CheckUnusedOptions(comm));
@@ -409,11 +500,11 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   }
   PetscCall(TaoDestroy(&tao));
   double mean = 0;
-  for (const auto &r : results) mean += r.E / results.size();
+  for (const auto &r : results) mean += r.theta[0] / results.size();
   // the fitted displacement at the data points, in the observation format (normals from the data)
   if (!rank) PetscCall(WriteObservationFile(eo.dir + "/fit.h5", disc.dim, meas.points, meas.normals, fitTimes, fit, {{"E_mean", mean}}));
-  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, results, hist.E));
-  PetscCall(PetscPrintf(comm, "ifsi estimate: mean E over %d instants = %.8e; wrote %s/estimate.json\n", (int)results.size(), mean, eo.dir.c_str()));
+  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, hist.theta));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d instants = %.8e; wrote %s/estimate.json\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
   PetscFunctionReturn(0);
 }
 

@@ -3,6 +3,7 @@
 #include "ifsi/ale.hpp"
 #include "ifsi/checkpoint.hpp"
 #include "ifsi/fsi_state.hpp"
+#include "ifsi/parameterization.hpp"
 #include "ifsi/discretization.hpp"
 #include "ifsi/mesh.hpp"
 #include "ifsi/observation.hpp"
@@ -82,8 +83,12 @@ PetscErrorCode RunForward(MPI_Comm comm)
   PetscCall(CreateMesh(comm, mo, mesh.out()));
   Discretization disc;
   PetscCall(CreateDiscretization(mesh, lb, disc));
+  Parameterization par;
+  PetscCall(CreateParameterization(disc, &par));
+  std::vector<PetscReal> theta;
+  PetscCall(ReadParameterValues(comm, par, ph.E, &theta));
   StepSystem sys;
-  PetscCall(sys.Setup(disc, ph, {ConstantStiffness()}));
+  PetscCall(sys.Setup(disc, ph, par.basis));
   AleExtension ale;
   PetscCall(ale.Setup(disc));
   InterfaceRecorder rec;
@@ -102,7 +107,6 @@ PetscErrorCode RunForward(MPI_Comm comm)
   PetscCall(VecGetSize(st.w, &nDofs));
   PetscCall(PetscPrintf(comm, "ifsi forward: %s, %d-D, %d unknowns per step, %d interface nodes, E = %g, dt = %g, %d steps\n", mo.file.c_str(), (int)disc.dim, (int)nDofs, (int)rec.numPoints(), (double)ph.E,
                         (double)ph.dt, (int)ph.numSteps()));
-  const std::vector<PetscReal> theta = {ph.E};
   const std::string            obsPath = ro.dir + "/interface.h5";
   const std::vector<std::pair<std::string, double>> attrs = {{"E", ph.E}, {"nu", ph.nu}, {"dt", ph.dt}, {"rho_f", ph.rho_f}, {"rho_s", ph.rho_s}, {"mu", ph.mu}};
   const PetscInt                                     N        = ph.numSteps();

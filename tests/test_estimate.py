@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """ifsi estimate on the 2D pipe (2 ranks):
-- Taylor test of the adjoint gradient: remainder |J(E+h) − J(E) − h dJ/dE| = O(h²);
+- Taylor test of the adjoint gradient: remainder |J(E+h) − J(E) − h dJ/dE| = O(h²), for the
+  constant, per-group and piecewise-linear (hat) parameterisations;
 - consistency ("inverse crime"): noise-free data made on the inversion's own mesh give E to
   better than 0.01 % at every instant from E0 = 1e4 and 1e7;
 - bad bounds and bad measurement files give one clear error line and a non-zero exit."""
@@ -45,6 +46,21 @@ for E0 in (1e4, 1e7):
     print(f"E0 = {E0:g}: max rel. error {max(errs):.2e} over {len(errs)} instants, iterations {its}")
     check(len(errs) == 10 and max(errs) < 1e-4, f"E0 = {E0:g}: E recovered to better than 0.01% at every instant")
 
+# the other parameterisations: Taylor test and recovery of a known E(x) from same-mesh data
+for kind, popts, truth in [("groups", ["-E_param", "groups", "-E_groups", "wall_lower,wall_upper"], [1e6, 2e6]),
+                           ("hat", ["-E_param", "hat", "-E_hat_axis", 0, "-E_hat_nodes", "0,3,6"], [1e6, 2e6, 1.5e6])]:
+    ddir = outdir(kind)
+    run(base + popts + ["-E_values", ",".join(f"{v:g}" for v in truth), "-output_fields", 0, "-output_dir", ddir], ranks=2)
+    out = outdir("est")
+    _, so, _ = estimate(popts + ["-data", f"{ddir}/interface.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out, "-taylor_test"])
+    rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+    with open(f"{out}/estimate.json") as f:
+        s = json.load(f)
+    err = max(abs(t / v - 1) for i in s["instants"] for t, v in zip(i["theta"], truth))
+    print(f"{kind}: Taylor rates {' '.join(f'{r:.3f}' for r in rates)}; max rel. error of {s['parameters']} over the instants {err:.1e}")
+    check(len(rates) >= 3 and min(rates) > 1.9, f"{kind}: adjoint gradient, Taylor remainder O(h^2)")
+    check(err < 1e-4, f"{kind}: E(x) recovered to better than 0.01% at every instant")
+
 # bad input
 bad_dir = outdir("bad")
 def variant(name, fn):
@@ -72,6 +88,7 @@ cases = [
     ("time outside the run", ["-data", variant("late", late_time)], "lies outside the run"),
     ("point off the wall", ["-data", variant("off", off_wall)], "is not on the wall"),
     ("wrong displacement shape", ["-data", variant("dim", wrong_dim)], "expected"),
+    ("groups that do not tile the wall", ["-data", data, "-E_param", "groups", "-E_groups", "wall_lower"], "must tile the wall"),
 ]
 for what, args, msg in cases:
     rc, so, se = estimate(args + ["-output_dir", f"{bad_dir}/out"], check_rc=False)

@@ -1,0 +1,26 @@
+#pragma once
+// Parameterisations of the wall Young modulus, E(x) = Σ_i θ_i φ_i(x), each φ_i a stiffness map
+// (P0 auxiliary field) that the affine step system assembles into M_i, r_i:
+//   -E_param constant                     φ_1 = 1 on the wall (the paper's case)
+//   -E_param groups -E_groups a,b,...     φ_i = indicator of cell group i (must tile the wall)
+//   -E_param hat -E_hat_axis 0 -E_hat_nodes x0,x1,...   piecewise-linear hat functions along an
+//                                         axis (paper §6.2.2), sampled at cell centroids
+// The forward run takes θ from -E_values v1,v2,... (default: -E for every parameter).
+#include "ifsi/step_system.hpp"
+
+#include <string>
+#include <vector>
+
+namespace ifsi {
+
+struct Parameterization {
+  std::string                 kind = "constant";
+  std::vector<std::string>    names; // one per parameter (for reports)
+  std::vector<StiffnessBasis> basis;
+};
+
+PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par);
+// θ for a forward run: -E_values, else -E for every parameter
+PetscErrorCode ReadParameterValues(MPI_Comm comm, const Parameterization &par, PetscReal E, std::vector<PetscReal> *theta);
+
+} // namespace ifsi

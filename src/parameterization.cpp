@@ -1,0 +1,139 @@
+#include "ifsi/parameterization.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+#include <memory>
+#include <sstream>
+
+namespace ifsi {
+
+namespace {
+
+// stiffness map e(cell) = f(cell, centroid) on wall cells, 0 on fluid cells
+PetscErrorCode FillStiffnessMap(Discretization &disc, const std::function<PetscReal(PetscInt, const PetscReal *)> &f)
+{
+  PetscSection s;
+  PetscScalar *a;
+  PetscInt     cStart, cEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(disc.dmAux, &s));
+  PetscCall(DMPlexGetHeightStratum(disc.dmAux, 0, &cStart, &cEnd));
+  PetscCall(VecGetArray(disc.auxLoc, &a));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt  v, off;
+    PetscReal vol, cen[3] = {0, 0, 0};
+    PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
+    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
+    if (v != disc.wall.value) {
+      a[off] = 0.0;
+      continue;
+    }
+    PetscCall(DMPlexComputeCellGeometryFVM(disc.dmAux, c, &vol, cen, NULL));
+    a[off] = f(c, cen);
+  }
+  PetscCall(VecRestoreArray(disc.auxLoc, &a));
+  PetscFunctionReturn(0);
+}
+
+std::vector<std::string> Split(const std::string &s)
+{
+  std::vector<std::string> out;
+  std::stringstream        ss(s);
+  std::string              item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+} // namespace
+
+PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
+  char     kind[32] = "constant", groups[1024] = "";
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, "", "Parameterisation of E", "ifsi");
+  PetscCall(PetscOptionsString("-E_param", "constant, groups or hat", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_groups", "cell groups with their own E (-E_param groups)", "", groups, groups, sizeof(groups), NULL));
+  PetscOptionsEnd();
+  par->kind = kind;
+  par->basis.clear();
+  par->names.clear();
+  if (par->kind == "constant") {
+    par->names = {"E"};
+    par->basis = {ConstantStiffness()};
+  } else if (par->kind == "groups") {
+    const auto names = Split(groups);
+    PetscCheck(!names.empty(), comm, PETSC_ERR_USER_INPUT, "-E_param groups needs -E_groups a,b,...");
+    std::vector<LabelRef> labs(names.size());
+    for (size_t i = 0; i < names.size(); ++i) PetscCall(GetRequiredLabel(disc.dm, names[i], "-E_groups", &labs[i]));
+    // the groups must tile the wall: every wall cell in exactly one group
+    PetscInt cStart, cEnd, bad = 0, gbad;
+    PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      PetscInt v, n = 0;
+      PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
+      if (v != disc.wall.value) continue;
+      for (const auto &l : labs) {
+        PetscCall(DMLabelGetValue(l.label, c, &v));
+        n += v == l.value;
+      }
+      bad += n != 1;
+    }
+    PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+    PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "-E_groups must tile the wall: %d wall cells are in none or several of the groups", (int)gbad);
+    for (size_t i = 0; i < names.size(); ++i) {
+      const LabelRef l = labs[i];
+      par->names.push_back("E_" + names[i]);
+      par->basis.push_back([l](Discretization &d) {
+        return FillStiffnessMap(d, [l](PetscInt c, const PetscReal *) {
+          PetscInt v;
+          DMLabelGetValue(l.label, c, &v);
+          return v == l.value ? 1.0 : 0.0;
+        });
+      });
+    }
+  } else if (par->kind == "hat") {
+    PetscInt  axis = 0, n = 64;
+    PetscReal nodes[64];
+    PetscBool set;
+    PetscCall(PetscOptionsGetInt(NULL, NULL, "-E_hat_axis", &axis, NULL));
+    PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-E_hat_nodes", nodes, &n, &set));
+    PetscCheck(set && n >= 2, comm, PETSC_ERR_USER_INPUT, "-E_param hat needs -E_hat_nodes x0,x1,... (at least 2)");
+    PetscCheck(axis >= 0 && axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-E_hat_axis %d out of range", (int)axis);
+    for (PetscInt i = 1; i < n; ++i) PetscCheck(nodes[i] > nodes[i - 1], comm, PETSC_ERR_USER_INPUT, "-E_hat_nodes must increase");
+    auto xs = std::make_shared<std::vector<PetscReal>>(nodes, nodes + n);
+    for (PetscInt i = 0; i < n; ++i) {
+      par->names.push_back("E_" + std::to_string(i));
+      par->basis.push_back([xs, i, axis](Discretization &d) {
+        return FillStiffnessMap(d, [xs, i, axis](PetscInt, const PetscReal *cen) {
+          const auto     &x = *xs;
+          const PetscReal p = PetscMin(PetscMax(cen[axis], x.front()), x.back()); // constant beyond the ends
+          const PetscInt  m = (PetscInt)x.size();
+          if (i > 0 && p >= x[i - 1] && p <= x[i]) return (p - x[i - 1]) / (x[i] - x[i - 1]);
+          if (i < m - 1 && p >= x[i] && p <= x[i + 1]) return (x[i + 1] - p) / (x[i + 1] - x[i]);
+          return 0.0;
+        });
+      });
+    }
+  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat)", kind);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ReadParameterValues(MPI_Comm comm, const Parameterization &par, PetscReal E, std::vector<PetscReal> *theta)
+{
+  PetscReal v[64];
+  PetscInt  n = 64;
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-E_values", v, &n, &set));
+  if (!set) theta->assign(par.basis.size(), E);
+  else {
+    PetscCheck(n == (PetscInt)par.basis.size(), comm, PETSC_ERR_USER_INPUT, "-E_values has %d values, the parameterisation has %d parameters", (int)n, (int)par.basis.size());
+    theta->assign(v, v + n);
+  }
+  for (PetscReal t : *theta) PetscCheck(std::isfinite(t) && t > 0, comm, PETSC_ERR_USER_INPUT, "wall moduli must be positive (got %g)", (double)t);
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
