@@ -99,16 +99,7 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
   all.insert(all.end(), slideRows_.begin(), slideRows_.end());
   PetscCall(MatDuplicate(A0_, MAT_COPY_VALUES, A_.out()));
   PetscCall(MatZeroRowsColumns(A_, (PetscInt)all.size(), all.data(), 1.0, NULL, NULL));
-  PetscCall(KSPCreate(PetscObjectComm((PetscObject)dm), ksp_.out()));
-  PetscCall(KSPSetOptionsPrefix(ksp_, "ale_"));
-  PetscCall(KSPSetType(ksp_, KSPPREONLY));
-  {
-    PC pc;
-    PetscCall(KSPGetPC(ksp_, &pc));
-    PetscCall(PCSetType(pc, PCLU));
-    PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERMUMPS));
-  }
-  PetscCall(KSPSetFromOptions(ksp_));
+  PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)dm), "ale_", ksp_.out()));
   PetscCall(KSPSetOperators(ksp_, A_, A_));
   PetscCall(KSPSetUp(ksp_));
   PetscFunctionReturn(0);

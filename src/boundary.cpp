@@ -1,5 +1,7 @@
 #include "ifsi/boundary.hpp"
 
+#include "ifsi/options.hpp"
+
 #include "ifsi/kernels/fsi.hpp"
 
 #include <petscds.h>
@@ -31,16 +33,6 @@ constexpr std::array<BdKernel, sizeof...(S)> MakeSlots(std::integer_sequence<int
   return {&kernels::f0_open_bd<S>...};
 }
 constexpr auto kPressureKernels = MakeSlots(std::make_integer_sequence<int, kernels::kMaxPressureSlots>{});
-
-std::vector<std::string> SplitList(const std::string &s)
-{
-  std::vector<std::string> out;
-  std::stringstream        ss(s);
-  std::string              item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 PetscErrorCode GetStringOption(const std::string &name, std::string *value, PetscBool *set)
 {

@@ -128,7 +128,7 @@ PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec 
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode SetStiffnessMap(Discretization &disc, PetscReal value)
+PetscErrorCode SetStiffnessMap(Discretization &disc, const std::function<PetscReal(PetscInt, const PetscReal *)> &f)
 {
   PetscSection s;
   PetscScalar *a;
@@ -138,10 +138,16 @@ PetscErrorCode SetStiffnessMap(Discretization &disc, PetscReal value)
   PetscCall(DMPlexGetHeightStratum(disc.dmAux, 0, &cStart, &cEnd));
   PetscCall(VecGetArray(disc.auxLoc, &a));
   for (PetscInt c = cStart; c < cEnd; ++c) {
-    PetscInt v, off;
+    PetscInt  v, off;
+    PetscReal vol, cen[3] = {0, 0, 0};
     PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
     PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
-    a[off] = (v == disc.wall.value) ? value : 0.0;
+    if (v != disc.wall.value) {
+      a[off] = 0.0;
+      continue;
+    }
+    PetscCall(DMPlexComputeCellGeometryFVM(disc.dmAux, c, &vol, cen, NULL));
+    a[off] = f(c, cen);
   }
   PetscCall(VecRestoreArray(disc.auxLoc, &a));
   PetscFunctionReturn(0);

@@ -258,17 +258,6 @@ PetscErrorCode VecFromArray(Vec v, const double *a)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
-{
-  PetscMPIInt rank;
-  int         err = 0;
-  PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  if (!rank) err = std::system(("mkdir -p '" + dir + "'").c_str());
-  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
-  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot create output directory %s", dir.c_str());
-  PetscFunctionReturn(0);
-}
 
 struct InstantResult {
   PetscReal              t, J, gnorm;
@@ -478,7 +467,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     }
     if (n == 0) {
       PetscCall(CheckUnusedOptions(comm));
-      PetscCall(MakeDir(comm, eo.dir));
+      PetscCall(MakeOutputDirectory(comm, eo.dir));
     }
     // B η^{n+1} = B η^n + Δt B_w w^{n+1}, then advance the state
     {

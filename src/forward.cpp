@@ -48,20 +48,6 @@ PetscErrorCode ReadRunOptions(MPI_Comm comm, RunOptions &ro)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode MakeDir(MPI_Comm comm, const std::string &dir)
-{
-  PetscMPIInt rank;
-  int         err = 0;
-  PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  if (!rank) {
-    std::string cmd = "mkdir -p '" + dir + "'";
-    err             = std::system(cmd.c_str());
-  }
-  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
-  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot create output directory %s", dir.c_str());
-  PetscFunctionReturn(0);
-}
 
 } // namespace
 
@@ -136,7 +122,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       // every option has been queried once the first step is solved (solver options are read at
       // the first factorisation): unused ones are typos and stop the run before anything is written
       PetscCall(CheckUnusedOptions(comm));
-      PetscCall(MakeDir(comm, ro.dir));
+      PetscCall(MakeOutputDirectory(comm, ro.dir));
       if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
     }
     PetscCall(st.Commit(disc, sys, ale, ph));

@@ -1,6 +1,8 @@
 #include "ifsi/options.hpp"
 
 #include <cmath>
+#include <cstdlib>
+#include <sstream>
 #include <string>
 
 namespace ifsi {
@@ -45,6 +47,42 @@ PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb)
   PetscCall(PetscOptionsString("-label_interface", "face group of the fluid-wall interface", "", i, i, sizeof(i), NULL));
   PetscOptionsEnd();
   lb.fluid = f, lb.wall = w, lb.interface = i;
+  PetscFunctionReturn(0);
+}
+
+std::vector<std::string> SplitList(const std::string &s)
+{
+  std::vector<std::string> out;
+  std::stringstream        ss(s);
+  std::string              item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) err = std::system(("mkdir -p '" + dir + "'").c_str());
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm));
+  PetscCheck(!err, comm, PETSC_ERR_FILE_OPEN, "cannot create output directory %s", dir.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp)
+{
+  PC pc;
+  PetscFunctionBeginUser;
+  PetscCall(KSPCreate(comm, ksp));
+  PetscCall(KSPSetOptionsPrefix(*ksp, prefix));
+  PetscCall(KSPSetType(*ksp, KSPPREONLY));
+  PetscCall(KSPGetPC(*ksp, &pc));
+  PetscCall(PCSetType(pc, PCLU));
+  PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERMUMPS));
+  PetscCall(KSPSetFromOptions(*ksp));
   PetscFunctionReturn(0);
 }
 

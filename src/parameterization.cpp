@@ -1,6 +1,6 @@
 #include "ifsi/parameterization.hpp"
 
-#include "ifsi/kernels/fsi.hpp"
+#include "ifsi/options.hpp"
 
 #include <memory>
 #include <sstream>
@@ -8,42 +8,6 @@
 namespace ifsi {
 
 namespace {
-
-// stiffness map e(cell) = f(cell, centroid) on wall cells, 0 on fluid cells
-PetscErrorCode FillStiffnessMap(Discretization &disc, const std::function<PetscReal(PetscInt, const PetscReal *)> &f)
-{
-  PetscSection s;
-  PetscScalar *a;
-  PetscInt     cStart, cEnd;
-  PetscFunctionBeginUser;
-  PetscCall(DMGetLocalSection(disc.dmAux, &s));
-  PetscCall(DMPlexGetHeightStratum(disc.dmAux, 0, &cStart, &cEnd));
-  PetscCall(VecGetArray(disc.auxLoc, &a));
-  for (PetscInt c = cStart; c < cEnd; ++c) {
-    PetscInt  v, off;
-    PetscReal vol, cen[3] = {0, 0, 0};
-    PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
-    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
-    if (v != disc.wall.value) {
-      a[off] = 0.0;
-      continue;
-    }
-    PetscCall(DMPlexComputeCellGeometryFVM(disc.dmAux, c, &vol, cen, NULL));
-    a[off] = f(c, cen);
-  }
-  PetscCall(VecRestoreArray(disc.auxLoc, &a));
-  PetscFunctionReturn(0);
-}
-
-std::vector<std::string> Split(const std::string &s)
-{
-  std::vector<std::string> out;
-  std::stringstream        ss(s);
-  std::string              item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 } // namespace
 
@@ -63,7 +27,7 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
     par->names = {"E"};
     par->basis = {ConstantStiffness()};
   } else if (par->kind == "groups") {
-    const auto names = Split(groups);
+    const auto names = SplitList(groups);
     PetscCheck(!names.empty(), comm, PETSC_ERR_USER_INPUT, "-E_param groups needs -E_groups a,b,...");
     std::vector<LabelRef> labs(names.size());
     for (size_t i = 0; i < names.size(); ++i) PetscCall(GetRequiredLabel(disc.dm, names[i], "-E_groups", &labs[i]));
@@ -86,7 +50,7 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
       const LabelRef l = labs[i];
       par->names.push_back("E_" + names[i]);
       par->basis.push_back([l](Discretization &d) {
-        return FillStiffnessMap(d, [l](PetscInt c, const PetscReal *) {
+        return SetStiffnessMap(d, [l](PetscInt c, const PetscReal *) {
           PetscInt v;
           DMLabelGetValue(l.label, c, &v);
           return v == l.value ? 1.0 : 0.0;
@@ -106,7 +70,7 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
     for (PetscInt i = 0; i < n; ++i) {
       par->names.push_back("E_" + std::to_string(i));
       par->basis.push_back([xs, i, axis](Discretization &d) {
-        return FillStiffnessMap(d, [xs, i, axis](PetscInt, const PetscReal *cen) {
+        return SetStiffnessMap(d, [xs, i, axis](PetscInt, const PetscReal *cen) {
           const auto     &x = *xs;
           const PetscReal p = PetscMin(PetscMax(cen[axis], x.front()), x.back()); // constant beyond the ends
           const PetscInt  m = (PetscInt)x.size();

@@ -8,7 +8,7 @@ namespace ifsi {
 
 StiffnessBasis ConstantStiffness()
 {
-  return [](Discretization &disc) { return SetStiffnessMap(disc, 1.0); };
+  return [](Discretization &disc) { return SetStiffnessMap(disc, [](PetscInt, const PetscReal *) { return 1.0; }); };
 }
 
 PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal ew, PetscReal t)
@@ -88,16 +88,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
     PetscCheck(a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
   }
-  PetscCall(KSPCreate(PetscObjectComm((PetscObject)disc.dm.get()), ksp_.out()));
-  PetscCall(KSPSetOptionsPrefix(ksp_, "fwd_"));
-  PetscCall(KSPSetType(ksp_, KSPPREONLY));
-  {
-    PC pc;
-    PetscCall(KSPGetPC(ksp_, &pc));
-    PetscCall(PCSetType(pc, PCLU));
-    PetscCall(PCFactorSetMatSolverType(pc, MATSOLVERMUMPS));
-  }
-  PetscCall(KSPSetFromOptions(ksp_));
+  PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)disc.dm.get()), "fwd_", ksp_.out()));
   PetscFunctionReturn(0);
 }
 

@@ -8,6 +8,8 @@
 #include "ifsi/options.hpp"
 #include "ifsi/petsc_handle.hpp"
 
+#include <functional>
+
 namespace ifsi {
 
 struct Discretization {
@@ -28,7 +30,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
 // mesh). Where the target has fewer dofs per point (P2 → P1) the leading ones are copied.
 PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo);
 
-// Set the P0 stiffness-map aux field to `value` on wall cells, 0 on fluid cells.
-PetscErrorCode SetStiffnessMap(Discretization &disc, PetscReal value);
+// Set the P0 stiffness-map aux field: f(cell, centroid) on wall cells, 0 on fluid cells.
+PetscErrorCode SetStiffnessMap(Discretization &disc, const std::function<PetscReal(PetscInt, const PetscReal *)> &f);
 
 } // namespace ifsi

@@ -1,7 +1,9 @@
 #pragma once
 // Physical and time-stepping parameters (all from options; CGS units in the shipped cases).
+#include <petscksp.h>
 #include <petscsys.h>
 #include <string>
+#include <vector>
 
 namespace ifsi {
 
@@ -27,6 +29,15 @@ struct Labels { // names of the physical groups the formulation needs (options, 
 
 PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph);
 PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb);
+
+// "a,b,,c" → {a, b, c}: the comma lists of options (-bc_list, -E_groups, ...)
+std::vector<std::string> SplitList(const std::string &s);
+
+// Create `dir` (and parents) on rank 0; an error on every rank if that fails.
+PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir);
+
+// KSP with the project's default direct solver (preonly + LU from MUMPS), prefix, options applied
+PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp);
 
 // Error if the options database holds an option that nothing queried (a typo must not be ignored).
 PetscErrorCode CheckUnusedOptions(MPI_Comm comm);
