@@ -26,6 +26,7 @@ struct EstimateOptions {
   std::string data, dir = "ifsi-out";
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
   std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
+  std::string method   = "blmvm";
   PetscBool   taylor = PETSC_FALSE;
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
 };
@@ -44,6 +45,29 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
   PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
   PetscCall(PetscOptionsReal("-E_ref", "scale of E seen by the optimiser (default E0)", "", eo.Eref, &eo.Eref, NULL));
+  {
+    // named methods of the paper, as TAO configurations (explicit -inv_tao_* options still win)
+    char method[32] = "blmvm";
+    PetscCall(PetscOptionsString("-estimate_method", "blmvm (default), sd (steepest descent, Algorithm 1) or bfgs-log (BFGS on log E, Remark 3)", "", method, method, sizeof(method), NULL));
+    const std::string m = method;
+    PetscCheck(m == "blmvm" || m == "sd" || m == "bfgs-log", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_method %s (blmvm, sd, bfgs-log)", method);
+    auto def = [](const char *name, const char *value) {
+      PetscBool has;
+      PetscFunctionBeginUser;
+      PetscCall(PetscOptionsHasName(NULL, NULL, name, &has));
+      if (!has) PetscCall(PetscOptionsSetValue(NULL, name, value));
+      PetscFunctionReturn(0);
+    };
+    if (m == "sd") {
+      PetscCall(def("-inv_tao_type", "bncg"));
+      PetscCall(def("-inv_tao_bncg_type", "gd"));
+      PetscCall(def("-inv_tao_max_it", "1000")); // gradient descent needs many iterations
+    } else if (m == "bfgs-log") {
+      PetscCall(def("-inv_tao_type", "lmvm"));
+      PetscCall(PetscStrncpy(var, "log", sizeof(var)));
+    }
+    eo.method = m;
+  }
   PetscCall(PetscOptionsString("-estimate_variable", "scaled (E/E_ref) or log (log(E/E_ref))", "", var, var, sizeof(var), NULL));
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
