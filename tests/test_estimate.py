@@ -46,6 +46,13 @@ for E0 in (1e4, 1e7):
     print(f"E0 = {E0:g}: max rel. error {max(errs):.2e} over {len(errs)} instants, iterations {its}")
     check(len(errs) == 10 and max(errs) < 1e-4, f"E0 = {E0:g}: E recovered to better than 0.01% at every instant")
 
+# the paper's Remark 3: BFGS on log E
+out = outdir("est")
+estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-estimate_method", "bfgs-log", "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    errs = [abs(i["E"] / E_true - 1) for i in json.load(f)["instants"]]
+check(max(errs) < 1e-4, f"bfgs-log (BFGS on log E): E recovered, max rel. error {max(errs):.1e}")
+
 # the other parameterisations: Taylor test and recovery of a known E(x) from same-mesh data
 for kind, popts, truth in [("groups", ["-E_param", "groups", "-E_groups", "wall_lower,wall_upper"], [1e6, 2e6]),
                            ("hat", ["-E_param", "hat", "-E_hat_axis", 0, "-E_hat_nodes", "0,3,6"], [1e6, 2e6, 1.5e6])]:
