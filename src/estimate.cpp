@@ -86,6 +86,7 @@ struct InstantProblem {
   StepSystem            *sys = nullptr;
   Mat                    Bw  = nullptr;
   PetscReal              dt = 0, Eref = 1;
+  PetscReal              alpha = 1; // the instant lies at t^n + α Δt, α ∈ (0, 1]: model η interpolated linearly
   bool                   logVar = false;
   Vec                    w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
   VecHandle              res, wres, rhs, lambda, tmp;
@@ -124,7 +125,7 @@ struct InstantProblem {
     PetscCall(sys->Solve(theta, w));
     ++stateSolves;
     PetscCall(MatMult(Bw, w, res));
-    PetscCall(VecAYPX(res, dt, bPrev)); // res = bPrev + Δt B_w w − d
+    PetscCall(VecAYPX(res, alpha * dt, bPrev)); // res = bPrev + α Δt B_w w − d
     PetscCall(VecAXPY(res, -1.0, data));
     PetscCall(VecPointwiseMult(wres, weight, res));
     PetscCall(VecDot(res, wres, &j));
@@ -139,7 +140,7 @@ struct InstantProblem {
     KSPConvergedReason reason;
     PetscFunctionBeginUser;
     PetscCall(MatMultTranspose(Bw, wres, rhs));
-    PetscCall(VecScale(rhs, dt));
+    PetscCall(VecScale(rhs, alpha * dt));
     PetscCall(KSPSolveTranspose(sys->ksp(), rhs, lambda));
     ++adjointSolves;
     PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
@@ -169,7 +170,7 @@ struct InstantProblem {
       PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
       PetscCall(VecDuplicate(res, S[i].out()));
       PetscCall(MatMult(Bw, lambda, S[i]));
-      PetscCall(VecScale(S[i], dt));
+      PetscCall(VecScale(S[i], alpha * dt));
     }
     // H = SᵀWS (m × m, small): invert by Gauss–Jordan
     std::vector<PetscReal> H(m * m), Hinv(m * m, 0.0);
@@ -367,15 +368,26 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   FsiState st;
   PetscCall(st.Setup(disc));
 
-  // measurement instants on the time grid; others are not used (reported)
-  std::map<PetscInt, PetscInt> instantOfStep;
-  PetscInt                     offGrid = 0;
+  // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
+  // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several
+  // instants inside one step only the last is used (counted in the first output line)
+  struct Instant {
+    PetscInt  k;
+    PetscReal alpha;
+  };
+  std::map<PetscInt, Instant> instantOfStep;
+  PetscInt                    offGrid = 0, skipped = 0;
   for (PetscInt k = 0; k < meas.nt; ++k) {
-    const PetscInt n = (PetscInt)std::llround(meas.times[k] / ph.dt);
-    if (std::abs(meas.times[k] - n * ph.dt) <= 1e-6 * ph.dt && n >= 1) instantOfStep[n] = k;
-    else ++offGrid;
+    const PetscReal s = meas.times[k] / ph.dt;
+    PetscInt        n1 = (PetscInt)std::ceil(s - 1e-6);
+    PetscReal       a  = s - (n1 - 1);
+    if (a > 1) a = 1;
+    if (std::abs(a - 1) > 1e-6) ++offGrid;
+    else a = 1;
+    if (instantOfStep.count(n1)) ++skipped;
+    instantOfStep[n1] = {k, a};
   }
-  PetscCheck(!instantOfStep.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant falls on the time grid t = n*%g", eo.data.c_str(), (double)ph.dt);
+  PetscCheck(!instantOfStep.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant", eo.data.c_str());
   const PetscInt N = instantOfStep.rbegin()->first;
 
   // observation-space vectors (rank 0 holds all entries)
@@ -410,8 +422,8 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
 
   PetscInt nDofs;
   PetscCall(VecGetSize(st.w, &nDofs));
-  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants on the time grid (%d off-grid, not used), E0 = %g, bounds [%g, %g], %s variable\n",
-                        eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable\n",
+                        eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
   std::vector<PetscReal>     theta(nTheta, eo.E0);
   std::vector<InstantResult> results;
   std::vector<double>        fit, fitTimes; // B η at the measurement instants (rank 0)
@@ -423,7 +435,8 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     if (it == instantOfStep.end()) {
       PetscCall(sys.Solve(theta, st.w)); // between instants: forward step with the last estimate
     } else {
-      const PetscInt k = it->second;
+      const PetscInt k = it->second.k;
+      prob.alpha       = it->second.alpha;
       std::vector<double> dk(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim), wk(meas.np * meas.dim);
       for (PetscInt i = 0; i < meas.np; ++i)
         for (PetscInt c = 0; c < meas.dim; ++c) wk[i * meas.dim + c] = meas.weight[k * meas.np + i];
@@ -482,11 +495,11 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       PetscInt               nObs = 0;
       for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
       PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
-      results.push_back({tNext, prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves});
+      results.push_back({meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves});
       std::ostringstream est;
       est.precision(8);
       for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
-      PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)tNext, est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
+      PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
                             (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
     }
     if (n == 0) {
@@ -498,16 +511,18 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       VecHandle inc;
       PetscCall(VecDuplicate(bPrev, inc.out()));
       PetscCall(MatMult(obs.Bw(), st.w, inc));
+      if (it != instantOfStep.end()) { // the model's displacement at the instant, for fit.h5
+        const PetscScalar *b, *di;
+        PetscInt           nb;
+        PetscCall(VecGetLocalSize(bPrev, &nb));
+        PetscCall(VecGetArrayRead(bPrev, &b));
+        PetscCall(VecGetArrayRead(inc, &di));
+        for (PetscInt i = 0; i < nb; ++i) fit.push_back(PetscRealPart(b[i] + it->second.alpha * ph.dt * di[i]));
+        PetscCall(VecRestoreArrayRead(inc, &di));
+        PetscCall(VecRestoreArrayRead(bPrev, &b));
+        fitTimes.push_back(meas.times[it->second.k]);
+      }
       PetscCall(VecAXPY(bPrev, ph.dt, inc));
-    }
-    if (it != instantOfStep.end()) { // the model's displacement at the points, for fit.h5
-      const PetscScalar *b;
-      PetscInt           nb;
-      PetscCall(VecGetLocalSize(bPrev, &nb));
-      PetscCall(VecGetArrayRead(bPrev, &b));
-      for (PetscInt i = 0; i < nb; ++i) fit.push_back(PetscRealPart(b[i]));
-      PetscCall(VecRestoreArrayRead(bPrev, &b));
-      fitTimes.push_back(tNext);
     }
     PetscCall(st.Commit(disc, sys, ale, ph));
   }
