@@ -75,6 +75,8 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
   eo.data = data, eo.dir = dir, eo.variable = var;
   if (eo.Eref <= 0) eo.Eref = eo.E0;
+  PetscCheck(std::isfinite(eo.Eref) && eo.Eref > 0, comm, PETSC_ERR_USER_INPUT, "-E_ref must be positive");
+  PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", var);
@@ -168,6 +170,11 @@ struct InstantProblem {
       PetscCall(Piece(i, tmp));
       PetscCall(VecScale(tmp, -1.0));
       PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
+      {
+        KSPConvergedReason reason;
+        PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
+        PetscCheck(reason >= 0, PetscObjectComm((PetscObject)w), PETSC_ERR_NOT_CONVERGED, "sensitivity solve failed: %s", KSPConvergedReasons[reason]);
+      }
       PetscCall(VecDuplicate(res, S[i].out()));
       PetscCall(MatMult(Bw, lambda, S[i]));
       PetscCall(VecScale(S[i], alpha * dt));
@@ -183,12 +190,14 @@ struct InstantProblem {
       }
       Hinv[i * m + i] = 1.0;
     }
-    bool singular = false;
+    bool      singular = false;
+    PetscReal hmax     = 0;
+    for (PetscReal v : H) hmax = PetscMax(hmax, PetscAbsReal(v));
     for (PetscInt c = 0; c < m && !singular; ++c) {
       PetscInt piv = c;
       for (PetscInt r = c + 1; r < m; ++r)
         if (PetscAbsReal(H[r * m + c]) > PetscAbsReal(H[piv * m + c])) piv = r;
-      if (H[piv * m + c] == 0.0) singular = true;
+      if (PetscAbsReal(H[piv * m + c]) <= 1e-13 * hmax) singular = true;
       else {
         for (PetscInt k = 0; k < m; ++k) std::swap(H[c * m + k], H[piv * m + k]), std::swap(Hinv[c * m + k], Hinv[piv * m + k]);
         const PetscReal d = H[c * m + c];
@@ -202,7 +211,7 @@ struct InstantProblem {
     }
     const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - m);
     std.assign(m, INFINITY);
-    if (!singular)
+    if (!singular && (haveSigma || nObs > m))
       for (PetscInt i = 0; i < m; ++i) std[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
     PetscFunctionReturn(0);
   }
@@ -329,6 +338,8 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
         << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
     }
     f << "  ]\n}\n";
+    f.flush();
+    PetscCheck(f.good(), PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
   }
   PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
   PetscFunctionReturn(0);
@@ -419,6 +430,10 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   History hist;
   hist.prob = &prob;
   PetscCall(TaoSetMonitor(tao, HistoryMonitor, &hist, NULL));
+  PetscCall(TaoSetTolerances(tao, PETSC_DEFAULT, 0.0, 0.0));
+  PetscCall(TaoSetFromOptions(tao)); // the user's -inv_tao_* options, once
+  PetscBool userGatol;
+  PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
 
   PetscInt nDofs;
   PetscCall(VecGetSize(st.w, &nDofs));
@@ -470,8 +485,9 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
         PetscCall(VecDuplicate(dataK, wd.out()));
         PetscCall(VecPointwiseMult(wd, weightK, dataK));
         PetscCall(VecDot(dataK, wd, &dn));
-        PetscCall(TaoSetTolerances(tao, eo.gatolRel * 0.5 * PetscRealPart(dn), 0.0, 0.0));
-        if (n == instantOfStep.begin()->first - 1) PetscCall(TaoSetFromOptions(tao)); // user's -inv_tao_* override
+        PetscReal ga, gr, gt;
+        PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
+        if (!userGatol) PetscCall(TaoSetTolerances(tao, eo.gatolRel * 0.5 * PetscRealPart(dn), gr, gt)); // J's scale at this instant
       }
       {
         std::vector<PetscReal> x0;
@@ -530,8 +546,24 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   double mean = 0;
   for (const auto &r : results) mean += r.theta[0] / results.size();
   // the fitted displacement at the data points, in the observation format (normals from the data)
-  if (!rank) PetscCall(WriteObservationFile(eo.dir + "/fit.h5", disc.dim, meas.points, meas.normals, fitTimes, fit, {{"E_mean", mean}}));
-  PetscCall(WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, hist.theta));
+  {
+    int failed = 0;
+    if (!rank) {
+      PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // reported once, below
+      failed = WriteObservationFile(eo.dir + "/fit.h5", disc.dim, meas.points, meas.normals, fitTimes, fit, {{"E_mean", mean}}) != 0;
+      PetscCall(PetscPopErrorHandler());
+    }
+    PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+    PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/fit.h5", eo.dir.c_str());
+  }
+  {
+    int failed = 0;
+    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+    failed = WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, hist.theta) != 0;
+    PetscCall(PetscPopErrorHandler());
+    PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+    PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/estimate.json", eo.dir.c_str());
+  }
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d instants = %.8e; wrote %s/estimate.json\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
   PetscFunctionReturn(0);
 }

@@ -103,6 +103,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     CheckpointHeader hdr;
     PetscCall(ReadCheckpoint(comm, ckptPath, &hdr, state));
     n0 = hdr.step;
+    PetscCheck(std::abs(hdr.time - n0 * ph.dt) <= 1e-9 * ph.dt, comm, PETSC_ERR_USER_INPUT, "checkpoint %s is at t = %g, step %d: written with another -dt", ckptPath.c_str(), (double)hdr.time, (int)n0);
     PetscCheck(n0 < N, comm, PETSC_ERR_USER_INPUT, "checkpoint is at step %d, the run has %d steps (raise -T)", (int)n0, (int)N);
     PetscCall(st.RestoreLocals(disc, n0 * ph.dt));
     PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));

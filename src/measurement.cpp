@@ -51,10 +51,11 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
       int                  sp = ReadDataset(f, "points", 2, dp, m->points), st = ReadDataset(f, "times", 1, dt, m->times), sd = ReadDataset(f, "displacement", 3, dd, m->disp);
       int                  smk = ReadDataset(f, "mask", 2, dmk, mask), ssg = ReadDataset(f, "sigma", 2, dsg, sigma);
       std::vector<hsize_t> dn;
-      if (ReadDataset(f, "normals", 2, dn, m->normals) != 0 || dn[0] != dp[0] || dn[1] != dp[1]) m->normals.clear();
+      if (sp != 0 || ReadDataset(f, "normals", 2, dn, m->normals) != 0 || dn[0] != dp[0] || dn[1] != dp[1]) m->normals.clear();
       m->hasSigma              = ssg == 0;
       H5Fclose(f);
-      if (sp || st || sd)
+      if (sp == 3 || st == 3 || sd == 3) snprintf(msg, sizeof(msg), "%s: points, times and displacement must be numeric datasets", path.c_str());
+      else if (sp || st || sd)
         snprintf(msg, sizeof(msg), "%s: need datasets points (Np x d), times (Nt), displacement (Nt x Np x d)%s%s%s", path.c_str(), sp ? " [points missing or not 2-D]" : "", st ? " [times missing or not 1-D]" : "",
                  sd ? " [displacement missing or not 3-D]" : "");
       else {
@@ -88,6 +89,8 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
               }
               for (PetscInt c = 0; c < dim && !msg[0] && m->weight[ki] > 0; ++c)
                 if (!std::isfinite(m->disp[ki * dim + c])) snprintf(msg, sizeof(msg), "%s: displacement[%d][%d] is not finite (NaN/Inf; mask it out instead)", path.c_str(), (int)k, (int)i);
+              if (m->weight[ki] == 0)
+                for (PetscInt c = 0; c < dim; ++c) m->disp[ki * dim + c] = 0.0; // masked: its value must not reach the misfit (0·NaN)
             }
         }
       }
@@ -135,7 +138,7 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
     PetscCall(VecGetArray(pv, &a));
     for (PetscInt i = 0; i < np * dim; ++i) a[i] = m.points[i];
     PetscCall(VecRestoreArray(pv, &a));
-    PetscCall(DMLocatePoints(dm, pv, DM_POINTLOCATION_NONE, &cellSF));
+    PetscCall(DMLocatePoints(dm, pv, DM_POINTLOCATION_REMOVE, &cellSF)); // leaves = found points only
     const PetscSFNode *cells;
     const PetscInt    *found;
     PetscInt           nfound;

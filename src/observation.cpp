@@ -280,6 +280,7 @@ PetscErrorCode InterfaceRecorder::WriteSynthetic(const SyntheticOptions &so, con
             M = 0;
             for (PetscInt i = 0; i < np_ * D; ++i) M = std::max(M, std::abs(data_[k * np_ * D + i]));
           }
+          if (level > 0 && M == 0) continue; // no motion yet: the noise model gives σ = 0, the instant carries nothing
           t.push_back(times_[k]);
           for (PetscInt i : keep) {
             for (PetscInt d = 0; d < D; ++d) disp.push_back(data_[(k * np_ + i) * D + d] + level * M * (so.type == "uniform" ? U(gen) : G(gen)));
@@ -318,14 +319,15 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
     hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
     if (f < 0) err = 1;
     else {
+      H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
       hid_t   dt = H5Dopen2(f, "times", H5P_DEFAULT), dd = H5Dopen2(f, "displacement", H5P_DEFAULT);
-      hid_t   st = H5Dget_space(dt), sd = H5Dget_space(dd);
-      hsize_t nt, dims[3];
-      H5Sget_simple_extent_dims(st, &nt, NULL);
-      if (H5Sget_simple_extent_ndims(sd) != 3) err = 2;
+      hid_t   st = dt >= 0 ? H5Dget_space(dt) : -1, sd = dd >= 0 ? H5Dget_space(dd) : -1;
+      hsize_t nt = 0, dims[3] = {0, 0, 0};
+      if (st < 0 || sd < 0 || H5Sget_simple_extent_ndims(st) != 1 || H5Sget_simple_extent_ndims(sd) != 3) err = 2;
       else {
+        H5Sget_simple_extent_dims(st, &nt, NULL);
         H5Sget_simple_extent_dims(sd, dims, NULL);
-        if (dims[1] != (hsize_t)np_ || dims[2] != (hsize_t)dim_) err = 2;
+        if (dims[0] != nt || dims[1] != (hsize_t)np_ || dims[2] != (hsize_t)dim_) err = 2;
       }
       if (!err) {
         std::vector<double> t(nt), d(nt * np_ * dim_);
@@ -338,10 +340,10 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
           data_.insert(data_.end(), d.begin() + k * np_ * dim_, d.begin() + (k + 1) * np_ * dim_);
         }
       }
-      H5Sclose(st);
-      H5Sclose(sd);
-      H5Dclose(dt);
-      H5Dclose(dd);
+      if (st >= 0) H5Sclose(st);
+      if (sd >= 0) H5Sclose(sd);
+      if (dt >= 0) H5Dclose(dt);
+      if (dd >= 0) H5Dclose(dd);
       H5Fclose(f);
     }
   }

@@ -46,6 +46,21 @@ for E0 in (1e4, 1e7):
     print(f"E0 = {E0:g}: max rel. error {max(errs):.2e} over {len(errs)} instants, iterations {its}")
     check(len(errs) == 10 and max(errs) < 1e-4, f"E0 = {E0:g}: E recovered to better than 0.01% at every instant")
 
+# a NaN that is masked out must not reach the misfit
+def masked_nan(f):
+    d = f["displacement"][...]; d[3, 5, 1] = np.nan; f["displacement"][...] = d
+    m = np.ones(d.shape[:2], dtype=np.int8); m[3, 5] = 0; f["mask"] = m
+import shutil as _sh, h5py as _h5
+mpath = f"{outdir('masked')}/masked.h5"
+_sh.copy(data, mpath)
+with _h5.File(mpath, "r+") as f:
+    masked_nan(f)
+out = outdir("est")
+estimate(["-data", mpath, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    errs = [abs(i["E"] / E_true - 1) for i in json.load(f)["instants"]]
+check(max(errs) < 1e-4, f"masked NaN ignored: E recovered, max rel. error {max(errs):.1e}")
+
 # the paper's Remark 3: BFGS on log E
 out = outdir("est")
 estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-estimate_method", "bfgs-log", "-output_dir", out])
