@@ -29,6 +29,7 @@ struct EstimateOptions {
   std::string method   = "blmvm";
   PetscBool   taylor = PETSC_FALSE;
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
+  PetscReal   xi = 0, Ereg = -1;  // Tikhonov (paper 2.10): + ξ/2 Σ_i ((θ_i − E_reg)/E_reg)²
 };
 
 PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
@@ -70,12 +71,17 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   }
   PetscCall(PetscOptionsString("-estimate_variable", "scaled (E/E_ref) or log (log(E/E_ref))", "", var, var, sizeof(var), NULL));
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
+  PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
+  PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the Tikhonov term (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
   PetscOptionsEnd();
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
   eo.data = data, eo.dir = dir, eo.variable = var;
   if (eo.Eref <= 0) eo.Eref = eo.E0;
   PetscCheck(std::isfinite(eo.Eref) && eo.Eref > 0, comm, PETSC_ERR_USER_INPUT, "-E_ref must be positive");
+  if (eo.Ereg <= 0) eo.Ereg = eo.E0;
+  PetscCheck(std::isfinite(eo.xi) && eo.xi >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_tikhonov must be >= 0");
+  PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
@@ -89,6 +95,7 @@ struct InstantProblem {
   Mat                    Bw  = nullptr;
   PetscReal              dt = 0, Eref = 1;
   PetscReal              alpha = 1; // the instant lies at t^n + α Δt, α ∈ (0, 1]: model η interpolated linearly
+  PetscReal              xi = 0, Ereg = 1; // Tikhonov term added by FormObjectiveGradient
   bool                   logVar = false;
   Vec                    w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
   VecHandle              res, wres, rhs, lambda, tmp;
@@ -275,6 +282,11 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   for (PetscReal v : x) theta.push_back(P->Theta(v));
   PetscCall(P->Misfit(theta, f));
   PetscCall(P->Gradient(g));
+  for (PetscInt i = 0; i < P->n(); ++i) { // Tikhonov (2.10), relative to E_reg
+    const PetscReal r = (theta[i] - P->Ereg) / P->Ereg;
+    *f += 0.5 * P->xi * r * r;
+    g[i] += P->xi * r / P->Ereg;
+  }
   for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
   PetscCall(SetX(G, g));
   PetscFunctionReturn(0);
@@ -409,6 +421,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscCall(VecZeroEntries(bPrev));
   InstantProblem prob;
   prob.sys = &sys, prob.Bw = obs.Bw(), prob.dt = ph.dt, prob.Eref = eo.Eref, prob.logVar = eo.variable == "log";
+  prob.xi = eo.xi, prob.Ereg = eo.Ereg;
   prob.w = st.w, prob.bPrev = bPrev, prob.data = dataK, prob.weight = weightK;
   PetscCall(prob.Setup());
 
@@ -487,7 +500,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
         PetscCall(VecDot(dataK, wd, &dn));
         PetscReal ga, gr, gt;
         PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
-        if (!userGatol) PetscCall(TaoSetTolerances(tao, eo.gatolRel * 0.5 * PetscRealPart(dn), gr, gt)); // J's scale at this instant
+        if (!userGatol) PetscCall(TaoSetTolerances(tao, eo.gatolRel * (0.5 * PetscRealPart(dn) + eo.xi), gr, gt)); // the objective's scale at this instant
       }
       {
         std::vector<PetscReal> x0;

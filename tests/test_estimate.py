@@ -61,6 +61,13 @@ with open(f"{out}/estimate.json") as f:
     errs = [abs(i["E"] / E_true - 1) for i in json.load(f)["instants"]]
 check(max(errs) < 1e-4, f"masked NaN ignored: E recovered, max rel. error {max(errs):.1e}")
 
+# Tikhonov (2.10): a dominant weight pulls E to the reference value
+out = outdir("est")
+estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-reg_tikhonov", 1e9, "-reg_E_ref", 8e5, "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    errs = [abs(i["E"] / 8e5 - 1) for i in json.load(f)["instants"]]
+check(max(errs) < 1e-3, f"Tikhonov with a dominant weight: E -> E_reg (max rel. distance {max(errs):.1e})")
+
 # the paper's Remark 3: BFGS on log E
 out = outdir("est")
 estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-estimate_method", "bfgs-log", "-output_dir", out])
