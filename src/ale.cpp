@@ -184,29 +184,6 @@ PetscErrorCode GeometryMonitor::Setup(Discretization &disc)
   PetscCall(PetscDSSetObjective(ds, 0, kernels::geometry::volume));
   PetscCall(PetscDSSetObjective(ds, 1, kernels::geometry::inverted));
   PetscCall(DMSetAuxiliaryVec(dmGeo_, NULL, 0, 0, disc.extAuxLoc));
-  {
-    IS              faces;
-    const PetscInt *f;
-    PetscInt        nf = 0;
-    PetscCall(DMCreateLabel(dmGeo_, "ifsi_iface_fluid_first"));
-    PetscCall(DMCreateLabel(dmGeo_, "ifsi_iface_wall_first"));
-    PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_fluid_first", &fluidFirst_));
-    PetscCall(DMGetLabel(dmGeo_, "ifsi_iface_wall_first", &wallFirst_));
-    PetscCall(GetLabelFaces(dmGeo_, disc.interface, &faces));
-    if (faces) {
-      PetscCall(ISGetLocalSize(faces, &nf));
-      PetscCall(ISGetIndices(faces, &f));
-      for (PetscInt i = 0; i < nf; ++i) {
-        const PetscInt *supp;
-        PetscInt        v;
-        PetscCall(DMPlexGetSupport(dmGeo_, f[i], &supp));
-        PetscCall(DMLabelGetValue(disc.fluid.label, supp[0], &v));
-        PetscCall(DMLabelSetValue(v == disc.fluid.value ? fluidFirst_ : wallFirst_, f[i], 1));
-      }
-      PetscCall(ISRestoreIndices(faces, &f));
-      PetscCall(ISDestroy(&faces));
-    }
-  }
   PetscCall(DMCreateGlobalVector(dmGeo_, xGlob_.out()));
   PetscCall(DMCreateLocalVector(dmGeo_, xLoc_.out()));
   PetscCall(DMCreateLocalVector(disc.dmVec, dLoc_.out()));
@@ -252,12 +229,11 @@ PetscErrorCode GeometryMonitor::InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal 
     else PetscSectionGetFieldOffset(sec, p, field, &off);
     return PetscRealPart(arr[off + c]);
   };
-  for (DMLabel lab : {fluidFirst_, wallFirst_}) {
+  {
     IS              faces;
     const PetscInt *f;
     PetscInt        nf;
-    PetscCall(DMLabelGetStratumIS(lab, 1, &faces));
-    if (!faces) continue;
+    PetscCall(GetLabelFaces(dm, disc_->interface, &faces));
     PetscCall(ISGetLocalSize(faces, &nf));
     PetscCall(ISGetIndices(faces, &f));
     for (PetscInt i = 0; i < nf; ++i) {

@@ -15,7 +15,7 @@ PetscErrorCode ZeroValue(PetscInt dim, PetscReal time, const PetscReal x[], Pets
   return 0;
 }
 
-PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, const char *prefix, const char *name, PetscFE *fe)
+PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, const char *name, PetscFE *fe)
 {
   PetscInt       dim;
   DMPolytopeType ct;
@@ -27,7 +27,6 @@ PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, co
   PetscCheck(ct == DM_POLYTOPE_TRIANGLE || ct == DM_POLYTOPE_TETRAHEDRON || ct == DM_POLYTOPE_UNKNOWN, PetscObjectComm((PetscObject)dm), PETSC_ERR_SUP, "only simplex meshes are supported");
   PetscCall(PetscFECreateLagrange(PETSC_COMM_SELF, dim, Nc, PETSC_TRUE, degree, qorder, fe));
   PetscCall(PetscObjectSetName((PetscObject)*fe, name));
-  (void)prefix;
   PetscFunctionReturn(0);
 }
 
@@ -170,8 +169,8 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
 
   // --- FSI fields
   FEHandle feW, feP, feChi, feE, feVecAux;
-  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "vel_", "velocity", feW.out()));
-  PetscCall(CreateFE(disc.dm, 1, disc.velDegree - 1, qorder, "pres_", "pressure", feP.out()));
+  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "velocity", feW.out()));
+  PetscCall(CreateFE(disc.dm, 1, disc.velDegree - 1, qorder, "pressure", feP.out()));
   PetscCall(PetscFECopyQuadrature(feW, feP));
   PetscCall(DMSetField(disc.dm, 0, NULL, (PetscObject)feW.get()));
   PetscCall(DMSetField(disc.dm, 1, NULL, (PetscObject)feP.get()));
@@ -195,9 +194,9 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
 
   // --- auxiliary fields of the step kernels
   PetscCall(DMClone(mesh, disc.dmAux.out()));
-  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "", "fluid_indicator", feChi.out()));
-  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "", "stiffness_map", feE.out()));
-  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "", "vector", feVecAux.out()));
+  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "fluid_indicator", feChi.out()));
+  PetscCall(CreateFE(disc.dm, 1, 0, qorder, "stiffness_map", feE.out()));
+  PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "vector", feVecAux.out()));
   PetscCall(PetscFECopyQuadrature(feW, feChi));
   PetscCall(PetscFECopyQuadrature(feW, feE));
   PetscCall(DMSetField(disc.dmAux, kernels::AUX_CHI, NULL, (PetscObject)feChi.get()));
@@ -242,7 +241,6 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscCall(DMSetAuxiliaryVec(disc.dmVec, NULL, 0, 0, disc.extAuxLoc));
 
   PetscCall(MaskFromMarks(disc.dmVec, wallMark, disc.wallMaskLoc.out()));
-  PetscCall(MaskFromMarks(disc.dmVec, fluidMark, disc.fluidMaskLoc.out()));
   PetscFunctionReturn(0);
 }
 

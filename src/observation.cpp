@@ -186,11 +186,9 @@ PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
   std::vector<double> all(rank ? 0 : np_ * dim_);
   PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
   if (!rank) {
-    last_.resize(np_ * dim_);
-    for (PetscInt i = 0; i < np_; ++i)
-      for (PetscInt d = 0; d < dim_; ++d) last_[i * dim_ + d] = all[order_[i] * dim_ + d];
     times_.push_back(t);
-    data_.insert(data_.end(), last_.begin(), last_.end());
+    for (PetscInt i = 0; i < np_; ++i)
+      for (PetscInt d = 0; d < dim_; ++d) data_.push_back(all[order_[i] * dim_ + d]);
   }
   PetscFunctionReturn(0);
 }

@@ -24,7 +24,6 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal ew, PetscReal 
   c[kernels::C_BETA0] = ph_.beta0();
   c[kernels::C_BASE]  = base;
   c[kernels::C_EW]    = ew;
-  c[kernels::C_TIME]  = t;
   c[kernels::C_CONV]  = ph_.convection ? 1.0 : 0.0;
   c[kernels::C_BACKFLOW] = ph_.backflow_beta;
   for (const PressureBC &pb : disc_->bcs.pressure) {
@@ -124,7 +123,6 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
   PetscCall(VecScale(rhs_, -1.0));
   PetscCall(KSPSetOperators(ksp_, M_, M_));
   PetscCall(KSPSolve(ksp_, rhs_, w));
-  ++numFactor_;
   PetscCall(KSPGetConvergedReason(ksp_, &reason));
   PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
   PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));

@@ -43,7 +43,6 @@ private:
   PetscErrorCode InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal *flux);
   Discretization *disc_ = nullptr;
   DMHandle        dmGeo_;
-  DMLabel         fluidFirst_ = nullptr, wallFirst_ = nullptr; // interface faces by support[0]
   VecHandle       xGlob_, xLoc_, dLoc_;
 };
 

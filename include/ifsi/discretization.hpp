@@ -19,7 +19,6 @@ struct Discretization {
   VecHandle auxLoc;         // local aux vector of dm
   VecHandle extAuxLoc;      // local aux vector of the extension problem on dmVec (χ_f)
   VecHandle wallMaskLoc;    // dmVec local: 1 on dofs in the closure of wall cells
-  VecHandle fluidMaskLoc;   // dmVec local: 1 on dofs in the closure of fluid cells
   LabelRef  fluid, wall, interface;
   BoundaryConditions bcs;
 };

@@ -36,7 +36,6 @@ public:
   // Write synthetic measurements (rank 0) from everything recorded.
   PetscErrorCode WriteSynthetic(const SyntheticOptions &so, const std::vector<std::pair<std::string, double>> &attrs) const;
   PetscInt numPoints() const { return np_; }
-  const std::vector<double> &lastDisplacement() const { return last_; } // rank 0: Np×d
 
 private:
   MPI_Comm              comm_ = MPI_COMM_NULL;
@@ -45,7 +44,7 @@ private:
   std::vector<int>      counts_, displs_;  // gather layout (rank 0), in doubles
   std::vector<PetscInt> order_;            // rank 0: sorted position → gathered index
   std::vector<double>   points_, normals_; // rank 0, sorted
-  std::vector<double>   times_, data_, last_;
+  std::vector<double>   times_, data_;
 };
 
 // HDF5 helpers shared by the writers

@@ -36,7 +36,6 @@ public:
   PetscInt numParameters() const { return (PetscInt)basis_.size(); }
   PetscInt lastIterations() const { return lastIts_; }
   PetscReal lastRelResidual() const { return lastRes_; }
-  PetscInt numFactorizations() const { return numFactor_; }
 
 private:
   PetscErrorCode SetConstants(PetscReal base, PetscReal ew, PetscReal t);
@@ -52,7 +51,7 @@ private:
   std::vector<VecHandle>      ri_;
   KSPHandle                   ksp_;
   PetscReal                   tNext_ = 0;
-  PetscInt                    lastIts_ = 0, numFactor_ = 0;
+  PetscInt                    lastIts_ = 0;
   PetscReal                   lastRes_ = 0;
 };
 

@@ -21,7 +21,7 @@ namespace ifsi::kernels {
 
 enum Aux { AUX_CHI = 0, AUX_E, AUX_D, AUX_U, AUX_WM, AUX_ETA, AUX_NUM };
 enum Const {
-  C_RHOF = 0, C_RHOS, C_MU, C_NU, C_DT, C_BETA0, C_BASE, C_EW, C_TIME, C_CONV, C_BACKFLOW, // C_CONV: 1 Navier–Stokes, 0 Stokes; C_BACKFLOW: β of the backflow term
+  C_RHOF = 0, C_RHOS, C_MU, C_NU, C_DT, C_BETA0, C_BASE, C_EW, C_CONV, C_BACKFLOW, // C_CONV: 1 Navier–Stokes, 0 Stokes; C_BACKFLOW: β of the backflow term
   C_PRES0, // C_PRES0 + slot: pressure P(t) of natural boundary `slot`
   C_NUM = C_PRES0 + 8
 };
@@ -316,23 +316,5 @@ inline void inverted(PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt u
   AleMap m;
   MakeAleMap(dim, &u_x[uOff_x[0]], m);
   obj[0] = PetscRealPart(a[aOff[0]]) * (m.J < 0 ? -m.J : 0.0);
-}
-// w·ñ with ñ = cof(F) N on the interface; N is outward from the face's first support cell, so
-// the caller integrates fluid-first and wall-first faces separately. (No aux here: PETSc 3.18's
-// DMPlexComputeBdIntegral mis-indexes auxiliary data.) cof(F)N only involves tangential
-// derivatives of d, which are continuous across Σ.
-inline void interfaceFlux(PetscInt dim, PetscInt Nf, PetscInt NfAux, const PetscInt uOff[], const PetscInt uOff_x[], const PetscScalar u[], const PetscScalar u_t[], const PetscScalar u_x[],
-                          const PetscInt aOff[], const PetscInt aOff_x[], const PetscScalar a[], const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t, const PetscReal x[], const PetscReal n[],
-                          PetscInt numConstants, const PetscScalar c[], PetscScalar obj[])
-{
-  AleMap m;
-  MakeAleMap(dim, &u_x[uOff_x[0]], m);
-  PetscReal s = 0;
-  for (PetscInt i = 0; i < dim; ++i) {
-    PetscReal nt = 0;
-    for (PetscInt k = 0; k < dim; ++k) nt += m.J * m.Finv[k * dim + i] * n[k];
-    s += PetscRealPart(u[uOff[1] + i]) * nt;
-  }
-  obj[0] = s;
 }
 } // namespace ifsi::kernels::geometry
