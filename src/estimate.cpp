@@ -361,35 +361,26 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
 
 PetscErrorCode RunEstimate(MPI_Comm comm)
 {
-  MeshOptions     mo;
-  Physics         ph;
-  Labels          lb;
+  FsiCase         fc;
   EstimateOptions eo;
   PetscMPIInt     rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  PetscCall(ReadMeshOptions(comm, mo));
-  PetscCall(ReadPhysics(comm, ph));
-  PetscCall(ReadLabels(comm, lb));
+  PetscCall(fc.Create(comm));
   PetscCall(ReadEstimateOptions(comm, eo));
-
-  DMHandle mesh;
-  PetscCall(CreateMesh(comm, mo, mesh.out()));
-  Discretization disc;
-  PetscCall(CreateDiscretization(mesh, lb, disc));
-  Measurements meas;
+  const Physics  &ph   = fc.ph;
+  Discretization &disc = fc.disc;
+  Measurements    meas; // validated before the costlier set-up below
   PetscCall(ReadMeasurements(comm, eo.data, disc.dim, ph.T, &meas));
   ObservationOperator obs;
   PetscCall(obs.Setup(disc, meas));
-  Parameterization par;
-  PetscCall(CreateParameterization(disc, &par));
-  const PetscInt nTheta = (PetscInt)par.basis.size();
-  StepSystem     sys;
-  PetscCall(sys.Setup(disc, ph, par.basis));
-  AleExtension ale;
-  PetscCall(ale.Setup(disc));
-  FsiState st;
-  PetscCall(st.Setup(disc));
+  FsiStepper fs;
+  PetscCall(fs.Setup(fc));
+  const Parameterization &par    = fs.par;
+  const PetscInt          nTheta = (PetscInt)par.basis.size();
+  StepSystem             &sys    = fs.sys;
+  AleExtension           &ale    = fs.ale;
+  FsiState               &st     = fs.st;
 
   // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
   // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several

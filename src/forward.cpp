@@ -53,30 +53,23 @@ PetscErrorCode ReadRunOptions(MPI_Comm comm, RunOptions &ro)
 
 PetscErrorCode RunForward(MPI_Comm comm)
 {
-  MeshOptions mo;
-  Physics     ph;
-  Labels      lb;
-  RunOptions  ro;
+  RunOptions ro;
+  FsiCase    fc;
   PetscFunctionBeginUser;
-  PetscCall(ReadMeshOptions(comm, mo));
-  PetscCall(ReadPhysics(comm, ph));
-  PetscCall(ReadLabels(comm, lb));
+  PetscCall(fc.Create(comm));
   PetscCall(ReadRunOptions(comm, ro));
   SyntheticOptions syn;
   PetscCall(ReadSyntheticOptions(comm, syn));
-
-  DMHandle mesh;
-  PetscCall(CreateMesh(comm, mo, mesh.out()));
-  Discretization disc;
-  PetscCall(CreateDiscretization(mesh, lb, disc));
-  Parameterization par;
-  PetscCall(CreateParameterization(disc, &par));
+  FsiStepper fs;
+  PetscCall(fs.Setup(fc));
   std::vector<PetscReal> theta;
-  PetscCall(ReadParameterValues(comm, par, ph.E, &theta));
-  StepSystem sys;
-  PetscCall(sys.Setup(disc, ph, par.basis));
-  AleExtension ale;
-  PetscCall(ale.Setup(disc));
+  PetscCall(ReadParameterValues(comm, fs.par, fc.ph.E, &theta));
+  const MeshOptions &mo   = fc.mo;
+  const Physics     &ph   = fc.ph;
+  Discretization    &disc = fc.disc;
+  StepSystem        &sys  = fs.sys;
+  AleExtension      &ale  = fs.ale;
+  FsiState          &st   = fs.st;
   InterfaceRecorder rec;
   PetscCall(rec.Setup(disc));
   PetscBool checkJac = PETSC_FALSE, monitorGeo = PETSC_FALSE;
@@ -85,9 +78,6 @@ PetscErrorCode RunForward(MPI_Comm comm)
   if (monitorGeo) PetscCall(geo.Setup(disc));
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
   FieldWriter fw;
-
-  FsiState st;
-  PetscCall(st.Setup(disc));
 
   PetscInt nDofs;
   PetscCall(VecGetSize(st.w, &nDofs));

@@ -64,4 +64,25 @@ PetscErrorCode FsiState::RestoreLocals(Discretization &disc, PetscReal t)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode FsiCase::Create(MPI_Comm comm)
+{
+  PetscFunctionBeginUser;
+  PetscCall(ReadMeshOptions(comm, mo));
+  PetscCall(ReadPhysics(comm, ph));
+  PetscCall(ReadLabels(comm, lb));
+  PetscCall(CreateMesh(comm, mo, mesh.out()));
+  PetscCall(CreateDiscretization(mesh, lb, disc));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiStepper::Setup(FsiCase &c)
+{
+  PetscFunctionBeginUser;
+  PetscCall(CreateParameterization(c.disc, &par));
+  PetscCall(sys.Setup(c.disc, c.ph, par.basis));
+  PetscCall(ale.Setup(c.disc));
+  PetscCall(st.Setup(c.disc));
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi

@@ -3,6 +3,8 @@
 // step around the solve: LoadAux (state → kernel auxiliary fields) and Commit (new w → η, ALE).
 // Shared by `ifsi forward` and `ifsi estimate`, so both march exactly the same scheme.
 #include "ifsi/ale.hpp"
+#include "ifsi/mesh.hpp"
+#include "ifsi/parameterization.hpp"
 #include "ifsi/step_system.hpp"
 
 #include <string>
@@ -24,6 +26,26 @@ struct FsiState {
   // restart support: the global vectors by name, and rebuilding the local ones at time t
   std::vector<std::pair<std::string, Vec>> Named() const;
   PetscErrorCode                           RestoreLocals(Discretization &disc, PetscReal t);
+};
+
+// What every command builds from the case options: the mesh and its discretisation ...
+struct FsiCase {
+  MeshOptions    mo;
+  Physics        ph;
+  Labels         lb;
+  DMHandle       mesh;
+  Discretization disc;
+  PetscErrorCode Create(MPI_Comm comm); // reads -mesh*, physics and label options
+};
+
+// ... and the machinery that marches it (kept separate so a command can validate its own
+// input, e.g. measurements, before the costlier assembly and factorisations).
+struct FsiStepper {
+  Parameterization par;
+  StepSystem       sys;
+  AleExtension     ale;
+  FsiState         st;
+  PetscErrorCode   Setup(FsiCase &c); // -E_param ..., step system, ALE factorisation, state
 };
 
 } // namespace ifsi
