@@ -36,6 +36,7 @@ add_library(ifsi_core
   src/forward.cpp
   src/measurement.cpp
   src/estimate.cpp
+  src/window_estimate.cpp
 )
 target_include_directories(ifsi_core PUBLIC ${CMAKE_SOURCE_DIR}/include ${METIS_INCLUDE_DIR} ${HDF5_C_INCLUDE})
 target_link_libraries(ifsi_core PUBLIC PkgConfig::PETSC PkgConfig::MUPARSER MPI::MPI_CXX ${METIS_LIBRARY} ${HDF5_C_LIB})

@@ -1,5 +1,7 @@
 #include "ifsi/estimate.hpp"
 
+#include "estimate_internal.hpp"
+
 #include "ifsi/ale.hpp"
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/measurement.hpp"
@@ -20,17 +22,52 @@
 
 namespace ifsi {
 
+PetscErrorCode VecFromArray(Vec v, const double *a)
+{
+  PetscScalar *b;
+  PetscInt     n;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetLocalSize(v, &n));
+  PetscCall(VecGetArray(v, &b));
+  for (PetscInt i = 0; i < n; ++i) b[i] = a[i]; // obs-space vectors live on rank 0
+  PetscCall(VecRestoreArray(v, &b));
+  PetscFunctionReturn(0);
+}
+
+void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, std::vector<double> &w)
+{
+  d.assign(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim);
+  w.resize(meas.np * meas.dim);
+  for (PetscInt i = 0; i < meas.np; ++i)
+    for (PetscInt c = 0; c < meas.dim; ++c) w[i * meas.dim + c] = meas.weight[k * meas.np + i];
+}
+
+bool InvertSmall(std::vector<PetscReal> H, PetscInt m, std::vector<PetscReal> &Hinv)
+{
+  Hinv.assign(m * m, 0.0);
+  for (PetscInt i = 0; i < m; ++i) Hinv[i * m + i] = 1.0;
+  PetscReal hmax = 0;
+  for (PetscReal v : H) hmax = PetscMax(hmax, PetscAbsReal(v));
+  if (!(hmax > 0) || !std::isfinite(hmax)) return false;
+  for (PetscInt c = 0; c < m; ++c) {
+    PetscInt piv = c;
+    for (PetscInt r = c + 1; r < m; ++r)
+      if (PetscAbsReal(H[r * m + c]) > PetscAbsReal(H[piv * m + c])) piv = r;
+    if (PetscAbsReal(H[piv * m + c]) <= 1e-13 * hmax) return false;
+    for (PetscInt k = 0; k < m; ++k) std::swap(H[c * m + k], H[piv * m + k]), std::swap(Hinv[c * m + k], Hinv[piv * m + k]);
+    const PetscReal d = H[c * m + c];
+    for (PetscInt k = 0; k < m; ++k) H[c * m + k] /= d, Hinv[c * m + k] /= d;
+    for (PetscInt r = 0; r < m; ++r)
+      if (r != c) {
+        const PetscReal f = H[r * m + c];
+        for (PetscInt k = 0; k < m; ++k) H[r * m + k] -= f * H[c * m + k], Hinv[r * m + k] -= f * Hinv[c * m + k];
+      }
+  }
+  return true;
+}
+
 namespace {
 
-struct EstimateOptions {
-  std::string data, dir = "ifsi-out";
-  PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
-  std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
-  std::string method   = "blmvm";
-  PetscBool   taylor = PETSC_FALSE;
-  PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
-  PetscReal   xi = 0, Ereg = -1;  // Tikhonov (paper 2.10): + ξ/2 Σ_i ((θ_i − E_reg)/E_reg)²
-};
 
 PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
 {
@@ -42,6 +79,16 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscOptionsBegin(comm, "", "Estimation options", "ifsi");
   PetscCall(PetscOptionsString("-data", "measurement file (HDF5: points, times, displacement[, mask, sigma])", "", data, data, sizeof(data), &set));
   PetscCall(PetscOptionsString("-output_dir", "directory for results", "", dir, dir, sizeof(dir), NULL));
+  {
+    char mode[32];
+    PetscCall(PetscStrncpy(mode, eo.mode.c_str(), sizeof(mode)));
+    PetscCall(PetscOptionsString("-estimate_mode", "per-instant (paper Problem 2, TAO per instant) or window (one estimate per window of instants, Gauss-Newton with forward sensitivities)", "", mode, mode, sizeof(mode), NULL));
+    eo.mode = mode;
+    PetscCheck(eo.mode == "per-instant" || eo.mode == "window", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_mode %s (per-instant, window)", mode);
+  }
+  PetscCall(PetscOptionsInt("-window_instants", "window mode: measurement instants per window (0: all in one)", "", eo.windowInstants, &eo.windowInstants, NULL));
+  PetscCall(PetscOptionsInt("-window_max_it", "window mode: Gauss-Newton iterations per window", "", eo.gnMaxIt, &eo.gnMaxIt, NULL));
+  PetscCall(PetscOptionsReal("-window_xtol", "window mode: stop when the relative Gauss-Newton step is below this", "", eo.gnXtol, &eo.gnXtol, NULL));
   PetscCall(PetscOptionsReal("-E0", "initial guess of E at the first instant", "", eo.E0, &eo.E0, NULL));
   PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
   PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
@@ -85,6 +132,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
+  PetscCheck(eo.windowInstants >= 0 && eo.gnMaxIt >= 1 && eo.gnXtol > 0, comm, PETSC_ERR_USER_INPUT, "-window_instants must be >= 0, -window_max_it >= 1 and -window_xtol > 0");
   PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", var);
   PetscFunctionReturn(0);
 }
@@ -186,8 +234,8 @@ struct InstantProblem {
       PetscCall(MatMult(Bw, lambda, S[i]));
       PetscCall(VecScale(S[i], alpha * dt));
     }
-    // H = SᵀWS (m × m, small): invert by Gauss–Jordan
-    std::vector<PetscReal> H(m * m), Hinv(m * m, 0.0);
+    // H = SᵀWS (m × m, small)
+    std::vector<PetscReal> H(m * m), Hinv;
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(VecPointwiseMult(WS, weight, S[i]));
       for (PetscInt j = 0; j < m; ++j) {
@@ -195,27 +243,8 @@ struct InstantProblem {
         PetscCall(VecDot(S[j], WS, &v));
         H[i * m + j] = PetscRealPart(v);
       }
-      Hinv[i * m + i] = 1.0;
     }
-    bool      singular = false;
-    PetscReal hmax     = 0;
-    for (PetscReal v : H) hmax = PetscMax(hmax, PetscAbsReal(v));
-    for (PetscInt c = 0; c < m && !singular; ++c) {
-      PetscInt piv = c;
-      for (PetscInt r = c + 1; r < m; ++r)
-        if (PetscAbsReal(H[r * m + c]) > PetscAbsReal(H[piv * m + c])) piv = r;
-      if (PetscAbsReal(H[piv * m + c]) <= 1e-13 * hmax) singular = true;
-      else {
-        for (PetscInt k = 0; k < m; ++k) std::swap(H[c * m + k], H[piv * m + k]), std::swap(Hinv[c * m + k], Hinv[piv * m + k]);
-        const PetscReal d = H[c * m + c];
-        for (PetscInt k = 0; k < m; ++k) H[c * m + k] /= d, Hinv[c * m + k] /= d;
-        for (PetscInt r = 0; r < m; ++r)
-          if (r != c) {
-            const PetscReal f = H[r * m + c];
-            for (PetscInt k = 0; k < m; ++k) H[r * m + k] -= f * H[c * m + k], Hinv[r * m + k] -= f * Hinv[c * m + k];
-          }
-      }
-    }
+    const bool singular = !InvertSmall(H, m, Hinv);
     const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - m);
     std.assign(m, INFINITY);
     if (!singular && (haveSigma || nObs > m))
@@ -292,25 +321,6 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode VecFromArray(Vec v, const double *a)
-{
-  PetscScalar *b;
-  PetscInt     n;
-  PetscFunctionBeginUser;
-  PetscCall(VecGetLocalSize(v, &n));
-  PetscCall(VecGetArray(v, &b));
-  for (PetscInt i = 0; i < n; ++i) b[i] = a[i]; // obs-space vectors live on rank 0
-  PetscCall(VecRestoreArray(v, &b));
-  PetscFunctionReturn(0);
-}
-
-
-struct InstantResult {
-  PetscReal              t, J, gnorm;
-  std::vector<PetscReal> theta, std;
-  PetscInt               its, stateSolves, adjointSolves;
-};
-
 std::string JsonList(const std::vector<PetscReal> &v)
 {
   std::ostringstream o;
@@ -321,33 +331,38 @@ std::string JsonList(const std::vector<PetscReal> &v)
   return o.str();
 }
 
-PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const Parameterization &par, const std::vector<InstantResult> &res, const std::vector<std::vector<PetscReal>> &history)
+// estimate.json: one record per instant (per-instant mode) or per window (window mode)
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOptions &eo, const Parameterization &par, const std::vector<EstimateRecord> &res, const std::vector<std::vector<PetscReal>> &history)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   if (rank) PetscFunctionReturn(0);
-  const size_t           m = par.basis.size();
+  const bool             window = eo.mode == "window";
+  const size_t           m      = par.basis.size();
   std::vector<PetscReal> mean(m, 0.0), var(m, 0.0);
   for (const auto &r : res)
     for (size_t i = 0; i < m; ++i) mean[i] += r.theta[i] / res.size();
   for (const auto &r : res)
     for (size_t i = 0; i < m; ++i) var[i] += (r.theta[i] - mean[i]) * (r.theta[i] - mean[i]) / std::max<size_t>(1, res.size() - 1);
   for (auto &v : var) v = std::sqrt(v);
-  const std::string tmp = path + ".tmp" + std::to_string(getpid());
+  const std::string over = window ? "windows" : "instants";
+  const std::string tmp  = path + ".tmp" + std::to_string(getpid());
   {
     std::ofstream f(tmp);
     f.precision(10);
-    f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"per-instant\",\n  \"parameterization\": \"" << par.kind << "\",\n  \"parameters\": [";
+    f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"" << eo.mode << "\",\n  \"parameterization\": \"" << par.kind << "\",\n  \"parameters\": [";
     for (size_t i = 0; i < m; ++i) f << (i ? ", " : "") << "\"" << par.names[i] << "\"";
-    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n";
-    f << "  \"E_mean\": " << mean[0] << ",\n  \"E_std_over_instants\": " << var[0] << ",\n  \"theta_mean\": " << JsonList(mean) << ",\n  \"theta_std_over_instants\": " << JsonList(var) << ",\n  \"first_instant_history\": [";
+    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n  \"variable\": \"" << eo.variable << "\",\n  \"reg_tikhonov\": " << eo.xi << ",\n";
+    if (window) f << "  \"window_instants\": " << eo.windowInstants << ",\n";
+    f << "  \"E_mean\": " << mean[0] << ",\n  \"E_std_over_" << over << "\": " << var[0] << ",\n  \"theta_mean\": " << JsonList(mean) << ",\n  \"theta_std_over_" << over << "\": " << JsonList(var) << ",\n  \"first_" << (window ? "window" : "instant") << "_history\": [";
     for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << (m == 1 ? std::to_string(history[i][0]) : JsonList(history[i]));
-    f << "],\n  \"instants\": [\n";
+    f << "],\n  \"" << over << "\": [\n";
     for (size_t k = 0; k < res.size(); ++k) {
       const auto &r = res[k];
-      f << "    {\"t\": " << r.t << ", \"E\": " << r.theta[0] << ", \"laplace_std\": " << (std::isfinite(r.std[0]) ? r.std[0] : -1.0) << ", \"theta\": " << JsonList(r.theta) << ", \"theta_std\": " << JsonList(r.std)
-        << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves << ", \"adjoint_solves\": " << r.adjointSolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
+      f << "    {\"t\": " << r.t << (window ? ", \"t_first\": " + std::to_string(r.tFirst) + ", \"n_instants\": " + std::to_string(r.nInstants) : std::string()) << ", \"E\": " << r.theta[0] << ", \"laplace_std\": " << (std::isfinite(r.std[0]) ? r.std[0] : -1.0)
+        << ", \"theta\": " << JsonList(r.theta) << ", \"theta_std\": " << JsonList(r.std) << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
+        << ", \"adjoint_solves\": " << r.adjointSolves << ", \"sensitivity_solves\": " << r.sensitivitySolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
     }
     f << "  ]\n}\n";
     f.flush();
@@ -357,53 +372,23 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
   PetscFunctionReturn(0);
 }
 
-} // namespace
-
-PetscErrorCode RunEstimate(MPI_Comm comm)
+// Per-instant mode (paper Problem 2): TAO at each instant, forward steps with the last estimate
+// in between, warm start.
+PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, std::vector<EstimateRecord> &results, std::vector<double> &fit,
+                                 std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
-  FsiCase         fc;
-  EstimateOptions eo;
-  PetscMPIInt     rank;
-  PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  PetscCall(fc.Create(comm));
-  PetscCall(ReadEstimateOptions(comm, eo));
-  const Physics  &ph   = fc.ph;
-  Discretization &disc = fc.disc;
-  Measurements    meas; // validated before the costlier set-up below
-  PetscCall(ReadMeasurements(comm, eo.data, disc.dim, ph.T, &meas));
-  ObservationOperator obs;
-  PetscCall(obs.Setup(disc, meas));
-  FsiStepper fs;
-  PetscCall(fs.Setup(fc));
+  MPI_Comm                comm = PetscObjectComm((PetscObject)obs.Bw());
+  PetscMPIInt             rank;
+  const Physics          &ph     = fc.ph;
+  Discretization         &disc   = fc.disc;
   const Parameterization &par    = fs.par;
   const PetscInt          nTheta = (PetscInt)par.basis.size();
   StepSystem             &sys    = fs.sys;
   AleExtension           &ale    = fs.ale;
   FsiState               &st     = fs.st;
-
-  // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
-  // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several
-  // instants inside one step only the last is used (counted in the first output line)
-  struct Instant {
-    PetscInt  k;
-    PetscReal alpha;
-  };
-  std::map<PetscInt, Instant> instantOfStep;
-  PetscInt                    offGrid = 0, skipped = 0;
-  for (PetscInt k = 0; k < meas.nt; ++k) {
-    const PetscReal s = meas.times[k] / ph.dt;
-    PetscInt        n1 = (PetscInt)std::ceil(s - 1e-6);
-    PetscReal       a  = s - (n1 - 1);
-    if (a > 1) a = 1;
-    if (std::abs(a - 1) > 1e-6) ++offGrid;
-    else a = 1;
-    if (instantOfStep.count(n1)) ++skipped;
-    instantOfStep[n1] = {k, a};
-  }
-  PetscCheck(!instantOfStep.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant", eo.data.c_str());
-  const PetscInt N = instantOfStep.rbegin()->first;
-
+  const PetscInt          N      = instantOfStep.rbegin()->first;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
   // observation-space vectors (rank 0 holds all entries)
   VecHandle bPrev, dataK, weightK;
   PetscCall(obs.CreateObservationVec(bPrev.out()));
@@ -439,13 +424,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscBool userGatol;
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
 
-  PetscInt nDofs;
-  PetscCall(VecGetSize(st.w, &nDofs));
-  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable\n",
-                        eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str()));
   std::vector<PetscReal>     theta(nTheta, eo.E0);
-  std::vector<InstantResult> results;
-  std::vector<double>        fit, fitTimes; // B η at the measurement instants (rank 0)
   for (PetscInt n = 0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
     PetscCall(st.LoadAux(disc));
@@ -456,9 +435,8 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     } else {
       const PetscInt k = it->second.k;
       prob.alpha       = it->second.alpha;
-      std::vector<double> dk(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim), wk(meas.np * meas.dim);
-      for (PetscInt i = 0; i < meas.np; ++i)
-        for (PetscInt c = 0; c < meas.dim; ++c) wk[i * meas.dim + c] = meas.weight[k * meas.np + i];
+      std::vector<double> dk, wk;
+      InstantData(meas, k, dk, wk);
       PetscCall(VecFromArray(dataK, dk.data()));
       PetscCall(VecFromArray(weightK, wk.data()));
       if (eo.taylor && results.empty()) {
@@ -515,7 +493,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
       PetscInt               nObs = 0;
       for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
       PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
-      results.push_back({meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves});
+      results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1});
       std::ostringstream est;
       est.precision(8);
       for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
@@ -547,6 +525,61 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     PetscCall(st.Commit(disc, sys, ale, ph));
   }
   PetscCall(TaoDestroy(&tao));
+  history = hist.theta;
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode RunEstimate(MPI_Comm comm)
+{
+  FsiCase         fc;
+  EstimateOptions eo;
+  PetscMPIInt     rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCall(fc.Create(comm));
+  PetscCall(ReadEstimateOptions(comm, eo));
+  const Physics  &ph   = fc.ph;
+  Discretization &disc = fc.disc;
+  Measurements    meas; // validated before the costlier set-up below
+  PetscCall(ReadMeasurements(comm, eo.data, disc.dim, ph.T, &meas));
+  ObservationOperator obs;
+  PetscCall(obs.Setup(disc, meas));
+  FsiStepper fs;
+  PetscCall(fs.Setup(fc));
+  const Parameterization &par    = fs.par;
+  const PetscInt          nTheta = (PetscInt)par.basis.size();
+
+  // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
+  // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several
+  // instants inside one step only the last is used (counted in the first output line)
+  InstantMap instantOfStep;
+  PetscInt   offGrid = 0, skipped = 0;
+  for (PetscInt k = 0; k < meas.nt; ++k) {
+    const PetscReal s = meas.times[k] / ph.dt;
+    PetscInt        n1 = (PetscInt)std::ceil(s - 1e-6);
+    PetscReal       a  = s - (n1 - 1);
+    if (a > 1) a = 1;
+    if (std::abs(a - 1) > 1e-6) ++offGrid;
+    else a = 1;
+    if (instantOfStep.count(n1)) ++skipped;
+    instantOfStep[n1] = {k, a};
+  }
+  PetscCheck(!instantOfStep.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant", eo.data.c_str());
+
+  PetscInt nDofs;
+  PetscCall(VecGetSize(fs.st.w, &nDofs));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable, %s mode\n",
+                        eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str(), eo.mode.c_str()));
+  std::vector<EstimateRecord>         results;
+  std::vector<double>                 fit, fitTimes; // B η at the measurement instants (rank 0)
+  std::vector<std::vector<PetscReal>> history;
+  if (eo.mode == "window") {
+    VecHandle obsTemplate;
+    PetscCall(obs.CreateObservationVec(obsTemplate.out()));
+    PetscCall(RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history));
+  } else PetscCall(RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, results, fit, fitTimes, history));
   double mean = 0;
   for (const auto &r : results) mean += r.theta[0] / results.size();
   // the fitted displacement at the data points, in the observation format (normals from the data)
@@ -563,12 +596,12 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   {
     int failed = 0;
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-    failed = WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, hist.theta) != 0;
+    failed = WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, history) != 0;
     PetscCall(PetscPopErrorHandler());
     PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
     PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/estimate.json", eo.dir.c_str());
   }
-  PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d instants = %.8e; wrote %s/estimate.json\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
   PetscFunctionReturn(0);
 }
 

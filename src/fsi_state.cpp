@@ -31,10 +31,13 @@ PetscErrorCode FsiState::LoadAux(Discretization &disc) const
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph)
+PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, bool homogeneous)
 {
   PetscFunctionBeginUser;
-  PetscCall(sys.ToLocal(w, wLoc));
+  if (homogeneous) {
+    PetscCall(VecZeroEntries(wLoc));
+    PetscCall(DMGlobalToLocal(disc.dm, w, INSERT_VALUES, wLoc));
+  } else PetscCall(sys.ToLocal(w, wLoc));
   PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmVec, wVecLoc, 0));
   PetscCall(VecPointwiseMult(wVecLoc, wVecLoc, disc.wallMaskLoc));
   PetscCall(VecAXPY(etaLoc, ph.dt, wVecLoc));
@@ -45,6 +48,37 @@ PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, Ale
   PetscCall(VecScale(wm, 1.0 / ph.dt));
   PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
   PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::CopyFrom(const FsiState &o)
+{
+  PetscFunctionBeginUser;
+  const Vec from[] = {o.w, o.wLoc, o.eta, o.d, o.dPrev, o.wm, o.etaLoc, o.dLoc, o.wmLoc, o.wVecLoc};
+  const Vec to[]   = {w, wLoc, eta, d, dPrev, wm, etaLoc, dLoc, wmLoc, wVecLoc};
+  for (size_t i = 0; i < sizeof(to) / sizeof(to[0]); ++i) PetscCall(VecCopy(from[i], to[i]));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::SetLocalsCombination(const FsiState &a, PetscReal s, const FsiState &b)
+{
+  PetscFunctionBeginUser;
+  PetscCall(VecWAXPY(wLoc, s, b.wLoc, a.wLoc));
+  PetscCall(VecWAXPY(etaLoc, s, b.etaLoc, a.etaLoc));
+  PetscCall(VecWAXPY(dLoc, s, b.dLoc, a.dLoc));
+  PetscCall(VecWAXPY(wmLoc, s, b.wmLoc, a.wmLoc));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::MaxAbs(PetscReal *m) const
+{
+  PetscReal v;
+  PetscFunctionBeginUser;
+  *m = 0;
+  for (Vec x : {eta.get(), d.get(), w.get()}) {
+    PetscCall(VecNorm(x, NORM_INFINITY, &v));
+    *m = PetscMax(*m, v);
+  }
   PetscFunctionReturn(0);
 }
 

@@ -135,6 +135,25 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode StepSystem::Residual(const std::vector<PetscReal> &theta, Vec wLoc, Vec F)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(theta.size() == basis_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)basis_.size());
+  PetscCall(VecCopy(wLoc, xbcLoc_));
+  PetscCall(SetConstants(1.0, 0.0, tNext_));
+  PetscCall(ComputeResidual(F));
+  for (size_t i = 0; i < theta.size(); ++i) {
+    PetscCall(basis_[i](*disc_));
+    PetscCall(SetConstants(0.0, 1.0, tNext_));
+    PetscCall(ComputeResidual(tmp_));
+    PetscCall(VecAXPY(F, theta[i], tmp_));
+  }
+  // back to the essential-BC values only (what Assemble left)
+  PetscCall(VecZeroEntries(xbcLoc_));
+  PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, xbcLoc_, tNext_, NULL, NULL, NULL));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err)
 {
   VecHandle   delta, Md, r1, r2, dLoc;

@@ -22,7 +22,13 @@ struct FsiState {
   PetscErrorCode LoadAux(Discretization &disc) const;
   // w holds the new step solution: η^{n+1} = η^n + Δt w (wall dofs), d^{n+1} = Ext(η^{n+1}),
   // w_mesh = (d^{n+1} − d^n)/Δt.
-  PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph);
+  // homogeneous: essential BCs are taken as zero (a sensitivity state ∂(state)/∂θ_i, whose
+  // update is the same linear map without the boundary data)
+  PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, bool homogeneous = false);
+  PetscErrorCode CopyFrom(const FsiState &o);
+  // the local vectors that LoadAux reads: this = a + s·b
+  PetscErrorCode SetLocalsCombination(const FsiState &a, PetscReal s, const FsiState &b);
+  PetscErrorCode MaxAbs(PetscReal *m) const; // largest entry of η, d, w (scales perturbations)
   // restart support: the global vectors by name, and rebuilding the local ones at time t
   std::vector<std::pair<std::string, Vec>> Named() const;
   PetscErrorCode                           RestoreLocals(Discretization &disc, PetscReal t);

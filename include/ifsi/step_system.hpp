@@ -21,6 +21,10 @@ public:
   PetscErrorCode Assemble(PetscReal tNext);
   // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
   PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w);
+  // Full step residual F(w; θ) = M(θ) w + r(θ) under the current aux fields, at a local state
+  // wLoc that holds the essential-BC values of tNext (forward sensitivities differentiate it
+  // with respect to the aux fields).
+  PetscErrorCode Residual(const std::vector<PetscReal> &theta, Vec wLoc, Vec F);
   // Linearity check of the assembled pieces: ‖r(θ; x_bc + δ) − r(θ; x_bc) − M(θ) δ‖ / ‖M(θ) δ‖ for a
   // random δ (residual and Jacobian kernels must agree; this is a test, not used in runs).
   PetscErrorCode ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err);

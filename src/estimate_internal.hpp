@@ -1,0 +1,63 @@
+#pragma once
+// Pieces shared by the two estimation modes of `ifsi estimate` (src/estimate.cpp: per-instant
+// with TAO; src/window_estimate.cpp: one parameter set per window, Gauss–Newton with forward
+// sensitivities). Not a public interface.
+#include "ifsi/fsi_state.hpp"
+#include "ifsi/measurement.hpp"
+
+#include <cmath>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace ifsi {
+
+struct EstimateOptions {
+  std::string data, dir = "ifsi-out";
+  std::string mode = "per-instant"; // per-instant (paper Problem 2) | window
+  PetscInt    windowInstants = 0;   // window mode: instants per window (0: all in one window)
+  PetscInt    gnMaxIt = 20;         // window mode: Gauss–Newton iterations per window
+  PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
+  PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
+  std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
+  std::string method   = "blmvm";
+  PetscBool   taylor = PETSC_FALSE;
+  PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
+  PetscReal   xi = 0, Ereg = -1;  // Tikhonov (paper 2.10): + ξ/2 Σ_i ((θ_i − E_reg)/E_reg)²
+
+  PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }
+  PetscReal Theta(PetscReal x) const { return variable == "log" ? Eref * std::exp(x) : Eref * x; }
+  PetscReal dThetadx(PetscReal x) const { return variable == "log" ? Eref * std::exp(x) : Eref; }
+};
+
+// A measurement instant τ_k = (n + α)Δt, fitted at step n+1 with the model's η interpolated
+// linearly in time between t^n and t^{n+1} (α = 1: on the grid); keyed by the step n+1.
+struct Instant {
+  PetscInt  k;
+  PetscReal alpha;
+};
+using InstantMap = std::map<PetscInt, Instant>;
+
+// Measured displacement and weights (mask/σ²) of instant k, per observation row (rank 0 layout).
+void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, std::vector<double> &w);
+PetscErrorCode VecFromArray(Vec v, const double *a); // fill the rank-0 entries of an obs vector
+
+// Inverse of a small dense matrix (row-major m×m) by Gauss–Jordan with partial pivoting;
+// false when it is singular to 1e-13 relative.
+bool InvertSmall(std::vector<PetscReal> H, PetscInt m, std::vector<PetscReal> &Hinv);
+
+// One estimate (an instant, or a window of instants) for the summary.
+struct EstimateRecord {
+  PetscReal              t, tFirst; // last and first measurement time it fits
+  PetscReal              J, gnorm;
+  std::vector<PetscReal> theta, std;
+  PetscInt               its, stateSolves, adjointSolves, sensitivitySolves, nInstants;
+};
+
+// Window mode: march the measurement instants in windows of eo.windowInstants; in each, fit
+// one θ by projected Gauss–Newton. Fills the records (one per window), the model's B η at
+// every instant (fit, fitTimes) and θ per iteration of the first window.
+PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records, std::vector<double> &fit,
+                             std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+
+} // namespace ifsi

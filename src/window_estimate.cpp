@@ -1,0 +1,364 @@
+// Window mode of `ifsi estimate` (DESIGN.md §3): one parameter set θ for a window of
+// measurement instants, fitted by projected Gauss–Newton on all their residuals
+//   J(θ) = ½ Σ_k (Bη(τ_k; θ) − d_k)ᵀ W_k (Bη(τ_k; θ) − d_k)  (+ Tikhonov),
+// with the Jacobian S_k = B ∂η(τ_k)/∂θ from forward sensitivities. Differentiating the step
+// F(w^{n+1}; s^n, θ) = M(θ; s^n) w^{n+1} + r(θ; s^n) = 0 (s^n: the carried state w^n, η^n, d^n,
+// w_mesh^n) gives, per parameter i,
+//   M ∂w^{n+1}/∂θ_i = −(M_i w^{n+1} + r_i) − D_s F(w^{n+1}; s^n)[∂s^n/∂θ_i],
+// one back-substitution with the step's own factors. The state derivative D_s F is taken by a
+// central difference of the assembled residual along ∂s^n/∂θ_i: exact for the parts that are
+// linear in s (w^n, η^n, w_mesh), second-order accurate in the geometry d^n. ∂s^{n+1}/∂θ_i then
+// follows from the same (linear) update as the state with homogeneous boundary data. Nothing
+// is stored per step: a Gauss–Newton evaluation is one forward run plus n_θ sensitivities.
+#include "estimate_internal.hpp"
+
+#include <cmath>
+#include <iomanip>
+#include <sstream>
+
+namespace ifsi {
+
+namespace {
+
+struct WindowEval {
+  PetscReal              J = 0;        // misfit part
+  std::vector<PetscReal> g, H;         // dJ/dθ, SᵀWS (θ-space)
+  PetscInt               nObs = 0;
+  std::vector<double>    fit;          // B η at the window's instants (rank 0)
+  std::vector<double>    fitTimes;
+  std::vector<PetscReal> theta;
+};
+
+class WindowProblem {
+public:
+  WindowProblem(FsiCase &fc, FsiStepper &fs, Mat Bw, const Measurements &meas, const InstantMap &instants) : fc_(fc), fs_(fs), Bw_(Bw), meas_(meas), instants_(instants) {}
+
+  PetscErrorCode Setup(Vec obsTemplate)
+  {
+    const PetscInt m = fs_.sys.numParameters();
+    PetscFunctionBeginUser;
+    PetscCall(start_.Setup(fc_.disc));
+    PetscCall(pert_.Setup(fc_.disc));
+    sens_.resize(m);
+    bsPrev_.resize(m);
+    Sk_.resize(m);
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(sens_[i].Setup(fc_.disc));
+      PetscCall(VecDuplicate(obsTemplate, bsPrev_[i].out()));
+      PetscCall(VecDuplicate(obsTemplate, Sk_[i].out()));
+    }
+    for (Vec *v : {bPrev_.out(), bStart_.out(), res_.out(), wres_.out(), inc_.out(), dataK_.out(), weightK_.out()}) PetscCall(VecDuplicate(obsTemplate, v));
+    PetscCall(VecZeroEntries(bStart_));
+    PetscCall(VecDuplicate(fs_.st.w, rhs_.out()));
+    PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
+    PetscCall(VecDuplicate(fs_.st.w, Fm_.out()));
+    PetscCall(VecDuplicate(fs_.st.wLoc, wNewLoc_.out()));
+    PetscFunctionReturn(0);
+  }
+
+  // the current state becomes the start of the next window (steps n0 → ...)
+  PetscErrorCode BeginWindow(PetscInt n0)
+  {
+    PetscFunctionBeginUser;
+    n0_ = n0;
+    PetscCall(start_.CopyFrom(fs_.st));
+    PetscCall(VecCopy(bPrev_, bStart_));
+    PetscFunctionReturn(0);
+  }
+
+  // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
+  // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
+  PetscErrorCode Evaluate(const std::vector<PetscReal> &theta, PetscInt n1, WindowEval &ev)
+  {
+    const PetscInt m  = fs_.sys.numParameters();
+    const Physics &ph = fc_.ph;
+    StepSystem    &sys = fs_.sys;
+    FsiState      &st  = fs_.st;
+    PetscFunctionBeginUser;
+    ev = WindowEval();
+    ev.theta = theta;
+    ev.g.assign(m, 0.0);
+    ev.H.assign(m * m, 0.0);
+    PetscCall(st.CopyFrom(start_));
+    PetscCall(VecCopy(bStart_, bPrev_));
+    for (PetscInt i = 0; i < m; ++i) {
+      for (Vec v : {sens_[i].w.get(), sens_[i].wLoc.get(), sens_[i].eta.get(), sens_[i].d.get(), sens_[i].dPrev.get(), sens_[i].wm.get(), sens_[i].etaLoc.get(), sens_[i].dLoc.get(), sens_[i].wmLoc.get(), sens_[i].wVecLoc.get()})
+        PetscCall(VecZeroEntries(v));
+      PetscCall(VecZeroEntries(bsPrev_[i]));
+    }
+    for (PetscInt n = n0_; n < n1; ++n) {
+      PetscCall(st.LoadAux(fc_.disc));
+      PetscCall(sys.Assemble((n + 1) * ph.dt));
+      PetscCall(sys.Solve(theta, st.w));
+      ++stateSolves;
+      PetscCall(sys.ToLocal(st.w, wNewLoc_));
+      PetscReal stateMax;
+      PetscCall(st.MaxAbs(&stateMax));
+      for (PetscInt i = 0; i < m; ++i) {
+        // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
+        PetscCall(MatMult(sys.Mi(i), st.w, rhs_));
+        PetscCall(VecAXPY(rhs_, 1.0, sys.ri(i)));
+        PetscReal sensMax;
+        PetscCall(sens_[i].MaxAbs(&sensMax));
+        if (n > n0_ && sensMax > 0) {
+          const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / sensMax; // relative perturbation 1e-6 of the state
+          PetscCall(pert_.SetLocalsCombination(st, eps, sens_[i]));
+          PetscCall(pert_.LoadAux(fc_.disc));
+          PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+          PetscCall(pert_.SetLocalsCombination(st, -eps, sens_[i]));
+          PetscCall(pert_.LoadAux(fc_.disc));
+          PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+          PetscCall(VecAXPY(Fp_, -1.0, Fm_));
+          PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
+          residualEvals += 2;
+        }
+        PetscCall(VecScale(rhs_, -1.0));
+        PetscCall(KSPSolve(sys.ksp(), rhs_, sens_[i].w));
+        KSPConvergedReason reason;
+        PetscCall(KSPGetConvergedReason(sys.ksp(), &reason));
+        PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "sensitivity solve failed: %s", KSPConvergedReasons[reason]);
+        ++sensitivitySolves;
+      }
+      if (m > 0) PetscCall(st.LoadAux(fc_.disc)); // the perturbations changed the aux fields
+      auto it = instants_.find(n + 1);
+      if (it != instants_.end()) PetscCall(AddInstant(it->second, ev));
+      PetscCall(MatMult(Bw_, st.w, inc_));
+      PetscCall(VecAXPY(bPrev_, ph.dt, inc_));
+      for (PetscInt i = 0; i < m; ++i) {
+        PetscCall(MatMult(Bw_, sens_[i].w, inc_));
+        PetscCall(VecAXPY(bsPrev_[i], ph.dt, inc_));
+      }
+      PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph));
+      for (PetscInt i = 0; i < m; ++i) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, true));
+    }
+    PetscFunctionReturn(0);
+  }
+
+  PetscInt stateSolves = 0, sensitivitySolves = 0, residualEvals = 0;
+
+private:
+  // residual and sensitivity rows of one instant: Bη = bPrev + αΔt B_w w, S_i likewise
+  PetscErrorCode AddInstant(const Instant &ins, WindowEval &ev)
+  {
+    const PetscInt  m  = fs_.sys.numParameters();
+    const PetscReal ad = ins.alpha * fc_.ph.dt;
+    std::vector<double> dk, wk;
+    PetscFunctionBeginUser;
+    InstantData(meas_, ins.k, dk, wk);
+    PetscCall(VecFromArray(dataK_, dk.data()));
+    PetscCall(VecFromArray(weightK_, wk.data()));
+    PetscCall(MatMult(Bw_, fs_.st.w, res_));
+    PetscCall(VecAYPX(res_, ad, bPrev_));
+    {
+      const PetscScalar *b;
+      PetscInt           nb;
+      PetscCall(VecGetLocalSize(res_, &nb));
+      PetscCall(VecGetArrayRead(res_, &b));
+      for (PetscInt j = 0; j < nb; ++j) ev.fit.push_back(PetscRealPart(b[j]));
+      PetscCall(VecRestoreArrayRead(res_, &b));
+    }
+    ev.fitTimes.push_back(meas_.times[ins.k]);
+    PetscCall(VecAXPY(res_, -1.0, dataK_));
+    PetscCall(VecPointwiseMult(wres_, weightK_, res_));
+    PetscScalar j;
+    PetscCall(VecDot(res_, wres_, &j));
+    ev.J += 0.5 * PetscRealPart(j);
+    for (PetscInt i = 0; i < meas_.np; ++i) ev.nObs += meas_.weight[ins.k * meas_.np + i] > 0 ? meas_.dim : 0;
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(MatMult(Bw_, sens_[i].w, Sk_[i]));
+      PetscCall(VecAYPX(Sk_[i], ad, bsPrev_[i]));
+      PetscCall(VecDot(Sk_[i], wres_, &j));
+      ev.g[i] += PetscRealPart(j);
+    }
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(VecPointwiseMult(inc_, weightK_, Sk_[i]));
+      for (PetscInt l = 0; l < m; ++l) {
+        PetscCall(VecDot(Sk_[l], inc_, &j));
+        ev.H[i * m + l] += PetscRealPart(j);
+      }
+    }
+    PetscFunctionReturn(0);
+  }
+
+  FsiCase                &fc_;
+  FsiStepper             &fs_;
+  Mat                     Bw_;
+  const Measurements     &meas_;
+  const InstantMap       &instants_;
+  PetscInt                n0_ = 0;
+  FsiState                start_, pert_;
+  std::vector<FsiState>   sens_;
+  std::vector<VecHandle>  bsPrev_, Sk_;
+  VecHandle               bPrev_, bStart_, res_, wres_, inc_, dataK_, weightK_, rhs_, Fp_, Fm_, wNewLoc_;
+};
+
+} // namespace
+
+PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records, std::vector<double> &fit,
+                             std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
+{
+  MPI_Comm       comm = PetscObjectComm((PetscObject)Bw);
+  const PetscInt m    = fs.sys.numParameters();
+  WindowProblem  prob(fc, fs, Bw, meas, instants);
+  PetscFunctionBeginUser;
+  PetscCall(prob.Setup(obsTemplate));
+  // windows: consecutive groups of eo.windowInstants instants (0: all)
+  std::vector<std::vector<PetscInt>> windows; // the steps n+1 of their instants
+  for (const auto &kv : instants) {
+    if (windows.empty() || (eo.windowInstants > 0 && (PetscInt)windows.back().size() >= eo.windowInstants)) windows.emplace_back();
+    windows.back().push_back(kv.first);
+  }
+  std::vector<PetscReal> theta(m, eo.E0);
+  PetscInt               n0     = 0;
+  bool                   first  = true;
+  auto                   thetaX = [&](const std::vector<PetscReal> &x) {
+    std::vector<PetscReal> t(m);
+    for (PetscInt i = 0; i < m; ++i) t[i] = eo.Theta(x[i]);
+    return t;
+  };
+  const PetscReal xlo = eo.ToX(eo.Emin), xhi = eo.ToX(eo.Emax);
+  for (size_t wi = 0; wi < windows.size(); ++wi) {
+    const PetscInt n1 = windows[wi].back();
+    PetscCall(prob.BeginWindow(n0));
+    const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
+    // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
+    PetscReal dataNorm = 0;
+    for (PetscInt step : windows[wi]) {
+      std::vector<double> dk, wk;
+      InstantData(meas, instants.at(step).k, dk, wk);
+      for (size_t j = 0; j < dk.size(); ++j) dataNorm += 0.5 * wk[j] * dk[j] * dk[j];
+    }
+    const PetscReal gatol = eo.gatolRel * (dataNorm + eo.xi);
+    std::vector<PetscReal> x(m);
+    for (PetscInt i = 0; i < m; ++i) x[i] = eo.ToX(theta[i]);
+    // objective in x with Tikhonov (2.10), its gradient and Gauss–Newton matrix
+    struct Model {
+      PetscReal              f;
+      std::vector<PetscReal> gx, Hx;
+    };
+    auto model = [&](const WindowEval &ev, const std::vector<PetscReal> &xv) {
+      Model md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
+      for (PetscInt i = 0; i < m; ++i) {
+        const PetscReal r = (ev.theta[i] - eo.Ereg) / eo.Ereg, Di = eo.dThetadx(xv[i]);
+        md.f += 0.5 * eo.xi * r * r;
+        md.gx[i] = Di * (ev.g[i] + eo.xi * r / eo.Ereg);
+        for (PetscInt l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(xv[l]) * (ev.H[i * m + l] + (i == l ? eo.xi / (eo.Ereg * eo.Ereg) : 0.0));
+      }
+      return md;
+    };
+    WindowEval ev;
+    PetscCall(prob.Evaluate(theta, n1, ev));
+    if (first) {
+      PetscCall(CheckUnusedOptions(comm));
+      PetscCall(MakeOutputDirectory(comm, eo.dir));
+    }
+    if (first && eo.taylor) {
+      // the sensitivity gradient SᵀW(Bη − d) against J: J(θ + hδ) − J(θ) − h ∇J·δ = O(h²)
+      std::vector<PetscReal> dir(m);
+      PetscReal              gd = 0, prev = -1;
+      for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
+      PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)m, (int)windows[wi].size(), (double)ev.J, (double)gd));
+      for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+        std::vector<PetscReal> th(theta);
+        WindowEval             evh;
+        for (PetscInt i = 0; i < m; ++i) th[i] += h * dir[i];
+        PetscCall(prob.Evaluate(th, n1, evh));
+        const PetscReal r = PetscAbsReal(evh.J - ev.J - h * gd);
+        PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(evh.J - ev.J), (double)r,
+                              prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
+        prev = r;
+      }
+      PetscCall(prob.Evaluate(theta, n1, ev));
+    }
+    Model       md = model(ev, x);
+    PetscInt    its = 0;
+    PetscReal   pgnorm = 0;
+    std::string why;
+    if (first) history.push_back(theta);
+    for (;; ++its) {
+      // projected gradient: components pushing against an active bound do not count
+      pgnorm = 0;
+      for (PetscInt i = 0; i < m; ++i) {
+        const bool atLo = x[i] <= xlo && md.gx[i] > 0, atHi = x[i] >= xhi && md.gx[i] < 0;
+        if (!atLo && !atHi) pgnorm += md.gx[i] * md.gx[i];
+      }
+      pgnorm = std::sqrt(pgnorm);
+      {
+        std::ostringstream est;
+        est.precision(8);
+        for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << ev.theta[i];
+        PetscCall(PetscPrintf(comm, "window %d/%d (t %.5f..%.5f)  GN it %2d  %s  J = %.6e  |g| = %.3e\n", (int)wi + 1, (int)windows.size(), (double)meas.times[instants.at(windows[wi].front()).k], (double)meas.times[instants.at(n1).k], (int)its,
+                              est.str().c_str(), (double)md.f, (double)pgnorm));
+      }
+      if (pgnorm <= gatol) {
+        why = "gradient below tolerance";
+        break;
+      }
+      if (its >= eo.gnMaxIt) {
+        why = "iteration limit";
+        break;
+      }
+      std::vector<PetscReal> Hinv;
+      PetscCheck(InvertSmall(md.Hx, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "window %d: the Gauss-Newton matrix is singular (the data do not see every parameter)", (int)wi + 1);
+      std::vector<PetscReal> dx(m, 0.0);
+      for (PetscInt i = 0; i < m; ++i)
+        for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * md.gx[l];
+      // backtracking on the projected path x(λ) = P(x + λ dx) with Armijo's condition
+      bool        accepted = false;
+      PetscReal   lambda = 1, stepNorm = 0;
+      WindowEval  evTrial;
+      Model       mdTrial;
+      std::vector<PetscReal> xt(m);
+      for (int ls = 0; ls < 12 && !accepted; ++ls, lambda *= 0.5) {
+        PetscReal decrease = 0;
+        stepNorm           = 0;
+        for (PetscInt i = 0; i < m; ++i) {
+          xt[i] = PetscMin(xhi, PetscMax(xlo, x[i] + lambda * dx[i]));
+          decrease += md.gx[i] * (xt[i] - x[i]);
+          stepNorm = PetscMax(stepNorm, PetscAbsReal(xt[i] - x[i]) / PetscMax(1.0, PetscAbsReal(x[i])));
+        }
+        if (stepNorm <= eo.gnXtol) break;
+        PetscCall(prob.Evaluate(thetaX(xt), n1, evTrial));
+        mdTrial  = model(evTrial, xt);
+        accepted = mdTrial.f <= md.f + 1e-4 * decrease + 1e-13 * PetscAbsReal(md.f); // roundoff allowance at the optimum
+      }
+      if (!accepted) {
+        why = stepNorm <= eo.gnXtol ? "step below tolerance" : "no decrease along the Gauss-Newton direction";
+        // the stepper must end at the accepted θ
+        if (evTrial.theta.size() && evTrial.theta != ev.theta) PetscCall(prob.Evaluate(ev.theta, n1, ev));
+        break;
+      }
+      x = xt, ev = evTrial, md = mdTrial;
+      if (first) history.push_back(ev.theta);
+      if (stepNorm <= eo.gnXtol * 10) {
+        ++its;
+        why = "step below tolerance";
+        break;
+      }
+    }
+    theta = ev.theta;
+    // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
+    std::vector<PetscReal> stdv(m, INFINITY), Hinv;
+    if (InvertSmall(ev.H, m, Hinv) && (meas.hasSigma || ev.nObs > m)) {
+      const PetscReal sigma2 = meas.hasSigma ? 1.0 : 2.0 * ev.J / (ev.nObs - m);
+      for (PetscInt i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
+    }
+    const PetscInt tFirstK = instants.at(windows[wi].front()).k, tLastK = instants.at(n1).k;
+    records.push_back({meas.times[tLastK], meas.times[tFirstK], ev.J, pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)windows[wi].size()});
+    fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
+    fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+    {
+      std::ostringstream est;
+      est.precision(8);
+      for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
+      PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  GN iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)windows[wi].size(), est.str().c_str(), (double)ev.J, (int)its,
+                            (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), why.c_str()));
+    }
+    PetscCheck(why != "iteration limit" && why != "no decrease along the Gauss-Newton direction", comm, PETSC_ERR_NOT_CONVERGED, "window %d did not converge: %s (see -window_max_it)", (int)wi + 1, why.c_str());
+    n0    = n1;
+    first = false;
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
