@@ -18,6 +18,7 @@ struct EstimateOptions {
   PetscInt    windowInstants = 0;   // window mode: instants per window (0: all in one window)
   PetscInt    gnMaxIt = 20;         // window mode: Gauss–Newton iterations per window
   PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
+  PetscBool   continuation = PETSC_TRUE; // window mode: grow the fitted window 1, 2, 4, ... instants
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
   std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
   std::string method   = "blmvm";

@@ -194,6 +194,116 @@ private:
 
 } // namespace
 
+namespace {
+
+// objective in x (scaled or log E) with Tikhonov (2.10), its gradient and Gauss–Newton matrix
+struct Model {
+  PetscReal              f;
+  std::vector<PetscReal> gx, Hx;
+};
+
+Model MakeModel(const WindowEval &ev, const std::vector<PetscReal> &x, const EstimateOptions &eo)
+{
+  const size_t m = x.size();
+  Model        md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
+  for (size_t i = 0; i < m; ++i) {
+    const PetscReal r = (ev.theta[i] - eo.Ereg) / eo.Ereg, Di = eo.dThetadx(x[i]);
+    md.f += 0.5 * eo.xi * r * r;
+    md.gx[i] = Di * (ev.g[i] + eo.xi * r / eo.Ereg);
+    for (size_t l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(x[l]) * (ev.H[i * m + l] + (i == l ? eo.xi / (eo.Ereg * eo.Ereg) : 0.0));
+  }
+  return md;
+}
+
+struct GaussNewtonResult {
+  WindowEval  ev; // at the accepted θ; the stepper is left there
+  PetscInt    its = 0;
+  PetscReal   pgnorm = 0;
+  bool        converged = false;
+  std::string why;
+};
+
+// Projected Gauss–Newton over the window's steps up to nEnd, from θ; backtracking (Armijo) on
+// the projected path P(x + λ Δx). Prints one line per iteration; θ per iteration into history.
+PetscErrorCode GaussNewton(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, PetscReal gatol, std::vector<PetscReal> theta, const EstimateOptions &eo, const std::vector<std::string> &names, const std::string &label,
+                           std::vector<std::vector<PetscReal>> *history, GaussNewtonResult &out)
+{
+  const PetscInt         m   = (PetscInt)theta.size();
+  const PetscReal        xlo = eo.ToX(eo.Emin), xhi = eo.ToX(eo.Emax);
+  std::vector<PetscReal> x(m);
+  auto                   thetaX = [&](const std::vector<PetscReal> &xv) {
+    std::vector<PetscReal> t(m);
+    for (PetscInt i = 0; i < m; ++i) t[i] = eo.Theta(xv[i]);
+    return t;
+  };
+  PetscFunctionBeginUser;
+  for (PetscInt i = 0; i < m; ++i) x[i] = eo.ToX(theta[i]);
+  WindowEval &ev = out.ev;
+  PetscCall(prob.Evaluate(theta, nEnd, ev));
+  Model md = MakeModel(ev, x, eo);
+  if (history) history->push_back(ev.theta);
+  for (out.its = 0;; ++out.its) {
+    // projected gradient: components pushing against an active bound do not count
+    PetscReal pg = 0;
+    for (PetscInt i = 0; i < m; ++i) {
+      const bool atLo = x[i] <= xlo && md.gx[i] > 0, atHi = x[i] >= xhi && md.gx[i] < 0;
+      if (!atLo && !atHi) pg += md.gx[i] * md.gx[i];
+    }
+    out.pgnorm = std::sqrt(pg);
+    {
+      std::ostringstream est;
+      est.precision(8);
+      for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << names[i] << " = " << std::scientific << ev.theta[i];
+      PetscCall(PetscPrintf(comm, "%s  GN it %2d  %s  J = %.6e  |g| = %.3e\n", label.c_str(), (int)out.its, est.str().c_str(), (double)md.f, (double)out.pgnorm));
+    }
+    if (out.pgnorm <= gatol) {
+      out.converged = true, out.why = "gradient below tolerance";
+      break;
+    }
+    if (out.its >= eo.gnMaxIt) {
+      out.why = "iteration limit";
+      break;
+    }
+    std::vector<PetscReal> Hinv, dx(m, 0.0), xt(m);
+    PetscCheck(InvertSmall(md.Hx, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "%s: the Gauss-Newton matrix is singular (the data do not see every parameter)", label.c_str());
+    for (PetscInt i = 0; i < m; ++i)
+      for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * md.gx[l];
+    bool       accepted = false;
+    PetscReal  lambda = 1, stepNorm = 0;
+    WindowEval evTrial;
+    Model      mdTrial;
+    for (int ls = 0; ls < 12 && !accepted; ++ls, lambda *= 0.5) {
+      PetscReal decrease = 0;
+      stepNorm           = 0;
+      for (PetscInt i = 0; i < m; ++i) {
+        xt[i] = PetscMin(xhi, PetscMax(xlo, x[i] + lambda * dx[i]));
+        decrease += md.gx[i] * (xt[i] - x[i]);
+        stepNorm = PetscMax(stepNorm, PetscAbsReal(xt[i] - x[i]) / PetscMax(1.0, PetscAbsReal(x[i])));
+      }
+      if (stepNorm <= eo.gnXtol) break;
+      PetscCall(prob.Evaluate(thetaX(xt), nEnd, evTrial));
+      mdTrial  = MakeModel(evTrial, xt, eo);
+      accepted = mdTrial.f <= md.f + 1e-4 * decrease + 1e-13 * PetscAbsReal(md.f); // roundoff allowance at the optimum
+    }
+    if (!accepted) {
+      out.converged = stepNorm <= eo.gnXtol;
+      out.why       = out.converged ? "step below tolerance" : "no decrease along the Gauss-Newton direction";
+      if (!evTrial.theta.empty()) PetscCall(prob.Evaluate(ev.theta, nEnd, ev)); // the stepper ends at the accepted θ
+      break;
+    }
+    x = xt, ev = evTrial, md = mdTrial;
+    if (history) history->push_back(ev.theta);
+    if (stepNorm <= 10 * eo.gnXtol) {
+      ++out.its;
+      out.converged = true, out.why = "step below tolerance";
+      break;
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
 PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records, std::vector<double> &fit,
                              std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
@@ -209,154 +319,77 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     windows.back().push_back(kv.first);
   }
   std::vector<PetscReal> theta(m, eo.E0);
-  PetscInt               n0     = 0;
-  bool                   first  = true;
-  auto                   thetaX = [&](const std::vector<PetscReal> &x) {
-    std::vector<PetscReal> t(m);
-    for (PetscInt i = 0; i < m; ++i) t[i] = eo.Theta(x[i]);
-    return t;
-  };
-  const PetscReal xlo = eo.ToX(eo.Emin), xhi = eo.ToX(eo.Emax);
+  PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
-    const PetscInt n1 = windows[wi].back();
+    const std::vector<PetscInt> &win = windows[wi];
+    const PetscInt               n1  = win.back();
+    const bool                   first = wi == 0;
     PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
-    // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
-    PetscReal dataNorm = 0;
-    for (PetscInt step : windows[wi]) {
-      std::vector<double> dk, wk;
-      InstantData(meas, instants.at(step).k, dk, wk);
-      for (size_t j = 0; j < dk.size(); ++j) dataNorm += 0.5 * wk[j] * dk[j] * dk[j];
-    }
-    const PetscReal gatol = eo.gatolRel * (dataNorm + eo.xi);
-    std::vector<PetscReal> x(m);
-    for (PetscInt i = 0; i < m; ++i) x[i] = eo.ToX(theta[i]);
-    // objective in x with Tikhonov (2.10), its gradient and Gauss–Newton matrix
-    struct Model {
-      PetscReal              f;
-      std::vector<PetscReal> gx, Hx;
-    };
-    auto model = [&](const WindowEval &ev, const std::vector<PetscReal> &xv) {
-      Model md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
-      for (PetscInt i = 0; i < m; ++i) {
-        const PetscReal r = (ev.theta[i] - eo.Ereg) / eo.Ereg, Di = eo.dThetadx(xv[i]);
-        md.f += 0.5 * eo.xi * r * r;
-        md.gx[i] = Di * (ev.g[i] + eo.xi * r / eo.Ereg);
-        for (PetscInt l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(xv[l]) * (ev.H[i * m + l] + (i == l ? eo.xi / (eo.Ereg * eo.Ereg) : 0.0));
-      }
-      return md;
-    };
-    WindowEval ev;
-    PetscCall(prob.Evaluate(theta, n1, ev));
-    if (first) {
+    if (first) { // unused options are known after the first factorisation
+      WindowEval ev;
+      PetscCall(prob.Evaluate(theta, win.front(), ev));
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-    }
-    if (first && eo.taylor) {
-      // the sensitivity gradient SᵀW(Bη − d) against J: J(θ + hδ) − J(θ) − h ∇J·δ = O(h²)
-      std::vector<PetscReal> dir(m);
-      PetscReal              gd = 0, prev = -1;
-      for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
-      PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)m, (int)windows[wi].size(), (double)ev.J, (double)gd));
-      for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
-        std::vector<PetscReal> th(theta);
-        WindowEval             evh;
-        for (PetscInt i = 0; i < m; ++i) th[i] += h * dir[i];
-        PetscCall(prob.Evaluate(th, n1, evh));
-        const PetscReal r = PetscAbsReal(evh.J - ev.J - h * gd);
-        PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(evh.J - ev.J), (double)r,
-                              prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
-        prev = r;
-      }
-      PetscCall(prob.Evaluate(theta, n1, ev));
-    }
-    Model       md = model(ev, x);
-    PetscInt    its = 0;
-    PetscReal   pgnorm = 0;
-    std::string why;
-    if (first) history.push_back(theta);
-    for (;; ++its) {
-      // projected gradient: components pushing against an active bound do not count
-      pgnorm = 0;
-      for (PetscInt i = 0; i < m; ++i) {
-        const bool atLo = x[i] <= xlo && md.gx[i] > 0, atHi = x[i] >= xhi && md.gx[i] < 0;
-        if (!atLo && !atHi) pgnorm += md.gx[i] * md.gx[i];
-      }
-      pgnorm = std::sqrt(pgnorm);
-      {
-        std::ostringstream est;
-        est.precision(8);
-        for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << ev.theta[i];
-        PetscCall(PetscPrintf(comm, "window %d/%d (t %.5f..%.5f)  GN it %2d  %s  J = %.6e  |g| = %.3e\n", (int)wi + 1, (int)windows.size(), (double)meas.times[instants.at(windows[wi].front()).k], (double)meas.times[instants.at(n1).k], (int)its,
-                              est.str().c_str(), (double)md.f, (double)pgnorm));
-      }
-      if (pgnorm <= gatol) {
-        why = "gradient below tolerance";
-        break;
-      }
-      if (its >= eo.gnMaxIt) {
-        why = "iteration limit";
-        break;
-      }
-      std::vector<PetscReal> Hinv;
-      PetscCheck(InvertSmall(md.Hx, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "window %d: the Gauss-Newton matrix is singular (the data do not see every parameter)", (int)wi + 1);
-      std::vector<PetscReal> dx(m, 0.0);
-      for (PetscInt i = 0; i < m; ++i)
-        for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * md.gx[l];
-      // backtracking on the projected path x(λ) = P(x + λ dx) with Armijo's condition
-      bool        accepted = false;
-      PetscReal   lambda = 1, stepNorm = 0;
-      WindowEval  evTrial;
-      Model       mdTrial;
-      std::vector<PetscReal> xt(m);
-      for (int ls = 0; ls < 12 && !accepted; ++ls, lambda *= 0.5) {
-        PetscReal decrease = 0;
-        stepNorm           = 0;
-        for (PetscInt i = 0; i < m; ++i) {
-          xt[i] = PetscMin(xhi, PetscMax(xlo, x[i] + lambda * dx[i]));
-          decrease += md.gx[i] * (xt[i] - x[i]);
-          stepNorm = PetscMax(stepNorm, PetscAbsReal(xt[i] - x[i]) / PetscMax(1.0, PetscAbsReal(x[i])));
+      if (eo.taylor) {
+        // the sensitivity gradient SᵀW(Bη − d) against J: J(θ + hδ) − J(θ) − h ∇J·δ = O(h²)
+        PetscCall(prob.Evaluate(theta, n1, ev));
+        std::vector<PetscReal> dir(m);
+        PetscReal              gd = 0, prev = -1;
+        for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
+        PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)m, (int)win.size(), (double)ev.J, (double)gd));
+        for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+          std::vector<PetscReal> th(theta);
+          WindowEval             evh;
+          for (PetscInt i = 0; i < m; ++i) th[i] += h * dir[i];
+          PetscCall(prob.Evaluate(th, n1, evh));
+          const PetscReal r = PetscAbsReal(evh.J - ev.J - h * gd);
+          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(evh.J - ev.J), (double)r,
+                                prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
+          prev = r;
         }
-        if (stepNorm <= eo.gnXtol) break;
-        PetscCall(prob.Evaluate(thetaX(xt), n1, evTrial));
-        mdTrial  = model(evTrial, xt);
-        accepted = mdTrial.f <= md.f + 1e-4 * decrease + 1e-13 * PetscAbsReal(md.f); // roundoff allowance at the optimum
-      }
-      if (!accepted) {
-        why = stepNorm <= eo.gnXtol ? "step below tolerance" : "no decrease along the Gauss-Newton direction";
-        // the stepper must end at the accepted θ
-        if (evTrial.theta.size() && evTrial.theta != ev.theta) PetscCall(prob.Evaluate(ev.theta, n1, ev));
-        break;
-      }
-      x = xt, ev = evTrial, md = mdTrial;
-      if (first) history.push_back(ev.theta);
-      if (stepNorm <= eo.gnXtol * 10) {
-        ++its;
-        why = "step below tolerance";
-        break;
       }
     }
-    theta = ev.theta;
+    // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
+    // window is not convex far from the optimum (a soft initial wall swings out of phase with
+    // the data), that of its first instant is; each stage starts from the previous optimum
+    std::vector<size_t> stages;
+    if (eo.continuation)
+      for (size_t s = 1; s < win.size(); s *= 2) stages.push_back(s);
+    stages.push_back(win.size());
+    GaussNewtonResult gn;
+    PetscInt          its = 0;
+    for (size_t stage : stages) {
+      PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
+      for (size_t j = 0; j < stage; ++j) {
+        std::vector<double> dk, wk;
+        InstantData(meas, instants.at(win[j]).k, dk, wk);
+        for (size_t l = 0; l < dk.size(); ++l) dataNorm += 0.5 * wk[l] * dk[l] * dk[l];
+      }
+      std::ostringstream label;
+      label << "window " << wi + 1 << "/" << windows.size() << " (t " << std::fixed << std::setprecision(5) << meas.times[instants.at(win.front()).k] << ".." << meas.times[instants.at(win[stage - 1]).k] << ")";
+      PetscCall(GaussNewton(comm, prob, win[stage - 1], eo.gatolRel * (dataNorm + eo.xi), theta, eo, fs.par.names, label.str(), first ? &history : nullptr, gn));
+      PetscCheck(gn.converged, comm, PETSC_ERR_NOT_CONVERGED, "%s did not converge: %s (see -window_max_it)", label.str().c_str(), gn.why.c_str());
+      theta = gn.ev.theta;
+      its += gn.its;
+    }
+    const WindowEval &ev = gn.ev;
     // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
     std::vector<PetscReal> stdv(m, INFINITY), Hinv;
     if (InvertSmall(ev.H, m, Hinv) && (meas.hasSigma || ev.nObs > m)) {
       const PetscReal sigma2 = meas.hasSigma ? 1.0 : 2.0 * ev.J / (ev.nObs - m);
       for (PetscInt i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
     }
-    const PetscInt tFirstK = instants.at(windows[wi].front()).k, tLastK = instants.at(n1).k;
-    records.push_back({meas.times[tLastK], meas.times[tFirstK], ev.J, pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)windows[wi].size()});
+    const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
+    records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size()});
     fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
     fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
-    {
-      std::ostringstream est;
-      est.precision(8);
-      for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
-      PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  GN iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)windows[wi].size(), est.str().c_str(), (double)ev.J, (int)its,
-                            (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), why.c_str()));
-    }
-    PetscCheck(why != "iteration limit" && why != "no decrease along the Gauss-Newton direction", comm, PETSC_ERR_NOT_CONVERGED, "window %d did not converge: %s (see -window_max_it)", (int)wi + 1, why.c_str());
-    n0    = n1;
-    first = false;
+    std::ostringstream est;
+    est.precision(8);
+    for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
+    PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  GN iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
+                          (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), gn.why.c_str()));
+    n0 = n1;
   }
   PetscFunctionReturn(0);
 }

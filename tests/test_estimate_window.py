@@ -1,0 +1,79 @@
+#!/usr/bin/python3
+"""ifsi estimate -estimate_mode window on the 2D pipe (2 ranks):
+- Taylor test of the forward-sensitivity gradient S^T W (B eta - d) over a window of 10 instants,
+  for the constant and the piecewise-linear (hat) parameterisations: remainder O(h^2) (a wrong
+  state derivative of the step residual would leave O(h));
+- consistency: noise-free same-mesh data give E to better than 0.01 % from E0 = 1e4 and 1e7;
+- sparse instants (q = 2, every other step observed): per-instant mode is biased because the
+  unobserved step runs with the previous estimate; window mode, with one window per instant,
+  is not (the paper's section 6.2.1 averaging bias). Both are measured here."""
+import json
+import subprocess
+
+from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+
+E_true = 1.3e6
+base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
+bounds = ["-E_min", 1e3, "-E_max", 1e8]
+
+
+def estimate(args):
+    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + base + [str(a) for a in args]
+    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if p.returncode:
+        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
+    return p.stdout
+
+
+def rates(so):
+    return [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+
+
+def summary(d):
+    with open(f"{d}/estimate.json") as f:
+        return json.load(f)
+
+
+data_dir = outdir("data")
+run(base + ["-output_fields", 0, "-output_dir", data_dir, "-synthetic_data", f"{data_dir}/q2.h5", "-noise_level", 0, "-sample_steps", 2], ranks=2)
+data = f"{data_dir}/interface.h5"
+
+for E0 in (1e4, 1e7):
+    out = outdir("est")
+    so = estimate(["-data", data, "-E0", E0, *bounds, "-estimate_mode", "window", "-estimate_variable", "log", "-output_dir", out] + (["-taylor_test"] if E0 > 1e6 else []))
+    if E0 > 1e6:
+        r = rates(so)
+        print("window, constant E: Taylor remainder rates", " ".join(f"{v:.3f}" for v in r))
+        check(len(r) >= 3 and min(r) > 1.9, "window mode, constant E: sensitivity gradient, Taylor remainder O(h^2)")
+    s = summary(out)
+    w = s["windows"][0]
+    err = abs(w["E"] / E_true - 1)
+    print(f"window, E0 = {E0:g}: E = {w['E']:.8e} (rel. error {err:.1e}), {w['iterations']} Gauss-Newton iterations, {w['state_solves']} state + {w['sensitivity_solves']} sensitivity solves")
+    check(len(s["windows"]) == 1 and w["n_instants"] == 10 and err < 1e-4, f"window mode, E0 = {E0:g}: E recovered to better than 0.01%")
+
+# piecewise-linear E along the pipe
+truth = [1e6, 2e6, 1.5e6]
+popts = ["-E_param", "hat", "-E_hat_axis", 0, "-E_hat_nodes", "0,3,6"]
+ddir = outdir("hat")
+run(base + popts + ["-E_values", ",".join(f"{v:g}" for v in truth), "-output_fields", 0, "-output_dir", ddir], ranks=2)
+out = outdir("est")
+so = estimate(popts + ["-data", f"{ddir}/interface.h5", "-E0", 1.2e6, *bounds, "-estimate_mode", "window", "-estimate_variable", "log", "-taylor_test", "-output_dir", out])
+r = rates(so)
+w = summary(out)["windows"][0]
+err = max(abs(t / v - 1) for t, v in zip(w["theta"], truth))
+print(f"window, hat E: Taylor rates {' '.join(f'{v:.3f}' for v in r)}; theta {w['theta']}, max rel. error {err:.1e}")
+check(len(r) >= 3 and min(r) > 1.9, "window mode, hat E: sensitivity gradient, Taylor remainder O(h^2)")
+check(err < 1e-4, "window mode, hat E: E(x) recovered to better than 0.01%")
+
+# every other step observed
+q2 = f"{data_dir}/q2.h5"
+out_pi, out_w = outdir("est"), outdir("est")
+estimate(["-data", q2, "-E0", 1e6, *bounds, "-output_dir", out_pi])
+estimate(["-data", q2, "-E0", 1e6, *bounds, "-estimate_mode", "window", "-window_instants", 1, "-estimate_variable", "log", "-output_dir", out_w])
+pi, wi = summary(out_pi), summary(out_w)
+err_pi = max(abs(i["E"] / E_true - 1) for i in pi["instants"])
+err_w = max(abs(i["E"] / E_true - 1) for i in wi["windows"])
+print(f"q = 2, noise-free same-mesh data: per-instant max rel. error {err_pi:.2e} (mean {pi['E_mean']:.5e}); window (one instant each) {err_w:.1e} over {len(wi['windows'])} windows")
+check(len(wi["windows"]) == 5 and err_w < 1e-4, "q = 2: window mode recovers E at every window")
+check(err_pi > 100 * err_w, "q = 2: per-instant mode carries the unobserved step's bias (what window mode removes)")
+finish()
