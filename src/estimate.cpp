@@ -121,6 +121,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
   PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the Tikhonov term (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
+  PetscCall(PetscOptionsInt("-gradient_check", "compare K components of the adjoint gradient with central differences at the first instant, and time both", "", eo.gradientCheck, &eo.gradientCheck, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
   PetscOptionsEnd();
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
@@ -203,13 +204,8 @@ struct InstantProblem {
     ++adjointSolves;
     PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)w), PETSC_ERR_NOT_CONVERGED, "adjoint solve failed: %s", KSPConvergedReasons[reason]);
-    g.resize(n());
-    for (PetscInt i = 0; i < n(); ++i) {
-      PetscScalar v;
-      PetscCall(Piece(i, tmp));
-      PetscCall(VecDot(lambda, tmp, &v));
-      g[i] = -PetscRealPart(v);
-    }
+    PetscCall(sys->ParameterGradient(w, lambda, g)); // λᵀ(M_i w + r_i): dot products or an element loop
+    for (PetscReal &v : g) v = -v;
     PetscFunctionReturn(0);
   }
   // Gauss–Newton (Laplace) standard deviations at the last state: S_i = Δt B_w ∂w/∂θ_i with
@@ -221,6 +217,8 @@ struct InstantProblem {
     std::vector<VecHandle> S(m);
     VecHandle              WS;
     PetscFunctionBeginUser;
+    std.assign(m, INFINITY);
+    if (sys->cellwise()) PetscFunctionReturn(0); // n back-substitutions per instant for a field: not done (reported as -1)
     PetscCall(VecDuplicate(res, WS.out()));
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(Piece(i, tmp));
@@ -340,7 +338,7 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   if (rank) PetscFunctionReturn(0);
   const bool             window = eo.mode == "window";
-  const size_t           m      = par.basis.size();
+  const size_t           m      = par.size();
   std::vector<PetscReal> mean(m, 0.0), var(m, 0.0);
   for (const auto &r : res)
     for (size_t i = 0; i < m; ++i) mean[i] += r.theta[i] / res.size();
@@ -383,7 +381,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   const Physics          &ph     = fc.ph;
   Discretization         &disc   = fc.disc;
   const Parameterization &par    = fs.par;
-  const PetscInt          nTheta = (PetscInt)par.basis.size();
+  const PetscInt          nTheta = (PetscInt)par.size();
   StepSystem             &sys    = fs.sys;
   AleExtension           &ale    = fs.ale;
   FsiState               &st     = fs.st;
@@ -460,6 +458,35 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
                                 prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
           prev = r;
         }
+      }
+      if (eo.gradientCheck > 0 && results.empty()) {
+        // adjoint gradient against central finite differences, component by component, and the
+        // cost of both (a one-sided FD gradient costs n + 1 state solves)
+        PetscReal              J0, Jp, Jm;
+        std::vector<PetscReal> g0;
+        PetscLogDouble         t0, t1, t2;
+        PetscCall(PetscTime(&t0));
+        PetscCall(prob.Misfit(theta, &J0));
+        PetscCall(PetscTime(&t1));
+        PetscCall(prob.Gradient(g0));
+        PetscCall(PetscTime(&t2));
+        const PetscInt K = PetscMin(eo.gradientCheck, nTheta);
+        PetscReal      worst = 0;
+        for (PetscInt j = 0; j < K; ++j) {
+          const PetscInt         i = K > 1 ? j * (nTheta - 1) / (K - 1) : 0;
+          const PetscReal        h = 1e-3 * theta[i];
+          std::vector<PetscReal> th(theta);
+          th[i] = theta[i] + h;
+          PetscCall(prob.Misfit(th, &Jp));
+          th[i] = theta[i] - h;
+          PetscCall(prob.Misfit(th, &Jm));
+          const PetscReal fd = (Jp - Jm) / (2 * h), rel = PetscAbsReal(fd - g0[i]) / PetscMax(PetscAbsReal(fd), 1e-300);
+          worst = PetscMax(worst, rel);
+          PetscCall(PetscPrintf(comm, "gradient check  %s  adjoint %.10e  central FD %.10e  rel. difference %.2e\n", par.names[i].c_str(), (double)g0[i], (double)fd, (double)rel));
+        }
+        PetscCall(PetscPrintf(comm, "gradient check: max rel. difference %.2e over %d components\n", (double)worst, (int)K));
+        PetscCall(PetscPrintf(comm, "gradient cost: state solve %.4f s, adjoint solve + gradient (%d components) %.4f s; finite differences need %d state solves = %.2f s, %.1f times the adjoint gradient\n", (double)(t1 - t0), (int)nTheta, (double)(t2 - t1),
+                              (int)(nTheta + 1), (double)((nTheta + 1) * (t1 - t0)), (double)((nTheta + 1) * (t1 - t0) / (t2 - t0))));
       }
       prob.stateSolves = prob.adjointSolves = 0;
       {
@@ -550,7 +577,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   FsiStepper fs;
   PetscCall(fs.Setup(fc));
   const Parameterization &par    = fs.par;
-  const PetscInt          nTheta = (PetscInt)par.basis.size();
+  const PetscInt          nTheta = (PetscInt)par.size();
 
   // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
   // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several

@@ -23,6 +23,7 @@ struct EstimateOptions {
   std::string variable = "scaled"; // scaled: x = E/E_ref; log: x = log(E/E_ref) (paper Remark 3)
   std::string method   = "blmvm";
   PetscBool   taylor = PETSC_FALSE;
+  PetscInt    gradientCheck = 0; // components of the adjoint gradient checked against finite differences
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
   PetscReal   xi = 0, Ereg = -1;  // Tikhonov (paper 2.10): + ξ/2 Σ_i ((θ_i − E_reg)/E_reg)²
 

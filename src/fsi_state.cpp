@@ -113,7 +113,8 @@ PetscErrorCode FsiStepper::Setup(FsiCase &c)
 {
   PetscFunctionBeginUser;
   PetscCall(CreateParameterization(c.disc, &par));
-  PetscCall(sys.Setup(c.disc, c.ph, par.basis));
+  if (par.kind == "cells") PetscCall(sys.SetupCells(c.disc, c.ph, par.size(), par.cellIndex));
+  else PetscCall(sys.Setup(c.disc, c.ph, par.basis));
   PetscCall(ale.Setup(c.disc));
   PetscCall(st.Setup(c.disc));
   PetscFunctionReturn(0);

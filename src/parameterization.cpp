@@ -2,12 +2,64 @@
 
 #include "ifsi/options.hpp"
 
+#include <algorithm>
 #include <memory>
 #include <sstream>
 
 namespace ifsi {
 
 namespace {
+
+// one parameter per wall cell, numbered by centroid so that the numbering does not depend on
+// the partition
+PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization *par)
+{
+  MPI_Comm    comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscInt    cStart, cEnd;
+  PetscMPIInt size, rank;
+  const int   dim = (int)disc.dim;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  std::vector<double>   mine;
+  std::vector<PetscInt> local;
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt  v;
+    PetscReal vol, cen[3] = {0, 0, 0};
+    PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
+    if (v != disc.wall.value) continue;
+    PetscCall(DMPlexComputeCellGeometryFVM(disc.dm, c, &vol, cen, NULL));
+    for (int d = 0; d < dim; ++d) mine.push_back(cen[d]);
+    local.push_back(c);
+  }
+  // cells are not shared between ranks (no overlap): gather all centroids, sort, number
+  std::vector<int> counts(size), displs(size);
+  const int        nmine = (int)mine.size();
+  PetscCallMPI(MPI_Allgather(&nmine, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
+  int total = 0;
+  for (int r = 0; r < size; ++r) displs[r] = total, total += counts[r];
+  std::vector<double> all(total);
+  PetscCallMPI(MPI_Allgatherv(mine.data(), nmine, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
+  const PetscInt        n = total / dim;
+  std::vector<PetscInt> order(n), rankOf(n);
+  for (PetscInt i = 0; i < n; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](PetscInt a, PetscInt b) {
+    for (int d = 0; d < dim; ++d)
+      if (all[a * dim + d] != all[b * dim + d]) return all[a * dim + d] < all[b * dim + d];
+    return a < b;
+  });
+  std::vector<PetscInt> idOfGathered(n);
+  for (PetscInt i = 0; i < n; ++i) idOfGathered[order[i]] = i;
+  par->nCells = n;
+  par->cellIndex.assign(cEnd - cStart, -1);
+  for (size_t j = 0; j < local.size(); ++j) par->cellIndex[local[j] - cStart] = idOfGathered[displs[rank] / dim + j];
+  par->centroids.resize(total);
+  for (PetscInt i = 0; i < n; ++i)
+    for (int d = 0; d < dim; ++d) par->centroids[idOfGathered[i] * dim + d] = all[i * dim + d];
+  for (PetscInt i = 0; i < n; ++i) par->names.push_back("E_cell" + std::to_string(i));
+  PetscFunctionReturn(0);
+}
 
 } // namespace
 
@@ -17,7 +69,7 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
   char     kind[32] = "constant", groups[1024] = "";
   PetscFunctionBeginUser;
   PetscOptionsBegin(comm, "", "Parameterisation of E", "ifsi");
-  PetscCall(PetscOptionsString("-E_param", "constant, groups or hat", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_param", "constant, groups, hat or cells", "", kind, kind, sizeof(kind), NULL));
   PetscCall(PetscOptionsString("-E_groups", "cell groups with their own E (-E_param groups)", "", groups, groups, sizeof(groups), NULL));
   PetscOptionsEnd();
   par->kind = kind;
@@ -80,7 +132,9 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
         });
       });
     }
-  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat)", kind);
+  } else if (par->kind == "cells") {
+    PetscCall(CreateCellParameterization(disc, par));
+  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat, cells)", kind);
   PetscFunctionReturn(0);
 }
 
@@ -91,9 +145,10 @@ PetscErrorCode ReadParameterValues(MPI_Comm comm, const Parameterization &par, P
   PetscBool set;
   PetscFunctionBeginUser;
   PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-E_values", v, &n, &set));
-  if (!set) theta->assign(par.basis.size(), E);
+  PetscCheck(!set || par.kind != "cells", comm, PETSC_ERR_USER_INPUT, "-E_values does not apply to -E_param cells (a forward run takes -E on every cell)");
+  if (!set) theta->assign(par.size(), E);
   else {
-    PetscCheck(n == (PetscInt)par.basis.size(), comm, PETSC_ERR_USER_INPUT, "-E_values has %d values, the parameterisation has %d parameters", (int)n, (int)par.basis.size());
+    PetscCheck(n == (PetscInt)par.size(), comm, PETSC_ERR_USER_INPUT, "-E_values has %d values, the parameterisation has %d parameters", (int)n, (int)par.size());
     theta->assign(v, v + n);
   }
   for (PetscReal t : *theta) PetscCheck(std::isfinite(t) && t > 0, comm, PETSC_ERR_USER_INPUT, "wall moduli must be positive (got %g)", (double)t);

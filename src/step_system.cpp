@@ -57,12 +57,11 @@ PetscErrorCode StepSystem::ComputeResidual(Vec r)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::vector<StiffnessBasis> basis)
+PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
 {
   PetscFunctionBeginUser;
-  disc_  = &disc;
-  ph_    = ph;
-  basis_ = std::move(basis);
+  disc_ = &disc;
+  ph_   = ph;
   PetscCall(DMCreateMatrix(disc.dm, M0_.out()));
   PetscCall(DMCreateLocalVector(disc.dm, xbcLoc_.out()));
   PetscCall(VecDuplicate(xbcLoc_, fLoc_.out()));
@@ -70,9 +69,135 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
   PetscCall(VecDuplicate(r0_, rhs_.out()));
   PetscCall(VecDuplicate(r0_, tmp_.out()));
   PetscCall(VecZeroEntries(xbcLoc_));
-  // DMCreateMatrix fills the closure-based pattern with zeros: the pieces share it exactly.
   PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, M_.out()));
   PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)disc.dm.get()), "fwd_", ksp_.out()));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SetupCells(Discretization &disc, const Physics &ph, PetscInt n, std::vector<PetscInt> cellIndex)
+{
+  PetscFunctionBeginUser;
+  PetscCall(SetupCommon(disc, ph));
+  nCells_    = n;
+  cellIndex_ = std::move(cellIndex);
+  PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, ME_.out()));
+  PetscCall(MatSetOption(ME_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  PetscCall(VecDuplicate(r0_, rE_.out()));
+  PetscCall(VecDuplicate(xbcLoc_, wTmpLoc_.out()));
+  PetscCall(VecDuplicate(xbcLoc_, lamLoc_.out()));
+  // the element loop's DM: the velocity's PetscFE (same basis and quadrature as the assembly)
+  // three times, no constraints, the unit-stiffness wall work as objective of field 0
+  PetscObject fe;
+  PetscDS     ds;
+  PetscCall(DMGetField(disc.dm, 0, NULL, &fe));
+  PetscCall(DMClone(disc.dm, dmPair_.out()));
+  PetscCall(DMClearDS(dmPair_));
+  PetscCall(DMClearFields(dmPair_));
+  for (PetscInt f = 0; f < 3; ++f) PetscCall(DMSetField(dmPair_, f, NULL, fe));
+  PetscCall(DMCreateDS(dmPair_));
+  PetscCall(DMGetDS(dmPair_, &ds));
+  PetscCall(PetscDSSetObjective(ds, 0, kernels::wall_unit_work));
+  PetscCall(DMCreateLocalVector(dmPair_, pairLoc_.out()));
+  PetscCall(DMCreateGlobalVector(dmPair_, pairGlob_.out()));
+  PetscCall(VecZeroEntries(pairLoc_));
+  {
+    PetscSection sec;
+    PetscInt     pStart, pEnd, cStart, cEnd;
+    PetscCall(DMClone(disc.dm, dmCell_.out()));
+    PetscCall(DMPlexGetChart(dmCell_, &pStart, &pEnd));
+    PetscCall(DMPlexGetHeightStratum(dmCell_, 0, &cStart, &cEnd));
+    PetscCall(PetscSectionCreate(PETSC_COMM_SELF, &sec));
+    PetscCall(PetscSectionSetChart(sec, pStart, pEnd));
+    for (PetscInt c = cStart; c < cEnd; ++c) PetscCall(PetscSectionSetDof(sec, c, 3)); // one value per field of dmPair
+    PetscCall(PetscSectionSetUp(sec));
+    PetscCall(DMSetLocalSection(dmCell_, sec));
+    PetscCall(PetscSectionDestroy(&sec));
+    PetscCall(DMCreateLocalVector(dmCell_, cellLoc_.out()));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SetCellStiffness(const std::vector<PetscReal> &theta)
+{
+  PetscSection s;
+  PetscScalar *a;
+  PetscInt     cStart, cEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(disc_->dmAux, &s));
+  PetscCall(DMPlexGetHeightStratum(disc_->dmAux, 0, &cStart, &cEnd));
+  PetscCall(VecGetArray(disc_->auxLoc, &a));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt off;
+    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
+    const PetscInt i = cellIndex_[c - cStart];
+    a[off]           = i >= 0 ? theta[i] : 0.0;
+  }
+  PetscCall(VecRestoreArray(disc_->auxLoc, &a));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::ParameterGradient(Vec w, Vec lambda, std::vector<PetscReal> &p)
+{
+  PetscFunctionBeginUser;
+  p.assign(numParameters(), 0.0);
+  if (!cellwise()) {
+    for (PetscInt i = 0; i < numParameters(); ++i) {
+      PetscScalar v;
+      PetscCall(MatMult(Mi_[i], w, tmp_));
+      PetscCall(VecAXPY(tmp_, 1.0, ri_[i]));
+      PetscCall(VecDot(lambda, tmp_, &v));
+      p[i] = PetscRealPart(v);
+    }
+    PetscFunctionReturn(0);
+  }
+  // fields of the element loop: η^n (from the aux vector), w with its boundary values, λ with
+  // zeros on constrained dofs (the global system has no rows there)
+  PetscCall(ToLocal(w, wTmpLoc_));
+  PetscCall(VecZeroEntries(lamLoc_));
+  PetscCall(DMGlobalToLocal(disc_->dm, lambda, INSERT_VALUES, lamLoc_));
+  PetscCall(CopyFieldLocal(disc_->dmAux, disc_->auxLoc, kernels::AUX_ETA, dmPair_, pairLoc_, 0));
+  PetscCall(CopyFieldLocal(disc_->dm, wTmpLoc_, 0, dmPair_, pairLoc_, 1));
+  PetscCall(CopyFieldLocal(disc_->dm, lamLoc_, 0, dmPair_, pairLoc_, 2));
+  PetscCall(DMLocalToGlobal(dmPair_, pairLoc_, INSERT_VALUES, pairGlob_));
+  {
+    PetscDS            ds, dsPair;
+    PetscInt           nc;
+    const PetscScalar *c;
+    PetscCall(SetConstants(0.0, 1.0, tNext_));
+    PetscCall(DMGetDS(disc_->dm, &ds));
+    PetscCall(PetscDSGetConstants(ds, &nc, &c));
+    PetscCall(DMGetDS(dmPair_, &dsPair));
+    PetscCall(PetscDSSetConstants(dsPair, nc, const_cast<PetscScalar *>(c)));
+  }
+  PetscCall(VecZeroEntries(cellLoc_));
+  PetscCall(DMPlexComputeCellwiseIntegralFEM(dmPair_, pairGlob_, cellLoc_, NULL));
+  {
+    PetscSection       s;
+    const PetscScalar *v;
+    PetscInt           cStart, cEnd;
+    PetscCall(DMGetLocalSection(dmCell_, &s));
+    PetscCall(DMPlexGetHeightStratum(dmCell_, 0, &cStart, &cEnd));
+    PetscCall(VecGetArrayRead(cellLoc_, &v));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      const PetscInt i = cellIndex_[c - cStart];
+      PetscInt       off;
+      if (i < 0) continue;
+      PetscCall(PetscSectionGetOffset(s, c, &off));
+      p[i] += PetscRealPart(v[off]);
+    }
+    PetscCall(VecRestoreArrayRead(cellLoc_, &v));
+  }
+  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, p.data(), (int)p.size(), MPIU_REAL, MPI_SUM, PetscObjectComm((PetscObject)w)));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::vector<StiffnessBasis> basis)
+{
+  PetscFunctionBeginUser;
+  basis_ = std::move(basis);
+  PetscCall(SetupCommon(disc, ph));
+  // DMCreateMatrix fills the closure-based pattern with zeros: the pieces share it exactly.
   Mi_.resize(basis_.size());
   ri_.resize(basis_.size());
   for (size_t i = 0; i < basis_.size(); ++i) {
@@ -87,7 +212,6 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
     PetscCheck(a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
   }
-  PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)disc.dm.get()), "fwd_", ksp_.out()));
   PetscFunctionReturn(0);
 }
 
@@ -100,7 +224,7 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
   PetscCall(SetConstants(1.0, 0.0, tNext));
   PetscCall(ComputeJacobian(M0_));
   PetscCall(ComputeResidual(r0_));
-  for (size_t i = 0; i < basis_.size(); ++i) {
+  for (size_t i = 0; i < basis_.size(); ++i) { // (none for a cell-wise field: assembled per solve)
     PetscCall(basis_[i](*disc_));
     PetscCall(SetConstants(0.0, 1.0, tNext));
     PetscCall(ComputeResidual(ri_[i]));
@@ -113,10 +237,18 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
   KSPConvergedReason reason;
   PetscReal          rn, en;
   PetscFunctionBeginUser;
-  PetscCheck(theta.size() == basis_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)basis_.size());
+  PetscCheck((PetscInt)theta.size() == numParameters(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)numParameters());
   PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
   PetscCall(VecCopy(r0_, rhs_));
-  for (size_t i = 0; i < theta.size(); ++i) {
+  if (cellwise()) { // M_E(θ), r_E(θ) with the stiffness map e = θ
+    PetscCall(SetCellStiffness(theta));
+    PetscCall(SetConstants(0.0, 1.0, tNext_));
+    PetscCall(ComputeJacobian(ME_));
+    PetscCall(ComputeResidual(rE_));
+    PetscCall(MatAXPY(M_, 1.0, ME_, SAME_NONZERO_PATTERN));
+    PetscCall(VecAXPY(rhs_, 1.0, rE_));
+  }
+  for (size_t i = 0; i < basis_.size(); ++i) {
     PetscCall(MatAXPY(M_, theta[i], Mi_[i], SAME_NONZERO_PATTERN));
     PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
   }
@@ -138,10 +270,16 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
 PetscErrorCode StepSystem::Residual(const std::vector<PetscReal> &theta, Vec wLoc, Vec F)
 {
   PetscFunctionBeginUser;
-  PetscCheck(theta.size() == basis_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)basis_.size());
+  PetscCheck((PetscInt)theta.size() == numParameters(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)numParameters());
   PetscCall(VecCopy(wLoc, xbcLoc_));
   PetscCall(SetConstants(1.0, 0.0, tNext_));
   PetscCall(ComputeResidual(F));
+  if (cellwise()) {
+    PetscCall(SetCellStiffness(theta));
+    PetscCall(SetConstants(0.0, 1.0, tNext_));
+    PetscCall(ComputeResidual(tmp_));
+    PetscCall(VecAXPY(F, 1.0, tmp_));
+  }
   for (size_t i = 0; i < theta.size(); ++i) {
     PetscCall(basis_[i](*disc_));
     PetscCall(SetConstants(0.0, 1.0, tNext_));
@@ -160,6 +298,7 @@ PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta,
   RandomHandle rnd;
   PetscReal   nMd, nDiff;
   PetscFunctionBeginUser;
+  PetscCheck(!cellwise(), PETSC_COMM_SELF, PETSC_ERR_SUP, "the consistency check needs the affine pieces");
   PetscCall(VecDuplicate(r0_, delta.out()));
   PetscCall(VecDuplicate(r0_, Md.out()));
   PetscCall(VecDuplicate(r0_, r1.out()));

@@ -311,6 +311,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   const PetscInt m    = fs.sys.numParameters();
   WindowProblem  prob(fc, fs, Bw, meas, instants);
   PetscFunctionBeginUser;
+  PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   // windows: consecutive groups of eo.windowInstants instants (0: all)
   std::vector<std::vector<PetscInt>> windows; // the steps n+1 of their instants

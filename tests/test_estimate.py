@@ -90,6 +90,30 @@ for kind, popts, truth in [("groups", ["-E_param", "groups", "-E_groups", "wall_
     check(len(rates) >= 3 and min(rates) > 1.9, f"{kind}: adjoint gradient, Taylor remainder O(h^2)")
     check(err < 1e-4, f"{kind}: E(x) recovered to better than 0.01% at every instant")
 
+# cell-wise E field (one parameter per wall cell): the gradient is an element loop, not one
+# matrix per parameter. Taylor test along a direction, then component by component against
+# central differences, on 2 ranks and on 1 (the numbering by centroid does not depend on the
+# partition, so the components must agree).
+def cell_check(ranks):
+    cmd = (["mpirun", "-n", str(ranks), "--bind-to", "none"] if ranks > 1 else []) + [BIN, "estimate"] + base + [str(a) for a in
+        ["-data", data, "-E_param", "cells", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-taylor_test", "-gradient_check", 4,
+         "-inv_tao_max_it", 1, "-output_dir", outdir("cells")]]
+    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # stops at the iteration limit
+    rates = [float(l.split("rate")[1]) for l in p.stdout.splitlines() if l.startswith("taylor") and "rate" in l]
+    comps = {l.split()[2]: (float(l.split()[4]), float(l.split()[7]), float(l.split()[10])) for l in p.stdout.splitlines() if l.startswith("gradient check  ")}
+    ncells = [int(l.split("parameter(s)")[0].split(",")[-1]) for l in p.stdout.splitlines() if "parameter(s)" in l]
+    return rates, comps, ncells, p.stdout + p.stderr
+r2, c2, n2, log2 = cell_check(2)
+r1, c1, n1, log1 = cell_check(1)
+print("cells:", n2, "parameters; Taylor rates", " ".join(f"{r:.3f}" for r in r2))
+for k, (adj, fd, rel) in c2.items():
+    print(f"  {k}: adjoint {adj:.6e}  FD {fd:.6e}  rel. diff {rel:.1e}  (1 rank: adjoint {c1.get(k, (float('nan'),))[0]:.6e})")
+check(len(r2) >= 3 and min(r2) > 1.9, "cells: element-loop adjoint gradient, Taylor remainder O(h^2)")
+big = max(abs(v[0]) for v in c2.values()) if c2 else 0
+check(len(c2) == 4 and all(rel < 1e-5 for adj, fd, rel in c2.values() if abs(adj) > 1e-3 * big),
+      "cells: adjoint gradient components agree with central differences (the significant ones to 1e-5)")
+check(set(c1) == set(c2) and all(abs(c1[k][0] - c2[k][0]) <= 1e-8 * big for k in c2), "cells: the same gradient components on 1 and 2 ranks")
+
 # bad input
 bad_dir = outdir("bad")
 def variant(name, fn):

@@ -5,6 +5,9 @@
 //   -E_param groups -E_groups a,b,...     φ_i = indicator of cell group i (must tile the wall)
 //   -E_param hat -E_hat_axis 0 -E_hat_nodes x0,x1,...   piecewise-linear hat functions along an
 //                                         axis (paper §6.2.2), sampled at cell centroids
+//   -E_param cells                        one value per wall cell (φ_i = indicator of cell i),
+//                                         numbered by centroid (x, then y, then z), so the same on
+//                                         any number of ranks; no matrix per parameter (StepSystem)
 // The forward run takes θ from -E_values v1,v2,... (default: -E for every parameter).
 #include "ifsi/step_system.hpp"
 
@@ -16,7 +19,11 @@ namespace ifsi {
 struct Parameterization {
   std::string                 kind = "constant";
   std::vector<std::string>    names; // one per parameter (for reports)
-  std::vector<StiffnessBasis> basis;
+  std::vector<StiffnessBasis> basis;     // affine kinds
+  PetscInt                    nCells = 0; // cells: number of wall cells, the parameter of local
+  std::vector<PetscInt>       cellIndex;  //   cell c is cellIndex[c − cStart] (−1 off the wall)
+  std::vector<double>         centroids;  //   and its centroid is centroids[dim·i ...] (all ranks)
+  PetscInt size() const { return kind == "cells" ? nCells : (PetscInt)basis.size(); }
 };
 
 PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par);

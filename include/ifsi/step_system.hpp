@@ -17,6 +17,14 @@ using StiffnessBasis = std::function<PetscErrorCode(Discretization &)>;
 class StepSystem {
 public:
   PetscErrorCode Setup(Discretization &disc, const Physics &ph, std::vector<StiffnessBasis> basis);
+  // Cell-wise field: one parameter per wall cell, cellIndex[c − cStart] the parameter of local
+  // cell c (−1 off the wall). There is no M_i per parameter: M(θ) = M0 + M_E(θ) is assembled with
+  // the stiffness map e = θ at each solve, and gradients are an element loop (ParameterGradient).
+  PetscErrorCode SetupCells(Discretization &disc, const Physics &ph, PetscInt n, std::vector<PetscInt> cellIndex);
+  // p_i = λᵀ ∂F/∂θ_i = λᵀ (M_i w + r_i) at the state w of the last Assemble, every parameter, on
+  // all ranks (affine pieces: n dot products; cell-wise: one cell-by-cell integral)
+  PetscErrorCode ParameterGradient(Vec w, Vec lambda, std::vector<PetscReal> &p);
+  bool           cellwise() const { return !cellIndex_.empty(); }
   // Assemble M0, r0, r_i at the current aux state (d^n, w^n, w_mesh^n, η^n) for time t^{n+1}.
   PetscErrorCode Assemble(PetscReal tNext);
   // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
@@ -32,12 +40,12 @@ public:
   PetscErrorCode ToLocal(Vec w, Vec wLoc) const;
 
   Mat      M0() const { return M0_; }
-  Mat      Mi(size_t i) const { return Mi_[i]; }
+  Mat      Mi(size_t i) const { return Mi_[i]; } // affine pieces (not for a cell-wise field)
   Vec      r0() const { return r0_; }
   Vec      ri(size_t i) const { return ri_[i]; }
   Mat      M() const { return M_; }
   KSP      ksp() const { return ksp_; }
-  PetscInt numParameters() const { return (PetscInt)basis_.size(); }
+  PetscInt numParameters() const { return cellwise() ? nCells_ : (PetscInt)basis_.size(); }
   PetscInt lastIterations() const { return lastIts_; }
   PetscReal lastRelResidual() const { return lastRes_; }
 
@@ -45,6 +53,8 @@ private:
   PetscErrorCode SetConstants(PetscReal base, PetscReal ew, PetscReal t);
   PetscErrorCode ComputeJacobian(Mat J);
   PetscErrorCode ComputeResidual(Vec r);
+  PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
+  PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
 
   Discretization             *disc_ = nullptr;
   Physics                     ph_;
@@ -57,6 +67,13 @@ private:
   PetscReal                   tNext_ = 0;
   PetscInt                    lastIts_ = 0;
   PetscReal                   lastRes_ = 0;
+  // cell-wise field
+  PetscInt                    nCells_ = 0;
+  std::vector<PetscInt>       cellIndex_;
+  MatHandle                   ME_;
+  VecHandle                   rE_;
+  DMHandle                    dmPair_, dmCell_; // fields (η^n, w, λ) for the element loop; P0 result
+  VecHandle                   pairLoc_, pairGlob_, cellLoc_, wTmpLoc_, lamLoc_;
 };
 
 // The paper's parameterisation: one E on all wall cells.

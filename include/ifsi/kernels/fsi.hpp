@@ -295,6 +295,29 @@ inline void g3_ext(IFSI_JAC_ARGS, PetscScalar g3[])
     for (PetscInt k = 0; k < dim; ++k) g3[((i * dim + i) * dim + k) * dim + k] = chi;
 }
 
+// ---------------------------------------------------------------- stiffness gradient (element loop)
+// F is linear in the stiffness map: on a wall cell f0 = e β0 η^{n+1}, f1 = e S_s(η^{n+1}) with
+// η^{n+1} = η^n + Δt w. So ∂(λᵀF)/∂e_cell = ∫_cell β0 η^{n+1}·λ + S_s(η^{n+1}) : ∇λ, integrated
+// cell by cell on a DM with fields 0: η^n, 1: w, 2: λ (velocity part of the adjoint), all P2.
+inline void wall_unit_work(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar obj[])
+{
+  PetscReal aa, bb;
+  WallFactors(c, &aa, &bb);
+  const PetscReal    dt = PetscRealPart(c[C_DT]), beta0 = PetscRealPart(c[C_BETA0]);
+  const PetscScalar *en = &u[uOff[0]], *w = &u[uOff[1]], *l = &u[uOff[2]];
+  const PetscScalar *ge = &u_x[uOff_x[0]], *gw = &u_x[uOff_x[1]], *gl = &u_x[uOff_x[2]];
+  PetscReal          div = 0, s = 0;
+  for (PetscInt i = 0; i < dim; ++i) div += PetscRealPart(ge[i * dim + i] + dt * gw[i * dim + i]);
+  for (PetscInt i = 0; i < dim; ++i) {
+    s += beta0 * PetscRealPart((en[i] + dt * w[i]) * l[i]);
+    for (PetscInt k = 0; k < dim; ++k) {
+      const PetscReal gik = PetscRealPart(ge[i * dim + k] + dt * gw[i * dim + k]), gki = PetscRealPart(ge[k * dim + i] + dt * gw[k * dim + i]);
+      s += (aa * (gik + gki) + (i == k ? bb * div : 0.0)) * PetscRealPart(gl[i * dim + k]);
+    }
+  }
+  obj[0] = s;
+}
+
 #undef IFSI_KERNEL_ARGS
 #undef IFSI_JAC_ARGS
 } // namespace ifsi::kernels
