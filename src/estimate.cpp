@@ -120,8 +120,10 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsString("-estimate_variable", "scaled (E/E_ref) or log (log(E/E_ref))", "", var, var, sizeof(var), NULL));
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
-  PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the Tikhonov term (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
-  PetscCall(PetscOptionsInt("-gradient_check", "compare K components of the adjoint gradient with central differences at the first instant, and time both", "", eo.gradientCheck, &eo.gradientCheck, NULL));
+  PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
+  PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the regularisation (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
+  PetscCall(PetscOptionsReal("-reg_morozov", "tau > 0: scale the regularisation weights at each instant so that 2J = tau n_obs (Morozov's discrepancy principle; data with sigma)", "", eo.morozovTau, &eo.morozovTau, NULL));
+  PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
   PetscOptionsEnd();
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
@@ -130,6 +132,9 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.Eref) && eo.Eref > 0, comm, PETSC_ERR_USER_INPUT, "-E_ref must be positive");
   if (eo.Ereg <= 0) eo.Ereg = eo.E0;
   PetscCheck(std::isfinite(eo.xi) && eo.xi >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_tikhonov must be >= 0");
+  PetscCheck(std::isfinite(eo.xiLog) && eo.xiLog >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log must be >= 0");
+  PetscCheck(std::isfinite(eo.morozovTau) && eo.morozovTau >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_morozov must be >= 0");
+  if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
   PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
@@ -145,7 +150,7 @@ struct InstantProblem {
   Mat                    Bw  = nullptr;
   PetscReal              dt = 0, Eref = 1;
   PetscReal              alpha = 1; // the instant lies at t^n + α Δt, α ∈ (0, 1]: model η interpolated linearly
-  PetscReal              xi = 0, Ereg = 1; // Tikhonov term added by FormObjectiveGradient
+  Regularization         reg; // added by FormObjectiveGradient
   bool                   logVar = false;
   Vec                    w = nullptr, bPrev = nullptr, data = nullptr, weight = nullptr; // obs-space vectors
   VecHandle              res, wres, rhs, lambda, tmp;
@@ -310,11 +315,7 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   for (PetscReal v : x) theta.push_back(P->Theta(v));
   PetscCall(P->Misfit(theta, f));
   PetscCall(P->Gradient(g));
-  for (PetscInt i = 0; i < P->n(); ++i) { // Tikhonov (2.10), relative to E_reg
-    const PetscReal r = (theta[i] - P->Ereg) / P->Ereg;
-    *f += 0.5 * P->xi * r * r;
-    g[i] += P->xi * r / P->Ereg;
-  }
+  *f += P->reg.Add(theta, g);
   for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
   PetscCall(SetX(G, g));
   PetscFunctionReturn(0);
@@ -352,7 +353,7 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
     f.precision(10);
     f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"" << eo.mode << "\",\n  \"parameterization\": \"" << par.kind << "\",\n  \"parameters\": [";
     for (size_t i = 0; i < m; ++i) f << (i ? ", " : "") << "\"" << par.names[i] << "\"";
-    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n  \"variable\": \"" << eo.variable << "\",\n  \"reg_tikhonov\": " << eo.xi << ",\n";
+    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n  \"variable\": \"" << eo.variable << "\",\n  \"reg_tikhonov\": " << eo.xi << ",\n  \"reg_log\": " << eo.xiLog << ",\n  \"reg_E_ref\": " << eo.Ereg << ",\n  \"reg_morozov\": " << eo.morozovTau << ",\n";
     if (window) f << "  \"window_instants\": " << eo.windowInstants << ",\n";
     f << "  \"E_mean\": " << mean[0] << ",\n  \"E_std_over_" << over << "\": " << var[0] << ",\n  \"theta_mean\": " << JsonList(mean) << ",\n  \"theta_std_over_" << over << "\": " << JsonList(var) << ",\n  \"first_" << (window ? "window" : "instant") << "_history\": [";
     for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << (m == 1 ? std::to_string(history[i][0]) : JsonList(history[i]));
@@ -361,7 +362,7 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
       const auto &r = res[k];
       f << "    {\"t\": " << r.t << (window ? ", \"t_first\": " + std::to_string(r.tFirst) + ", \"n_instants\": " + std::to_string(r.nInstants) : std::string()) << ", \"E\": " << r.theta[0] << ", \"laplace_std\": " << (std::isfinite(r.std[0]) ? r.std[0] : -1.0)
         << ", \"theta\": " << JsonList(r.theta) << ", \"theta_std\": " << JsonList(r.std) << ", \"J\": " << r.J << ", \"gradient_norm\": " << r.gnorm << ", \"iterations\": " << r.its << ", \"state_solves\": " << r.stateSolves
-        << ", \"adjoint_solves\": " << r.adjointSolves << ", \"sensitivity_solves\": " << r.sensitivitySolves << "}" << (k + 1 < res.size() ? "," : "") << "\n";
+        << ", \"adjoint_solves\": " << r.adjointSolves << ", \"sensitivity_solves\": " << r.sensitivitySolves << ", \"reg_scale\": " << r.regScale << "}" << (k + 1 < res.size() ? "," : "") << "\n";
     }
     f << "  ]\n}\n";
     f.flush();
@@ -396,7 +397,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   PetscCall(VecZeroEntries(bPrev));
   InstantProblem prob;
   prob.sys = &sys, prob.Bw = obs.Bw(), prob.dt = ph.dt, prob.Eref = eo.Eref, prob.logVar = eo.variable == "log";
-  prob.xi = eo.xi, prob.Ereg = eo.Ereg;
+  prob.reg = eo.Reg();
   prob.w = st.w, prob.bPrev = bPrev, prob.data = dataK, prob.weight = weightK;
   PetscCall(prob.Setup());
 
@@ -487,44 +488,82 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         PetscCall(PetscPrintf(comm, "gradient check: max rel. difference %.2e over %d components\n", (double)worst, (int)K));
         PetscCall(PetscPrintf(comm, "gradient cost: state solve %.4f s, adjoint solve + gradient (%d components) %.4f s; finite differences need %d state solves = %.2f s, %.1f times the adjoint gradient\n", (double)(t1 - t0), (int)nTheta, (double)(t2 - t1),
                               (int)(nTheta + 1), (double)((nTheta + 1) * (t1 - t0)), (double)((nTheta + 1) * (t1 - t0) / (t2 - t0))));
+        PetscCall(TaoDestroy(&tao));
+        PetscFunctionReturn(0); // a diagnostic: no estimate
       }
       prob.stateSolves = prob.adjointSolves = 0;
+      PetscInt nObs = 0;
+      for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
+      PetscReal dataScale;
       {
         PetscScalar dn;
         VecHandle   wd;
         PetscCall(VecDuplicate(dataK, wd.out()));
         PetscCall(VecPointwiseMult(wd, weightK, dataK));
         PetscCall(VecDot(dataK, wd, &dn));
+        dataScale = 0.5 * PetscRealPart(dn);
+      }
+      // one TAO solve from the instant's warm start with the regularisation scaled by s; leaves
+      // θ and the state at the accepted estimate
+      const std::vector<PetscReal> theta0 = theta;
+      TaoConvergedReason           reason;
+      PetscInt                     its;
+      PetscReal                    J, gnorm, cnorm, xdiff;
+      auto                         fitInstant = [&](PetscReal s) {
+        PetscFunctionBeginUser;
+        prob.reg.scale = s;
         PetscReal ga, gr, gt;
         PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
-        if (!userGatol) PetscCall(TaoSetTolerances(tao, eo.gatolRel * (0.5 * PetscRealPart(dn) + eo.xi), gr, gt)); // the objective's scale at this instant
-      }
-      {
+        if (!userGatol) PetscCall(TaoSetTolerances(tao, eo.gatolRel * (dataScale + prob.reg.weight()), gr, gt)); // the objective's scale at this instant
         std::vector<PetscReal> x0;
-        for (PetscReal t : theta) x0.push_back(prob.ToX(t));
+        for (PetscReal t : theta0) x0.push_back(prob.ToX(t));
         PetscCall(SetX(x, x0));
-      }
-      hist.active = results.empty();
-      PetscCall(TaoSolve(tao));
-      TaoConvergedReason reason;
-      PetscInt           its;
-      PetscReal          J, gnorm, cnorm, xdiff;
-      PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
-      PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);
-      {
+        PetscCall(TaoSolve(tao));
+        PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
+        PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);
         std::vector<PetscReal> xs;
         PetscCall(GatherX(x, prob, xs));
         for (PetscInt i = 0; i < nTheta; ++i) theta[i] = prob.Theta(xs[i]);
-      }
-      if (prob.lastTheta != theta) PetscCall(prob.Misfit(theta, &J)); // state at the accepted estimate
+        if (prob.lastTheta != theta) PetscCall(prob.Misfit(theta, &J)); // state at the accepted estimate
+        PetscFunctionReturn(0);
+      };
+      hist.active = results.empty();
+      PetscReal scale = 1;
+      if (eo.morozovTau > 0) {
+        // Morozov: the largest weight whose fit still explains the data to the noise level,
+        // 2J(s) = τ n_obs (J weighted by 1/σ²); J grows with s. Bracket by factors of 10,
+        // then bisect in log s; s = 0 when even the unregularised fit exceeds the level.
+        PetscCheck(meas.hasSigma, comm, PETSC_ERR_USER_INPUT, "-reg_morozov needs the noise level: the data file must carry sigma");
+        const PetscReal target = eo.morozovTau * nObs;
+        PetscCall(fitInstant(0.0));
+        hist.active = false;
+        PetscReal lo = 0, hi = 0;
+        if (2 * prob.lastJ < target) {
+          for (PetscReal s = 1e-6; s <= 1e12; s *= 10) {
+            PetscCall(fitInstant(s));
+            if (2 * prob.lastJ > target) {
+              hi = s;
+              break;
+            }
+            lo = s;
+          }
+          if (hi > 0 && lo > 0)
+            for (int b = 0; b < 8; ++b) {
+              const PetscReal mid = std::sqrt(lo * hi);
+              PetscCall(fitInstant(mid));
+              (2 * prob.lastJ > target ? hi : lo) = mid;
+            }
+        }
+        scale = hi > 0 ? lo : (lo > 0 ? lo : 0.0); // no bracket: the data never exceed the level
+        PetscCall(fitInstant(scale));
+      } else PetscCall(fitInstant(1.0));
       std::vector<PetscReal> std;
-      PetscInt               nObs = 0;
-      for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[k * meas.np + i] > 0 ? meas.dim : 0;
       PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
-      results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1});
+      results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1, scale});
       std::ostringstream est;
       est.precision(8);
       for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
+      if (eo.morozovTau > 0) est << "  (Morozov: weight x " << std::setprecision(3) << scale << ", 2J/n_obs = " << 2 * prob.lastJ / PetscMax(1, nObs) << ")";
       PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
                             (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
     }
@@ -608,6 +647,10 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     PetscCall(obs.CreateObservationVec(obsTemplate.out()));
     PetscCall(RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history));
   } else PetscCall(RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, results, fit, fitTimes, history));
+  if (eo.gradientCheck > 0) {
+    PetscCall(PetscPrintf(comm, "ifsi estimate: gradient check done (-gradient_check is a diagnostic: no estimate is made)\n"));
+    PetscFunctionReturn(0);
+  }
   double mean = 0;
   for (const auto &r : results) mean += r.theta[0] / results.size();
   // the fitted displacement at the data points, in the observation format (normals from the data)

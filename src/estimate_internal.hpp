@@ -12,6 +12,40 @@
 
 namespace ifsi {
 
+// Regularisation R(θ), relative to E_reg (both optional, added):
+//   Tikhonov (paper 2.10)   ξ_T/2 Σ_i ((θ_i − E_reg)/E_reg)²
+//   log-L∞ (paper Prop. 6)  ξ_L/2 max_i log²(θ_i/E_reg)   (nonsmooth where the maximiser switches;
+//                           its gradient is taken at the first maximiser)
+// `scale` multiplies both: 1, or the factor chosen by Morozov's discrepancy principle.
+struct Regularization {
+  PetscReal xiT = 0, xiL = 0, Ereg = 1, scale = 1;
+  PetscReal weight() const { return scale * (xiT + xiL); }
+  // R(θ); adds dR/dθ to g and (if given) a Gauss–Newton Hessian to the m×m matrix H
+  PetscReal Add(const std::vector<PetscReal> &th, std::vector<PetscReal> &g, std::vector<PetscReal> *H = nullptr) const
+  {
+    const size_t m = th.size();
+    PetscReal    R = 0;
+    if (xiT > 0)
+      for (size_t i = 0; i < m; ++i) {
+        const PetscReal r = (th[i] - Ereg) / Ereg;
+        R += 0.5 * scale * xiT * r * r;
+        g[i] += scale * xiT * r / Ereg;
+        if (H) (*H)[i * m + i] += scale * xiT / (Ereg * Ereg);
+      }
+    if (xiL > 0 && m) {
+      size_t    imax = 0;
+      PetscReal lmax = -1;
+      for (size_t i = 0; i < m; ++i)
+        if (std::abs(std::log(th[i] / Ereg)) > lmax) lmax = std::abs(std::log(th[i] / Ereg)), imax = i;
+      const PetscReal l = std::log(th[imax] / Ereg);
+      R += 0.5 * scale * xiL * l * l;
+      g[imax] += scale * xiL * l / th[imax];
+      if (H) (*H)[imax * m + imax] += scale * xiL / (th[imax] * th[imax]);
+    }
+    return R;
+  }
+};
+
 struct EstimateOptions {
   std::string data, dir = "ifsi-out";
   std::string mode = "per-instant"; // per-instant (paper Problem 2) | window
@@ -25,7 +59,9 @@ struct EstimateOptions {
   PetscBool   taylor = PETSC_FALSE;
   PetscInt    gradientCheck = 0; // components of the adjoint gradient checked against finite differences
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
-  PetscReal   xi = 0, Ereg = -1;  // Tikhonov (paper 2.10): + ξ/2 Σ_i ((θ_i − E_reg)/E_reg)²
+  PetscReal   xi = 0, xiLog = 0, Ereg = -1; // Tikhonov and log-L∞ weights, reference E_reg (Regularization)
+  PetscReal   morozovTau = 0;               // > 0: per-instant weights scaled so that 2J = τ·n_obs (Morozov)
+  Regularization Reg() const { return {xi, xiLog, Ereg, 1.0}; }
 
   PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }
   PetscReal Theta(PetscReal x) const { return variable == "log" ? Eref * std::exp(x) : Eref * x; }
@@ -54,6 +90,7 @@ struct EstimateRecord {
   PetscReal              J, gnorm;
   std::vector<PetscReal> theta, std;
   PetscInt               its, stateSolves, adjointSolves, sensitivitySolves, nInstants;
+  PetscReal              regScale = 1; // the Morozov factor on the regularisation weights (1 without)
 };
 
 // Window mode: march the measurement instants in windows of eo.windowInstants; in each, fit

@@ -205,12 +205,13 @@ struct Model {
 Model MakeModel(const WindowEval &ev, const std::vector<PetscReal> &x, const EstimateOptions &eo)
 {
   const size_t m = x.size();
-  Model        md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
+  Model                  md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
+  std::vector<PetscReal> g(ev.g), H(ev.H);
+  md.f += eo.Reg().Add(ev.theta, g, &H);
   for (size_t i = 0; i < m; ++i) {
-    const PetscReal r = (ev.theta[i] - eo.Ereg) / eo.Ereg, Di = eo.dThetadx(x[i]);
-    md.f += 0.5 * eo.xi * r * r;
-    md.gx[i] = Di * (ev.g[i] + eo.xi * r / eo.Ereg);
-    for (size_t l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(x[l]) * (ev.H[i * m + l] + (i == l ? eo.xi / (eo.Ereg * eo.Ereg) : 0.0));
+    const PetscReal Di = eo.dThetadx(x[i]);
+    md.gx[i]           = Di * g[i];
+    for (size_t l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(x[l]) * H[i * m + l];
   }
   return md;
 }
@@ -311,6 +312,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   const PetscInt m    = fs.sys.numParameters();
   WindowProblem  prob(fc, fs, Bw, meas, instants);
   PetscFunctionBeginUser;
+  PetscCheck(eo.morozovTau <= 0, comm, PETSC_ERR_SUP, "-reg_morozov is implemented for per-instant mode only");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   // windows: consecutive groups of eo.windowInstants instants (0: all)
@@ -369,7 +371,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       }
       std::ostringstream label;
       label << "window " << wi + 1 << "/" << windows.size() << " (t " << std::fixed << std::setprecision(5) << meas.times[instants.at(win.front()).k] << ".." << meas.times[instants.at(win[stage - 1]).k] << ")";
-      PetscCall(GaussNewton(comm, prob, win[stage - 1], eo.gatolRel * (dataNorm + eo.xi), theta, eo, fs.par.names, label.str(), first ? &history : nullptr, gn));
+      PetscCall(GaussNewton(comm, prob, win[stage - 1], eo.gatolRel * (dataNorm + eo.Reg().weight()), theta, eo, fs.par.names, label.str(), first ? &history : nullptr, gn));
       PetscCheck(gn.converged, comm, PETSC_ERR_NOT_CONVERGED, "%s did not converge: %s (see -window_max_it)", label.str().c_str(), gn.why.c_str());
       theta = gn.ev.theta;
       its += gn.its;

@@ -26,7 +26,7 @@ def estimate(args, ranks=2, check_rc=True):
 
 
 data_dir = outdir("data")
-run(base + ["-output_fields", 0, "-output_dir", data_dir], ranks=2)
+run(base + ["-output_fields", 0, "-output_dir", data_dir, "-synthetic_data", f"{data_dir}/noisy.h5", "-noise_level", 0.05], ranks=2)
 data = f"{data_dir}/interface.h5"
 
 # Taylor test
@@ -68,6 +68,33 @@ with open(f"{out}/estimate.json") as f:
     errs = [abs(i["E"] / 8e5 - 1) for i in json.load(f)["instants"]]
 check(max(errs) < 1e-3, f"Tikhonov with a dominant weight: E -> E_reg (max rel. distance {max(errs):.1e})")
 
+# the log-norm term of Prop. 6 with a dominant weight: E -> E_reg as well
+out = outdir("est")
+estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-reg_log", 1e9, "-reg_E_ref", 8e5, "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    errs = [abs(i["E"] / 8e5 - 1) for i in json.load(f)["instants"]]
+check(max(errs) < 1e-3, f"log-norm regularisation (Prop. 6) with a dominant weight: E -> E_reg (max rel. distance {max(errs):.1e})")
+
+# Morozov's discrepancy principle on 5% noise (first 3 instants): at each instant either the
+# chosen weight makes the fit explain the data exactly to the noise level, 2J = n_obs (to the
+# bisection's resolution), or no weight is needed because the unregularised fit is already
+# above it (then the weight is 0)
+short = f"{outdir('short')}/noisy3.h5"
+with h5py.File(f"{data_dir}/noisy.h5") as fi, h5py.File(short, "w") as fo:
+    for k in fi:
+        fo[k] = fi[k][:3] if k in ("times", "displacement", "sigma", "mask") else fi[k][...]
+out = outdir("est")
+estimate(["-data", short, "-T", 0.003, "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-reg_morozov", 1, "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    s = json.load(f)
+npts = 242 * 2
+ok = True
+for i in s["instants"]:
+    chi = 2 * i["J"] / npts
+    print(f"Morozov: t = {i['t']:.3f}  weight x {i['reg_scale']:.3e}  2J/n_obs = {chi:.4f}  E = {i['E']:.6e}")
+    ok &= (i["reg_scale"] > 0 and abs(chi - 1) < 0.01) or (i["reg_scale"] == 0 and chi >= 1)
+check(ok and len(s["instants"]) == 3, "Morozov: 2J = n_obs at every instant with a weight, or weight 0 when the unregularised misfit is above")
+
 # the paper's Remark 3: BFGS on log E
 out = outdir("est")
 estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-estimate_method", "bfgs-log", "-output_dir", out])
@@ -97,8 +124,10 @@ for kind, popts, truth in [("groups", ["-E_param", "groups", "-E_groups", "wall_
 def cell_check(ranks):
     cmd = (["mpirun", "-n", str(ranks), "--bind-to", "none"] if ranks > 1 else []) + [BIN, "estimate"] + base + [str(a) for a in
         ["-data", data, "-E_param", "cells", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-taylor_test", "-gradient_check", 4,
-         "-inv_tao_max_it", 1, "-output_dir", outdir("cells")]]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # stops at the iteration limit
+         "-output_dir", outdir("cells")]]
+    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if p.returncode:
+        raise SystemExit("cell-wise gradient check failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
     rates = [float(l.split("rate")[1]) for l in p.stdout.splitlines() if l.startswith("taylor") and "rate" in l]
     comps = {l.split()[2]: (float(l.split()[4]), float(l.split()[7]), float(l.split()[10])) for l in p.stdout.splitlines() if l.startswith("gradient check  ")}
     ncells = [int(l.split("parameter(s)")[0].split(",")[-1]) for l in p.stdout.splitlines() if "parameter(s)" in l]
