@@ -121,6 +121,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
   PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
+  PetscCall(PetscOptionsReal("-reg_log_w1inf", "log-W^{1,inf} weight xi_W (paper Prop. 5; -E_param hat): J + xi_W/2 (max u_i + max |u_{i+1} - u_i|/dx), u = log^2(E/E_reg) at the nodes", "", eo.xiW, &eo.xiW, NULL));
   PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the regularisation (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
   PetscCall(PetscOptionsReal("-reg_morozov", "tau > 0: scale the regularisation weights at each instant so that 2J = tau n_obs (Morozov's discrepancy principle; data with sigma)", "", eo.morozovTau, &eo.morozovTau, NULL));
   PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
@@ -133,8 +134,9 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   if (eo.Ereg <= 0) eo.Ereg = eo.E0;
   PetscCheck(std::isfinite(eo.xi) && eo.xi >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_tikhonov must be >= 0");
   PetscCheck(std::isfinite(eo.xiLog) && eo.xiLog >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log must be >= 0");
+  PetscCheck(std::isfinite(eo.xiW) && eo.xiW >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log_w1inf must be >= 0");
   PetscCheck(std::isfinite(eo.morozovTau) && eo.morozovTau >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_morozov must be >= 0");
-  if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
+  if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0 && eo.xiW == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
   PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
@@ -353,7 +355,7 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
     f.precision(10);
     f << "{\n  \"data\": \"" << eo.data << "\",\n  \"mode\": \"" << eo.mode << "\",\n  \"parameterization\": \"" << par.kind << "\",\n  \"parameters\": [";
     for (size_t i = 0; i < m; ++i) f << (i ? ", " : "") << "\"" << par.names[i] << "\"";
-    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n  \"variable\": \"" << eo.variable << "\",\n  \"reg_tikhonov\": " << eo.xi << ",\n  \"reg_log\": " << eo.xiLog << ",\n  \"reg_E_ref\": " << eo.Ereg << ",\n  \"reg_morozov\": " << eo.morozovTau << ",\n";
+    f << "],\n  \"E0\": " << eo.E0 << ",\n  \"E_min\": " << eo.Emin << ",\n  \"E_max\": " << eo.Emax << ",\n  \"variable\": \"" << eo.variable << "\",\n  \"reg_tikhonov\": " << eo.xi << ",\n  \"reg_log\": " << eo.xiLog << ",\n  \"reg_log_w1inf\": " << eo.xiW << ",\n  \"reg_E_ref\": " << eo.Ereg << ",\n  \"reg_morozov\": " << eo.morozovTau << ",\n";
     if (window) f << "  \"window_instants\": " << eo.windowInstants << ",\n";
     f << "  \"E_mean\": " << mean[0] << ",\n  \"E_std_over_" << over << "\": " << var[0] << ",\n  \"theta_mean\": " << JsonList(mean) << ",\n  \"theta_std_over_" << over << "\": " << JsonList(var) << ",\n  \"first_" << (window ? "window" : "instant") << "_history\": [";
     for (size_t i = 0; i < history.size(); ++i) f << (i ? ", " : "") << (m == 1 ? std::to_string(history[i][0]) : JsonList(history[i]));
@@ -617,6 +619,8 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscCall(fs.Setup(fc));
   const Parameterization &par    = fs.par;
   const PetscInt          nTheta = (PetscInt)par.size();
+  PetscCheck(eo.xiW == 0 || par.kind == "hat", comm, PETSC_ERR_USER_INPUT, "-reg_log_w1inf (Prop. 5) needs -E_param hat (a gradient along the nodes)");
+  eo.hatNodes = par.hatNodes;
 
   // measurement instants: τ = (n + α)Δt with α ∈ (0, 1] is fitted at step n+1, the model's η
   // interpolated linearly in time between t^n and t^{n+1} (α = 1: on the grid); of several

@@ -16,10 +16,15 @@ namespace ifsi {
 //   Tikhonov (paper 2.10)   ξ_T/2 Σ_i ((θ_i − E_reg)/E_reg)²
 //   log-L∞ (paper Prop. 6)  ξ_L/2 max_i log²(θ_i/E_reg)   (nonsmooth where the maximiser switches;
 //                           its gradient is taken at the first maximiser)
-// `scale` multiplies both: 1, or the factor chosen by Morozov's discrepancy principle.
+//   log-W^{1,∞} (paper Prop. 5), hat functions only: with u_i = log²(θ_i/E_reg) at the nodes x_i,
+//                           ξ_W/2 (max_i u_i + max_i |u_{i+1} − u_i|/(x_{i+1} − x_i))
+//                           (the norm of the nodal interpolant of log²(E/E_reg); gradient at the
+//                           first maximisers, no Gauss–Newton term)
+// `scale` multiplies all: 1, or the factor chosen by Morozov's discrepancy principle.
 struct Regularization {
-  PetscReal xiT = 0, xiL = 0, Ereg = 1, scale = 1;
-  PetscReal weight() const { return scale * (xiT + xiL); }
+  PetscReal           xiT = 0, xiL = 0, Ereg = 1, scale = 1, xiW = 0;
+  std::vector<double> nodes; // hat nodes (Prop. 5)
+  PetscReal           weight() const { return scale * (xiT + xiL + xiW); }
   // R(θ); adds dR/dθ to g and (if given) a Gauss–Newton Hessian to the m×m matrix H
   PetscReal Add(const std::vector<PetscReal> &th, std::vector<PetscReal> &g, std::vector<PetscReal> *H = nullptr) const
   {
@@ -42,6 +47,24 @@ struct Regularization {
       g[imax] += scale * xiL * l / th[imax];
       if (H) (*H)[imax * m + imax] += scale * xiL / (th[imax] * th[imax]);
     }
+    if (xiW > 0 && m >= 2 && nodes.size() == m) {
+      std::vector<PetscReal> u(m), du(m);
+      for (size_t i = 0; i < m; ++i) {
+        const PetscReal l = std::log(th[i] / Ereg);
+        u[i] = l * l, du[i] = 2 * l / th[i];
+      }
+      size_t iu = 0, js = 0;
+      for (size_t i = 1; i < m; ++i)
+        if (u[i] > u[iu]) iu = i;
+      auto slope = [&](size_t j) { return (u[j + 1] - u[j]) / (nodes[j + 1] - nodes[j]); };
+      for (size_t j = 1; j + 1 < m; ++j)
+        if (std::abs(slope(j)) > std::abs(slope(js))) js = j;
+      const PetscReal sj = slope(js), sg = sj > 0 ? 1.0 : (sj < 0 ? -1.0 : 0.0), dx = nodes[js + 1] - nodes[js];
+      R += 0.5 * scale * xiW * (u[iu] + std::abs(sj));
+      g[iu] += 0.5 * scale * xiW * du[iu];
+      g[js + 1] += 0.5 * scale * xiW * sg * du[js + 1] / dx;
+      g[js] -= 0.5 * scale * xiW * sg * du[js] / dx;
+    }
     return R;
   }
 };
@@ -59,9 +82,10 @@ struct EstimateOptions {
   PetscBool   taylor = PETSC_FALSE;
   PetscInt    gradientCheck = 0; // components of the adjoint gradient checked against finite differences
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
-  PetscReal   xi = 0, xiLog = 0, Ereg = -1; // Tikhonov and log-L∞ weights, reference E_reg (Regularization)
+  PetscReal   xi = 0, xiLog = 0, xiW = 0, Ereg = -1; // Tikhonov, log-L∞, log-W^{1,∞} weights, reference E_reg
+  std::vector<double> hatNodes;                      // for the W^{1,∞} term (set from the parameterisation)
   PetscReal   morozovTau = 0;               // > 0: per-instant weights scaled so that 2J = τ·n_obs (Morozov)
-  Regularization Reg() const { return {xi, xiLog, Ereg, 1.0}; }
+  Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes}; }
 
   PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }
   PetscReal Theta(PetscReal x) const { return variable == "log" ? Eref * std::exp(x) : Eref * x; }

@@ -119,6 +119,7 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
     PetscCheck(axis >= 0 && axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-E_hat_axis %d out of range", (int)axis);
     for (PetscInt i = 1; i < n; ++i) PetscCheck(nodes[i] > nodes[i - 1], comm, PETSC_ERR_USER_INPUT, "-E_hat_nodes must increase");
     auto xs = std::make_shared<std::vector<PetscReal>>(nodes, nodes + n);
+    par->hatNodes.assign(nodes, nodes + n);
     for (PetscInt i = 0; i < n; ++i) {
       par->names.push_back("E_" + std::to_string(i));
       par->basis.push_back([xs, i, axis](Discretization &d) {

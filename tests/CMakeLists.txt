@@ -2,6 +2,9 @@
 add_executable(test_expression test_expression.cpp)
 target_link_libraries(test_expression PRIVATE ifsi_core)
 add_test(NAME expression COMMAND test_expression)
+add_executable(test_regularization test_regularization.cpp)
+target_link_libraries(test_regularization PRIVATE ifsi_core)
+add_test(NAME regularization COMMAND test_regularization)
 
 set(IFSI_TEST_ENV
   "IFSI_BIN=$<TARGET_FILE:ifsi>"

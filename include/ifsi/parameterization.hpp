@@ -23,6 +23,7 @@ struct Parameterization {
   PetscInt                    nCells = 0; // cells: number of wall cells, the parameter of local
   std::vector<PetscInt>       cellIndex;  //   cell c is cellIndex[c − cStart] (−1 off the wall)
   std::vector<double>         centroids;  //   and its centroid is centroids[dim·i ...] (all ranks)
+  std::vector<double>         hatNodes;   // hat: the node positions along the axis
   PetscInt size() const { return kind == "cells" ? nCells : (PetscInt)basis.size(); }
 };
 
