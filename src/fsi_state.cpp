@@ -17,6 +17,13 @@ PetscErrorCode FsiState::Setup(Discretization &disc)
   PetscCall(VecDuplicate(etaLoc, dLoc.out()));
   PetscCall(VecDuplicate(etaLoc, wmLoc.out()));
   PetscCall(VecDuplicate(etaLoc, wVecLoc.out()));
+  PetscCall(Zero());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::Zero()
+{
+  PetscFunctionBeginUser;
   for (Vec v : {w.get(), wLoc.get(), eta.get(), d.get(), dPrev.get(), wm.get(), etaLoc.get(), dLoc.get(), wmLoc.get(), wVecLoc.get()}) PetscCall(VecZeroEntries(v));
   PetscFunctionReturn(0);
 }

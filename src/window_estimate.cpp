@@ -81,9 +81,8 @@ public:
     ev.H.assign(m * m, 0.0);
     PetscCall(st.CopyFrom(start_));
     PetscCall(VecCopy(bStart_, bPrev_));
-    for (PetscInt i = 0; i < m; ++i) {
-      for (Vec v : {sens_[i].w.get(), sens_[i].wLoc.get(), sens_[i].eta.get(), sens_[i].d.get(), sens_[i].dPrev.get(), sens_[i].wm.get(), sens_[i].etaLoc.get(), sens_[i].dLoc.get(), sens_[i].wmLoc.get(), sens_[i].wVecLoc.get()})
-        PetscCall(VecZeroEntries(v));
+    for (PetscInt i = 0; i < m; ++i) { // θ acts from the window's start: zero sensitivities there
+      PetscCall(sens_[i].Zero());
       PetscCall(VecZeroEntries(bsPrev_[i]));
     }
     for (PetscInt n = n0_; n < n1; ++n) {

@@ -26,6 +26,7 @@ struct FsiState {
   // update is the same linear map without the boundary data)
   PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, bool homogeneous = false);
   PetscErrorCode CopyFrom(const FsiState &o);
+  PetscErrorCode Zero(); // every vector
   // the local vectors that LoadAux reads: this = a + s·b
   PetscErrorCode SetLocalsCombination(const FsiState &a, PetscReal s, const FsiState &b);
   PetscErrorCode MaxAbs(PetscReal *m) const; // largest entry of η, d, w (scales perturbations)
