@@ -12,6 +12,7 @@
 
 #include <petsctao.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -107,6 +108,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
       if (!has) PetscCall(PetscOptionsSetValue(NULL, name, value));
       PetscFunctionReturn(0);
     };
+    PetscCheck(m == "blmvm" || eo.mode == "per-instant", comm, PETSC_ERR_USER_INPUT, "-estimate_method %s is a per-instant optimiser (window mode uses Gauss-Newton)", method);
     if (m == "sd") {
       PetscCall(def("-inv_tao_type", "bncg"));
       PetscCall(def("-inv_tao_bncg_type", "gd"));
@@ -534,14 +536,14 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       if (eo.morozovTau > 0) {
         // Morozov: the largest weight whose fit still explains the data to the noise level,
         // 2J(s) = τ n_obs (J weighted by 1/σ²); J grows with s. Bracket by factors of 10,
-        // then bisect in log s; s = 0 when even the unregularised fit exceeds the level.
+        // then bisect in log s; s = 0 when even the unregularised fit (or s = 1e-10) exceeds the level.
         PetscCheck(meas.hasSigma, comm, PETSC_ERR_USER_INPUT, "-reg_morozov needs the noise level: the data file must carry sigma");
         const PetscReal target = eo.morozovTau * nObs;
         PetscCall(fitInstant(0.0));
         hist.active = false;
         PetscReal lo = 0, hi = 0;
         if (2 * prob.lastJ < target) {
-          for (PetscReal s = 1e-6; s <= 1e12; s *= 10) {
+          for (PetscReal s = 1e-10; s <= 1e12; s *= 10) {
             PetscCall(fitInstant(s));
             if (2 * prob.lastJ > target) {
               hi = s;
@@ -556,15 +558,20 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
               (2 * prob.lastJ > target ? hi : lo) = mid;
             }
         }
-        scale = hi > 0 ? lo : (lo > 0 ? lo : 0.0); // no bracket: the data never exceed the level
-        PetscCall(fitInstant(scale));
+        scale = lo; // the largest weight found within the level (0: none)
+        if (prob.reg.scale != scale) PetscCall(fitInstant(scale));
       } else PetscCall(fitInstant(1.0));
       std::vector<PetscReal> std;
       PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
       results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1, scale});
       std::ostringstream est;
       est.precision(8);
-      for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
+      if (nTheta <= 8)
+        for (PetscInt i = 0; i < nTheta; ++i) est << (i ? ", " : "") << par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << std[i] << std::setprecision(8);
+      else { // a field: its range
+        const auto mm = std::minmax_element(theta.begin(), theta.end());
+        est << nTheta << " parameters in [" << std::scientific << *mm.first << ", " << *mm.second << "]";
+      }
       if (eo.morozovTau > 0) est << "  (Morozov: weight x " << std::setprecision(3) << scale << ", 2J/n_obs = " << 2 * prob.lastJ / PetscMax(1, nObs) << ")";
       PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
                             (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));

@@ -42,6 +42,7 @@ PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization
   std::vector<double> all(total);
   PetscCallMPI(MPI_Allgatherv(mine.data(), nmine, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
   const PetscInt        n = total / dim;
+  PetscCheck(n > 0, comm, PETSC_ERR_USER_INPUT, "-E_param cells: the wall has no cells");
   std::vector<PetscInt> order(n), rankOf(n);
   for (PetscInt i = 0; i < n; ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](PetscInt a, PetscInt b) {

@@ -280,7 +280,7 @@ PetscErrorCode StepSystem::Residual(const std::vector<PetscReal> &theta, Vec wLo
     PetscCall(ComputeResidual(tmp_));
     PetscCall(VecAXPY(F, 1.0, tmp_));
   }
-  for (size_t i = 0; i < theta.size(); ++i) {
+  for (size_t i = 0; i < basis_.size(); ++i) {
     PetscCall(basis_[i](*disc_));
     PetscCall(SetConstants(0.0, 1.0, tNext_));
     PetscCall(ComputeResidual(tmp_));

@@ -48,6 +48,7 @@ public:
       PetscCall(VecDuplicate(obsTemplate, Sk_[i].out()));
     }
     for (Vec *v : {bPrev_.out(), bStart_.out(), res_.out(), wres_.out(), inc_.out(), dataK_.out(), weightK_.out()}) PetscCall(VecDuplicate(obsTemplate, v));
+    PetscCall(VecZeroEntries(bPrev_)); // Bη^0 = 0
     PetscCall(VecZeroEntries(bStart_));
     PetscCall(VecDuplicate(fs_.st.w, rhs_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
@@ -68,8 +69,9 @@ public:
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
   // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
-  PetscErrorCode Evaluate(const std::vector<PetscReal> &theta, PetscInt n1, WindowEval &ev)
+  PetscErrorCode Evaluate(const std::vector<PetscReal> &thetaIn, PetscInt n1, WindowEval &ev)
   {
+    const std::vector<PetscReal> theta(thetaIn); // thetaIn may be ev.theta, reset below
     const PetscInt m  = fs_.sys.numParameters();
     const Physics &ph = fc_.ph;
     StepSystem    &sys = fs_.sys;
@@ -237,6 +239,7 @@ PetscErrorCode GaussNewton(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, Pe
     return t;
   };
   PetscFunctionBeginUser;
+  out = GaussNewtonResult();
   for (PetscInt i = 0; i < m; ++i) x[i] = eo.ToX(theta[i]);
   WindowEval &ev = out.ev;
   PetscCall(prob.Evaluate(theta, nEnd, ev));
@@ -264,10 +267,19 @@ PetscErrorCode GaussNewton(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, Pe
       out.why = "iteration limit";
       break;
     }
-    std::vector<PetscReal> Hinv, dx(m, 0.0), xt(m);
-    PetscCheck(InvertSmall(md.Hx, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "%s: the Gauss-Newton matrix is singular (the data do not see every parameter)", label.c_str());
+    // Gauss–Newton step on the free parameters; those at a bound that the gradient pushes
+    // against stay there (their rows and columns are replaced by the identity)
+    std::vector<PetscReal> Hinv, dx(m, 0.0), xt(m), Hf(md.Hx), gf(md.gx);
+    std::vector<bool>      held(m, false);
+    for (PetscInt i = 0; i < m; ++i) held[i] = (x[i] <= xlo && md.gx[i] > 0) || (x[i] >= xhi && md.gx[i] < 0);
     for (PetscInt i = 0; i < m; ++i)
-      for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * md.gx[l];
+      if (held[i]) {
+        for (PetscInt l = 0; l < m; ++l) Hf[i * m + l] = Hf[l * m + i] = 0.0;
+        Hf[i * m + i] = 1.0, gf[i] = 0.0;
+      }
+    PetscCheck(InvertSmall(Hf, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "%s: the Gauss-Newton matrix is singular (the data do not see every parameter)", label.c_str());
+    for (PetscInt i = 0; i < m; ++i)
+      for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * gf[l];
     bool       accepted = false;
     PetscReal  lambda = 1, stepNorm = 0;
     WindowEval evTrial;
@@ -280,14 +292,14 @@ PetscErrorCode GaussNewton(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, Pe
         decrease += md.gx[i] * (xt[i] - x[i]);
         stepNorm = PetscMax(stepNorm, PetscAbsReal(xt[i] - x[i]) / PetscMax(1.0, PetscAbsReal(x[i])));
       }
-      if (stepNorm <= eo.gnXtol) break;
+      if (stepNorm <= eo.gnXtol || decrease >= 0) break; // nothing left to gain along this path
       PetscCall(prob.Evaluate(thetaX(xt), nEnd, evTrial));
       mdTrial  = MakeModel(evTrial, xt, eo);
       accepted = mdTrial.f <= md.f + 1e-4 * decrease + 1e-13 * PetscAbsReal(md.f); // roundoff allowance at the optimum
     }
     if (!accepted) {
       out.converged = stepNorm <= eo.gnXtol;
-      out.why       = out.converged ? "step below tolerance" : "no decrease along the Gauss-Newton direction";
+      out.why       = out.converged ? "step below tolerance" : "no decrease along the projected Gauss-Newton direction";
       if (!evTrial.theta.empty()) PetscCall(prob.Evaluate(ev.theta, nEnd, ev)); // the stepper ends at the accepted θ
       break;
     }
@@ -312,6 +324,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   WindowProblem  prob(fc, fs, Bw, meas, instants);
   PetscFunctionBeginUser;
   PetscCheck(eo.morozovTau <= 0, comm, PETSC_ERR_SUP, "-reg_morozov is implemented for per-instant mode only");
+  PetscCheck(eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-gradient_check is for per-instant mode (window mode has -taylor_test)");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   // windows: consecutive groups of eo.windowInstants instants (0: all)
