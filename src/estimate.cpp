@@ -10,6 +10,7 @@
 #include "ifsi/parameterization.hpp"
 #include "ifsi/step_system.hpp"
 
+#include <hdf5.h>
 #include <petsctao.h>
 
 #include <algorithm>
@@ -376,6 +377,54 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
   PetscFunctionReturn(0);
 }
 
+// estimate.h5: the same records as estimate.json as arrays (n_est estimates × m parameters),
+// plus the parameter centroids of a cell-wise field. Rank 0; temporary file, then rename.
+PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res)
+{
+  PetscFunctionBeginUser;
+  const std::string tmp = path + ".tmp" + std::to_string(getpid());
+  const hsize_t     ne = res.size(), m = par.size();
+  hid_t             f  = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  PetscCheck(f >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot create %s", tmp.c_str());
+  herr_t st    = 0;
+  auto   write = [&](const char *name, int rank, const hsize_t *dims, const std::vector<double> &v) {
+    hid_t sp = H5Screate_simple(rank, dims, NULL);
+    hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    st |= H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(ds);
+    H5Sclose(sp);
+  };
+  auto column = [&](const char *name, auto get) {
+    std::vector<double> v;
+    for (const auto &r : res) v.push_back(get(r));
+    write(name, 1, &ne, v);
+  };
+  column("t", [](const EstimateRecord &r) { return r.t; });
+  column("t_first", [](const EstimateRecord &r) { return r.tFirst; });
+  column("J", [](const EstimateRecord &r) { return r.J; });
+  column("gradient_norm", [](const EstimateRecord &r) { return r.gnorm; });
+  column("iterations", [](const EstimateRecord &r) { return (double)r.its; });
+  column("state_solves", [](const EstimateRecord &r) { return (double)r.stateSolves; });
+  column("adjoint_solves", [](const EstimateRecord &r) { return (double)r.adjointSolves; });
+  column("sensitivity_solves", [](const EstimateRecord &r) { return (double)r.sensitivitySolves; });
+  column("reg_scale", [](const EstimateRecord &r) { return r.regScale; });
+  std::vector<double> th, sd;
+  for (const auto &r : res)
+    for (hsize_t i = 0; i < m; ++i) th.push_back(r.theta[i]), sd.push_back(std::isfinite(r.std[i]) ? r.std[i] : -1.0);
+  const hsize_t d2[2] = {ne, m};
+  write("theta", 2, d2, th);
+  write("theta_std", 2, d2, sd); // −1: not available
+  if (!par.centroids.empty()) {
+    const hsize_t dc[2] = {m, (hsize_t)dim};
+    write("parameter_centroids", 2, dc, par.centroids);
+  }
+  if (H5Fclose(f) < 0) st = -1;
+  if (st < 0) unlink(tmp.c_str());
+  PetscCheck(st >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
+  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s to %s", tmp.c_str(), path.c_str());
+  PetscFunctionReturn(0);
+}
+
 // Per-instant mode (paper Problem 2): TAO at each instant, forward steps with the last estimate
 // in between, warm start.
 PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, std::vector<EstimateRecord> &results, std::vector<double> &fit,
@@ -679,11 +728,12 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
     int failed = 0;
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
     failed = WriteSummary(comm, eo.dir + "/estimate.json", eo, par, results, history) != 0;
+    if (!rank && !failed) failed = 2 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, disc.dim, results) != 0);
     PetscCall(PetscPopErrorHandler());
     PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
-    PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/estimate.json", eo.dir.c_str());
+    PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/%s", eo.dir.c_str(), failed == 2 ? "estimate.h5" : "estimate.json");
   }
-  PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json, estimate.h5\n", par.names[0].c_str(), (int)results.size(), mean, eo.dir.c_str()));
   PetscFunctionReturn(0);
 }
 

@@ -76,4 +76,10 @@ err_w = max(abs(i["E"] / E_true - 1) for i in wi["windows"])
 print(f"q = 2, noise-free same-mesh data: per-instant max rel. error {err_pi:.2e} (mean {pi['E_mean']:.5e}); window (one instant each) {err_w:.1e} over {len(wi['windows'])} windows")
 check(len(wi["windows"]) == 5 and err_w < 1e-4, "q = 2: window mode recovers E at every window")
 check(err_pi > 100 * err_w, "q = 2: per-instant mode carries the unobserved step's bias (what window mode removes)")
+import h5py
+with h5py.File(f"{out_w}/estimate.h5") as f:
+    same = list(f["theta"][:, 0]) == [w["E"] for w in wi["windows"]] or \
+        max(abs(a / b - 1) for a, b in zip(f["theta"][:, 0], [w["E"] for w in wi["windows"]])) < 1e-9
+    solves = list(f["sensitivity_solves"][...]) == [w["sensitivity_solves"] for w in wi["windows"]]
+check(same and solves, "estimate.h5 holds the same estimates and counts as estimate.json")
 finish()
