@@ -118,6 +118,37 @@ PetscErrorCode StepSystem::SetupCells(Discretization &disc, const Physics &ph, P
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode StepSystem::SetCombinedStiffness(const std::vector<PetscReal> &theta)
+{
+  PetscSection       s;
+  PetscInt           cStart, cEnd;
+  std::vector<PetscReal> e;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(disc_->dmAux, &s));
+  PetscCall(DMPlexGetHeightStratum(disc_->dmAux, 0, &cStart, &cEnd));
+  e.assign(cEnd - cStart, 0.0);
+  for (size_t i = 0; i < basis_.size(); ++i) {
+    const PetscScalar *a;
+    PetscCall(basis_[i](*disc_));
+    PetscCall(VecGetArrayRead(disc_->auxLoc, &a));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      PetscInt off;
+      PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
+      e[c - cStart] += theta[i] * PetscRealPart(a[off]);
+    }
+    PetscCall(VecRestoreArrayRead(disc_->auxLoc, &a));
+  }
+  PetscScalar *a;
+  PetscCall(VecGetArray(disc_->auxLoc, &a));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt off;
+    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
+    a[off] = e[c - cStart];
+  }
+  PetscCall(VecRestoreArray(disc_->auxLoc, &a));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode StepSystem::SetCellStiffness(const std::vector<PetscReal> &theta)
 {
   PetscSection s;
@@ -272,20 +303,12 @@ PetscErrorCode StepSystem::Residual(const std::vector<PetscReal> &theta, Vec wLo
   PetscFunctionBeginUser;
   PetscCheck((PetscInt)theta.size() == numParameters(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)numParameters());
   PetscCall(VecCopy(wLoc, xbcLoc_));
-  PetscCall(SetConstants(1.0, 0.0, tNext_));
+  // one assembly: F is affine in the stiffness map, so the map E(x) = Σ θ_i φ_i with
+  // (C_BASE, C_EW) = (1, 1) gives F_base + Σ θ_i F_i
+  if (cellwise()) PetscCall(SetCellStiffness(theta));
+  else PetscCall(SetCombinedStiffness(theta));
+  PetscCall(SetConstants(1.0, 1.0, tNext_));
   PetscCall(ComputeResidual(F));
-  if (cellwise()) {
-    PetscCall(SetCellStiffness(theta));
-    PetscCall(SetConstants(0.0, 1.0, tNext_));
-    PetscCall(ComputeResidual(tmp_));
-    PetscCall(VecAXPY(F, 1.0, tmp_));
-  }
-  for (size_t i = 0; i < basis_.size(); ++i) {
-    PetscCall(basis_[i](*disc_));
-    PetscCall(SetConstants(0.0, 1.0, tNext_));
-    PetscCall(ComputeResidual(tmp_));
-    PetscCall(VecAXPY(F, theta[i], tmp_));
-  }
   // back to the essential-BC values only (what Assemble left)
   PetscCall(VecZeroEntries(xbcLoc_));
   PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, xbcLoc_, tNext_, NULL, NULL, NULL));

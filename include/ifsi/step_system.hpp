@@ -54,6 +54,7 @@ private:
   PetscErrorCode ComputeJacobian(Mat J);
   PetscErrorCode ComputeResidual(Vec r);
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
+  PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
   PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
 
   Discretization             *disc_ = nullptr;
