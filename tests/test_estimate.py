@@ -170,6 +170,8 @@ cases = [
     ("time outside the run", ["-data", variant("late", late_time)], "lies outside the run"),
     ("point off the wall", ["-data", variant("off", off_wall)], "is not on the wall"),
     ("wrong displacement shape", ["-data", variant("dim", wrong_dim)], "expected"),
+    ("window option in per-instant mode", ["-data", data, "-window_instants", 2], "applies to -estimate_mode window only"),
+    ("window mode with a per-instant method", ["-data", data, "-estimate_mode", "window", "-estimate_method", "sd"], "per-instant optimiser"),
     ("groups that do not tile the wall", ["-data", data, "-E_param", "groups", "-E_groups", "wall_lower"], "must tile the wall"),
 ]
 for what, args, msg in cases:
