@@ -68,6 +68,30 @@ bool InvertSmall(std::vector<PetscReal> H, PetscInt m, std::vector<PetscReal> &H
   return true;
 }
 
+std::vector<PetscReal> LaplaceStdFromH(const std::vector<PetscReal> &H, PetscInt m, PetscReal J, PetscInt nObs, bool haveSigma)
+{
+  std::vector<PetscReal> stdv(m, INFINITY), Hinv;
+  if (!InvertSmall(H, m, Hinv) || !(haveSigma || nObs > m)) return stdv;
+  const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * J / (nObs - m);
+  for (PetscInt i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
+  return stdv;
+}
+
+PetscErrorCode TaylorTest(MPI_Comm comm, PetscReal J0, PetscReal gd, const std::function<PetscErrorCode(PetscReal, PetscReal *)> &Jh)
+{
+  PetscReal prev = -1;
+  PetscFunctionBeginUser;
+  for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+    PetscReal J;
+    PetscCall(Jh(h, &J));
+    const PetscReal r = PetscAbsReal(J - J0 - h * gd);
+    PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(J - J0), (double)r,
+                          prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
+    prev = r;
+  }
+  PetscFunctionReturn(0);
+}
+
 namespace {
 
 
@@ -184,14 +208,6 @@ struct InstantProblem {
     PetscCall(VecDuplicate(w, tmp.out()));
     PetscFunctionReturn(0);
   }
-  // (M_i w + r_i) at the last state solve
-  PetscErrorCode Piece(PetscInt i, Vec out)
-  {
-    PetscFunctionBeginUser;
-    PetscCall(MatMult(sys->Mi(i), w, out));
-    PetscCall(VecAXPY(out, 1.0, sys->ri(i)));
-    PetscFunctionReturn(0);
-  }
   // state solve at θ, misfit J
   PetscErrorCode Misfit(const std::vector<PetscReal> &theta, PetscReal *J)
   {
@@ -237,7 +253,7 @@ struct InstantProblem {
     if (sys->cellwise()) PetscFunctionReturn(0); // n back-substitutions per instant for a field: not done (reported as -1)
     PetscCall(VecDuplicate(res, WS.out()));
     for (PetscInt i = 0; i < m; ++i) {
-      PetscCall(Piece(i, tmp));
+      PetscCall(sys->ParameterDerivative(i, w, tmp));
       PetscCall(VecScale(tmp, -1.0));
       PetscCall(KSPSolve(sys->ksp(), tmp, lambda));
       {
@@ -250,7 +266,7 @@ struct InstantProblem {
       PetscCall(VecScale(S[i], alpha * dt));
     }
     // H = SᵀWS (m × m, small)
-    std::vector<PetscReal> H(m * m), Hinv;
+    std::vector<PetscReal> H(m * m);
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(VecPointwiseMult(WS, weight, S[i]));
       for (PetscInt j = 0; j < m; ++j) {
@@ -259,11 +275,7 @@ struct InstantProblem {
         H[i * m + j] = PetscRealPart(v);
       }
     }
-    const bool singular = !InvertSmall(H, m, Hinv);
-    const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * lastJ / PetscMax(1, nObs - m);
-    std.assign(m, INFINITY);
-    if (!singular && (haveSigma || nObs > m))
-      for (PetscInt i = 0; i < m; ++i) std[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
+    std = LaplaceStdFromH(H, m, lastJ, nObs, haveSigma);
     PetscFunctionReturn(0);
   }
 };
@@ -500,7 +512,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       PetscCall(VecFromArray(weightK, wk.data()));
       if (eo.taylor && results.empty()) {
         // J(θ + h δ) − J(θ) − h ∇J·δ = O(h²) along a fixed direction δ (relative to θ)
-        PetscReal              J0, Jh;
+        PetscReal              J0;
         std::vector<PetscReal> g0, dir(nTheta);
         for (PetscInt i = 0; i < nTheta; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (nTheta - 1));
         PetscCall(prob.Misfit(theta, &J0));
@@ -508,16 +520,11 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         PetscReal gd = 0;
         for (PetscInt i = 0; i < nTheta; ++i) gd += g0[i] * dir[i];
         PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)nTheta, (double)J0, (double)gd));
-        PetscReal prev = -1;
-        for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+        PetscCall(TaylorTest(comm, J0, gd, [&](PetscReal h, PetscReal *Jh) {
           std::vector<PetscReal> th(theta);
           for (PetscInt i = 0; i < nTheta; ++i) th[i] += h * dir[i];
-          PetscCall(prob.Misfit(th, &Jh));
-          const PetscReal r = PetscAbsReal(Jh - J0 - h * gd);
-          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(Jh - J0), (double)r,
-                                prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
-          prev = r;
-        }
+          return prob.Misfit(th, Jh);
+        }));
       }
       if (eo.gradientCheck > 0 && results.empty()) {
         // adjoint gradient against central finite differences, component by component, and the

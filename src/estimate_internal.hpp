@@ -6,6 +6,7 @@
 #include "ifsi/measurement.hpp"
 
 #include <cmath>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -107,6 +108,15 @@ PetscErrorCode VecFromArray(Vec v, const double *a); // fill the rank-0 entries 
 // Inverse of a small dense matrix (row-major m×m) by Gauss–Jordan with partial pivoting;
 // false when it is singular to 1e-13 relative.
 bool InvertSmall(std::vector<PetscReal> H, PetscInt m, std::vector<PetscReal> &Hinv);
+
+// Laplace (Gauss–Newton) standard deviations from H = SᵀWS (m×m): sqrt(σ² diag H⁻¹) with σ² = 1
+// when W holds 1/σ² from the data, else the residual variance 2J/(n_obs − m); infinite when H is
+// singular or there are no more observations than parameters.
+std::vector<PetscReal> LaplaceStdFromH(const std::vector<PetscReal> &H, PetscInt m, PetscReal J, PetscInt nObs, bool haveSigma);
+
+// Taylor test along a direction: prints |J(θ+hδ) − J(θ) − h gd| and its rate for h = 0.1 … 4e-4
+// (the lines the tests parse); Jh(h, &J) evaluates the objective at θ + hδ.
+PetscErrorCode TaylorTest(MPI_Comm comm, PetscReal J0, PetscReal gd, const std::function<PetscErrorCode(PetscReal, PetscReal *)> &Jh);
 
 // One estimate (an instant, or a window of instants) for the summary.
 struct EstimateRecord {

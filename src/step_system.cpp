@@ -168,6 +168,15 @@ PetscErrorCode StepSystem::SetCellStiffness(const std::vector<PetscReal> &theta)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode StepSystem::ParameterDerivative(PetscInt i, Vec w, Vec out) const
+{
+  PetscFunctionBeginUser;
+  PetscCheck(!cellwise(), PETSC_COMM_SELF, PETSC_ERR_SUP, "a cell-wise field has no affine pieces");
+  PetscCall(MatMult(Mi_[i], w, out));
+  PetscCall(VecAXPY(out, 1.0, ri_[i]));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode StepSystem::ParameterGradient(Vec w, Vec lambda, std::vector<PetscReal> &p)
 {
   PetscFunctionBeginUser;
@@ -175,8 +184,7 @@ PetscErrorCode StepSystem::ParameterGradient(Vec w, Vec lambda, std::vector<Pets
   if (!cellwise()) {
     for (PetscInt i = 0; i < numParameters(); ++i) {
       PetscScalar v;
-      PetscCall(MatMult(Mi_[i], w, tmp_));
-      PetscCall(VecAXPY(tmp_, 1.0, ri_[i]));
+      PetscCall(ParameterDerivative(i, w, tmp_));
       PetscCall(VecDot(lambda, tmp_, &v));
       p[i] = PetscRealPart(v);
     }

@@ -97,8 +97,7 @@ public:
       PetscCall(st.MaxAbs(&stateMax));
       for (PetscInt i = 0; i < m; ++i) {
         // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
-        PetscCall(MatMult(sys.Mi(i), st.w, rhs_));
-        PetscCall(VecAXPY(rhs_, 1.0, sys.ri(i)));
+        PetscCall(sys.ParameterDerivative(i, st.w, rhs_));
         PetscReal sensMax;
         PetscCall(sens_[i].MaxAbs(&sensMax));
         if (n > n0_ && sensMax > 0) {
@@ -111,7 +110,6 @@ public:
           PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
           PetscCall(VecAXPY(Fp_, -1.0, Fm_));
           PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
-          residualEvals += 2;
         }
         PetscCall(VecScale(rhs_, -1.0));
         PetscCall(KSPSolve(sys.ksp(), rhs_, sens_[i].w));
@@ -135,7 +133,7 @@ public:
     PetscFunctionReturn(0);
   }
 
-  PetscInt stateSolves = 0, sensitivitySolves = 0, residualEvals = 0;
+  PetscInt stateSolves = 0, sensitivitySolves = 0;
 
 private:
   // residual and sensitivity rows of one instant: Bη = bPrev + αΔt B_w w, S_i likewise
@@ -350,19 +348,18 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
         // the sensitivity gradient SᵀW(Bη − d) against J: J(θ + hδ) − J(θ) − h ∇J·δ = O(h²)
         PetscCall(prob.Evaluate(theta, n1, ev));
         std::vector<PetscReal> dir(m);
-        PetscReal              gd = 0, prev = -1;
+        PetscReal              gd = 0;
         for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
         PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)m, (int)win.size(), (double)ev.J, (double)gd));
-        for (PetscReal h = 1e-1; h >= 1e-4; h /= 4) {
+        PetscCall(TaylorTest(comm, ev.J, gd, [&](PetscReal h, PetscReal *Jh) {
           std::vector<PetscReal> th(theta);
           WindowEval             evh;
+          PetscFunctionBeginUser;
           for (PetscInt i = 0; i < m; ++i) th[i] += h * dir[i];
           PetscCall(prob.Evaluate(th, n1, evh));
-          const PetscReal r = PetscAbsReal(evh.J - ev.J - h * gd);
-          PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(evh.J - ev.J), (double)r,
-                                prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
-          prev = r;
-        }
+          *Jh = evh.J;
+          PetscFunctionReturn(0);
+        }));
       }
     }
     // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
@@ -390,11 +387,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     const WindowEval &ev = gn.ev;
     // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
-    std::vector<PetscReal> stdv(m, INFINITY), Hinv;
-    if (InvertSmall(ev.H, m, Hinv) && (meas.hasSigma || ev.nObs > m)) {
-      const PetscReal sigma2 = meas.hasSigma ? 1.0 : 2.0 * ev.J / (ev.nObs - m);
-      for (PetscInt i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
-    }
+    const std::vector<PetscReal> stdv = LaplaceStdFromH(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
     records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size()});
     fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());

@@ -24,6 +24,8 @@ public:
   // p_i = λᵀ ∂F/∂θ_i = λᵀ (M_i w + r_i) at the state w of the last Assemble, every parameter, on
   // all ranks (affine pieces: n dot products; cell-wise: one cell-by-cell integral)
   PetscErrorCode ParameterGradient(Vec w, Vec lambda, std::vector<PetscReal> &p);
+  // ∂F/∂θ_i = M_i w + r_i at the state w of the last Assemble (affine pieces only)
+  PetscErrorCode ParameterDerivative(PetscInt i, Vec w, Vec out) const;
   bool           cellwise() const { return !cellIndex_.empty(); }
   // Assemble M0, r0, r_i at the current aux state (d^n, w^n, w_mesh^n, η^n) for time t^{n+1}.
   PetscErrorCode Assemble(PetscReal tNext);
