@@ -2,7 +2,9 @@
 """Fluid alone: pressure-driven flow in the rigid 2D channel (interface held at no-slip).
 
 1. Steady Poiseuille flow (one step of Δt = 1e8 s): P2–P1 reproduces u = G/(2μ)(R² − y²) and
-   the linear pressure exactly (error at round-off level).
+   the linear pressure exactly (error at round-off level); with the outlet resistance effect
+   (traction −R_o Q n, Q = ∫ u·n ds) the outlet pressure is R_o Q and the gradient falls to
+   G' = G/(1 + R_o H³/(12 μ L)): the same exactness on 2 ranks, Q from the flux functional.
 2. Start-up from rest under the constant gradient G: exact series solution
      u(y,t) = G/(2μ)(R² − y²) − Σ_n 2GR²(−1)^n/(μ α_n³) cos(α_n y/R) exp(−ν α_n² t/R²),
    α_n = (2n+1)π/2. Backward Euler in time: the error at t = T falls at rate 1 in Δt.
@@ -37,7 +39,7 @@ def exact_ramped(y, t, tau):
     return u
 
 
-def solve(dt, T, inlet=G * L, scheme="be"):
+def solve(dt, T, inlet=G * L, scheme="be", extra=()):
     out = outdir("channel")
     run(["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.05,
          "-mesh_geo_set", f"L={L}", "-mu", mu, "-rho_f", rho, "-convection", 0, "-dt", dt, "-T", T, "-time_scheme", scheme,
@@ -45,7 +47,7 @@ def solve(dt, T, inlet=G * L, scheme="be"):
          "-bc_wall_ends_type", "clamped", "-bc_wall_ends_components", 0,
          "-bc_inlet_value", inlet, "-bc_inlet_fix_components", 1,
          "-bc_outlet_type", "pressure", "-bc_outlet_value", 0, "-bc_outlet_fix_components", 1,
-         "-output_dir", out], ranks=2)
+         "-output_dir", out, *extra], ranks=2)
     f = read_fields(f"{out}/fields.h5")
     fluid = np.abs(f["X"][:, 1]) <= R + 1e-12
     return f["X"][fluid], f["velocity_vector"][fluid], f["pressure_scalar"][fluid]
@@ -56,6 +58,15 @@ e_u = np.max(np.abs(U[:, 0] - G / (2 * mu) * (R**2 - X[:, 1] ** 2))) / (G * R**2
 e_p = np.max(np.abs(p - G * (L - X[:, 0]))) / (G * L)
 print(f"steady Poiseuille: max rel. error u {e_u:.2e}, p {e_p:.2e}, max |u_y| {np.max(np.abs(U[:, 1])):.1e}")
 check(e_u < 1e-8 and e_p < 1e-8, "steady Poiseuille reproduced to round-off (P2-P1 contains it)")
+
+R_o, H = 12.0, 2 * R  # halves the flow: R_o = 12 μ L / H³, the channel's own resistance
+X, U, p = solve(1e8, 1e8, extra=["-effects", "outlet_resistance", "-outlet_resistance", R_o])
+Gr = G / (1 + R_o * H**3 / (12 * mu * L))
+p_out = R_o * Gr * H**3 / (12 * mu)
+e_u = np.max(np.abs(U[:, 0] - Gr / (2 * mu) * (R**2 - X[:, 1] ** 2))) / (Gr * R**2 / (2 * mu))
+e_p = np.max(np.abs(p - p_out - Gr * (L - X[:, 0]))) / (G * L)
+print(f"steady Poiseuille with outlet resistance R = {R_o}: outlet pressure R Q = {p_out:.4f}, max rel. error u {e_u:.2e}, p {e_p:.2e}")
+check(e_u < 1e-8 and e_p < 1e-8, "outlet resistance: steady Poiseuille at the reduced gradient, outlet pressure R Q, to round-off")
 
 T, dts, errs = 0.05, [0.01, 0.005, 0.0025], []
 for dt in dts:

@@ -11,6 +11,9 @@
 //   stiffness_segments    δE_2..δE_K   E + δE_j on axial segment j of -stiffness_segments K
 //                              (default 3) equal segments along -stiffness_segments_axis
 //                              (default 0) of the mesh; segment 1 carries E alone   [dyn/cm²]
+//   outlet_resistance     R    lumped downstream resistance on -resistance_boundary (default
+//                              outlet, an open boundary): traction −R Q n, Q = ∫ u·n ds the flux
+//                              through it, implicit (a rank-one piece)   [dyn s/cm⁴ in 2D]
 // `-effects a,b,...` names the effects a command considers: `ifsi forward` switches them on with
 // the values -<name> v (stiffness_segments: -stiffness_segments_values v2,...,vK), `ifsi diagnose`
 // takes them as candidates. Adding an effect: one entry in kEffects (src/fsi/effects.cpp) and, if

@@ -50,5 +50,6 @@ using ISHandle   = Handle<IS, ISDestroy>;
 using FEHandle   = Handle<PetscFE, PetscFEDestroy>;
 using ViewerHandle = Handle<PetscViewer, PetscViewerDestroy>;
 using RandomHandle = Handle<PetscRandom, PetscRandomDestroy>;
+using VecScatterHandle = Handle<VecScatter, VecScatterDestroy>;
 
 } // namespace ifsi

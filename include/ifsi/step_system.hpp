@@ -22,10 +22,15 @@ using StiffnessBasis = std::function<PetscErrorCode(Discretization &)>;
 // with a stiffness map for the wall stiffness, an effect's weight otherwise) and the power of
 // C_DT = Δt/a0 in its Jacobian piece (1 for η-terms such as E, 0 for ∂_tη-terms such as a
 // viscosity), so the piece assembled once with a0 = 1 serves every step's BDF coefficient.
+// A flux piece (fluxSlot ≥ 0) is not a kernel weight but the rank-one term of a lumped outlet
+// resistance: F_i = b (bᵀ w), M_i = b bᵀ, with b_k = ∫ φ_k·n ds the flux functional of open
+// boundary `fluxSlot` on the step's geometry (Q = bᵀ w), re-assembled every step; its dofs are
+// added to the matrix pattern once (a dense block of the boundary's velocity dofs).
 struct AffinePiece {
   StiffnessBasis map;     // C_EW pieces: writes e = φ_i; empty for effects
   int            weight;  // kernels::Const index
   int            dtPower; // M_i ∝ C_DT^dtPower
+  int            fluxSlot = -1;
 };
 AffinePiece StiffnessPiece(StiffnessBasis phi);
 
@@ -78,6 +83,18 @@ private:
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
   PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
+  // flux pieces: the boundary's velocity dofs into the pattern of M0; b on the current geometry; M_i = b bᵀ
+  struct Flux {
+    std::vector<PetscInt> dofs;  // global velocity dofs of the boundary's closure (all ranks, sorted)
+    std::vector<PetscInt> owned; // positions in dofs of this rank's rows
+    VecHandle             b, bAll; // b (global) and its values at dofs on every rank
+    VecScatterHandle      toAll;
+  };
+  bool           IsFlux(size_t i) const { return pieces_[i].fluxSlot >= 0; }
+  PetscErrorCode SetupFlux(size_t i);
+  PetscErrorCode AssembleFlux(size_t i, Vec b); // b at the current aux geometry (constants changed)
+  PetscErrorCode SetFluxMatrix(size_t i);      // Mi_[i] = b bᵀ from flux_[i].b
+  PetscErrorCode AddFluxResidual(const std::vector<PetscReal> &theta, Vec F); // F += Σ θ_i b (bᵀ w) at xbcLoc_
 
   Discretization             *disc_ = nullptr;
   Physics                     ph_;
@@ -86,6 +103,7 @@ private:
   std::vector<MatHandle>      Mi_;
   VecHandle                   r0_, rhs_, tmp_, xbcLoc_, fLoc_;
   std::vector<VecHandle>      ri_;
+  std::vector<Flux>           flux_; // per piece (used by flux pieces only)
   KSPHandle                   ksp_;
   PetscReal                   tNext_ = 0;
   PetscReal                   miScale_ = 1; // this step's C_DT over the C_DT = Δt of the M_i

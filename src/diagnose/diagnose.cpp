@@ -32,6 +32,7 @@ struct DiagnoseOptions {
   PetscInt                 maxRounds = 3, maxIt = 30;
   bool                     defectH = true, defectDt = true; // -diagnose_defect h,dt
   PetscBool                plots = PETSC_TRUE;              // -diagnose_plots
+  PetscBool                taylor = PETSC_FALSE;            // -diagnose_taylor_test
 };
 
 PetscErrorCode ReadDiagnoseOptions(MPI_Comm comm, PetscReal Edefault, DiagnoseOptions &o)
@@ -63,6 +64,7 @@ PetscErrorCode ReadDiagnoseOptions(MPI_Comm comm, PetscReal Edefault, DiagnoseOp
   PetscCheck(o.confound > 0 && o.confound < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_confounding_cosine must be in (0, 1)");
   PetscCheck(o.maxRounds >= 0 && o.maxIt > 0, comm, PETSC_ERR_USER_INPUT, "-diagnose_max_rounds must be >= 0 and -diagnose_max_it > 0");
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-diagnose_plots", &o.plots, NULL));
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-diagnose_taylor_test", &o.taylor, NULL));
   PetscCall(PetscOptionsGetString(NULL, NULL, "-diagnose_defect", buf, sizeof(buf), &set));
   if (set) {
     o.defectH = o.defectDt = false;
@@ -379,6 +381,36 @@ std::vector<std::string> AddedSoFar(const DiagnoseReport &rep)
   return a;
 }
 
+// -diagnose_taylor_test: the window sensitivities of every parameter (E and each candidate's,
+// here at half its scale) against J, one Taylor test per parameter along its own axis:
+// J(θ + h s_i e_i) − J(θ) − h s_i g_i = O(h²). Then stop: a check, not a diagnosis.
+PetscErrorCode SensitivityTaylorTests(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, const ParameterSpace &ps, const DiagnoseOptions &o)
+{
+  const int              m = (int)ps.names.size();
+  std::vector<PetscReal> theta(m);
+  WindowEval             ev;
+  PetscFunctionBeginUser;
+  for (int i = 0; i < m; ++i) theta[i] = ps.group[i] < 0 ? o.E0 : std::min(ps.hi[i], std::max(ps.lo[i], 0.5 * ps.scale[i]));
+  prob.SetActive(std::vector<bool>(m, true));
+  PetscCall(prob.Evaluate(theta, nEnd, ev));
+  prob.SetActive(std::vector<bool>(m, false)); // J alone below
+  for (int i = 0; i < m; ++i) {
+    const PetscReal step = ps.group[i] < 0 ? 0.1 * o.E0 : ps.scale[i];
+    PetscCall(PetscPrintf(comm, "taylor test of %s at %g: J = %.10e, dJ/dh = %.10e\n", ps.names[i].c_str(), (double)theta[i], (double)ev.J, (double)(ev.g[i] * step)));
+    PetscCall(TaylorTest(comm, ev.J, ev.g[i] * step, [&](PetscReal h, PetscReal *Jh) {
+      std::vector<PetscReal> th(theta);
+      WindowEval             evh;
+      PetscFunctionBeginUser;
+      th[i] += h * step;
+      PetscCall(prob.Evaluate(th, nEnd, evh));
+      *Jh = evh.J;
+      PetscFunctionReturn(0);
+    }));
+  }
+  prob.SetActive({});
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Window &win, const Measurements &meas, const DiagnoseOptions &o, DiagnoseReport &rep)
 {
   const ParameterSpace   ps = MakeSpace(fs, o);
@@ -389,6 +421,12 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
   for (int i = 0; i < m; ++i)
     if (ps.group[i] < 0) fitted[i] = true, theta[i] = o.E0;
   PetscCall(win.Reset(fc, fs, meas));
+  if (o.taylor) {
+    PetscCall(SensitivityTaylorTests(comm, *win.prob, win.nEnd, ps, o));
+    PetscCall(CheckUnusedOptions(comm));
+    rep.space = ps;
+    PetscFunctionReturn(0);
+  }
   for (PetscInt r = 0;; ++r) {
     RoundResult rd;
     rd.round = (int)r + 1;
@@ -487,6 +525,7 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   rep.data = o.data, rep.dir = o.dir, rep.alpha = o.alpha, rep.timeScheme = fc.ph.time_scheme, rep.dt = fc.ph.dt;
   rep.defect = o.defectH && o.defectDt ? "refined mesh and dt/2" : o.defectH ? "refined mesh" : o.defectDt ? "dt/2" : "none";
   PetscCall(RunDiagnoseRounds(comm, fc, fs, win, meas, o, rep));
+  if (o.taylor) PetscFunctionReturn(0); // a check: no report
   PetscCall(WriteReport(comm, rep));
   PetscCall(DrawPictures(comm, o));
   PetscCall(PetscPrintf(comm, "ifsi diagnose: %s; wrote %s/report.json, report.md, residual_round*.h5\n", rep.rounds.back().decision.c_str(), o.dir.c_str()));

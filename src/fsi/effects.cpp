@@ -26,6 +26,7 @@ const std::vector<EffectInfo> kEffects = {
   {"wall_viscosity", "E_v", "dyn s/cm^2", "Kelvin-Voigt viscosity of the wall", 0.0, 1e7, 300.0, true},
   {"inlet_pressure_scale", "s", "1", "relative error of the imposed inlet pressure, P -> (1 + s) P", -0.9, 10.0, 0.1, false},
   {"stiffness_segments", "dE", "dyn/cm^2", "axial stiffness heterogeneity: E + dE_j on segment j", -1e9, 1e9, 1e5, false},
+  {"outlet_resistance", "R", "dyn s/cm^4 (3D: cm^5)", "lumped resistance of the downstream vessels: outlet traction -R Q n", 0.0, 1e9, 30.0, true},
 };
 
 const EffectInfo *Find(const std::string &name)
@@ -108,6 +109,16 @@ PetscErrorCode CreateEffect(Discretization &disc, const Physics &ph, const std::
       if (pb.name == b) slot = pb.slot;
     PetscCheck(slot >= 0, comm, PETSC_ERR_USER_INPUT, "effect inlet_pressure_scale: '%s' (-pressure_scale_boundary) is not a pressure boundary of -bc_list", b.c_str());
     e->pieces.push_back({StiffnessBasis(), kernels::C_PSCALE0 + slot, 0});
+    e->names.push_back(info->symbol);
+  } else if (name == "outlet_resistance") {
+    const std::string b    = StringOption("-resistance_boundary", "outlet");
+    int               slot = -1;
+    for (const PressureBC &pb : disc.bcs.pressure)
+      if (pb.name == b) slot = pb.slot;
+    PetscCheck(slot >= 0, comm, PETSC_ERR_USER_INPUT, "effect outlet_resistance: '%s' (-resistance_boundary) is not an open (pressure or free) boundary of -bc_list", b.c_str());
+    AffinePiece piece{StiffnessBasis(), kernels::C_NLOAD0 + slot, 0};
+    piece.fluxSlot = slot; // traction −R Q n, Q = ∫ u·n ds: the rank-one piece b bᵀ (StepSystem)
+    e->pieces.push_back(piece);
     e->names.push_back(info->symbol);
   } else if (name == "stiffness_segments") {
     PetscInt  K = 3, axis = 0;

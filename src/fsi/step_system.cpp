@@ -2,6 +2,7 @@
 
 #include "ifsi/kernels/fsi.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace ifsi {
@@ -67,6 +68,9 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   disc_ = &disc;
   ph_   = ph;
   PetscCall(DMCreateMatrix(disc.dm, M0_.out()));
+  flux_.resize(pieces_.size());
+  for (size_t i = 0; i < pieces_.size(); ++i)
+    if (IsFlux(i)) PetscCall(SetupFlux(i));
   PetscCall(DMCreateLocalVector(disc.dm, xbcLoc_.out()));
   PetscCall(VecDuplicate(xbcLoc_, fLoc_.out()));
   PetscCall(DMCreateGlobalVector(disc.dm, r0_.out()));
@@ -138,7 +142,7 @@ PetscErrorCode StepSystem::SetCombined(const std::vector<PetscReal> &theta, Pets
   else {
     PetscCall(SetCombinedStiffness(theta));
     for (size_t i = 0; i < pieces_.size(); ++i)
-      if (!pieces_[i].map) w.push_back({pieces_[i].weight, theta[i]});
+      if (!pieces_[i].map && !IsFlux(i)) w.push_back({pieces_[i].weight, theta[i]});
   }
   PetscCall(SetConstants(1.0, t, w));
   PetscFunctionReturn(0);
@@ -276,6 +280,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, Mi_[i].out()));
     PetscCall(MatSetOption(Mi_[i], MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
     PetscCall(VecDuplicate(r0_, ri_[i].out()));
+    if (IsFlux(i)) continue; // b bᵀ on the step's geometry: Assemble
     PetscCall(SetPiece(i, 0.0));
     PetscCall(ComputeJacobian(Mi_[i]));
     MatInfo a, b;
@@ -298,6 +303,12 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
   PetscCall(ComputeJacobian(M0_));
   PetscCall(ComputeResidual(r0_));
   for (size_t i = 0; i < pieces_.size(); ++i) { // (none for a cell-wise field: assembled per solve)
+    if (IsFlux(i)) { // F_i = b (bᵀ w): no part at the essential-BC values (zero on the boundary's free dofs)
+      PetscCall(AssembleFlux(i, flux_[i].b));
+      PetscCall(SetFluxMatrix(i));
+      PetscCall(VecZeroEntries(ri_[i]));
+      continue;
+    }
     PetscCall(SetPiece(i, tNext));
     PetscCall(ComputeResidual(ri_[i]));
   }
@@ -348,6 +359,7 @@ PetscErrorCode StepSystem::Residual(const std::vector<PetscReal> &theta, Vec wLo
   // E(x) = Σ θ_i φ_i with C_BASE = C_EW = 1 and each effect weight = its θ gives F_base + Σ θ_i F_i
   PetscCall(SetCombined(theta, tNext_));
   PetscCall(ComputeResidual(F));
+  PetscCall(AddFluxResidual(theta, F)); // b re-assembled at the current aux geometry
   // back to the essential-BC values only (what Assemble left)
   PetscCall(VecZeroEntries(xbcLoc_));
   PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, xbcLoc_, tNext_, NULL, NULL, NULL));
@@ -381,10 +393,12 @@ PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta,
     PetscCall(SetConstants(1.0, tNext_, {}));
     PetscCall(ComputeResidual(out));
     for (size_t i = 0; i < theta.size(); ++i) {
+      if (IsFlux(i)) continue;
       PetscCall(SetPiece(i, tNext_));
       PetscCall(ComputeResidual(tmp_));
       PetscCall(VecAXPY(out, theta[i], tmp_));
     }
+    PetscCall(AddFluxResidual(theta, out));
     PetscFunctionReturn(0);
   };
   PetscCall(residual(r1));
@@ -398,6 +412,119 @@ PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta,
   PetscCall(VecNorm(r2, NORM_2, &nDiff));
   PetscCall(VecNorm(Md, NORM_2, &nMd));
   *err = nDiff / nMd;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SetupFlux(size_t i)
+{
+  MPI_Comm          comm = PetscObjectComm((PetscObject)disc_->dm.get());
+  const PressureBC *pb   = nullptr;
+  Flux             &fx   = flux_[i];
+  PetscSection      sec, gsec;
+  ISHandle          faces;
+  PetscInt          nf, rStart, rEnd;
+  const PetscInt   *f;
+  PetscFunctionBeginUser;
+  for (const PressureBC &p : disc_->bcs.pressure)
+    if (p.slot == pieces_[i].fluxSlot) pb = &p;
+  PetscCheck(pb, comm, PETSC_ERR_PLIB, "flux piece on an unknown open-boundary slot %d", pieces_[i].fluxSlot);
+  // the boundary's velocity dofs (field 0 of each face closure; constrained dofs are negative)
+  PetscCall(DMGetLocalSection(disc_->dm, &sec));
+  PetscCall(DMGetGlobalSection(disc_->dm, &gsec));
+  PetscCall(GetLabelFaces(disc_->dm, pb->label, faces.out()));
+  PetscCall(ISGetLocalSize(faces, &nf));
+  PetscCall(ISGetIndices(faces, &f));
+  std::vector<PetscInt> mine;
+  for (PetscInt k = 0; k < nf; ++k) {
+    PetscInt  nIdx, off[8] = {0}, *idx = NULL;
+    PetscCall(DMPlexGetClosureIndices(disc_->dm, sec, gsec, f[k], PETSC_TRUE, &nIdx, &idx, off, NULL));
+    for (PetscInt j = off[0]; j < off[1]; ++j)
+      if (idx[j] >= 0) mine.push_back(idx[j]);
+    PetscCall(DMPlexRestoreClosureIndices(disc_->dm, sec, gsec, f[k], PETSC_TRUE, &nIdx, &idx, off, NULL));
+  }
+  PetscCall(ISRestoreIndices(faces, &f));
+  {
+    int              nm = (int)mine.size(), size;
+    std::vector<int> counts, displs;
+    PetscCallMPI(MPI_Comm_size(comm, &size));
+    counts.resize(size), displs.assign(size, 0);
+    PetscCallMPI(MPI_Allgather(&nm, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
+    for (int r = 1; r < size; ++r) displs[r] = displs[r - 1] + counts[r - 1];
+    fx.dofs.resize(displs[size - 1] + counts[size - 1]);
+    PetscCallMPI(MPI_Allgatherv(mine.data(), nm, MPIU_INT, fx.dofs.data(), counts.data(), displs.data(), MPIU_INT, comm));
+    std::sort(fx.dofs.begin(), fx.dofs.end());
+    fx.dofs.erase(std::unique(fx.dofs.begin(), fx.dofs.end()), fx.dofs.end());
+  }
+  PetscCheck(!fx.dofs.empty(), comm, PETSC_ERR_USER_INPUT, "boundary '%s' has no velocity dofs for the flux", pb->name.c_str());
+  // the dense block into the pattern of M0 (M_ and every M_i are duplicates of it)
+  PetscCall(MatGetOwnershipRange(M0_, &rStart, &rEnd));
+  std::vector<PetscScalar> zeros(fx.dofs.size(), 0.0);
+  PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_FALSE));
+  fx.owned.clear();
+  for (size_t k = 0; k < fx.dofs.size(); ++k)
+    if (fx.dofs[k] >= rStart && fx.dofs[k] < rEnd) {
+      fx.owned.push_back((PetscInt)k);
+      PetscCall(MatSetValues(M0_, 1, &fx.dofs[k], (PetscInt)fx.dofs.size(), fx.dofs.data(), zeros.data(), INSERT_VALUES));
+    }
+  PetscCall(MatAssemblyBegin(M0_, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(M0_, MAT_FINAL_ASSEMBLY));
+  // b and its values at the dofs on every rank
+  {
+    ISHandle from;
+    PetscCall(DMCreateGlobalVector(disc_->dm, fx.b.out()));
+    PetscCall(VecCreateSeq(PETSC_COMM_SELF, (PetscInt)fx.dofs.size(), fx.bAll.out()));
+    PetscCall(ISCreateGeneral(PETSC_COMM_SELF, (PetscInt)fx.dofs.size(), fx.dofs.data(), PETSC_COPY_VALUES, from.out()));
+    PetscCall(VecScatterCreate(fx.b, from, fx.bAll, NULL, fx.toAll.out()));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::AssembleFlux(size_t i, Vec b)
+{
+  PetscFunctionBeginUser;
+  // the open-boundary kernel with only a unit normal load: f0 = ñ, so b_k = ∫ φ_k·ñ dS
+  PetscCall(SetConstants(0.0, tNext_, {{kernels::C_NLOAD0 + pieces_[i].fluxSlot, 1.0}}));
+  PetscCall(ComputeResidual(b));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SetFluxMatrix(size_t i)
+{
+  Flux                    &fx = flux_[i];
+  const PetscScalar       *bv;
+  std::vector<PetscScalar> row(fx.dofs.size());
+  PetscFunctionBeginUser;
+  PetscCall(VecScatterBegin(fx.toAll, fx.b, fx.bAll, INSERT_VALUES, SCATTER_FORWARD));
+  PetscCall(VecScatterEnd(fx.toAll, fx.b, fx.bAll, INSERT_VALUES, SCATTER_FORWARD));
+  PetscCall(MatZeroEntries(Mi_[i]));
+  PetscCall(VecGetArrayRead(fx.bAll, &bv));
+  for (PetscInt k : fx.owned) {
+    for (size_t j = 0; j < fx.dofs.size(); ++j) row[j] = bv[k] * bv[j];
+    PetscCall(MatSetValues(Mi_[i], 1, &fx.dofs[k], (PetscInt)fx.dofs.size(), fx.dofs.data(), row.data(), INSERT_VALUES));
+  }
+  PetscCall(VecRestoreArrayRead(fx.bAll, &bv));
+  PetscCall(MatAssemblyBegin(Mi_[i], MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(Mi_[i], MAT_FINAL_ASSEMBLY));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::AddFluxResidual(const std::vector<PetscReal> &theta, Vec F)
+{
+  bool any = false;
+  PetscFunctionBeginUser;
+  for (size_t i = 0; i < pieces_.size(); ++i) {
+    if (!IsFlux(i)) continue;
+    VecHandle   b, wg;
+    PetscScalar Q;
+    PetscCall(VecDuplicate(F, b.out()));
+    PetscCall(VecDuplicate(F, wg.out()));
+    PetscCall(DMLocalToGlobal(disc_->dm, xbcLoc_, INSERT_VALUES, wg));
+    PetscCall(AssembleFlux(i, b));
+    PetscCall(VecDot(wg, b, &Q));
+    PetscCall(VecAXPY(F, theta[i] * Q, b));
+    any = true;
+  }
+  if (any) PetscCall(SetCombined(theta, tNext_)); // the constants the caller had
   PetscFunctionReturn(0);
 }
 

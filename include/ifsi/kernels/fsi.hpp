@@ -40,7 +40,9 @@ enum Const {
   C_CS,                   // tissue support damping c_s: traction −c_s (∂_tη·n) n
   C_EV,                   // Kelvin–Voigt wall viscosity E_v: stress E S_s(η) + E_v S_s(∂_tη), ring term alike
   C_PSCALE0,              // C_PSCALE0 + slot: relative change s of the pressure of boundary `slot`, P → (1 + s) P
-  C_NUM = C_PSCALE0 + 8
+  C_NLOAD0 = C_PSCALE0 + 8, // C_NLOAD0 + slot: a unit normal load on boundary `slot` (assembles the flux
+                            // functional b_i = ∫ φ_i·n ds of the outlet resistance, StepSystem)
+  C_NUM = C_NLOAD0 + 8
 };
 constexpr int kMaxPressureSlots = 8;
 // Backflow stabilisations of an open boundary (docs/theory.md §2.1), with c = u^n − w_mesh^n and
@@ -351,7 +353,7 @@ void f0_open_bd(IFSI_KERNEL_ARGS, const PetscReal x[], const PetscReal n[], Pets
   PetscReal nt[3] = {0, 0, 0}, K[9] = {0};
   ScaledNormal(dim, a, aOff, n, nt);
   BackflowValueOperator(dim, a, aOff, c, Slot, nt, K);
-  const PetscScalar P = c[C_PRES0 + Slot], Pw = (c[C_BASE] + c[C_PSCALE0 + Slot]) * P; // (1 + s) P
+  const PetscScalar P = c[C_PRES0 + Slot], Pw = (c[C_BASE] + c[C_PSCALE0 + Slot]) * P + c[C_NLOAD0 + Slot]; // (1 + s) P
   for (PetscInt i = 0; i < dim; ++i) {
     PetscScalar s = 0;
     for (PetscInt j = 0; j < dim; ++j) s += K[i * dim + j] * u[uOff[0] + j];
