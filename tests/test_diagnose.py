@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """ifsi diagnose on data with a hidden effect (2 ranks). Data: `ifsi forward` on the refined mesh
-(-dm_refine 1) with 5 % noise (the paper's uniform model, sigma in the file), 6 ms of the pipe at
-the paper's dt; diagnosis on the coarse mesh, data corrected for the coarse model's mesh defect
+(h = 0.1: -mesh_h 0.2 -dm_refine 1) with 5 % noise (the paper's uniform model, sigma in the file),
+6 ms of the pipe at the paper's dt; diagnosis on the coarse mesh (h = 0.2), data corrected for the coarse model's mesh defect
 (-diagnose_defect h: the data are at the model's dt).
 - no hidden effect: nothing named, misfit at the noise level; tissue stiffness reported as
   confounded with E (in 2D its radial action is the ring term's);
@@ -20,7 +20,7 @@ import subprocess
 from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
-base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", "6e-3"]
+base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", "0.2", "-T", "6e-3"]
 
 
 def data(name, extra):
