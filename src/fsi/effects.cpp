@@ -41,6 +41,18 @@ bool NeedsTissue(const std::vector<std::string> &names)
   return std::any_of(names.begin(), names.end(), [](const std::string &n) { return n == "tissue_stiffness" || n == "tissue_damping"; });
 }
 
+// the kernel slot of the open boundary named by `option` (an effect acting on it)
+PetscErrorCode OpenBoundarySlot(const Discretization &disc, const std::string &effect, const char *option, const char *dflt, int *slot)
+{
+  const std::string b = StringOption(option, dflt);
+  PetscFunctionBeginUser;
+  *slot = -1;
+  for (const PressureBC &pb : disc.bcs.pressure)
+    if (pb.name == b) *slot = pb.slot;
+  PetscCheck(*slot >= 0, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "effect %s: '%s' (%s) is not an open (pressure or free) boundary of -bc_list", effect.c_str(), b.c_str(), option);
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 std::vector<std::string> EffectLibrary()
@@ -103,19 +115,13 @@ PetscErrorCode CreateEffect(Discretization &disc, const Physics &ph, const std::
     e->pieces.push_back({StiffnessBasis(), kernels::C_EV, 0});
     e->names.push_back(info->symbol);
   } else if (name == "inlet_pressure_scale") {
-    const std::string b    = StringOption("-pressure_scale_boundary", "inlet");
-    int               slot = -1;
-    for (const PressureBC &pb : disc.bcs.pressure)
-      if (pb.name == b) slot = pb.slot;
-    PetscCheck(slot >= 0, comm, PETSC_ERR_USER_INPUT, "effect inlet_pressure_scale: '%s' (-pressure_scale_boundary) is not a pressure boundary of -bc_list", b.c_str());
+    int slot;
+    PetscCall(OpenBoundarySlot(disc, name, "-pressure_scale_boundary", "inlet", &slot));
     e->pieces.push_back({StiffnessBasis(), kernels::C_PSCALE0 + slot, 0});
     e->names.push_back(info->symbol);
   } else if (name == "outlet_resistance") {
-    const std::string b    = StringOption("-resistance_boundary", "outlet");
-    int               slot = -1;
-    for (const PressureBC &pb : disc.bcs.pressure)
-      if (pb.name == b) slot = pb.slot;
-    PetscCheck(slot >= 0, comm, PETSC_ERR_USER_INPUT, "effect outlet_resistance: '%s' (-resistance_boundary) is not an open (pressure or free) boundary of -bc_list", b.c_str());
+    int slot;
+    PetscCall(OpenBoundarySlot(disc, name, "-resistance_boundary", "outlet", &slot));
     AffinePiece piece{StiffnessBasis(), kernels::C_NLOAD0 + slot, 0};
     piece.fluxSlot = slot; // traction −R Q n, Q = ∫ u·n ds: the rank-one piece b bᵀ (StepSystem)
     e->pieces.push_back(piece);
