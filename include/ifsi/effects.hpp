@@ -46,7 +46,7 @@ PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names);
 // kernels on the groups that effects in -effects need (the tissue boundary); before the DS is
 // used, after the other boundary conditions. An error if such a group is missing from the mesh.
 PetscErrorCode SetupEffectBoundaries(Discretization &disc);
-PetscErrorCode CreateEffect(Discretization &disc, const Physics &ph, const std::string &name, Effect *e);
+PetscErrorCode CreateEffect(Discretization &disc, const std::string &name, Effect *e);
 // forward values of an effect from its options (required)
 PetscErrorCode ReadEffectValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values);
 

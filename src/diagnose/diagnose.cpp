@@ -397,15 +397,9 @@ PetscErrorCode SensitivityTaylorTests(MPI_Comm comm, WindowProblem &prob, PetscI
   for (int i = 0; i < m; ++i) {
     const PetscReal step = ps.group[i] < 0 ? 0.1 * o.E0 : ps.scale[i];
     PetscCall(PetscPrintf(comm, "taylor test of %s at %g: J = %.10e, dJ/dh = %.10e\n", ps.names[i].c_str(), (double)theta[i], (double)ev.J, (double)(ev.g[i] * step)));
-    PetscCall(TaylorTest(comm, ev.J, ev.g[i] * step, [&](PetscReal h, PetscReal *Jh) {
-      std::vector<PetscReal> th(theta);
-      WindowEval             evh;
-      PetscFunctionBeginUser;
-      th[i] += h * step;
-      PetscCall(prob.Evaluate(th, nEnd, evh));
-      *Jh = evh.J;
-      PetscFunctionReturn(0);
-    }));
+    std::vector<PetscReal> axis(m, 0.0);
+    axis[i] = step;
+    PetscCall(WindowTaylorTest(comm, prob, theta, nEnd, ev.J, axis, ev.g[i] * step));
   }
   prob.SetActive({});
   PetscFunctionReturn(0);

@@ -9,6 +9,21 @@
 
 namespace ifsi {
 
+PetscErrorCode WindowTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscReal J0, const std::vector<PetscReal> &dir, PetscReal gd)
+{
+  PetscFunctionBeginUser;
+  PetscCall(TaylorTest(comm, J0, gd, [&](PetscReal h, PetscReal *Jh) {
+    std::vector<PetscReal> th(theta);
+    WindowEval             evh;
+    PetscFunctionBeginUser;
+    for (size_t i = 0; i < th.size(); ++i) th[i] += h * dir[i];
+    PetscCall(prob.Evaluate(th, n1, evh));
+    *Jh = evh.J;
+    PetscFunctionReturn(0);
+  }));
+  PetscFunctionReturn(0);
+}
+
 namespace {
 
 // objective in x (scaled or log E) with Tikhonov (2.10), its gradient and Gauss–Newton matrix
@@ -140,17 +155,10 @@ PetscErrorCode SensitivityTaylorTest(MPI_Comm comm, WindowProblem &prob, const s
   PetscCall(prob.Evaluate(theta, n1, ev));
   for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
   PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)E0, (int)m, (int)nInstants, (double)ev.J, (double)gd));
-  PetscCall(TaylorTest(comm, ev.J, gd, [&](PetscReal h, PetscReal *Jh) {
-    std::vector<PetscReal> th(theta);
-    WindowEval             evh;
-    PetscFunctionBeginUser;
-    for (PetscInt i = 0; i < m; ++i) th[i] += h * dir[i];
-    PetscCall(prob.Evaluate(th, n1, evh));
-    *Jh = evh.J;
-    PetscFunctionReturn(0);
-  }));
+  PetscCall(WindowTaylorTest(comm, prob, theta, n1, ev.J, dir, gd));
   PetscFunctionReturn(0);
 }
+
 
 // TAO's view of one instant of the stepped per-instant mode: x ↦ J_k(θ(x)) + R(θ) and its
 // gradient, θ from the instant's window start; the last evaluation stays in `ev`

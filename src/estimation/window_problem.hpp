@@ -214,4 +214,8 @@ private:
   VecHandle               base_, res_, wres_, inc_, dataK_, weightK_, rhs_, Fp_, Fm_, wNewLoc_;
 };
 
+// Taylor remainders of the window misfit along a direction from θ (J0 = J(θ), gd = ∇J·dir):
+// J(θ + h dir) − J0 − h gd = O(h²) when the gradient is right
+PetscErrorCode WindowTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscReal J0, const std::vector<PetscReal> &dir, PetscReal gd);
+
 } // namespace ifsi

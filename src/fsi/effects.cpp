@@ -97,7 +97,7 @@ PetscErrorCode SetupEffectBoundaries(Discretization &disc)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode CreateEffect(Discretization &disc, const Physics &ph, const std::string &name, Effect *e)
+PetscErrorCode CreateEffect(Discretization &disc, const std::string &name, Effect *e)
 {
   MPI_Comm          comm = PetscObjectComm((PetscObject)disc.dm.get());
   const EffectInfo *info = Find(name);
@@ -146,7 +146,6 @@ PetscErrorCode CreateEffect(Discretization &disc, const Physics &ph, const std::
       e->names.push_back("dE_seg" + std::to_string(j + 1));
     }
   }
-  (void)ph;
   PetscFunctionReturn(0);
 }
 

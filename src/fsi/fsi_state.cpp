@@ -181,7 +181,7 @@ PetscErrorCode FsiStepper::Setup(FsiCase &c)
   PetscCall(ReadEffectList(PetscObjectComm((PetscObject)c.disc.dm.get()), &names));
   PetscCheck(names.empty() || par.kind != "cells", PetscObjectComm((PetscObject)c.disc.dm.get()), PETSC_ERR_SUP, "-effects cannot be combined with -E_param cells");
   effects.resize(names.size());
-  for (size_t i = 0; i < names.size(); ++i) PetscCall(CreateEffect(c.disc, c.ph, names[i], &effects[i]));
+  for (size_t i = 0; i < names.size(); ++i) PetscCall(CreateEffect(c.disc, names[i], &effects[i]));
   if (par.kind == "cells") PetscCall(sys.SetupCells(c.disc, c.ph, par.size(), par.cellIndex));
   else {
     std::vector<AffinePiece> pieces;

@@ -514,14 +514,15 @@ PetscErrorCode StepSystem::AddFluxResidual(const std::vector<PetscReal> &theta, 
   PetscFunctionBeginUser;
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (!IsFlux(i)) continue;
-    VecHandle   b, wg;
     PetscScalar Q;
-    PetscCall(VecDuplicate(F, b.out()));
-    PetscCall(VecDuplicate(F, wg.out()));
-    PetscCall(DMLocalToGlobal(disc_->dm, xbcLoc_, INSERT_VALUES, wg));
-    PetscCall(AssembleFlux(i, b));
-    PetscCall(VecDot(wg, b, &Q));
-    PetscCall(VecAXPY(F, theta[i] * Q, b));
+    if (!fluxB_) { // work vectors, made once (this runs twice per step and parameter in the sensitivities)
+      PetscCall(VecDuplicate(F, fluxB_.out()));
+      PetscCall(VecDuplicate(F, fluxW_.out()));
+    }
+    if (!any) PetscCall(DMLocalToGlobal(disc_->dm, xbcLoc_, INSERT_VALUES, fluxW_));
+    PetscCall(AssembleFlux(i, fluxB_));
+    PetscCall(VecDot(fluxW_, fluxB_, &Q));
+    PetscCall(VecAXPY(F, theta[i] * Q, fluxB_));
     any = true;
   }
   if (any) PetscCall(SetCombined(theta, tNext_)); // the constants the caller had
