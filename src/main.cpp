@@ -8,8 +8,12 @@
 
 #include <petscsys.h>
 
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace {
 
@@ -32,6 +36,28 @@ PetscErrorCode OneLineErrorHandler(MPI_Comm comm, int line, const char *fun, con
 
 using Command = PetscErrorCode (*)(MPI_Comm);
 
+// PETSc opens every -options_file inside PetscInitialize and reports a missing one in a
+// multi-line message, before our handler is in place: check them first, and the files they name
+// in turn (PETSc's format: an option and its value per line, '#' starts a comment; relative paths
+// are relative to the working directory). Empty when all are readable, else the one-line error.
+std::string MissingOptionsFile(const std::vector<std::string> &files, const std::string &from, int depth)
+{
+  for (const std::string &f : files) {
+    std::ifstream in(f);
+    if (!in) return "cannot open options file '" + f + "'" + (from.empty() ? "" : " (named in '" + from + "'; relative paths are relative to the working directory)");
+    if (depth > 16) return "options files name each other more than 16 deep (at '" + f + "')";
+    std::vector<std::string> named;
+    for (std::string line; std::getline(in, line);) {
+      std::istringstream tok(line.substr(0, line.find('#')));
+      std::string key, value;
+      if (tok >> key >> value && key == "-options_file") named.push_back(value);
+    }
+    const std::string err = MissingOptionsFile(named, f, depth + 1);
+    if (!err.empty()) return err;
+  }
+  return "";
+}
+
 } // namespace
 
 int main(int argc, char **argv)
@@ -41,6 +67,17 @@ int main(int argc, char **argv)
   if (!cmd.empty()) { // drop the sub-command before PETSc sees the arguments
     for (int i = 1; i < argc - 1; ++i) argv[i] = argv[i + 1];
     --argc;
+  }
+  {
+    std::vector<std::string> files;
+    for (int i = 1; i < argc - 1; ++i)
+      if (!std::strcmp(argv[i], "-options_file")) files.push_back(argv[i + 1]);
+    const std::string err = MissingOptionsFile(files, "", 0);
+    if (!err.empty()) { // before MPI: one line from the first rank of the launcher (Open MPI, MPICH)
+      const char *rank = std::getenv("OMPI_COMM_WORLD_RANK") ? std::getenv("OMPI_COMM_WORLD_RANK") : std::getenv("PMI_RANK");
+      if (!rank || !std::strcmp(rank, "0")) fprintf(stderr, "ifsi: error: %s\n", err.c_str());
+      return 1;
+    }
   }
   PetscCall(PetscInitialize(&argc, &argv, NULL, help));
   PetscBool debug = PETSC_FALSE;

@@ -11,6 +11,10 @@ base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pip
 good = outdir("good")
 run(base + ["-output_dir", good])
 before = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
+# an options file that names another, missing one (PETSc would report it in many lines)
+nested = os.path.join(outdir("nested"), "case.opts")
+with open(nested, "w") as f:
+    f.write("# a case built on another\n-options_file options/no-such-case.opts\n-dt 5e-5\n")
 
 cases = [
     ("missing mesh file", ["-mesh", "/nonexistent/pipe.msh"], "mesh file not found"),
@@ -32,6 +36,8 @@ cases = [
     ("negative effect value", ["-effects", "tissue_stiffness", "-tissue_stiffness", -1e4], "effect tissue_stiffness: value -10000. outside its bounds"),
     ("effect group not in mesh", ["-effects", "tissue_damping", "-tissue_damping", 10, "-tissue_boundary", "adventitia"], "no physical group 'adventitia'"),
     ("inverted mesh cells", ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo"], "inverted (clockwise) cells"),
+    ("missing options file", ["-options_file", "/nonexistent/case.opts"], "cannot open options file '/nonexistent/case.opts'"),
+    ("options file naming a missing one", ["-options_file", nested], "cannot open options file 'options/no-such-case.opts' (named in"),
 ]
 for ranks in (1, 2):
     for what, extra, msg in cases:
