@@ -51,4 +51,5 @@ for ranks in (1, 2):
 after = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
 check(after == before, "earlier results untouched by the failed runs (no partial files left)")
 shutil.rmtree(good, ignore_errors=True)
+shutil.rmtree(os.path.dirname(nested), ignore_errors=True)
 finish()
