@@ -41,6 +41,19 @@ check(abs(E_dt - E_true) < 0.75 * abs(E - E_true), "error_check: the dt/2 refit 
 check(ec.get("limited_by") == "discretisation" and ec["discretisation_error"] > ec["noise_std"] > 0, "error_check: discretisation error above the noise std is reported as the limit")
 check(s.get("chi2_per_datum") is not None and 0.5 < s["chi2_per_datum"] < 1e4 and s["sigma_from_data"], "summary: chi2 per datum with sigma from the data")
 check(len(line) == 1, "error_check: one summary line with the three error measures")
+# per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
+out_pi = outdir("est_pi")
+estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out_pi, "-error_check", "-error_check_h", 0])
+with open(f"{out_pi}/estimate.json") as f:
+    spi = json.load(f)
+with open(f"{out_pi}/error_check_dt_half/estimate.json") as f:
+    shalf = json.load(f)
+rec = spi["error_check"]["dt_half"]
+want = [h["E"] / b["E"] - 1 for b, h in zip(spi["instants"], shalf["instants"])]
+got = rec.get("relative_change_per_record", [])
+print(f"per-instant dt/2 changes {got}, from the files {want}; worst {rec.get('worst_record')}")
+check(len(got) == len(want) == 2 and all(abs(g - w) < 1e-12 for g, w in zip(got, want)), "error_check per instant: every instant's dt/2 change recorded")
+check(rec.get("worst_record", {}).get("relative_change") == max(got, key=abs) if got else False, "error_check per instant: the largest change is the worst record")
 bad = estimate(["-data", f"{ddir}/m.h5", "-E_param", "cells", "-output_dir", outdir("bad"), "-error_check"], ok=False)
 err = [l for l in bad.stderr.splitlines() if "error_check" in l]
 check(bad.returncode != 0 and len(err) >= 1, "error_check with -E_param cells: clear error, non-zero exit")

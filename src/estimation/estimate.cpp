@@ -869,6 +869,21 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
     worst                               = PetscMax(worst, PetscAbsReal(change));
     check[v.key] = {{"refit", v.what}, {"dt", r.dt}, {"dm_refine", r.refine}, {"E_mean", Number(mean[0])}, {"theta_mean", NumberList(mean)}, {"change", Number(change)}, {"relative_change", Number(change / E)}, {"output_dir", dir}};
     line += "  " + v.what + ": " + Format("%+.3f %%", 100 * change / E);
+    // per record (instant or window): a per-instant E carries far more time error than the mean
+    // (docs/verification.md §11: −5 % at the pulse's onset where the mean is +0.3 %)
+    bool same = r.results.size() == o.results.size() && o.results.size() > 1;
+    for (size_t k = 0; same && k < o.results.size(); ++k) same = PetscAbsReal(r.results[k].t - o.results[k].t) <= 1e-9 * PetscMax(1.0, PetscAbsReal(o.results[k].t));
+    if (same) {
+      std::vector<PetscReal> rel;
+      size_t                 worstK = 0;
+      for (size_t k = 0; k < o.results.size(); ++k) {
+        rel.push_back((r.results[k].theta[0] - o.results[k].theta[0]) / o.results[k].theta[0]);
+        if (PetscAbsReal(rel[k]) > PetscAbsReal(rel[worstK])) worstK = k;
+      }
+      check[v.key]["relative_change_per_record"] = NumberList(rel);
+      check[v.key]["worst_record"]               = {{"t", o.results[worstK].t}, {"relative_change", Number(rel[worstK])}};
+      line += std::string(" (per ") + (o.eo.mode == "window" ? "window" : "instant") + ": worst " + Format("%+.2f %%", 100 * rel[worstK]) + " at t = " + Format("%g", o.results[worstK].t) + ")";
+    }
   }
   const bool discLimited = worst > noise;
   check["noise_std"]            = Number(noise);
