@@ -104,7 +104,7 @@ private:
   VecHandle                   r0_, rhs_, tmp_, xbcLoc_, fLoc_;
   std::vector<VecHandle>      ri_;
   std::vector<Flux>           flux_; // per piece (used by flux pieces only)
-  VecHandle                   fluxB_, fluxW_; // AddFluxResidual's b and global w (made on first use)
+  VecHandle                   fluxB_, fluxW_; // AddFluxResidual's b and global w (made when a flux piece exists)
   KSPHandle                   ksp_;
   PetscReal                   tNext_ = 0;
   PetscReal                   miScale_ = 1; // this step's C_DT over the C_DT = Δt of the M_i

@@ -159,7 +159,6 @@ PetscErrorCode SensitivityTaylorTest(MPI_Comm comm, WindowProblem &prob, const s
   PetscFunctionReturn(0);
 }
 
-
 // TAO's view of one instant of the stepped per-instant mode: x ↦ J_k(θ(x)) + R(θ) and its
 // gradient, θ from the instant's window start; the last evaluation stays in `ev`
 struct SteppedInstant {

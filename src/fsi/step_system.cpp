@@ -76,6 +76,12 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   PetscCall(DMCreateGlobalVector(disc.dm, r0_.out()));
   PetscCall(VecDuplicate(r0_, rhs_.out()));
   PetscCall(VecDuplicate(r0_, tmp_.out()));
+  for (size_t i = 0; i < pieces_.size(); ++i) // AddFluxResidual's work vectors (it runs twice per step and parameter in the sensitivities)
+    if (IsFlux(i)) {
+      PetscCall(VecDuplicate(r0_, fluxB_.out()));
+      PetscCall(VecDuplicate(r0_, fluxW_.out()));
+      break;
+    }
   PetscCall(VecZeroEntries(xbcLoc_));
   PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, M_.out()));
   PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
@@ -515,10 +521,6 @@ PetscErrorCode StepSystem::AddFluxResidual(const std::vector<PetscReal> &theta, 
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (!IsFlux(i)) continue;
     PetscScalar Q;
-    if (!fluxB_) { // work vectors, made once (this runs twice per step and parameter in the sensitivities)
-      PetscCall(VecDuplicate(F, fluxB_.out()));
-      PetscCall(VecDuplicate(F, fluxW_.out()));
-    }
     if (!any) PetscCall(DMLocalToGlobal(disc_->dm, xbcLoc_, INSERT_VALUES, fluxW_));
     PetscCall(AssembleFlux(i, fluxB_));
     PetscCall(VecDot(fluxW_, fluxB_, &Q));
