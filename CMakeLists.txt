@@ -27,10 +27,13 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 add_library(ifsi_core
   src/core/expression.cpp
   src/core/options.cpp
+  src/core/log.cpp
   src/mesh/mesh.cpp
   src/mesh/discretization.cpp
   src/mesh/boundary.cpp
   src/mesh/ale.cpp
+  src/fsi/physics_modules.cpp
+  src/fsi/cell_assembler.cpp
   src/fsi/step_system.cpp
   src/fsi/effects.cpp
   src/fsi/parameterization.cpp

@@ -6,7 +6,9 @@
 // weight set to 1). M_i does not depend on the state: it is assembled once. M0, r0, r_i are
 // assembled per step.
 // One numeric factorisation per solve; the symbolic analysis is reused (fixed pattern).
+#include "ifsi/cell_assembler.hpp"
 #include "ifsi/discretization.hpp"
+#include "ifsi/log.hpp"
 
 #include <cmath>
 #include <functional>
@@ -58,6 +60,10 @@ public:
   // Linearity check of the assembled pieces: ‖r(θ; x_bc + δ) − r(θ; x_bc) − M(θ) δ‖ / ‖M(θ) δ‖ for a
   // random δ (residual and Jacobian kernels must agree; this is a test, not used in runs).
   PetscErrorCode ConsistencyError(const std::vector<PetscReal> &theta, PetscReal *err);
+  // The cell assembler against the PetscFE reference path at the state of the last Assemble:
+  // the largest relative difference over M0 and the M_i (Frobenius) and over r0, the r_i and the
+  // flux functionals (2-norm). A test, not used in runs (-check_assembly).
+  PetscErrorCode AssemblyDifference(PetscReal *matErr, PetscReal *vecErr);
   // Local vector with the essential-BC values at tNext and zeros elsewhere + w.
   PetscErrorCode ToLocal(Vec w, Vec wLoc) const;
 
@@ -80,6 +86,10 @@ private:
   PetscInt       StepOf(PetscReal tNext) const { return (PetscInt)std::lround(tNext / ph_.dt) - 1; } // the step n ending at t^{n+1} = tNext
   PetscErrorCode ComputeJacobian(Mat J);
   PetscErrorCode ComputeResidual(Vec r);
+  // J (if not NULL) and r (if not NULL) at xbcLoc_ and the current constants and aux fields, in one
+  // pass: the cell assembler and the DS's boundary terms, or PetscFE's path (reference = true)
+  PetscErrorCode AssembleTerms(Mat J, Vec r, bool reference);
+  PetscErrorCode AddBoundaryTerms(Mat J, Vec fLoc);
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
   PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
@@ -97,6 +107,9 @@ private:
   PetscErrorCode AddFluxResidual(const std::vector<PetscReal> &theta, Vec F); // F += Σ θ_i b (bᵀ w) at xbcLoc_
 
   Discretization             *disc_ = nullptr;
+  CellAssembler               cells_;
+  bool                        referenceAssembly_ = false; // -assembly petscfe
+  const LogStages            *log_ = nullptr;
   Physics                     ph_;
   std::vector<AffinePiece>    pieces_;
   MatHandle                   M0_, M_;

@@ -78,13 +78,14 @@ PetscErrorCode RunForward(MPI_Comm comm)
   FsiState          &st   = fs.st;
   InterfaceRecorder rec;
   PetscCall(rec.Setup(disc));
-  PetscBool checkJac = PETSC_FALSE, monitorGeo = PETSC_FALSE;
+  PetscBool checkJac = PETSC_FALSE, checkAsm = PETSC_FALSE, monitorGeo = PETSC_FALSE;
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-monitor_geometry", &monitorGeo, NULL));
   // the monitor's identity uses d^{n+1} − d^n = Δt w on the interface, which holds for backward Euler only
   PetscCheck(!(monitorGeo && fc.ph.bdf2()), comm, PETSC_ERR_SUP, "-monitor_geometry checks the backward-Euler identity d^{n+1} - d^n = dt w: use it with -time_scheme be");
   GeometryMonitor geo;
   if (monitorGeo) PetscCall(geo.Setup(disc));
   PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_jacobian", &checkJac, NULL));
+  PetscCall(PetscOptionsGetBool(NULL, NULL, "-check_assembly", &checkAsm, NULL));
   FieldWriter fw;
 
   PetscInt nDofs;
@@ -115,6 +116,11 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscReal err;
       PetscCall(sys.ConsistencyError(theta, &err));
       PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
+    }
+    if (checkAsm) {
+      PetscReal em, ev;
+      PetscCall(sys.AssemblyDifference(&em, &ev));
+      PetscCall(PetscPrintf(comm, "step %4d  assembly cell/petscfe relative difference: matrices %.3e  vectors %.3e\n", (int)(n + 1), (double)em, (double)ev));
     }
     PetscCall(sys.Solve(theta, st.w));
     if (n == n0) {

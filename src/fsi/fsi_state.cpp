@@ -1,5 +1,6 @@
 #include "ifsi/fsi_state.hpp"
 
+#include "ifsi/log.hpp"
 #include "ifsi/kernels/fsi.hpp"
 
 namespace ifsi {
@@ -37,28 +38,31 @@ PetscErrorCode FsiState::LoadAux(Discretization &disc, PetscInt n) const
 {
   const Physics::Bdf b = ph_.StepBdf(n);
   PetscFunctionBeginUser;
-  if (!b.second) { // backward Euler: the state itself (d* = d^n, u* = w_hist = w^n, w_mesh* = w_mesh^n, η_hist = η^n)
-    PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
-    PetscCall(LoadDisplacementGradient(disc, dLoc));
-    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
-    PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_UC));
-    PetscCall(CopyFieldLocal(disc.dmVec, wmLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
-    PetscCall(CopyFieldLocal(disc.dmVec, etaLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
-    PetscFunctionReturn(0);
-  }
-  // BDF2: second-order extrapolations y* = 2y^n − y^{n−1} of the geometry and the convective
-  // velocity (geometry-convective explicit), histories y_hist = (a1 y^n − a2 y^{n−1})/a0
-  PetscCall(VecAXPBYPCZ(workVec_, 2.0, -1.0, 0.0, dLoc, dPrevLoc));
-  PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
-  PetscCall(LoadDisplacementGradient(disc, workVec_));
-  PetscCall(VecAXPBYPCZ(workVec_, 2.0, -1.0, 0.0, wmLoc, wmPrevLoc));
-  PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
-  PetscCall(VecAXPBYPCZ(workVec_, b.a1 / b.a0, -b.a2 / b.a0, 0.0, etaLoc, etaPrevLoc));
-  PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
-  PetscCall(VecAXPBYPCZ(workFsi_, 2.0, -1.0, 0.0, wLoc, wPrevLoc));
-  PetscCall(CopyFieldLocal(disc.dm, workFsi_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_UC));
-  PetscCall(VecAXPBYPCZ(workFsi_, b.a1 / b.a0, -b.a2 / b.a0, 0.0, wLoc, wPrevLoc));
-  PetscCall(CopyFieldLocal(disc.dm, workFsi_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
+  PetscCall(InStage(&LogStages::aux, [&]() -> PetscErrorCode {
+    if (!b.second) { // backward Euler: the state itself (d* = d^n, u* = w_hist = w^n, w_mesh* = w_mesh^n, η_hist = η^n)
+      PetscCall(CopyFieldLocal(disc.dmVec, dLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
+      PetscCall(LoadDisplacementGradient(disc, dLoc));
+      PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
+      PetscCall(CopyFieldLocal(disc.dm, wLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_UC));
+      PetscCall(CopyFieldLocal(disc.dmVec, wmLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
+      PetscCall(CopyFieldLocal(disc.dmVec, etaLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
+      return PetscErrorCode(0);
+    }
+    // BDF2: second-order extrapolations y* = 2y^n − y^{n−1} of the geometry and the convective
+    // velocity (geometry-convective explicit), histories y_hist = (a1 y^n − a2 y^{n−1})/a0
+    PetscCall(VecAXPBYPCZ(workVec_, 2.0, -1.0, 0.0, dLoc, dPrevLoc));
+    PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_D));
+    PetscCall(LoadDisplacementGradient(disc, workVec_));
+    PetscCall(VecAXPBYPCZ(workVec_, 2.0, -1.0, 0.0, wmLoc, wmPrevLoc));
+    PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_WM));
+    PetscCall(VecAXPBYPCZ(workVec_, b.a1 / b.a0, -b.a2 / b.a0, 0.0, etaLoc, etaPrevLoc));
+    PetscCall(CopyFieldLocal(disc.dmVec, workVec_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_ETA));
+    PetscCall(VecAXPBYPCZ(workFsi_, 2.0, -1.0, 0.0, wLoc, wPrevLoc));
+    PetscCall(CopyFieldLocal(disc.dm, workFsi_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_UC));
+    PetscCall(VecAXPBYPCZ(workFsi_, b.a1 / b.a0, -b.a2 / b.a0, 0.0, wLoc, wPrevLoc));
+    PetscCall(CopyFieldLocal(disc.dm, workFsi_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
+    return PetscErrorCode(0);
+  }));
   PetscFunctionReturn(0);
 }
 

@@ -1,6 +1,7 @@
 #include "ifsi/step_system.hpp"
 
 #include "ifsi/kernels/fsi.hpp"
+#include "ifsi/log.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -44,29 +45,88 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal t, const std::
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::ComputeJacobian(Mat J)
+// The natural-boundary terms of the DS (open boundaries, effect boundaries) at xbcLoc_: the
+// PetscFE face integrals, as DMPlexSNESCompute*FEM does them after the cells.
+PetscErrorCode StepSystem::AddBoundaryTerms(Mat J, Vec fLoc)
 {
+  PetscDS  ds;
+  PetscInt nb;
   PetscFunctionBeginUser;
-  PetscCall(MatZeroEntries(J));
-  PetscCall(DMPlexSNESComputeJacobianFEM(disc_->dm, xbcLoc_, J, J, NULL));
+  PetscCall(DMGetDS(disc_->dm, &ds));
+  PetscCall(PetscDSGetNumBoundary(ds, &nb));
+  for (PetscInt b = 0; b < nb; ++b) {
+    PetscWeakForm           wf;
+    DMBoundaryConditionType type;
+    DMLabel                 label;
+    const PetscInt         *values;
+    PetscInt                field, nv;
+    PetscCall(PetscDSGetBoundary(ds, b, &wf, &type, NULL, &label, &nv, &values, &field, NULL, NULL, NULL, NULL, NULL));
+    if (type & DM_BC_ESSENTIAL) continue;
+    if (J) PetscCall(DMPlexComputeBdJacobianSingle(disc_->dm, 0.0, wf, label, nv, values, field, xbcLoc_, NULL, 0.0, J, J));
+    if (fLoc)
+      for (PetscInt v = 0; v < nv; ++v) {
+        PetscFormKey key;
+        key.label = label, key.value = values[v], key.field = field, key.part = 0;
+        PetscCall(DMPlexComputeBdResidualSingle(disc_->dm, 0.0, wf, key, xbcLoc_, NULL, fLoc));
+      }
+  }
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::ComputeResidual(Vec r)
+PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference)
 {
   PetscFunctionBeginUser;
-  PetscCall(VecZeroEntries(fLoc_));
-  PetscCall(DMPlexSNESComputeResidualFEM(disc_->dm, xbcLoc_, fLoc_, NULL));
-  PetscCall(VecZeroEntries(r));
-  PetscCall(DMLocalToGlobal(disc_->dm, fLoc_, ADD_VALUES, r));
+  PetscCall(PetscLogEventBegin(reference ? log_->refAssembly : log_->cellAssembly, 0, 0, 0, 0));
+  if (J) PetscCall(MatZeroEntries(J));
+  if (r) PetscCall(VecZeroEntries(fLoc_));
+  if (reference) {
+    if (J) PetscCall(DMPlexSNESComputeJacobianFEM(disc_->dm, xbcLoc_, J, J, NULL));
+    if (r) PetscCall(DMPlexSNESComputeResidualFEM(disc_->dm, xbcLoc_, fLoc_, NULL));
+  } else {
+    PetscDS            ds;
+    PetscInt           nc;
+    const PetscScalar *c;
+    PetscCall(DMGetDS(disc_->dm, &ds));
+    PetscCall(PetscDSGetConstants(ds, &nc, &c));
+    PetscCall(cells_.Assemble(xbcLoc_, disc_->auxLoc, nc, c, J, r ? fLoc_.get() : NULL));
+    PetscCall(AddBoundaryTerms(J, r ? fLoc_.get() : NULL));
+    if (J) {
+      PetscCall(MatAssemblyBegin(J, MAT_FINAL_ASSEMBLY));
+      PetscCall(MatAssemblyEnd(J, MAT_FINAL_ASSEMBLY));
+    }
+  }
+  if (r) {
+    PetscCall(VecZeroEntries(r));
+    PetscCall(DMLocalToGlobal(disc_->dm, fLoc_, ADD_VALUES, r));
+  }
+  PetscCall(PetscLogEventEnd(reference ? log_->refAssembly : log_->cellAssembly, 0, 0, 0, 0));
   PetscFunctionReturn(0);
 }
+
+PetscErrorCode StepSystem::ComputeJacobian(Mat J) { return AssembleTerms(J, NULL, referenceAssembly_); }
+
+PetscErrorCode StepSystem::ComputeResidual(Vec r) { return AssembleTerms(NULL, r, referenceAssembly_); }
 
 PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
 {
   PetscFunctionBeginUser;
   disc_ = &disc;
   ph_   = ph;
+  {
+    const char *kinds[] = {"fast", "petscfe"};
+    PetscInt    kind    = referenceAssembly_ ? 1 : 0;
+    char        fluid[64] = "ale_navier_stokes", wall[64] = "linear_elastic";
+    PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step assembly", "ifsi");
+    PetscCall(PetscOptionsEList("-assembly", "volume terms: the cell assembler (fast) or PetscFE's (petscfe, the reference)", "", kinds, 2, kinds[kind], &kind, NULL));
+    PetscCall(PetscOptionsString("-fluid_model", "physics module of the fluid cells", "", fluid, fluid, sizeof(fluid), NULL));
+    PetscCall(PetscOptionsString("-wall_model", "physics module of the wall cells", "", wall, wall, sizeof(wall), NULL));
+    PetscOptionsEnd();
+    referenceAssembly_ = kind == 1;
+    PetscCheck(!referenceAssembly_ || (std::string(fluid) == "ale_navier_stokes" && std::string(wall) == "linear_elastic"), PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT,
+               "-assembly petscfe has the default modules only (ale_navier_stokes, linear_elastic)");
+    PetscCall(cells_.Setup(disc, fluid, wall));
+  }
+  PetscCall(GetLogStages(&log_));
   PetscCall(DMCreateMatrix(disc.dm, M0_.out()));
   flux_.resize(pieces_.size());
   for (size_t i = 0; i < pieces_.size(); ++i)
@@ -306,17 +366,57 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
   PetscCall(VecZeroEntries(xbcLoc_));
   PetscCall(DMPlexInsertBoundaryValues(disc_->dm, PETSC_TRUE, xbcLoc_, tNext, NULL, NULL, NULL));
   PetscCall(SetConstants(1.0, tNext, {}));
-  PetscCall(ComputeJacobian(M0_));
-  PetscCall(ComputeResidual(r0_));
-  for (size_t i = 0; i < pieces_.size(); ++i) { // (none for a cell-wise field: assembled per solve)
-    if (IsFlux(i)) { // F_i = b (bᵀ w): no part at the essential-BC values (zero on the boundary's free dofs)
-      PetscCall(AssembleFlux(i, flux_[i].b));
-      PetscCall(SetFluxMatrix(i));
-      PetscCall(VecZeroEntries(ri_[i]));
-      continue;
+  PetscCall(InStage(&LogStages::assembly, [&]() { return AssembleTerms(M0_, r0_, referenceAssembly_); })); // Jacobian and residual in one pass
+  PetscCall(InStage(&LogStages::pieces, [&]() -> PetscErrorCode {
+    for (size_t i = 0; i < pieces_.size(); ++i) { // (none for a cell-wise field: assembled per solve)
+      if (IsFlux(i)) { // F_i = b (bᵀ w): no part at the essential-BC values (zero on the boundary's free dofs)
+        PetscCall(AssembleFlux(i, flux_[i].b));
+        PetscCall(SetFluxMatrix(i));
+        PetscCall(VecZeroEntries(ri_[i]));
+        continue;
+      }
+      PetscCall(SetPiece(i, tNext));
+      PetscCall(ComputeResidual(ri_[i]));
     }
-    PetscCall(SetPiece(i, tNext));
-    PetscCall(ComputeResidual(ri_[i]));
+    return PetscErrorCode(0);
+  }));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::AssemblyDifference(PetscReal *matErr, PetscReal *vecErr)
+{
+  MatHandle A, B;
+  VecHandle a, b;
+  PetscFunctionBeginUser;
+  PetscCheck(!cellwise(), PETSC_COMM_SELF, PETSC_ERR_SUP, "-check_assembly needs the affine pieces");
+  PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, A.out()));
+  PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, B.out()));
+  PetscCall(VecDuplicate(r0_, a.out()));
+  PetscCall(VecDuplicate(r0_, b.out()));
+  *matErr = *vecErr = 0;
+  // ‖fast − reference‖ / ‖reference‖ (Frobenius, 2-norm) of what the current constants give
+  auto compare = [&](bool withMatrix) -> PetscErrorCode {
+    PetscReal nd, nr;
+    PetscCall(AssembleTerms(withMatrix ? A.get() : NULL, a, false));
+    PetscCall(AssembleTerms(withMatrix ? B.get() : NULL, b, true));
+    if (withMatrix) {
+      PetscCall(MatNorm(B, NORM_FROBENIUS, &nr));
+      PetscCall(MatAXPY(A, -1.0, B, SAME_NONZERO_PATTERN));
+      PetscCall(MatNorm(A, NORM_FROBENIUS, &nd));
+      *matErr = std::max(*matErr, nr > 0 ? nd / nr : nd);
+    }
+    PetscCall(VecNorm(b, NORM_2, &nr));
+    PetscCall(VecAXPY(a, -1.0, b));
+    PetscCall(VecNorm(a, NORM_2, &nd));
+    *vecErr = std::max(*vecErr, nr > 0 ? nd / nr : nd);
+    return 0;
+  };
+  PetscCall(SetConstants(1.0, tNext_, {}));
+  PetscCall(compare(true)); // M0, r0
+  for (size_t i = 0; i < pieces_.size(); ++i) {
+    if (IsFlux(i)) PetscCall(SetConstants(0.0, tNext_, {{kernels::C_NLOAD0 + pieces_[i].fluxSlot, 1.0}})); // b of the flux functional
+    else PetscCall(SetPiece(i, tNext_));
+    PetscCall(compare(!IsFlux(i))); // M_i (here at t^{n+1}: it does not depend on t), r_i
   }
   PetscFunctionReturn(0);
 }
@@ -326,33 +426,36 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
   KSPConvergedReason reason;
   PetscReal          rn, en;
   PetscFunctionBeginUser;
-  PetscCheck((PetscInt)theta.size() == numParameters(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)numParameters());
-  PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
-  PetscCall(VecCopy(r0_, rhs_));
-  if (cellwise()) { // M_E(θ), r_E(θ) with the stiffness map e = θ
-    PetscCall(SetCellStiffness(theta));
-    PetscCall(SetConstants(0.0, tNext_, {{kernels::C_EW, 1.0}}));
-    PetscCall(ComputeJacobian(ME_));
-    PetscCall(ComputeResidual(rE_));
-    PetscCall(MatAXPY(M_, 1.0, ME_, SAME_NONZERO_PATTERN));
-    PetscCall(VecAXPY(rhs_, 1.0, rE_));
-  }
-  for (size_t i = 0; i < pieces_.size(); ++i) {
-    PetscCall(MatAXPY(M_, MiScale(i) * theta[i], Mi_[i], SAME_NONZERO_PATTERN));
-    PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
-  }
-  PetscCall(VecScale(rhs_, -1.0));
-  PetscCall(KSPSetOperators(ksp_, M_, M_));
-  PetscCall(KSPSolve(ksp_, rhs_, w));
-  PetscCall(KSPGetConvergedReason(ksp_, &reason));
-  PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
-  PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
-  PetscCall(MatMult(M_, w, tmp_));
-  PetscCall(VecAXPY(tmp_, -1.0, rhs_));
-  PetscCall(VecNorm(tmp_, NORM_2, &en));
-  PetscCall(VecNorm(rhs_, NORM_2, &rn));
-  lastRes_ = rn > 0 ? en / rn : en;
-  PetscCheck(std::isfinite(lastRes_), PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_FP, "step solve at t = %g produced a non-finite solution", (double)tNext_);
+  PetscCall(InStage(&LogStages::solve, [&]() -> PetscErrorCode {
+    PetscCheck((PetscInt)theta.size() == numParameters(), PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "expected %d parameters", (int)numParameters());
+    PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
+    PetscCall(VecCopy(r0_, rhs_));
+    if (cellwise()) { // M_E(θ), r_E(θ) with the stiffness map e = θ
+      PetscCall(SetCellStiffness(theta));
+      PetscCall(SetConstants(0.0, tNext_, {{kernels::C_EW, 1.0}}));
+      PetscCall(ComputeJacobian(ME_));
+      PetscCall(ComputeResidual(rE_));
+      PetscCall(MatAXPY(M_, 1.0, ME_, SAME_NONZERO_PATTERN));
+      PetscCall(VecAXPY(rhs_, 1.0, rE_));
+    }
+    for (size_t i = 0; i < pieces_.size(); ++i) {
+      PetscCall(MatAXPY(M_, MiScale(i) * theta[i], Mi_[i], SAME_NONZERO_PATTERN));
+      PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
+    }
+    PetscCall(VecScale(rhs_, -1.0));
+    PetscCall(KSPSetOperators(ksp_, M_, M_));
+    PetscCall(KSPSolve(ksp_, rhs_, w));
+    PetscCall(KSPGetConvergedReason(ksp_, &reason));
+    PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
+    PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
+    PetscCall(MatMult(M_, w, tmp_));
+    PetscCall(VecAXPY(tmp_, -1.0, rhs_));
+    PetscCall(VecNorm(tmp_, NORM_2, &en));
+    PetscCall(VecNorm(rhs_, NORM_2, &rn));
+    lastRes_ = rn > 0 ? en / rn : en;
+    PetscCheck(std::isfinite(lastRes_), PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_FP, "step solve at t = %g produced a non-finite solution", (double)tNext_);
+    return PetscErrorCode(0);
+  }));
   PetscFunctionReturn(0);
 }
 

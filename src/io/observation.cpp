@@ -1,4 +1,5 @@
 #include "ifsi/observation.hpp"
+#include "ifsi/log.hpp"
 
 #include <hdf5.h>
 #include <petscsf.h>
@@ -177,19 +178,22 @@ PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
   const PetscScalar *e;
   PetscMPIInt        rank;
   PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
-  std::vector<double> v;
-  PetscCall(VecGetArrayRead(etaLoc, &e));
-  for (PetscInt off : localOffsets_)
-    for (PetscInt d = 0; d < dim_; ++d) v.push_back(PetscRealPart(e[off + d]));
-  PetscCall(VecRestoreArrayRead(etaLoc, &e));
-  std::vector<double> all(rank ? 0 : np_ * dim_);
-  PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
-  if (!rank) {
-    times_.push_back(t);
-    for (PetscInt i = 0; i < np_; ++i)
-      for (PetscInt d = 0; d < dim_; ++d) data_.push_back(all[order_[i] * dim_ + d]);
-  }
+  PetscCall(InStage(&LogStages::observe, [&]() -> PetscErrorCode {
+    PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+    std::vector<double> v;
+    PetscCall(VecGetArrayRead(etaLoc, &e));
+    for (PetscInt off : localOffsets_)
+      for (PetscInt d = 0; d < dim_; ++d) v.push_back(PetscRealPart(e[off + d]));
+    PetscCall(VecRestoreArrayRead(etaLoc, &e));
+    std::vector<double> all(rank ? 0 : np_ * dim_);
+    PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
+    if (!rank) {
+      times_.push_back(t);
+      for (PetscInt i = 0; i < np_; ++i)
+        for (PetscInt d = 0; d < dim_; ++d) data_.push_back(all[order_[i] * dim_ + d]);
+    }
+    return PetscErrorCode(0);
+  }));
   PetscFunctionReturn(0);
 }
 

@@ -1,5 +1,6 @@
 #include "ifsi/ale.hpp"
 
+#include "ifsi/log.hpp"
 #include "ifsi/kernels/fsi.hpp"
 
 #include <algorithm>
@@ -112,18 +113,21 @@ PetscErrorCode AleExtension::Extend(Vec eta, Vec d)
   PetscInt           rs;
   KSPConvergedReason reason;
   PetscFunctionBeginUser;
-  PetscCall(MatMult(A0_, eta, b_));
-  PetscCall(VecScale(b_, -1.0));
-  PetscCall(VecGetOwnershipRange(b_, &rs, NULL));
-  PetscCall(VecGetArrayRead(eta, &e));
-  PetscCall(VecGetArray(b_, &b));
-  for (PetscInt r : wallRows_) b[r - rs] = e[r - rs];
-  for (PetscInt r : slideRows_) b[r - rs] = 0.0;
-  PetscCall(VecRestoreArray(b_, &b));
-  PetscCall(VecRestoreArrayRead(eta, &e));
-  PetscCall(KSPSolve(ksp_, b_, d));
-  PetscCall(KSPGetConvergedReason(ksp_, &reason));
-  PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "ALE extension solve failed: %s", KSPConvergedReasons[reason]);
+  PetscCall(InStage(&LogStages::ale, [&]() -> PetscErrorCode {
+    PetscCall(MatMult(A0_, eta, b_));
+    PetscCall(VecScale(b_, -1.0));
+    PetscCall(VecGetOwnershipRange(b_, &rs, NULL));
+    PetscCall(VecGetArrayRead(eta, &e));
+    PetscCall(VecGetArray(b_, &b));
+    for (PetscInt r : wallRows_) b[r - rs] = e[r - rs];
+    for (PetscInt r : slideRows_) b[r - rs] = 0.0;
+    PetscCall(VecRestoreArray(b_, &b));
+    PetscCall(VecRestoreArrayRead(eta, &e));
+    PetscCall(KSPSolve(ksp_, b_, d));
+    PetscCall(KSPGetConvergedReason(ksp_, &reason));
+    PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "ALE extension solve failed: %s", KSPConvergedReasons[reason]);
+    return PetscErrorCode(0);
+  }));
   PetscFunctionReturn(0);
 }
 

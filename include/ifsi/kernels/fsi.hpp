@@ -117,100 +117,70 @@ inline void WallFactors(const PetscScalar c[], PetscReal *a, PetscReal *b)
     const PetscScalar a_t[], const PetscScalar a_x[], PetscReal t
 #define IFSI_JAC_ARGS IFSI_KERNEL_ARGS, PetscReal u_tShift, const PetscReal x[], PetscInt numConstants, const PetscScalar c[]
 
-// ---------------------------------------------------------------- residual, velocity test
-inline void f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+// The volume kernels come in two region modules (src/fsi/physics_modules.cpp registers them by
+// name): the ALE Navier–Stokes fluid (fluid_*: every term ∝ C_BASE) and the thick linear-elastic
+// wall (wall_*). The fast cell assembler (src/fsi/cell_assembler.cpp) calls each region's set on
+// its own cells; the PetscFE reference path registers the χ-dispatching kernels at the end of
+// this block, which call the same functions.
+
+// ---------------------------------------------------------------- fluid (ALE Navier–Stokes on Ω^n)
+inline void fluid_f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
 {
-  const PetscReal chi = Chi(a, aOff), dt = PetscRealPart(c[C_DT]);
-  const PetscScalar *w = &u[uOff[0]], *wn = &a[aOff[AUX_U]], *etan = &a[aOff[AUX_ETA]];
-  for (PetscInt i = 0; i < dim; ++i) f0[i] = 0.0;
-  if (chi > 0.5) {
-    AleMap m;
-    PetscReal G[9];
-    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-    PhysGrad(dim, &u_x[uOff_x[0]], m, G);
-    const PetscReal rho = PetscRealPart(c[C_RHOF]);
-    PetscReal       conv[3];
-    for (PetscInt j = 0; j < dim; ++j) conv[j] = ConvectiveVelocity(a, aOff, c, j);
-    for (PetscInt i = 0; i < dim; ++i) {
-      PetscScalar s = rho / dt * (w[i] - wn[i]);
-      for (PetscInt j = 0; j < dim; ++j) s += rho * G[i * dim + j] * conv[j];
-      f0[i] = c[C_BASE] * m.J * s;
+  const PetscReal    dt = PetscRealPart(c[C_DT]);
+  const PetscScalar *w = &u[uOff[0]], *wn = &a[aOff[AUX_U]];
+  AleMap             m;
+  PetscReal          G[9];
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  PhysGrad(dim, &u_x[uOff_x[0]], m, G);
+  const PetscReal rho = PetscRealPart(c[C_RHOF]);
+  PetscReal       conv[3];
+  for (PetscInt j = 0; j < dim; ++j) conv[j] = ConvectiveVelocity(a, aOff, c, j);
+  for (PetscInt i = 0; i < dim; ++i) {
+    PetscScalar s = rho / dt * (w[i] - wn[i]);
+    for (PetscInt j = 0; j < dim; ++j) s += rho * G[i * dim + j] * conv[j];
+    f0[i] = c[C_BASE] * m.J * s;
+  }
+}
+
+inline void fluid_f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+{
+  AleMap    m;
+  PetscReal G[9], S[9];
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  PhysGrad(dim, &u_x[uOff_x[0]], m, G);
+  const PetscReal mu = PetscRealPart(c[C_MU]), p = PetscRealPart(u[uOff[1]]);
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt j = 0; j < dim; ++j) S[i * dim + j] = mu * (G[i * dim + j] + G[j * dim + i]) - (i == j ? p : 0.0);
+  // Piola: f1_ik = J Σ_j S_ij Finv_kj
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) {
+      PetscReal s = 0;
+      for (PetscInt j = 0; j < dim; ++j) s += S[i * dim + j] * m.Finv[k * dim + j];
+      f1[i * dim + k] = c[C_BASE] * m.J * s;
     }
-  } else {
-    const PetscReal E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]), Ev = PetscRealPart(c[C_EV]), rho = PetscRealPart(c[C_RHOS]), beta0 = PetscRealPart(c[C_BETA0]);
-    for (PetscInt i = 0; i < dim; ++i) f0[i] = c[C_BASE] * rho / dt * (w[i] - wn[i]) + beta0 * (E * (etan[i] + dt * w[i]) + Ev * w[i]);
-  }
 }
 
-inline void f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+inline void fluid_f0_p(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
 {
-  const PetscReal chi = Chi(a, aOff), dt = PetscRealPart(c[C_DT]);
-  if (chi > 0.5) {
-    AleMap m;
-    PetscReal G[9], S[9];
-    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-    PhysGrad(dim, &u_x[uOff_x[0]], m, G);
-    const PetscReal mu = PetscRealPart(c[C_MU]), p = PetscRealPart(u[uOff[1]]);
-    for (PetscInt i = 0; i < dim; ++i)
-      for (PetscInt j = 0; j < dim; ++j) S[i * dim + j] = mu * (G[i * dim + j] + G[j * dim + i]) - (i == j ? p : 0.0);
-    // Piola: f1_ik = J Σ_j S_ij Finv_kj
-    for (PetscInt i = 0; i < dim; ++i)
-      for (PetscInt k = 0; k < dim; ++k) {
-        PetscReal s = 0;
-        for (PetscInt j = 0; j < dim; ++j) s += S[i * dim + j] * m.Finv[k * dim + j];
-        f1[i * dim + k] = c[C_BASE] * m.J * s;
-      }
-  } else {
-    PetscReal aa, bb;
-    WallFactors(c, &aa, &bb);
-    // E S_s(η^{n+1}) + E_v S_s(w) = S_s(E η_hist + (E C_DT + E_v) w): S_s is linear
-    const PetscReal    E  = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]), Ew = E * dt + PetscRealPart(c[C_EV]);
-    const PetscScalar *gw = &u_x[uOff_x[0]], *ge = &a_x[aOff_x[AUX_ETA]];
-    PetscReal          div = 0;
-    for (PetscInt i = 0; i < dim; ++i) div += PetscRealPart(E * ge[i * dim + i] + Ew * gw[i * dim + i]);
-    for (PetscInt i = 0; i < dim; ++i)
-      for (PetscInt k = 0; k < dim; ++k) {
-        const PetscReal gik = PetscRealPart(E * ge[i * dim + k] + Ew * gw[i * dim + k]);
-        const PetscReal gki = PetscRealPart(E * ge[k * dim + i] + Ew * gw[k * dim + i]);
-        f1[i * dim + k]     = aa * (gik + gki) + (i == k ? bb * div : 0.0);
-      }
-  }
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  PetscReal div = 0;
+  for (PetscInt g = 0; g < dim; ++g)
+    for (PetscInt k = 0; k < dim; ++k) div += PetscRealPart(u_x[uOff_x[0] + g * dim + k]) * m.Finv[k * dim + g];
+  f0[0] = -c[C_BASE] * m.J * div;
 }
 
-// ---------------------------------------------------------------- residual, pressure test
-inline void f0_p(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+inline void fluid_g0_ww(IFSI_JAC_ARGS, PetscScalar g0[])
 {
-  f0[0] = 0.0;
-  if (Chi(a, aOff) > 0.5) {
-    AleMap m;
-    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-    PetscReal div = 0;
-    for (PetscInt g = 0; g < dim; ++g)
-      for (PetscInt k = 0; k < dim; ++k) div += PetscRealPart(u_x[uOff_x[0] + g * dim + k]) * m.Finv[k * dim + g];
-    f0[0] = -c[C_BASE] * m.J * div;
-  }
-}
-
-// ---------------------------------------------------------------- Jacobian blocks
-inline void g0_ww(IFSI_JAC_ARGS, PetscScalar g0[])
-{
-  const PetscReal dt = PetscRealPart(c[C_DT]);
-  PetscReal       s;
-  if (Chi(a, aOff) > 0.5) {
-    AleMap m;
-    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-    s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_RHOF]) / dt;
-  } else {
-    const PetscReal E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]);
-    s                 = PetscRealPart(c[C_BASE]) * PetscRealPart(c[C_RHOS]) / dt + (E * dt + PetscRealPart(c[C_EV])) * PetscRealPart(c[C_BETA0]);
-  }
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  const PetscReal s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_RHOF]) / PetscRealPart(c[C_DT]);
   for (PetscInt i = 0; i < dim; ++i) g0[i * dim + i] = s;
 }
 
 // convection: test value, trial gradient
-inline void g1_ww(IFSI_JAC_ARGS, PetscScalar g1[])
+inline void fluid_g1_ww(IFSI_JAC_ARGS, PetscScalar g1[])
 {
-  if (Chi(a, aOff) < 0.5) return;
   AleMap m;
   MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
   const PetscReal rho = PetscRealPart(c[C_RHOF]);
@@ -224,38 +194,27 @@ inline void g1_ww(IFSI_JAC_ARGS, PetscScalar g1[])
     for (PetscInt k = 0; k < dim; ++k) g1[(i * dim + i) * dim + k] = PetscRealPart(c[C_BASE]) * m.J * rho * cx[k];
 }
 
-inline void g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
+inline void fluid_g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
 {
-  if (Chi(a, aOff) > 0.5) {
-    AleMap m;
-    MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
-    const PetscReal s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_MU]);
-    PetscReal       Gm[9];
-    for (PetscInt k = 0; k < dim; ++k)
-      for (PetscInt l = 0; l < dim; ++l) {
-        Gm[k * dim + l] = 0;
-        for (PetscInt j = 0; j < dim; ++j) Gm[k * dim + l] += m.Finv[k * dim + j] * m.Finv[l * dim + j];
-      }
-    // ∂f1_ik/∂(∂w_g/∂X_l) = J μ (δ_ig (Finv Finvᵀ)_lk + Finv_li Finv_kg)
-    for (PetscInt i = 0; i < dim; ++i)
-      for (PetscInt g = 0; g < dim; ++g)
-        for (PetscInt k = 0; k < dim; ++k)
-          for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * ((i == g ? Gm[l * dim + k] : 0.0) + m.Finv[l * dim + i] * m.Finv[k * dim + g]);
-  } else {
-    PetscReal aa, bb;
-    WallFactors(c, &aa, &bb);
-    const PetscReal s = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]) * PetscRealPart(c[C_DT]) + PetscRealPart(c[C_EV]);
-    for (PetscInt i = 0; i < dim; ++i)
-      for (PetscInt g = 0; g < dim; ++g)
-        for (PetscInt k = 0; k < dim; ++k)
-          for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * (aa * ((i == g && k == l ? 1.0 : 0.0) + (i == l && k == g ? 1.0 : 0.0)) + (i == k && g == l ? bb : 0.0));
-  }
+  AleMap m;
+  MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
+  const PetscReal s = PetscRealPart(c[C_BASE]) * m.J * PetscRealPart(c[C_MU]);
+  PetscReal       Gm[9];
+  for (PetscInt k = 0; k < dim; ++k)
+    for (PetscInt l = 0; l < dim; ++l) {
+      Gm[k * dim + l] = 0;
+      for (PetscInt j = 0; j < dim; ++j) Gm[k * dim + l] += m.Finv[k * dim + j] * m.Finv[l * dim + j];
+    }
+  // ∂f1_ik/∂(∂w_g/∂X_l) = J μ (δ_ig (Finv Finvᵀ)_lk + Finv_li Finv_kg)
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt g = 0; g < dim; ++g)
+      for (PetscInt k = 0; k < dim; ++k)
+        for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * ((i == g ? Gm[l * dim + k] : 0.0) + m.Finv[l * dim + i] * m.Finv[k * dim + g]);
 }
 
 // pressure in the momentum equation: test gradient of w, trial p
-inline void g2_wp(IFSI_JAC_ARGS, PetscScalar g2[])
+inline void fluid_g2_wp(IFSI_JAC_ARGS, PetscScalar g2[])
 {
-  if (Chi(a, aOff) < 0.5) return;
   AleMap m;
   MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
   for (PetscInt i = 0; i < dim; ++i)
@@ -263,13 +222,96 @@ inline void g2_wp(IFSI_JAC_ARGS, PetscScalar g2[])
 }
 
 // continuity: test p, trial gradient of w
-inline void g1_pw(IFSI_JAC_ARGS, PetscScalar g1[])
+inline void fluid_g1_pw(IFSI_JAC_ARGS, PetscScalar g1[])
 {
-  if (Chi(a, aOff) < 0.5) return;
   AleMap m;
   MakeAleMap(dim, &a_x[aOff_x[AUX_D]], m);
   for (PetscInt g = 0; g < dim; ++g)
     for (PetscInt k = 0; k < dim; ++k) g1[g * dim + k] = -PetscRealPart(c[C_BASE]) * m.J * m.Finv[k * dim + g];
+}
+
+// ---------------------------------------------------------------- thick linear-elastic wall (reference configuration)
+inline void wall_f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  const PetscReal    dt = PetscRealPart(c[C_DT]);
+  const PetscScalar *w = &u[uOff[0]], *wn = &a[aOff[AUX_U]], *etan = &a[aOff[AUX_ETA]];
+  const PetscReal    E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]), Ev = PetscRealPart(c[C_EV]), rho = PetscRealPart(c[C_RHOS]), beta0 = PetscRealPart(c[C_BETA0]);
+  for (PetscInt i = 0; i < dim; ++i) f0[i] = c[C_BASE] * rho / dt * (w[i] - wn[i]) + beta0 * (E * (etan[i] + dt * w[i]) + Ev * w[i]);
+}
+
+inline void wall_f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+{
+  const PetscReal dt = PetscRealPart(c[C_DT]);
+  PetscReal       aa, bb;
+  WallFactors(c, &aa, &bb);
+  // E S_s(η^{n+1}) + E_v S_s(w) = S_s(E η_hist + (E C_DT + E_v) w): S_s is linear
+  const PetscReal    E  = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]), Ew = E * dt + PetscRealPart(c[C_EV]);
+  const PetscScalar *gw = &u_x[uOff_x[0]], *ge = &a_x[aOff_x[AUX_ETA]];
+  PetscReal          div = 0;
+  for (PetscInt i = 0; i < dim; ++i) div += PetscRealPart(E * ge[i * dim + i] + Ew * gw[i * dim + i]);
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt k = 0; k < dim; ++k) {
+      const PetscReal gik = PetscRealPart(E * ge[i * dim + k] + Ew * gw[i * dim + k]);
+      const PetscReal gki = PetscRealPart(E * ge[k * dim + i] + Ew * gw[k * dim + i]);
+      f1[i * dim + k]     = aa * (gik + gki) + (i == k ? bb * div : 0.0);
+    }
+}
+
+inline void wall_g0_ww(IFSI_JAC_ARGS, PetscScalar g0[])
+{
+  const PetscReal dt = PetscRealPart(c[C_DT]), E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]);
+  const PetscReal s  = PetscRealPart(c[C_BASE]) * PetscRealPart(c[C_RHOS]) / dt + (E * dt + PetscRealPart(c[C_EV])) * PetscRealPart(c[C_BETA0]);
+  for (PetscInt i = 0; i < dim; ++i) g0[i * dim + i] = s;
+}
+
+inline void wall_g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
+{
+  PetscReal aa, bb;
+  WallFactors(c, &aa, &bb);
+  const PetscReal s = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]) * PetscRealPart(c[C_DT]) + PetscRealPart(c[C_EV]);
+  for (PetscInt i = 0; i < dim; ++i)
+    for (PetscInt g = 0; g < dim; ++g)
+      for (PetscInt k = 0; k < dim; ++k)
+        for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * (aa * ((i == g && k == l ? 1.0 : 0.0) + (i == l && k == g ? 1.0 : 0.0)) + (i == k && g == l ? bb : 0.0));
+}
+
+// ---------------------------------------------------------------- χ-dispatch (PetscFE reference path)
+inline void f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_f0_w(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, x, numConstants, c, f0);
+  else wall_f0_w(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, x, numConstants, c, f0);
+}
+inline void f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_f1_w(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, x, numConstants, c, f1);
+  else wall_f1_w(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, x, numConstants, c, f1);
+}
+inline void f0_p(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f0[])
+{
+  f0[0] = 0.0;
+  if (Chi(a, aOff) > 0.5) fluid_f0_p(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, x, numConstants, c, f0);
+}
+inline void g0_ww(IFSI_JAC_ARGS, PetscScalar g0[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_g0_ww(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g0);
+  else wall_g0_ww(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g0);
+}
+inline void g1_ww(IFSI_JAC_ARGS, PetscScalar g1[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_g1_ww(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g1);
+}
+inline void g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_g3_ww(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g3);
+  else wall_g3_ww(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g3);
+}
+inline void g2_wp(IFSI_JAC_ARGS, PetscScalar g2[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_g2_wp(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g2);
+}
+inline void g1_pw(IFSI_JAC_ARGS, PetscScalar g1[])
+{
+  if (Chi(a, aOff) > 0.5) fluid_g1_pw(dim, Nf, NfAux, uOff, uOff_x, u, u_t, u_x, aOff, aOff_x, a, a_t, a_x, t, u_tShift, x, numConstants, c, g1);
 }
 
 // ---------------------------------------------------------------- natural (open) boundaries

@@ -1,0 +1,48 @@
+#pragma once
+// Volume terms of the step system, assembled by our own element loop (docs/theory.md §2.4):
+// PETSc's tabulation of each field's PetscFE at its own quadrature (so the dof order and the
+// integration rule are PETSc's), the closure indices, local offsets and affine cell geometry
+// cached once, every solution and auxiliary field evaluated once per point, the region's module
+// kernels (physics_modules.hpp) called once per point, the contraction using that a vector
+// Lagrange basis function has one nonzero component, and the Jacobian and residual in one pass.
+// The PetscFE path (DMPlexSNESComputeJacobianFEM/ResidualFEM with the χ-dispatching kernels) is
+// the reference it is tested against (-check_assembly).
+#include "ifsi/discretization.hpp"
+#include "ifsi/physics_modules.hpp"
+
+#include <vector>
+
+namespace ifsi {
+
+class CellAssembler {
+public:
+  // The fluid cells get module `fluidModel`, the wall cells `wallModel`.
+  PetscErrorCode Setup(const Discretization &disc, const std::string &fluidModel, const std::string &wallModel);
+  // J += volume Jacobian and fLoc += volume residual at the local state xLoc (with its boundary
+  // values), the local aux vector auxLoc and the kernel constants c; either J or fLoc may be NULL.
+  // J is not assembled (MatAssembly is the caller's, after the boundary terms).
+  PetscErrorCode Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc);
+
+private:
+  struct Basis { // one field's tabulation at the quadrature, at each basis function's nonzero component
+    PetscInt               off = 0, Nb = 0, Nc = 0; // offset in the closure, basis size, components
+    std::vector<PetscInt>  comp;                    // [b] the nonzero component of basis b
+    std::vector<PetscReal> B, D;                    // [q][b] values, [q][b][dim] reference derivatives
+  };
+  PetscErrorCode TabulateFields(PetscDS ds, std::vector<Basis> &out) const;
+
+  PetscInt               dim_ = 0, Nq_ = 0, totDim_ = 0, totDimAux_ = 0;
+  std::vector<PetscReal> qpts_, qw_;
+  std::vector<Basis>     fields_, aux_;
+  std::vector<PetscInt>  uOff_, uOffx_, aOff_, aOffx_;
+  std::vector<VolumeModule> modules_;
+  // per local cell
+  std::vector<PetscInt>  module_, lidx_, gidx_, aidx_;
+  std::vector<PetscReal> geom_; // v0[dim], J[dim²], invJ[dim²], detJ
+  PetscInt               geomSize_ = 0;
+  // work
+  std::vector<PetscScalar> coef_, coefA_, u_, ux_, a_, ax_, Ke_, Fe_, f0_, f1_, g_[4];
+  std::vector<PetscReal>   Dp_, DpA_;
+};
+
+} // namespace ifsi

@@ -1,0 +1,269 @@
+#include "ifsi/cell_assembler.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace ifsi {
+
+namespace {
+
+// Local offsets of a cell's closure in PETSc's closure order: the closure of a local vector
+// whose entry i holds i (so the order is DMPlexVecGetClosure's, whatever the section).
+PetscErrorCode ClosureOffsets(DM dm, Vec idxLoc, PetscInt cell, PetscInt expect, PetscInt *out)
+{
+  PetscSection s;
+  PetscScalar *v = NULL;
+  PetscInt     n = 0;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(dm, &s));
+  PetscCall(DMPlexVecGetClosure(dm, s, idxLoc, cell, &n, &v));
+  PetscCheck(n == expect, PETSC_COMM_SELF, PETSC_ERR_PLIB, "cell %d: closure of %d dofs, the discretisation has %d", (int)cell, (int)n, (int)expect);
+  for (PetscInt i = 0; i < n; ++i) out[i] = (PetscInt)std::lround(PetscRealPart(v[i]));
+  PetscCall(DMPlexVecRestoreClosure(dm, s, idxLoc, cell, &n, &v));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode IndexVector(DM dm, Vec *v)
+{
+  PetscScalar *a;
+  PetscInt     n;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateLocalVector(dm, v));
+  PetscCall(VecGetLocalSize(*v, &n));
+  PetscCall(VecGetArray(*v, &a));
+  for (PetscInt i = 0; i < n; ++i) a[i] = (PetscScalar)i;
+  PetscCall(VecRestoreArray(*v, &a));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out) const
+{
+  PetscInt         Nf;
+  PetscTabulation *T;
+  PetscFunctionBeginUser;
+  PetscCall(PetscDSGetNumFields(ds, &Nf));
+  PetscCall(PetscDSGetTabulation(ds, &T));
+  out.assign(Nf, Basis());
+  for (PetscInt f = 0; f < Nf; ++f) {
+    Basis &b = out[f];
+    PetscCall(PetscDSGetFieldOffset(ds, f, &b.off));
+    b.Nb = T[f]->Nb, b.Nc = T[f]->Nc;
+    PetscCheck(T[f]->Np == Nq_ && T[f]->Nr == 1 && T[f]->cdim == dim_, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: tabulated at %d points, the quadrature has %d (every field must share one rule)", (int)f, (int)T[f]->Np, (int)Nq_);
+    const PetscReal *B = T[f]->T[0], *D = T[f]->T[1];
+    b.comp.assign(b.Nb, -1);
+    // the component of each basis function: the one where it is not zero at some point
+    for (PetscInt i = 0; i < b.Nb; ++i)
+      for (PetscInt q = 0; q < Nq_; ++q)
+        for (PetscInt c = 0; c < b.Nc; ++c) {
+          bool nz = B[(q * b.Nb + i) * b.Nc + c] != 0.0;
+          for (PetscInt e = 0; e < dim_; ++e) nz = nz || D[((q * b.Nb + i) * b.Nc + c) * dim_ + e] != 0.0;
+          if (!nz) continue;
+          PetscCheck(b.comp[i] < 0 || b.comp[i] == c, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: basis function %d has two nonzero components (not a blocked Lagrange basis)", (int)f, (int)i);
+          b.comp[i] = c;
+        }
+    for (PetscInt i = 0; i < b.Nb; ++i) b.comp[i] = std::max<PetscInt>(b.comp[i], 0);
+    b.B.resize(Nq_ * b.Nb), b.D.resize(Nq_ * b.Nb * dim_);
+    for (PetscInt q = 0; q < Nq_; ++q)
+      for (PetscInt i = 0; i < b.Nb; ++i) {
+        const PetscInt k = (q * b.Nb + i) * b.Nc + b.comp[i];
+        b.B[q * b.Nb + i] = B[k];
+        for (PetscInt e = 0; e < dim_; ++e) b.D[(q * b.Nb + i) * dim_ + e] = D[k * dim_ + e];
+      }
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::string &fluidModel, const std::string &wallModel)
+{
+  MPI_Comm        comm = PetscObjectComm((PetscObject)disc.dm.get());
+  DM              dm = disc.dm, dmAux = disc.dmAux;
+  PetscDS         ds, dsAux;
+  PetscFE         fe;
+  PetscQuadrature quad;
+  const PetscReal *pts, *wts;
+  PetscInt        qdim, cStart, cEnd, Nf, NfAux;
+  PetscFunctionBeginUser;
+  modules_.resize(2);
+  PetscCall(GetVolumeModule(comm, fluidModel, &modules_[0]));
+  PetscCall(GetVolumeModule(comm, wallModel, &modules_[1]));
+  dim_ = disc.dim;
+  PetscCall(DMGetDS(dm, &ds));
+  PetscCall(DMGetDS(dmAux, &dsAux));
+  PetscCall(PetscDSGetDiscretization(ds, 0, (PetscObject *)&fe));
+  PetscCall(PetscFEGetQuadrature(fe, &quad));
+  PetscCall(PetscQuadratureGetData(quad, &qdim, NULL, &Nq_, &pts, &wts));
+  qpts_.assign(pts, pts + Nq_ * qdim), qw_.assign(wts, wts + Nq_);
+  PetscCall(TabulateFields(ds, fields_));
+  PetscCall(TabulateFields(dsAux, aux_));
+  PetscCall(PetscDSGetNumFields(ds, &Nf));
+  PetscCall(PetscDSGetNumFields(dsAux, &NfAux));
+  PetscCheck(Nf == 2, comm, PETSC_ERR_SUP, "the cell assembler expects the fields (w, p)");
+  PetscCall(PetscDSGetTotalDimension(ds, &totDim_));
+  PetscCall(PetscDSGetTotalDimension(dsAux, &totDimAux_));
+  {
+    PetscInt *o, *ox;
+    PetscCall(PetscDSGetComponentOffsets(ds, &o));
+    PetscCall(PetscDSGetComponentDerivativeOffsets(ds, &ox));
+    uOff_.assign(o, o + Nf + 1), uOffx_.assign(ox, ox + Nf + 1);
+    PetscCall(PetscDSGetComponentOffsets(dsAux, &o));
+    PetscCall(PetscDSGetComponentDerivativeOffsets(dsAux, &ox));
+    aOff_.assign(o, o + NfAux + 1), aOffx_.assign(ox, ox + NfAux + 1);
+  }
+  // per-cell caches
+  PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
+  const PetscInt nc = cEnd - cStart;
+  geomSize_         = dim_ + 2 * dim_ * dim_ + 1;
+  module_.resize(nc), lidx_.resize(nc * totDim_), gidx_.resize(nc * totDim_), aidx_.resize(nc * totDimAux_), geom_.resize(nc * geomSize_);
+  {
+    VecHandle    idx, idxAux;
+    PetscSection s, gs;
+    PetscCall(IndexVector(dm, idx.out()));
+    PetscCall(IndexVector(dmAux, idxAux.out()));
+    PetscCall(DMGetLocalSection(dm, &s));
+    PetscCall(DMGetGlobalSection(dm, &gs));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      const PetscInt k = c - cStart;
+      PetscInt       vf, vw, n, *gi = NULL;
+      PetscCall(DMLabelGetValue(disc.fluid.label, c, &vf));
+      PetscCall(DMLabelGetValue(disc.wall.label, c, &vw));
+      PetscCheck(vf == disc.fluid.value || vw == disc.wall.value, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is in neither the fluid nor the wall group", (int)c);
+      module_[k] = vf == disc.fluid.value ? 0 : 1;
+      PetscCall(ClosureOffsets(dm, idx, c, totDim_, &lidx_[k * totDim_]));
+      PetscCall(ClosureOffsets(dmAux, idxAux, c, totDimAux_, &aidx_[k * totDimAux_]));
+      PetscCall(DMPlexGetClosureIndices(dm, s, gs, c, PETSC_TRUE, &n, &gi, NULL, NULL));
+      PetscCheck(n == totDim_, PETSC_COMM_SELF, PETSC_ERR_PLIB, "cell %d: %d closure indices, expected %d", (int)c, (int)n, (int)totDim_);
+      std::copy(gi, gi + n, &gidx_[k * totDim_]);
+      PetscCall(DMPlexRestoreClosureIndices(dm, s, gs, c, PETSC_TRUE, &n, &gi, NULL, NULL));
+      PetscReal *g = &geom_[k * geomSize_], detJ;
+      PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, c, g, g + dim_, g + dim_ + dim_ * dim_, &detJ));
+      PetscCheck(detJ > 0, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is inverted or degenerate (det J = %g)", (int)c, (double)detJ);
+      g[geomSize_ - 1] = detJ;
+    }
+  }
+  // work arrays
+  PetscInt maxNc = 0;
+  for (const Basis &b : fields_) maxNc = std::max(maxNc, b.Nc);
+  coef_.resize(totDim_), coefA_.resize(totDimAux_);
+  u_.resize(uOff_[Nf]), ux_.resize(uOffx_[Nf]), a_.resize(aOff_[NfAux]), ax_.resize(aOffx_[NfAux]);
+  Ke_.resize(totDim_ * totDim_), Fe_.resize(totDim_);
+  f0_.resize(maxNc), f1_.resize(maxNc * dim_);
+  for (PetscInt k = 0; k < 4; ++k) g_[k].resize(maxNc * maxNc * dim_ * dim_);
+  Dp_.resize(totDim_ * dim_), DpA_.resize(totDimAux_ * dim_);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc)
+{
+  const PetscScalar *x, *ax;
+  PetscScalar       *f = NULL;
+  const PetscInt     dim = dim_, Nf = (PetscInt)fields_.size(), NfA = (PetscInt)aux_.size(), nCells = (PetscInt)module_.size();
+  const PetscInt     qdim = (PetscInt)(qpts_.size() / std::max<PetscInt>(Nq_, 1));
+  PetscFunctionBeginUser;
+  PetscCall(VecGetArrayRead(xLoc, &x));
+  PetscCall(VecGetArrayRead(auxLoc, &ax));
+  if (fLoc) PetscCall(VecGetArray(fLoc, &f));
+  for (PetscInt k = 0; k < nCells; ++k) {
+    const VolumeModule &mod = modules_[module_[k]];
+    if (mod.scaleConstant >= 0 && c[mod.scaleConstant] == 0.0) continue; // every term of the region vanishes
+    const PetscInt  *li = &lidx_[k * totDim_], *ai = &aidx_[k * totDimAux_];
+    const PetscReal *g = &geom_[k * geomSize_], *v0 = g, *Jc = g + dim, *invJ = g + dim + dim * dim, detJ = g[geomSize_ - 1];
+    for (PetscInt i = 0; i < totDim_; ++i) coef_[i] = x[li[i]];
+    for (PetscInt i = 0; i < totDimAux_; ++i) coefA_[i] = ax[ai[i]];
+    if (J) std::fill(Ke_.begin(), Ke_.end(), 0.0);
+    if (f) std::fill(Fe_.begin(), Fe_.end(), 0.0);
+    for (PetscInt q = 0; q < Nq_; ++q) {
+      // physical basis derivatives ∂φ/∂x_d = Σ_e ∂φ/∂ξ_e invJ_ed, and the fields' jets at the point
+      auto jets = [&](const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, std::vector<PetscReal> &Dp, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) {
+        std::fill(val.begin(), val.end(), 0.0);
+        std::fill(grad.begin(), grad.end(), 0.0);
+        for (size_t fi = 0; fi < bases.size(); ++fi) {
+          const Basis &b = bases[fi];
+          for (PetscInt i = 0; i < b.Nb; ++i) {
+            const PetscReal  *Dr = &b.D[(q * b.Nb + i) * dim];
+            PetscReal        *dp = &Dp[(b.off + i) * dim];
+            const PetscScalar cf = coef[b.off + i];
+            const PetscInt    cc = off[fi] + b.comp[i];
+            for (PetscInt d = 0; d < dim; ++d) {
+              PetscReal s = 0;
+              for (PetscInt e = 0; e < dim; ++e) s += Dr[e] * invJ[e * dim + d];
+              dp[d] = s;
+              grad[cc * dim + d] += s * cf;
+            }
+            val[cc] += b.B[q * b.Nb + i] * cf;
+          }
+        }
+      };
+      jets(fields_, coef_, uOff_, Dp_, u_, ux_);
+      jets(aux_, coefA_, aOff_, DpA_, a_, ax_);
+      PetscReal xq[3] = {0, 0, 0};
+      for (PetscInt i = 0; i < dim; ++i) {
+        xq[i] = v0[i];
+        for (PetscInt j = 0; j < dim; ++j) xq[i] += Jc[i * dim + j] * (qpts_[q * qdim + j] + 1.0);
+      }
+      const PetscReal wq = detJ * qw_[q];
+      if (f)
+        for (PetscInt fi = 0; fi < Nf; ++fi) {
+          const Basis &b = fields_[fi];
+          if (!mod.f0[fi] && !mod.f1[fi]) continue;
+          std::fill(f0_.begin(), f0_.end(), 0.0);
+          std::fill(f1_.begin(), f1_.end(), 0.0);
+          if (mod.f0[fi]) mod.f0[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f0_.data());
+          if (mod.f1[fi]) mod.f1[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f1_.data());
+          for (PetscInt i = 0; i < b.Nb; ++i) {
+            const PetscInt   ci = b.comp[i];
+            const PetscReal *dp = &Dp_[(b.off + i) * dim];
+            PetscScalar      s  = b.B[q * b.Nb + i] * f0_[ci];
+            for (PetscInt d = 0; d < dim; ++d) s += dp[d] * f1_[ci * dim + d];
+            Fe_[b.off + i] += wq * s;
+          }
+        }
+      if (J)
+        for (PetscInt fi = 0; fi < Nf; ++fi)
+          for (PetscInt fj = 0; fj < Nf; ++fj) {
+            PetscPointJac const *gk = mod.g[fi][fj];
+            if (!gk[0] && !gk[1] && !gk[2] && !gk[3]) continue;
+            const Basis &bI = fields_[fi], &bJ = fields_[fj];
+            for (PetscInt t = 0; t < 4; ++t) {
+              if (!gk[t]) continue;
+              std::fill(g_[t].begin(), g_[t].end(), 0.0);
+              gk[t](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, 0.0, xq, nc, c, g_[t].data());
+            }
+            const PetscScalar *g0 = gk[0] ? g_[0].data() : NULL, *g1 = gk[1] ? g_[1].data() : NULL, *g2 = gk[2] ? g_[2].data() : NULL, *g3 = gk[3] ? g_[3].data() : NULL;
+            const PetscInt     NcJ = bJ.Nc;
+            for (PetscInt i = 0; i < bI.Nb; ++i) {
+              const PetscInt   ci = bI.comp[i];
+              const PetscReal  Bi = bI.B[q * bI.Nb + i], *Di = &Dp_[(bI.off + i) * dim];
+              PetscScalar     *row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
+              for (PetscInt j = 0; j < bJ.Nb; ++j) {
+                const PetscInt   idx = ci * NcJ + bJ.comp[j];
+                const PetscReal  Bj = bJ.B[q * bJ.Nb + j], *Dj = &Dp_[(bJ.off + j) * dim];
+                PetscScalar      v = 0;
+                if (g0) v += Bi * g0[idx] * Bj;
+                if (g1)
+                  for (PetscInt l = 0; l < dim; ++l) v += Bi * g1[idx * dim + l] * Dj[l];
+                if (g2)
+                  for (PetscInt m = 0; m < dim; ++m) v += Di[m] * g2[idx * dim + m] * Bj;
+                if (g3)
+                  for (PetscInt m = 0; m < dim; ++m) {
+                    PetscScalar s = 0;
+                    for (PetscInt l = 0; l < dim; ++l) s += g3[(idx * dim + m) * dim + l] * Dj[l];
+                    v += Di[m] * s;
+                  }
+                row[j] += wq * v;
+              }
+            }
+          }
+    }
+    if (f)
+      for (PetscInt i = 0; i < totDim_; ++i) f[li[i]] += Fe_[i];
+    if (J) PetscCall(MatSetValues(J, totDim_, &gidx_[k * totDim_], totDim_, &gidx_[k * totDim_], Ke_.data(), ADD_VALUES));
+  }
+  if (fLoc) PetscCall(VecRestoreArray(fLoc, &f));
+  PetscCall(VecRestoreArrayRead(auxLoc, &ax));
+  PetscCall(VecRestoreArrayRead(xLoc, &x));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

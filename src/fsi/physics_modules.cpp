@@ -1,0 +1,62 @@
+#include "ifsi/physics_modules.hpp"
+
+#include "ifsi/kernels/fsi.hpp"
+
+namespace ifsi {
+
+namespace {
+
+using Creator = PetscErrorCode (*)(VolumeModule *);
+
+// ALE Navier–Stokes (or Stokes, C_CONV = 0) on Ω^n pulled back to the reference mesh
+PetscErrorCode CreateAleNavierStokes(VolumeModule *m)
+{
+  using namespace kernels;
+  m->f0[0] = fluid_f0_w, m->f1[0] = fluid_f1_w, m->f0[1] = fluid_f0_p;
+  m->g[0][0][0] = fluid_g0_ww, m->g[0][0][1] = fluid_g1_ww, m->g[0][0][3] = fluid_g3_ww;
+  m->g[0][1][2] = fluid_g2_wp;
+  m->g[1][0][1] = fluid_g1_pw;
+  m->scaleConstant = C_BASE;
+  return 0;
+}
+
+// thick linear-elastic wall on the reference configuration (with the 2D ring term and the
+// Kelvin–Voigt viscosity effect); no pressure equation
+PetscErrorCode CreateLinearElasticWall(VolumeModule *m)
+{
+  using namespace kernels;
+  m->f0[0] = wall_f0_w, m->f1[0] = wall_f1_w;
+  m->g[0][0][0] = wall_g0_ww, m->g[0][0][3] = wall_g3_ww;
+  return 0;
+}
+
+PetscFunctionList Registry()
+{
+  static PetscFunctionList list = nullptr;
+  if (!list) {
+    // PetscFunctionListAdd allocates; the list lives for the program
+    if (PetscFunctionListAdd(&list, "ale_navier_stokes", CreateAleNavierStokes)) return nullptr;
+    if (PetscFunctionListAdd(&list, "linear_elastic", CreateLinearElasticWall)) return nullptr;
+  }
+  return list;
+}
+
+} // namespace
+
+std::string VolumeModuleNames() { return "ale_navier_stokes (fluid), linear_elastic (wall)"; }
+
+PetscErrorCode GetVolumeModule(MPI_Comm comm, const std::string &name, VolumeModule *m)
+{
+  Creator create = nullptr;
+  PetscFunctionBeginUser;
+  PetscFunctionList list = Registry();
+  PetscCheck(list, comm, PETSC_ERR_MEM, "could not build the physics-module registry");
+  PetscCall(PetscFunctionListFind(list, name.c_str(), &create));
+  PetscCheck(create, comm, PETSC_ERR_USER_INPUT, "unknown physics module '%s' (known: %s)", name.c_str(), VolumeModuleNames().c_str());
+  *m      = VolumeModule();
+  m->name = name;
+  PetscCall(create(m));
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
