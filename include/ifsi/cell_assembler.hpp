@@ -41,7 +41,7 @@ private:
   std::vector<PetscReal> geom_; // v0[dim], J[dim²], invJ[dim²], detJ
   PetscInt               geomSize_ = 0;
   // work
-  std::vector<PetscScalar> coef_, coefA_, u_, ux_, a_, ax_, Ke_, Fe_, f0_, f1_, g_[4];
+  std::vector<PetscScalar> coef_, coefA_, u_, ux_, a_, ax_, Ke_, Fe_, f0_, f1_, g_[4], H_;
   std::vector<PetscReal>   Dp_, DpA_;
 };
 

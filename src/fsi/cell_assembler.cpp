@@ -151,6 +151,7 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
   f0_.resize(maxNc), f1_.resize(maxNc * dim_);
   for (PetscInt k = 0; k < 4; ++k) g_[k].resize(maxNc * maxNc * dim_ * dim_);
   Dp_.resize(totDim_ * dim_), DpA_.resize(totDimAux_ * dim_);
+  H_.resize(maxNc * totDim_ * (1 + dim_));
   PetscFunctionReturn(0);
 }
 
@@ -231,27 +232,35 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
               gk[t](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, 0.0, xq, nc, c, g_[t].data());
             }
             const PetscScalar *g0 = gk[0] ? g_[0].data() : NULL, *g1 = gk[1] ? g_[1].data() : NULL, *g2 = gk[2] ? g_[2].data() : NULL, *g3 = gk[3] ? g_[3].data() : NULL;
-            const PetscInt     NcJ = bJ.Nc;
-            for (PetscInt i = 0; i < bI.Nb; ++i) {
-              const PetscInt   ci = bI.comp[i];
-              const PetscReal  Bi = bI.B[q * bI.Nb + i], *Di = &Dp_[(bI.off + i) * dim];
-              PetscScalar     *row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
-              for (PetscInt j = 0; j < bJ.Nb; ++j) {
-                const PetscInt   idx = ci * NcJ + bJ.comp[j];
-                const PetscReal  Bj = bJ.B[q * bJ.Nb + j], *Dj = &Dp_[(bJ.off + j) * dim];
-                PetscScalar      v = 0;
-                if (g0) v += Bi * g0[idx] * Bj;
+            const PetscInt     NcJ = bJ.Nc, st = 1 + dim;
+            // H[ci][j] = (g0 φ_j + g1·∇φ_j, g2 φ_j + g3 ∇φ_j) for test component ci: the trial side
+            // once per point, so that each entry is one (1 + dim)-term product with the test side
+            for (PetscInt j = 0; j < bJ.Nb; ++j) {
+              const PetscReal Bj = bJ.B[q * bJ.Nb + j], *Dj = &Dp_[(bJ.off + j) * dim];
+              for (PetscInt ci = 0; ci < bI.Nc; ++ci) {
+                const PetscInt idx = ci * NcJ + bJ.comp[j];
+                PetscScalar   *h   = &H_[(ci * bJ.Nb + j) * st];
+                h[0]               = g0 ? g0[idx] * Bj : 0.0;
                 if (g1)
-                  for (PetscInt l = 0; l < dim; ++l) v += Bi * g1[idx * dim + l] * Dj[l];
-                if (g2)
-                  for (PetscInt m = 0; m < dim; ++m) v += Di[m] * g2[idx * dim + m] * Bj;
-                if (g3)
-                  for (PetscInt m = 0; m < dim; ++m) {
-                    PetscScalar s = 0;
-                    for (PetscInt l = 0; l < dim; ++l) s += g3[(idx * dim + m) * dim + l] * Dj[l];
-                    v += Di[m] * s;
-                  }
-                row[j] += wq * v;
+                  for (PetscInt l = 0; l < dim; ++l) h[0] += g1[idx * dim + l] * Dj[l];
+                for (PetscInt m = 0; m < dim; ++m) {
+                  PetscScalar v = g2 ? g2[idx * dim + m] * Bj : 0.0;
+                  if (g3)
+                    for (PetscInt l = 0; l < dim; ++l) v += g3[(idx * dim + m) * dim + l] * Dj[l];
+                  h[1 + m] = v;
+                }
+              }
+            }
+            for (PetscInt i = 0; i < bI.Nb; ++i) {
+              const PetscReal    Bi = wq * bI.B[q * bI.Nb + i], *Di = &Dp_[(bI.off + i) * dim];
+              const PetscScalar *h  = &H_[bI.comp[i] * bJ.Nb * st];
+              PetscScalar       *row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
+              PetscReal          wDi[3];
+              for (PetscInt m = 0; m < dim; ++m) wDi[m] = wq * Di[m];
+              for (PetscInt j = 0; j < bJ.Nb; ++j, h += st) {
+                PetscScalar v = Bi * h[0];
+                for (PetscInt m = 0; m < dim; ++m) v += wDi[m] * h[1 + m];
+                row[j] += v;
               }
             }
           }

@@ -32,6 +32,30 @@ PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, co
   PetscFunctionReturn(0);
 }
 
+// The cell quadrature of every field (volume terms, both assembly paths; face integrals keep the
+// FE's face rule): PETSc's fully symmetric rule (Witherden–Vincent triangles, Jaśkowiec–Sukumar
+// tetrahedra) of degree 2p + d(p − 1), the degree of the ALE mass form J ρ w·v (J = det(I + ∇d) has
+// degree d(p − 1)): 6 in 2D (12 points), 7 in 3D (31 points). PETSc's Lagrange default for this
+// order (-quadrature_degree -1) is the Stroud conical rule with 2p + 1 points per direction (25 on a
+// triangle, 125 on a tetrahedron); on the shipped pipe and tube the two give the same wall motion
+// to 3e-11 and 2e-13 (docs/theory.md §2.4).
+PetscErrorCode SetCellQuadrature(MPI_Comm comm, PetscInt dim, PetscInt p, PetscFE fe)
+{
+  PetscInt        k = 2 * p + dim * (p - 1);
+  PetscBool       set;
+  PetscQuadrature q;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, NULL, "Cell quadrature", "ifsi");
+  PetscCall(PetscOptionsInt("-quadrature_degree", "degree of the symmetric cell quadrature (-1: PETSc's Lagrange default, the Stroud conical rule)", "", k, &k, &set));
+  PetscOptionsEnd();
+  if (k < 0) PetscFunctionReturn(0);
+  PetscCheck(k >= 1, comm, PETSC_ERR_USER_INPUT, "-quadrature_degree %d: must be >= 1 (or -1 for PETSc's default)", (int)k);
+  PetscCall(PetscDTSimplexQuadrature(dim, k, PETSCDTSIMPLEXQUAD_MINSYM, &q));
+  PetscCall(PetscFESetQuadrature(fe, q));
+  PetscCall(PetscQuadratureDestroy(&q));
+  PetscFunctionReturn(0);
+}
+
 // Discontinuous P1 Lagrange with Nc components on simplices, quadrature of `like`
 PetscErrorCode CreateDiscontinuousP1(DM dm, PetscInt Nc, PetscFE like, PetscFE *fe)
 {
@@ -208,6 +232,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   FEHandle feW, feP, feChi, feE, feVecAux;
   PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "velocity", feW.out()));
   PetscCall(CreateFE(disc.dm, 1, disc.velDegree - 1, qorder, "pressure", feP.out()));
+  PetscCall(SetCellQuadrature(comm, disc.dim, disc.velDegree, feW));
   PetscCall(PetscFECopyQuadrature(feW, feP));
   PetscCall(DMSetField(disc.dm, 0, NULL, (PetscObject)feW.get()));
   PetscCall(DMSetField(disc.dm, 1, NULL, (PetscObject)feP.get()));
@@ -237,6 +262,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscCall(CreateFE(disc.dm, disc.dim, disc.velDegree, qorder, "vector", feVecAux.out()));
   PetscCall(PetscFECopyQuadrature(feW, feChi));
   PetscCall(PetscFECopyQuadrature(feW, feE));
+  PetscCall(PetscFECopyQuadrature(feW, feVecAux));
   PetscCall(DMSetField(disc.dmAux, kernels::AUX_CHI, NULL, (PetscObject)feChi.get()));
   PetscCall(DMSetField(disc.dmAux, kernels::AUX_E, NULL, (PetscObject)feE.get()));
   FEHandle feGrad;
