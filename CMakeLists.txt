@@ -20,6 +20,12 @@ find_path(HDF5_C_INCLUDE hdf5.h PATHS /usr/include/hdf5/openmpi REQUIRED NO_DEFA
 find_library(HDF5_C_LIB NAMES hdf5_openmpi hdf5 PATHS /usr/lib/x86_64-linux-gnu/hdf5/openmpi /usr/lib/x86_64-linux-gnu REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# AddressSanitizer + UBSan build of everything (scripts/check-sanitizers runs a short ctest on it)
+option(IFSI_SANITIZE "build with -fsanitize=address,undefined" OFF)
+if(IFSI_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # src/ by layer, in the order of the data flow: core (options, expressions) → mesh (mesh,
 # spaces, boundary conditions, ALE) → fsi (the step system, its parameters and effects, the time

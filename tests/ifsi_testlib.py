@@ -36,6 +36,13 @@ def run(args, ranks=1, cwd=None, check=True):
     if check and p.returncode != 0:
         sys.stderr.write("command failed: %s\n%s\n%s\n" % (" ".join(cmd), p.stdout[-3000:], p.stderr[-3000:]))
         sys.exit(1)
+    if os.environ.get("IFSI_EXPECT_CLEAN_STDERR"):  # scripts/check-sanitizers: no PETSc leak dump, no sanitizer report
+        out = p.stdout + p.stderr
+        for marker in ("Total space allocated", "AddressSanitizer", "runtime error:", "LeakSanitizer"):
+            if marker in out:
+                i = out.index(marker)
+                sys.stderr.write("%s reported by: %s\n%s\n" % (marker, " ".join(cmd), out[max(0, i - 500):i + 2500]))
+                sys.exit(1)
     return p.returncode, p.stdout, p.stderr
 
 
