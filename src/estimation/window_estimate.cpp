@@ -167,6 +167,7 @@ struct SteppedInstant {
   Regularization                       reg;
   PetscInt                             m = 0, nEnd = 0;
   WindowEval                           ev;
+  bool                                 primed = false; // ev holds this instant's window at the start θ
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ per evaluation (first instant)
 };
 
@@ -177,12 +178,50 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionBeginUser;
   PetscCall(GatherParameters(X, P->m, x));
   for (PetscReal v : x) theta.push_back(P->eo->Theta(v));
-  PetscCall(P->prob->Evaluate(theta, P->nEnd, P->ev));
+  if (!(P->primed && P->ev.theta == theta)) PetscCall(P->prob->Evaluate(theta, P->nEnd, P->ev));
+  P->primed = false;
   std::vector<PetscReal> g(P->ev.g);
   *f = P->ev.J + P->reg.Add(theta, g);
   for (size_t i = 0; i < x.size(); ++i) g[i] *= P->eo->dThetadx(x[i]);
   if (P->history) P->history->push_back(theta);
   PetscCall(SetX(G, g));
+  PetscFunctionReturn(0);
+}
+
+// The starting model of BLMVM's quasi-Newton matrix: J0 = diag(d), a shell with MatMult and
+// MatSolve (what the LMVM matrix asks of a user J0), d set before each instant's solve.
+PetscErrorCode DiagMult(Mat J0, Vec x, Vec y)
+{
+  Vec d;
+  PetscFunctionBeginUser;
+  PetscCall(MatShellGetContext(J0, &d));
+  PetscCall(VecPointwiseMult(y, d, x));
+  PetscFunctionReturn(0);
+}
+PetscErrorCode DiagSolve(Mat J0, Vec x, Vec y)
+{
+  Vec d;
+  PetscFunctionBeginUser;
+  PetscCall(MatShellGetContext(J0, &d));
+  PetscCall(VecPointwiseDivide(y, x, d));
+  PetscFunctionReturn(0);
+}
+
+// d = diag of the Gauss–Newton Hessian SᵀWS in the optimiser's variable x (θ = θ(x)) at the
+// start; where it has no curvature, BLMVM's own first scaling |g|²/(2J)
+PetscErrorCode SetGaussNewtonDiag(Vec d, const EstimateOptions &eo, const WindowEval &ev, const std::vector<PetscReal> &x0)
+{
+  const PetscInt         m = (PetscInt)x0.size();
+  std::vector<PetscReal> diag(m);
+  PetscReal              g2 = 0;
+  PetscFunctionBeginUser;
+  for (PetscInt i = 0; i < m; ++i) g2 += std::pow(ev.g[i] * eo.dThetadx(x0[i]), 2);
+  for (PetscInt i = 0; i < m; ++i) {
+    const PetscReal s = eo.dThetadx(x0[i]);
+    diag[i]           = ev.H[i * m + i] * s * s;
+    if (!(diag[i] > 0) || !std::isfinite(diag[i])) diag[i] = ev.J > 0 && g2 > 0 ? g2 / (2 * ev.J) : 1.0;
+  }
+  PetscCall(SetX(d, diag));
   PetscFunctionReturn(0);
 }
 
@@ -204,6 +243,24 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   si.prob = &prob, si.eo = &eo, si.reg = eo.Reg(), si.m = m;
   PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &tao, x.out()));
   PetscCall(TaoSetFromOptions(tao));
+  // BLMVM scales its first step for a zero-residual problem (2J/|g|², PETSc 3.18): under noise
+  // that step overshoots to a bound, and the projected line search can fail there (the README
+  // job's dt/2 refit, warm-started at the fitted E, stopped so at t = 1 ms). Its quasi-Newton
+  // model starts from the Gauss–Newton Hessian of each instant's starting point instead.
+  MatHandle H0;
+  VecHandle h0diag;
+  PetscBool lmvm;
+  PetscCall(PetscObjectTypeCompareAny((PetscObject)tao, &lmvm, TAOBLMVM, TAOLMVM, ""));
+  if (lmvm) {
+    PetscInt nl;
+    PetscCall(VecDuplicate(x, h0diag.out()));
+    PetscCall(VecSet(h0diag, 1.0));
+    PetscCall(VecGetLocalSize(x, &nl));
+    PetscCall(MatCreateShell(comm, nl, nl, m, m, h0diag.get(), H0.out()));
+    PetscCall(MatShellSetOperation(H0, MATOP_MULT, (void (*)(void))DiagMult));
+    PetscCall(MatShellSetOperation(H0, MATOP_SOLVE, (void (*)(void))DiagSolve));
+    PetscCall(TaoLMVMSetH0(tao, H0));
+  }
   PetscBool userGatol;
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
   std::vector<PetscReal> theta(m, eo.E0);
@@ -234,6 +291,11 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     std::vector<PetscReal> x0;
     for (PetscReal t : theta) x0.push_back(eo.ToX(t));
     PetscCall(SetX(x, x0));
+    if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
+      if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
+      si.primed = true;
+      PetscCall(SetGaussNewtonDiag(h0diag, eo, si.ev, x0));
+    }
     PetscCall(TaoSolve(tao));
     TaoConvergedReason reason;
     PetscInt           its;
