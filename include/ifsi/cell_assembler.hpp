@@ -24,15 +24,25 @@ public:
   PetscErrorCode Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc);
 
 private:
-  struct Basis { // one field's tabulation at the quadrature, at each basis function's nonzero component
-    PetscInt               off = 0, Nb = 0, Nc = 0; // offset in the closure, basis size, components
-    std::vector<PetscInt>  comp;                    // [b] the nonzero component of basis b
-    std::vector<PetscReal> B, D;                    // [q][b] values, [q][b][dim] reference derivatives
+  // A field's basis: component comp[b] and scalar node node[b] of each basis function b (a
+  // blocked Lagrange basis is node-major, component-minor), the scalar tabulation in sets_[set]
+  struct Basis {
+    PetscInt              off = 0, Nb = 0, Nc = 0, set = 0;
+    std::vector<PetscInt> comp, node;
   };
-  PetscErrorCode TabulateFields(PetscDS ds, std::vector<Basis> &out) const;
+  // a scalar tabulation shared by the fields that have it (w and the vector aux fields: P2)
+  struct ScalarSet {
+    PetscInt               n = 0;
+    std::vector<PetscReal> B, D; // [q][n] values, [q][n][dim] reference derivatives
+    PetscInt               dpOff = 0; // its physical derivatives in Dp_
+  };
+  PetscErrorCode TabulateFields(PetscDS ds, std::vector<Basis> &out);
+  // values (and, where wanted, gradients) of the fields at point q
+  void Jets(PetscInt q, const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, unsigned gradMask, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) const;
 
   PetscInt               dim_ = 0, Nq_ = 0, totDim_ = 0, totDimAux_ = 0;
   std::vector<PetscReal> qpts_, qw_;
+  std::vector<ScalarSet> sets_;
   std::vector<Basis>     fields_, aux_;
   std::vector<PetscInt>  uOff_, uOffx_, aOff_, aOffx_;
   std::vector<VolumeModule> modules_;
@@ -42,7 +52,7 @@ private:
   PetscInt               geomSize_ = 0;
   // work
   std::vector<PetscScalar> coef_, coefA_, u_, ux_, a_, ax_, Ke_, Fe_, f0_, f1_, g_[4], H_;
-  std::vector<PetscReal>   Dp_, DpA_;
+  std::vector<PetscReal>   Dp_; // [set][node][dim] physical derivatives at the current point
 };
 
 } // namespace ifsi

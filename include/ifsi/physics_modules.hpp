@@ -18,6 +18,9 @@ struct VolumeModule {
   // every term of the module is proportional to this kernel constant (−1: none), so that the
   // assembler skips the region when it is zero (the pieces M_i, r_i of a wall parameter)
   PetscInt       scaleConstant = -1;
+  // the auxiliary fields whose gradients the kernels read (bit f for field f): the assembler
+  // evaluates only these (PETSc's path evaluates all; the reference test compares the two)
+  unsigned       auxGradients = ~0u;
 };
 
 // The registered modules' names, and the module of a name (a clear error for an unknown one).

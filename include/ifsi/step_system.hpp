@@ -92,6 +92,9 @@ private:
   PetscErrorCode AddBoundaryTerms(Mat J, Vec fLoc);
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
+  PetscErrorCode CacheStiffnessMaps();                                      // φ_i at the AUX_E offsets, once
+  const std::vector<PetscReal> &StiffnessMapOf(size_t i);
+  PetscErrorCode WriteStiffnessMap(const std::vector<PetscReal> &e);       // the AUX_E field := e
   PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
   // flux pieces: the boundary's velocity dofs into the pattern of M0; b on the current geometry; M_i = b bᵀ
   struct Flux {
@@ -110,6 +113,8 @@ private:
   CellAssembler               cells_;
   bool                        referenceAssembly_ = false; // -assembly petscfe
   const LogStages            *log_ = nullptr;
+  std::vector<PetscInt>       eOffsets_;  // AUX_E offset of each local cell
+  std::vector<std::vector<PetscReal>> mapValues_; // per piece: its stiffness map φ_i per cell (empty without a map)
   Physics                     ph_;
   std::vector<AffinePiece>    pieces_;
   MatHandle                   M0_, M_;

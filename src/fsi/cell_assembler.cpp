@@ -38,7 +38,7 @@ PetscErrorCode IndexVector(DM dm, Vec *v)
 
 } // namespace
 
-PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out) const
+PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out)
 {
   PetscInt         Nf;
   PetscTabulation *T;
@@ -51,28 +51,63 @@ PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out
     PetscCall(PetscDSGetFieldOffset(ds, f, &b.off));
     b.Nb = T[f]->Nb, b.Nc = T[f]->Nc;
     PetscCheck(T[f]->Np == Nq_ && T[f]->Nr == 1 && T[f]->cdim == dim_, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: tabulated at %d points, the quadrature has %d (every field must share one rule)", (int)f, (int)T[f]->Np, (int)Nq_);
+    PetscCheck(b.Nb % b.Nc == 0, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: %d basis functions for %d components (not a blocked Lagrange basis)", (int)f, (int)b.Nb, (int)b.Nc);
     const PetscReal *B = T[f]->T[0], *D = T[f]->T[1];
-    b.comp.assign(b.Nb, -1);
-    // the component of each basis function: the one where it is not zero at some point
-    for (PetscInt i = 0; i < b.Nb; ++i)
-      for (PetscInt q = 0; q < Nq_; ++q)
-        for (PetscInt c = 0; c < b.Nc; ++c) {
-          bool nz = B[(q * b.Nb + i) * b.Nc + c] != 0.0;
-          for (PetscInt e = 0; e < dim_; ++e) nz = nz || D[((q * b.Nb + i) * b.Nc + c) * dim_ + e] != 0.0;
-          if (!nz) continue;
-          PetscCheck(b.comp[i] < 0 || b.comp[i] == c, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: basis function %d has two nonzero components (not a blocked Lagrange basis)", (int)f, (int)i);
-          b.comp[i] = c;
-        }
-    for (PetscInt i = 0; i < b.Nb; ++i) b.comp[i] = std::max<PetscInt>(b.comp[i], 0);
-    b.B.resize(Nq_ * b.Nb), b.D.resize(Nq_ * b.Nb * dim_);
+    const PetscInt   n = b.Nb / b.Nc;
+    // a blocked basis: function i = (node i / Nc, component i % Nc), the same scalar function in
+    // every component, zero in the others (checked: the contraction relies on it)
+    auto at = [&](PetscInt q, PetscInt i, PetscInt c) { return (q * b.Nb + i) * b.Nc + c; };
+    b.comp.resize(b.Nb), b.node.resize(b.Nb);
+    for (PetscInt i = 0; i < b.Nb; ++i) b.comp[i] = i % b.Nc, b.node[i] = i / b.Nc;
     for (PetscInt q = 0; q < Nq_; ++q)
-      for (PetscInt i = 0; i < b.Nb; ++i) {
-        const PetscInt k = (q * b.Nb + i) * b.Nc + b.comp[i];
-        b.B[q * b.Nb + i] = B[k];
-        for (PetscInt e = 0; e < dim_; ++e) b.D[(q * b.Nb + i) * dim_ + e] = D[k * dim_ + e];
+      for (PetscInt i = 0; i < b.Nb; ++i)
+        for (PetscInt c = 0; c < b.Nc; ++c) {
+          const PetscInt k = at(q, i, c), k0 = at(q, b.node[i] * b.Nc, 0);
+          // (to round-off: PETSc computes each component's functions from the full vector space)
+          auto           same = [](PetscReal x, PetscReal y) { return PetscAbsReal(x - y) <= 1e-12 * (1.0 + PetscAbsReal(y)); };
+          bool           ok   = same(B[k], c == b.comp[i] ? B[k0] : 0.0);
+          for (PetscInt e = 0; e < dim_; ++e) ok = ok && same(D[k * dim_ + e], c == b.comp[i] ? D[k0 * dim_ + e] : 0.0);
+          PetscCheck(ok, PETSC_COMM_SELF, PETSC_ERR_SUP, "field %d: basis function %d is not component %d of a scalar Lagrange function", (int)f, (int)i, (int)b.comp[i]);
+        }
+    ScalarSet sc;
+    sc.n = n;
+    sc.B.resize(Nq_ * n), sc.D.resize(Nq_ * n * dim_);
+    for (PetscInt q = 0; q < Nq_; ++q)
+      for (PetscInt v = 0; v < n; ++v) {
+        const PetscInt k = at(q, v * b.Nc, 0);
+        sc.B[q * n + v]  = B[k];
+        for (PetscInt e = 0; e < dim_; ++e) sc.D[(q * n + v) * dim_ + e] = D[k * dim_ + e];
       }
+    b.set = -1;
+    for (size_t k = 0; k < sets_.size() && b.set < 0; ++k)
+      if (sets_[k].n == n && sets_[k].B == sc.B && sets_[k].D == sc.D) b.set = (PetscInt)k;
+    if (b.set < 0) {
+      sc.dpOff = sets_.empty() ? 0 : sets_.back().dpOff + sets_.back().n * dim_;
+      b.set    = (PetscInt)sets_.size();
+      sets_.push_back(std::move(sc));
+    }
   }
   PetscFunctionReturn(0);
+}
+
+void CellAssembler::Jets(PetscInt q, const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, unsigned gradMask, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) const
+{
+  const PetscInt dim = dim_;
+  std::fill(val.begin(), val.end(), 0.0);
+  std::fill(grad.begin(), grad.end(), 0.0);
+  for (size_t fi = 0; fi < bases.size(); ++fi) {
+    const Basis     &b  = bases[fi];
+    const ScalarSet &sc = sets_[b.set];
+    const PetscReal *Bq = &sc.B[q * sc.n], *Dp = &Dp_[sc.dpOff];
+    const bool       wantGrad = (gradMask >> fi) & 1u;
+    for (PetscInt i = 0; i < b.Nb; ++i) {
+      const PetscScalar cf = coef[b.off + i];
+      const PetscInt    v = b.node[i], cc = off[fi] + b.comp[i];
+      val[cc] += Bq[v] * cf;
+      if (wantGrad)
+        for (PetscInt d = 0; d < dim; ++d) grad[cc * dim + d] += Dp[v * dim + d] * cf;
+    }
+  }
 }
 
 PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::string &fluidModel, const std::string &wallModel)
@@ -86,6 +121,7 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
   PetscInt        qdim, cStart, cEnd, Nf, NfAux;
   PetscFunctionBeginUser;
   modules_.resize(2);
+  sets_.clear();
   PetscCall(GetVolumeModule(comm, fluidModel, &modules_[0]));
   PetscCall(GetVolumeModule(comm, wallModel, &modules_[1]));
   dim_ = disc.dim;
@@ -150,7 +186,7 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
   Ke_.resize(totDim_ * totDim_), Fe_.resize(totDim_);
   f0_.resize(maxNc), f1_.resize(maxNc * dim_);
   for (PetscInt k = 0; k < 4; ++k) g_[k].resize(maxNc * maxNc * dim_ * dim_);
-  Dp_.resize(totDim_ * dim_), DpA_.resize(totDimAux_ * dim_);
+  Dp_.resize(sets_.back().dpOff + sets_.back().n * dim_);
   H_.resize(maxNc * totDim_ * (1 + dim_));
   PetscFunctionReturn(0);
 }
@@ -175,29 +211,18 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
     if (J) std::fill(Ke_.begin(), Ke_.end(), 0.0);
     if (f) std::fill(Fe_.begin(), Fe_.end(), 0.0);
     for (PetscInt q = 0; q < Nq_; ++q) {
-      // physical basis derivatives ∂φ/∂x_d = Σ_e ∂φ/∂ξ_e invJ_ed, and the fields' jets at the point
-      auto jets = [&](const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, std::vector<PetscReal> &Dp, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) {
-        std::fill(val.begin(), val.end(), 0.0);
-        std::fill(grad.begin(), grad.end(), 0.0);
-        for (size_t fi = 0; fi < bases.size(); ++fi) {
-          const Basis &b = bases[fi];
-          for (PetscInt i = 0; i < b.Nb; ++i) {
-            const PetscReal  *Dr = &b.D[(q * b.Nb + i) * dim];
-            PetscReal        *dp = &Dp[(b.off + i) * dim];
-            const PetscScalar cf = coef[b.off + i];
-            const PetscInt    cc = off[fi] + b.comp[i];
-            for (PetscInt d = 0; d < dim; ++d) {
-              PetscReal s = 0;
-              for (PetscInt e = 0; e < dim; ++e) s += Dr[e] * invJ[e * dim + d];
-              dp[d] = s;
-              grad[cc * dim + d] += s * cf;
-            }
-            val[cc] += b.B[q * b.Nb + i] * cf;
+      // physical derivatives of every scalar basis ∂φ/∂x_d = Σ_e ∂φ/∂ξ_e invJ_ed, then the jets
+      for (const ScalarSet &sc : sets_)
+        for (PetscInt v = 0; v < sc.n; ++v) {
+          const PetscReal *Dr = &sc.D[(q * sc.n + v) * dim];
+          for (PetscInt d = 0; d < dim; ++d) {
+            PetscReal t = 0;
+            for (PetscInt e = 0; e < dim; ++e) t += Dr[e] * invJ[e * dim + d];
+            Dp_[sc.dpOff + v * dim + d] = t;
           }
         }
-      };
-      jets(fields_, coef_, uOff_, Dp_, u_, ux_);
-      jets(aux_, coefA_, aOff_, DpA_, a_, ax_);
+      Jets(q, fields_, coef_, uOff_, ~0u, u_, ux_);
+      Jets(q, aux_, coefA_, aOff_, mod.auxGradients, a_, ax_);
       PetscReal xq[3] = {0, 0, 0};
       for (PetscInt i = 0; i < dim; ++i) {
         xq[i] = v0[i];
@@ -212,10 +237,11 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
           std::fill(f1_.begin(), f1_.end(), 0.0);
           if (mod.f0[fi]) mod.f0[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f0_.data());
           if (mod.f1[fi]) mod.f1[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f1_.data());
+          const ScalarSet &sc = sets_[b.set];
           for (PetscInt i = 0; i < b.Nb; ++i) {
             const PetscInt   ci = b.comp[i];
-            const PetscReal *dp = &Dp_[(b.off + i) * dim];
-            PetscScalar      s  = b.B[q * b.Nb + i] * f0_[ci];
+            const PetscReal *dp = &Dp_[sc.dpOff + b.node[i] * dim];
+            PetscScalar      s  = sc.B[q * sc.n + b.node[i]] * f0_[ci];
             for (PetscInt d = 0; d < dim; ++d) s += dp[d] * f1_[ci * dim + d];
             Fe_[b.off + i] += wq * s;
           }
@@ -226,6 +252,7 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
             PetscPointJac const *gk = mod.g[fi][fj];
             if (!gk[0] && !gk[1] && !gk[2] && !gk[3]) continue;
             const Basis &bI = fields_[fi], &bJ = fields_[fj];
+            const ScalarSet &sI = sets_[bI.set], &sJ = sets_[bJ.set];
             for (PetscInt t = 0; t < 4; ++t) {
               if (!gk[t]) continue;
               std::fill(g_[t].begin(), g_[t].end(), 0.0);
@@ -233,34 +260,39 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
             }
             const PetscScalar *g0 = gk[0] ? g_[0].data() : NULL, *g1 = gk[1] ? g_[1].data() : NULL, *g2 = gk[2] ? g_[2].data() : NULL, *g3 = gk[3] ? g_[3].data() : NULL;
             const PetscInt     NcJ = bJ.Nc, st = 1 + dim;
-            // H[ci][j] = (g0 φ_j + g1·∇φ_j, g2 φ_j + g3 ∇φ_j) for test component ci: the trial side
-            // once per point, so that each entry is one (1 + dim)-term product with the test side
-            for (PetscInt j = 0; j < bJ.Nb; ++j) {
-              const PetscReal Bj = bJ.B[q * bJ.Nb + j], *Dj = &Dp_[(bJ.off + j) * dim];
+            // H[ci][k][j], k = 0: g0 φ_j + g1·∇φ_j, k = 1 + m: (g2 φ_j + g3 ∇φ_j)_m, for test component
+            // ci: the trial side once per point, so that each entry is a (1 + dim)-term product
+            // with the test side, contiguous in j (the compiler vectorises the row update)
+            const PetscInt NbJ = bJ.Nb;
+            for (PetscInt j = 0; j < NbJ; ++j) {
+              const PetscReal Bj = sJ.B[q * sJ.n + bJ.node[j]], *Dj = &Dp_[sJ.dpOff + bJ.node[j] * dim];
               for (PetscInt ci = 0; ci < bI.Nc; ++ci) {
                 const PetscInt idx = ci * NcJ + bJ.comp[j];
-                PetscScalar   *h   = &H_[(ci * bJ.Nb + j) * st];
-                h[0]               = g0 ? g0[idx] * Bj : 0.0;
+                PetscScalar   *h   = &H_[ci * st * NbJ + j];
+                PetscScalar    v0  = g0 ? g0[idx] * Bj : 0.0;
                 if (g1)
-                  for (PetscInt l = 0; l < dim; ++l) h[0] += g1[idx * dim + l] * Dj[l];
+                  for (PetscInt l = 0; l < dim; ++l) v0 += g1[idx * dim + l] * Dj[l];
+                h[0] = v0;
                 for (PetscInt m = 0; m < dim; ++m) {
                   PetscScalar v = g2 ? g2[idx * dim + m] * Bj : 0.0;
                   if (g3)
                     for (PetscInt l = 0; l < dim; ++l) v += g3[(idx * dim + m) * dim + l] * Dj[l];
-                  h[1 + m] = v;
+                  h[(1 + m) * NbJ] = v;
                 }
               }
             }
             for (PetscInt i = 0; i < bI.Nb; ++i) {
-              const PetscReal    Bi = wq * bI.B[q * bI.Nb + i], *Di = &Dp_[(bI.off + i) * dim];
-              const PetscScalar *h  = &H_[bI.comp[i] * bJ.Nb * st];
-              PetscScalar       *row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
-              PetscReal          wDi[3];
-              for (PetscInt m = 0; m < dim; ++m) wDi[m] = wq * Di[m];
-              for (PetscInt j = 0; j < bJ.Nb; ++j, h += st) {
-                PetscScalar v = Bi * h[0];
-                for (PetscInt m = 0; m < dim; ++m) v += wDi[m] * h[1 + m];
-                row[j] += v;
+              const PetscReal    Bi = wq * sI.B[q * sI.n + bI.node[i]], *Di = &Dp_[sI.dpOff + bI.node[i] * dim];
+              const PetscScalar *h  = &H_[bI.comp[i] * st * NbJ];
+              PetscScalar *PETSC_RESTRICT row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
+              if (dim == 2) {
+                const PetscReal d0 = wq * Di[0], d1 = wq * Di[1];
+                const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ;
+                for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j];
+              } else {
+                const PetscReal d0 = wq * Di[0], d1 = wq * Di[1], d2 = wq * Di[2];
+                const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ, *h3 = h + 3 * NbJ;
+                for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j] + d2 * h3[j];
               }
             }
           }

@@ -17,6 +17,7 @@ PetscErrorCode CreateAleNavierStokes(VolumeModule *m)
   m->g[0][1][2] = fluid_g2_wp;
   m->g[1][0][1] = fluid_g1_pw;
   m->scaleConstant = C_BASE;
+  m->auxGradients  = 1u << AUX_D; // the geometry (F = I + ∇d)
   return 0;
 }
 
@@ -27,6 +28,7 @@ PetscErrorCode CreateLinearElasticWall(VolumeModule *m)
   using namespace kernels;
   m->f0[0] = wall_f0_w, m->f1[0] = wall_f1_w;
   m->g[0][0][0] = wall_g0_ww, m->g[0][0][3] = wall_g3_ww;
+  m->auxGradients = 1u << AUX_ETA; // S_s(η_hist)
   return 0;
 }
 

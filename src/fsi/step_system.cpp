@@ -195,8 +195,46 @@ PetscErrorCode StepSystem::SetupCells(Discretization &disc, const Physics &ph, P
 PetscErrorCode StepSystem::SetPiece(size_t i, PetscReal t)
 {
   PetscFunctionBeginUser;
-  if (pieces_[i].map) PetscCall(pieces_[i].map(*disc_));
+  if (pieces_[i].map) PetscCall(WriteStiffnessMap(StiffnessMapOf(i)));
   PetscCall(SetConstants(0.0, t, {{pieces_[i].weight, 1.0}}));
+  PetscFunctionReturn(0);
+}
+
+// The stiffness maps φ_i never change: each is evaluated once (its cell values at the AUX_E
+// offsets) and written from there
+const std::vector<PetscReal> &StepSystem::StiffnessMapOf(size_t i)
+{
+  return mapValues_[i];
+}
+
+PetscErrorCode StepSystem::CacheStiffnessMaps()
+{
+  PetscSection       s;
+  PetscInt           cStart, cEnd;
+  const PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(disc_->dmAux, &s));
+  PetscCall(DMPlexGetHeightStratum(disc_->dmAux, 0, &cStart, &cEnd));
+  eOffsets_.resize(cEnd - cStart);
+  for (PetscInt c = cStart; c < cEnd; ++c) PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &eOffsets_[c - cStart]));
+  mapValues_.assign(pieces_.size(), {});
+  for (size_t i = 0; i < pieces_.size(); ++i) {
+    if (!pieces_[i].map) continue;
+    PetscCall(pieces_[i].map(*disc_));
+    PetscCall(VecGetArrayRead(disc_->auxLoc, &a));
+    for (PetscInt off : eOffsets_) mapValues_[i].push_back(PetscRealPart(a[off]));
+    PetscCall(VecRestoreArrayRead(disc_->auxLoc, &a));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::WriteStiffnessMap(const std::vector<PetscReal> &e)
+{
+  PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetArray(disc_->auxLoc, &a));
+  for (size_t c = 0; c < eOffsets_.size(); ++c) a[eOffsets_[c]] = e[c];
+  PetscCall(VecRestoreArray(disc_->auxLoc, &a));
   PetscFunctionReturn(0);
 }
 
@@ -216,33 +254,14 @@ PetscErrorCode StepSystem::SetCombined(const std::vector<PetscReal> &theta, Pets
 
 PetscErrorCode StepSystem::SetCombinedStiffness(const std::vector<PetscReal> &theta)
 {
-  PetscSection       s;
-  PetscInt           cStart, cEnd;
-  std::vector<PetscReal> e;
+  std::vector<PetscReal> e(eOffsets_.size(), 0.0);
   PetscFunctionBeginUser;
-  PetscCall(DMGetLocalSection(disc_->dmAux, &s));
-  PetscCall(DMPlexGetHeightStratum(disc_->dmAux, 0, &cStart, &cEnd));
-  e.assign(cEnd - cStart, 0.0);
   for (size_t i = 0; i < pieces_.size(); ++i) {
-    const PetscScalar *a;
     if (!pieces_[i].map) continue;
-    PetscCall(pieces_[i].map(*disc_));
-    PetscCall(VecGetArrayRead(disc_->auxLoc, &a));
-    for (PetscInt c = cStart; c < cEnd; ++c) {
-      PetscInt off;
-      PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
-      e[c - cStart] += theta[i] * PetscRealPart(a[off]);
-    }
-    PetscCall(VecRestoreArrayRead(disc_->auxLoc, &a));
+    const std::vector<PetscReal> &phi = StiffnessMapOf(i);
+    for (size_t c = 0; c < e.size(); ++c) e[c] += theta[i] * phi[c];
   }
-  PetscScalar *a;
-  PetscCall(VecGetArray(disc_->auxLoc, &a));
-  for (PetscInt c = cStart; c < cEnd; ++c) {
-    PetscInt off;
-    PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &off));
-    a[off] = e[c - cStart];
-  }
-  PetscCall(VecRestoreArray(disc_->auxLoc, &a));
+  PetscCall(WriteStiffnessMap(e));
   PetscFunctionReturn(0);
 }
 
@@ -339,6 +358,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
       PetscCheck(pieces_[i].map || pieces_[j].weight != pieces_[i].weight, PETSC_COMM_SELF, PETSC_ERR_PLIB, "two parameters share the kernel weight %d", pieces_[i].weight);
   }
   PetscCall(SetupCommon(disc, ph));
+  PetscCall(CacheStiffnessMaps());
   // DMCreateMatrix fills the closure-based pattern with zeros: the pieces share it exactly.
   Mi_.resize(pieces_.size());
   ri_.resize(pieces_.size());

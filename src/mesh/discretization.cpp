@@ -5,6 +5,8 @@
 #include "ifsi/kernels/fsi.hpp"
 
 #include <petscsf.h>
+#include <map>
+#include <tuple>
 #include <vector>
 
 namespace ifsi {
@@ -163,28 +165,44 @@ PetscErrorCode AddWallPressureConstraint(DM dm, const std::vector<PetscInt> &flu
 
 PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo)
 {
+  // the offset pairs of a (section, field) → (section, field) copy, built once: the copies of
+  // every step's aux loading are then a gather (sections never change; PetscObject ids are never
+  // reused, so a key cannot meet another section at the same address)
+  using Key = std::tuple<PetscObjectId, PetscInt, PetscObjectId, PetscInt>;
+  static std::map<Key, std::pair<std::vector<PetscInt>, std::vector<PetscInt>>> cache;
   PetscSection       sf, st;
+  PetscObjectId      idf, idt;
   const PetscScalar *a;
   PetscScalar       *b;
-  PetscInt           pStart, pEnd;
   PetscFunctionBeginUser;
   PetscCall(DMGetLocalSection(dmFrom, &sf));
   PetscCall(DMGetLocalSection(dmTo, &st));
-  PetscCall(PetscSectionGetChart(st, &pStart, &pEnd));
+  PetscCall(PetscObjectGetId((PetscObject)sf, &idf));
+  PetscCall(PetscObjectGetId((PetscObject)st, &idt));
+  const Key key{idf, fFrom, idt, fTo};
+  auto      it = cache.find(key);
+  if (it == cache.end()) {
+    std::vector<PetscInt> src, dst;
+    PetscInt              pStart, pEnd;
+    PetscCall(PetscSectionGetChart(st, &pStart, &pEnd));
+    for (PetscInt p = pStart; p < pEnd; ++p) {
+      PetscInt dt, df, ot, of;
+      PetscCall(PetscSectionGetFieldDof(st, p, fTo, &dt));
+      if (!dt) continue;
+      PetscCall(PetscSectionGetFieldDof(sf, p, fFrom, &df));
+      PetscCheck(df >= dt, PETSC_COMM_SELF, PETSC_ERR_ARG_INCOMP, "field copy: point %d has %d < %d dofs", (int)p, (int)df, (int)dt);
+      PetscCall(PetscSectionGetFieldOffset(st, p, fTo, &ot));
+      PetscCall(PetscSectionGetFieldOffset(sf, p, fFrom, &of));
+      for (PetscInt d = 0; d < dt; ++d) src.push_back(of + d), dst.push_back(ot + d);
+    }
+    it = cache.emplace(key, std::make_pair(std::move(src), std::move(dst))).first;
+  }
+  const std::vector<PetscInt> &src = it->second.first, &dst = it->second.second;
   PetscCall(VecGetArrayRead(from, &a));
   PetscCall(VecGetArray(to, &b));
-  for (PetscInt p = pStart; p < pEnd; ++p) {
-    PetscInt dt, df, ot, of;
-    PetscCall(PetscSectionGetFieldDof(st, p, fTo, &dt));
-    if (!dt) continue;
-    PetscCall(PetscSectionGetFieldDof(sf, p, fFrom, &df));
-    PetscCheck(df >= dt, PETSC_COMM_SELF, PETSC_ERR_ARG_INCOMP, "field copy: point %d has %d < %d dofs", (int)p, (int)df, (int)dt);
-    PetscCall(PetscSectionGetFieldOffset(st, p, fTo, &ot));
-    PetscCall(PetscSectionGetFieldOffset(sf, p, fFrom, &of));
-    for (PetscInt d = 0; d < dt; ++d) b[ot + d] = a[of + d];
-  }
-  PetscCall(VecRestoreArrayRead(from, &a));
+  for (size_t i = 0; i < src.size(); ++i) b[dst[i]] = a[src[i]];
   PetscCall(VecRestoreArray(to, &b));
+  PetscCall(VecRestoreArrayRead(from, &a));
   PetscFunctionReturn(0);
 }
 
