@@ -1,6 +1,7 @@
 #include "ifsi/estimate.hpp"
 
 #include "estimate_internal.hpp"
+#include "ifsi/progress.hpp"
 
 #include "../diagnose/statistics.hpp"
 
@@ -555,6 +556,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
 
   std::vector<PetscReal>     theta(nTheta, eo.E0);
+  Progress                   progress(N);
   for (PetscInt n = 0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
     PetscCall(st.LoadAux(disc, n));
@@ -694,8 +696,8 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         est << nTheta << " parameters in [" << std::scientific << *mm.first << ", " << *mm.second << "]";
       }
       if (eo.morozovTau > 0) est << "  (Morozov: weight x " << std::setprecision(3) << scale << ", 2J/n_obs = " << 2 * prob.lastJ / PetscMax(1, nObs) << ")";
-      PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
-                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason]));
+      PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
+                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason], progress.Eta(n + 1).c_str()));
     }
     if (n == 0) {
       PetscCall(CheckUnusedOptions(comm));

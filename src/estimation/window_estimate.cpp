@@ -2,6 +2,7 @@
 // measurement instants, fitted by projected Gauss–Newton on the window's least-squares problem
 // (window_problem.hpp: misfit, gradient and Gauss–Newton matrix from forward sensitivities).
 #include "window_problem.hpp"
+#include "ifsi/progress.hpp"
 
 #include <cmath>
 #include <iomanip>
@@ -265,6 +266,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
   std::vector<PetscReal> theta(m, eo.E0);
   PetscInt               n0 = 0;
+  Progress               progress(instants.empty() ? 0 : instants.rbegin()->first); // in steps
   for (const auto &kv : instants) {
     const PetscInt  n1 = kv.first, k = kv.second.k;
     const bool      first = records.empty();
@@ -314,8 +316,8 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
-    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)gnorm, (int)its,
-                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), TaoConvergedReasons[reason]));
+    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)gnorm, (int)its,
+                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), TaoConvergedReasons[reason], progress.Eta(n1).c_str()));
     n0 = n1;
   }
   PetscCall(TaoDestroy(&tao));

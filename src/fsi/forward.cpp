@@ -8,6 +8,7 @@
 #include "ifsi/mesh.hpp"
 #include "ifsi/observation.hpp"
 #include "ifsi/output.hpp"
+#include "ifsi/progress.hpp"
 #include "ifsi/step_system.hpp"
 
 #include <sys/stat.h>
@@ -108,6 +109,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
+  Progress progress(N - n0);
   for (PetscInt n = n0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
     PetscCall(st.LoadAux(disc, n)); // aux state at t^n
@@ -140,7 +142,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     }
     PetscReal etaMax;
     PetscCall(VecNorm(st.eta, NORM_INFINITY, &etaMax));
-    PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax));
+    PetscCall(PetscPrintf(comm, "step %4d  t = %.5f  ksp its %d  rel. residual %.2e  max|eta| = %.4e  %s\n", (int)(n + 1), (double)tNext, (int)sys.lastIterations(), (double)sys.lastRelResidual(), (double)etaMax, progress.Eta(n + 1 - n0).c_str()));
     if (ro.fields && ((n + 1) % ro.every == 0 || n + 1 == N)) PetscCall(fw.Write(n + 1, tNext, st.wLoc, st.etaLoc, st.dLoc));
     // restart point: state + observations so far (the result replaces earlier ones only at the end)
     const bool stopHere = ro.maxSteps > 0 && n + 1 - n0 == ro.maxSteps && n + 1 < N;
