@@ -2,6 +2,7 @@
 """2D bifurcation (paper §5.2, ν = 0.49): the forward run on 2 ranks is stable, writes
 observations and fields, and respects the geometry's mirror symmetry about y = 0."""
 import os
+import re
 
 import numpy as np
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
@@ -9,7 +10,7 @@ from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface,
 out = outdir("bif")
 _, so, _ = run(["-options_file", f"{OPTIONS}/bifurcation2d.opts", "-mesh", f"{MESHES}/bifurcation2d.geo",
                 "-output_dir", out], ranks=2)
-etamax = [float(l.split()[-1]) for l in so.splitlines() if l.startswith("step")]
+etamax = [float(m) for m in re.findall(r"^step\s+\d+\s.*max\|eta\| = (\S+)", so, re.M)]
 print("max|eta| per step:", " ".join(f"{e:.2e}" for e in etamax))
 check(len(etamax) == 10 and max(etamax) < 0.03, "stable: max|eta| stays of order P R^2(1-nu^2)/(E h) = 1.1e-2")
 check(all(os.path.exists(f"{out}/{f}") for f in ("interface.h5", "fields.h5", "fields.xmf")), "observations, fields and XDMF written")

@@ -60,6 +60,9 @@ PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir);
 
 // KSP with the project's default direct solver (preonly + LU from MUMPS), prefix, options applied
 PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp);
+// Memory MUMPS used in its last factorisation of ksp's operator, in MB: the largest rank's and
+// the sum over ranks (INFOG(21), INFOG(22)); -1 when the PC is not a MUMPS factorisation.
+PetscErrorCode DirectSolverMemory(KSP ksp, PetscReal *maxMB, PetscReal *sumMB);
 
 // Error if the options database holds an option that nothing queried (a typo must not be ignored).
 PetscErrorCode CheckUnusedOptions(MPI_Comm comm);

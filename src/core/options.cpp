@@ -98,6 +98,28 @@ PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode DirectSolverMemory(KSP ksp, PetscReal *maxMB, PetscReal *sumMB)
+{
+  PC            pc;
+  Mat           F;
+  MatSolverType type;
+  PetscBool     lu, mumps;
+  PetscFunctionBeginUser;
+  *maxMB = *sumMB = -1;
+  PetscCall(KSPGetPC(ksp, &pc));
+  PetscCall(PetscObjectTypeCompareAny((PetscObject)pc, &lu, PCLU, PCCHOLESKY, ""));
+  if (!lu) PetscFunctionReturn(0);
+  PetscCall(PCFactorGetMatSolverType(pc, &type));
+  PetscCall(PetscStrcmp(type, MATSOLVERMUMPS, &mumps));
+  if (!mumps) PetscFunctionReturn(0);
+  PetscCall(PCFactorGetMatrix(pc, &F));
+  PetscInt a, b;
+  PetscCall(MatMumpsGetInfog(F, 21, &a));
+  PetscCall(MatMumpsGetInfog(F, 22, &b));
+  *maxMB = (PetscReal)a, *sumMB = (PetscReal)b;
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode CheckUnusedOptions(MPI_Comm comm)
 {
   PetscInt  n;

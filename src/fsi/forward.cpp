@@ -129,6 +129,9 @@ PetscErrorCode RunForward(MPI_Comm comm)
       // every option has been queried once the first step is solved (solver options are read at
       // the first factorisation): unused ones are typos and stop the run before anything is written
       PetscCall(CheckUnusedOptions(comm));
+      PetscReal mx, sum;
+      PetscCall(DirectSolverMemory(sys.ksp(), &mx, &sum));
+      if (sum >= 0) PetscCall(PetscPrintf(comm, "ifsi forward: MUMPS factorisation memory %.0f MB in all ranks (largest rank %.0f MB)\n", (double)sum, (double)mx));
       PetscCall(MakeOutputDirectory(comm, ro.dir));
       if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
     }
