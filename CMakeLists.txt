@@ -37,9 +37,9 @@ add_library(ifsi_core
   src/mesh/mesh.cpp
   src/mesh/discretization.cpp
   src/mesh/boundary.cpp
+  src/mesh/cell_assembler.cpp
   src/mesh/ale.cpp
   src/fsi/physics_modules.cpp
-  src/fsi/cell_assembler.cpp
   src/fsi/step_system.cpp
   src/fsi/effects.cpp
   src/fsi/parameterization.cpp

@@ -15,8 +15,11 @@ public:
   PetscErrorCode Setup(Discretization &disc);
   // d = Ext(η); both are global vectors on disc.dmVec
   PetscErrorCode Extend(Vec eta, Vec d);
+  // the cell assembler's operator against PetscFE's (relative Frobenius difference; a test aid)
+  PetscErrorCode AssemblyDifference(Discretization &disc, PetscReal *rel);
 
 private:
+  PetscErrorCode        AssembleLaplacian(Discretization &disc, Vec xLoc, Mat A, bool reference);
   MatHandle             A0_, A_;
   KSPHandle             ksp_;
   VecHandle             b_;

@@ -1,5 +1,6 @@
 #pragma once
-// Volume terms of the step system, assembled by our own element loop (docs/theory.md §2.4):
+// Volume terms of a PetscFE problem (the FSI step, the ALE extension), assembled by our own
+// element loop (docs/theory.md §3, "Assembly approach"):
 // PETSc's tabulation of each field's PetscFE at its own quadrature (so the dof order and the
 // integration rule are PETSc's), the closure indices, local offsets and affine cell geometry
 // cached once, every solution and auxiliary field evaluated once per point, the region's module
@@ -7,17 +8,38 @@
 // Lagrange basis function has one nonzero component, and the Jacobian and residual in one pass.
 // The PetscFE path (DMPlexSNESComputeJacobianFEM/ResidualFEM with the χ-dispatching kernels) is
 // the reference it is tested against (-check_assembly).
-#include "ifsi/discretization.hpp"
-#include "ifsi/physics_modules.hpp"
+#include <petscdmplex.h>
+#include <petscds.h>
 
+#include <string>
 #include <vector>
 
 namespace ifsi {
 
+// The pointwise volume kernels of one region, in PETSc's kernel signatures.
+struct VolumeModule {
+  std::string    name;
+  // residual per test field f (0: w, 1: p): f0[f], f1[f] (NULL = no term)
+  PetscPointFunc f0[2] = {nullptr, nullptr}, f1[2] = {nullptr, nullptr};
+  // Jacobian per (test, trial) pair and kind g0..g3 (NULL = no term)
+  PetscPointJac  g[2][2][4] = {};
+  // every term of the module is proportional to this kernel constant (−1: none), so that the
+  // assembler skips the region when it is zero (the pieces M_i, r_i of a wall parameter)
+  PetscInt       scaleConstant = -1;
+  // the auxiliary fields whose gradients the kernels read (bit f for field f): the assembler
+  // evaluates only these (PETSc's path evaluates all; the reference test compares the two)
+  unsigned       auxGradients = ~0u;
+};
+
+
+// -assembly fast|petscfe: the cell assembler (default) or PETSc's PetscFE path (the reference)
+PetscErrorCode ReadAssemblyKind(MPI_Comm comm, bool *reference);
+
 class CellAssembler {
 public:
-  // The fluid cells get module `fluidModel`, the wall cells `wallModel`.
-  PetscErrorCode Setup(const Discretization &disc, const std::string &fluidModel, const std::string &wallModel);
+  // dm's fields (at most two) with the auxiliary fields of dmAux (its local vector is given to
+  // Assemble); cell c (local, from the first cell) gets modules[moduleOf[c]].
+  PetscErrorCode Setup(DM dm, DM dmAux, std::vector<VolumeModule> modules, std::vector<PetscInt> moduleOf);
   // J += volume Jacobian and fLoc += volume residual at the local state xLoc (with its boundary
   // values), the local aux vector auxLoc and the kernel constants c; either J or fLoc may be NULL.
   // J is not assembled (MatAssembly is the caller's, after the boundary terms).

@@ -120,8 +120,12 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscCall(PetscPrintf(comm, "step %4d  residual/Jacobian consistency %.3e\n", (int)(n + 1), (double)err));
     }
     if (checkAsm) {
-      PetscReal em, ev;
+      PetscReal em, ev, ea;
       PetscCall(sys.AssemblyDifference(&em, &ev));
+      if (n == n0) {
+        PetscCall(ale.AssemblyDifference(disc, &ea));
+        em = PetscMax(em, ea); // the ALE operator (assembled once) among the matrices
+      }
       PetscCall(PetscPrintf(comm, "step %4d  assembly cell/petscfe relative difference: matrices %.3e  vectors %.3e\n", (int)(n + 1), (double)em, (double)ev));
     }
     PetscCall(sys.Solve(theta, st.w));

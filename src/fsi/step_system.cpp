@@ -2,6 +2,7 @@
 
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/log.hpp"
+#include "ifsi/physics_modules.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -113,18 +114,28 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   disc_ = &disc;
   ph_   = ph;
   {
-    const char *kinds[] = {"fast", "petscfe"};
-    PetscInt    kind    = referenceAssembly_ ? 1 : 0;
-    char        fluid[64] = "ale_navier_stokes", wall[64] = "linear_elastic";
+    char fluid[64] = "ale_navier_stokes", wall[64] = "linear_elastic";
+    PetscCall(ReadAssemblyKind(PetscObjectComm((PetscObject)disc.dm.get()), &referenceAssembly_));
     PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step assembly", "ifsi");
-    PetscCall(PetscOptionsEList("-assembly", "volume terms: the cell assembler (fast) or PetscFE's (petscfe, the reference)", "", kinds, 2, kinds[kind], &kind, NULL));
     PetscCall(PetscOptionsString("-fluid_model", "physics module of the fluid cells", "", fluid, fluid, sizeof(fluid), NULL));
     PetscCall(PetscOptionsString("-wall_model", "physics module of the wall cells", "", wall, wall, sizeof(wall), NULL));
     PetscOptionsEnd();
-    referenceAssembly_ = kind == 1;
     PetscCheck(!referenceAssembly_ || (std::string(fluid) == "ale_navier_stokes" && std::string(wall) == "linear_elastic"), PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT,
                "-assembly petscfe has the default modules only (ale_navier_stokes, linear_elastic)");
-    PetscCall(cells_.Setup(disc, fluid, wall));
+    std::vector<VolumeModule> modules(2);
+    std::vector<PetscInt>     moduleOf;
+    PetscInt                  cStart, cEnd;
+    PetscCall(GetVolumeModule(PetscObjectComm((PetscObject)disc.dm.get()), fluid, &modules[0]));
+    PetscCall(GetVolumeModule(PetscObjectComm((PetscObject)disc.dm.get()), wall, &modules[1]));
+    PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      PetscInt vf, vw;
+      PetscCall(DMLabelGetValue(disc.fluid.label, c, &vf));
+      PetscCall(DMLabelGetValue(disc.wall.label, c, &vw));
+      PetscCheck(vf == disc.fluid.value || vw == disc.wall.value, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is in neither the fluid nor the wall group", (int)c);
+      moduleOf.push_back(vf == disc.fluid.value ? 0 : 1);
+    }
+    PetscCall(cells_.Setup(disc.dm, disc.dmAux, std::move(modules), std::move(moduleOf)));
   }
   PetscCall(GetLogStages(&log_));
   PetscCall(DMCreateMatrix(disc.dm, M0_.out()));

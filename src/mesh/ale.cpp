@@ -1,5 +1,6 @@
 #include "ifsi/ale.hpp"
 
+#include "ifsi/cell_assembler.hpp"
 #include "ifsi/log.hpp"
 #include "ifsi/kernels/fsi.hpp"
 
@@ -38,6 +39,50 @@ PetscErrorCode RowsFromMask(DM dm, Vec maskLoc, std::vector<PetscInt> &rows, con
 
 } // namespace
 
+// The harmonic extension's operator (χ_f ∇d : ∇v on the reference mesh), assembled by the cell
+// assembler with its one module, or by PetscFE's path (reference = true)
+PetscErrorCode AleExtension::AssembleLaplacian(Discretization &disc, Vec xLoc, Mat A, bool reference)
+{
+  PetscFunctionBeginUser;
+  PetscCall(MatZeroEntries(A));
+  if (reference) {
+    PetscCall(DMPlexSNESComputeJacobianFEM(disc.dmVec, xLoc, A, A, NULL));
+    PetscFunctionReturn(0);
+  }
+  VolumeModule m;
+  PetscInt     cStart, cEnd;
+  m.name        = "ale_harmonic";
+  m.f1[0]       = kernels::f1_ext;
+  m.g[0][0][3]  = kernels::g3_ext;
+  m.auxGradients = 0;
+  PetscCall(DMPlexGetHeightStratum(disc.dmVec, 0, &cStart, &cEnd));
+  CellAssembler ca;
+  PetscCall(ca.Setup(disc.dmVec, disc.dmExtAux, {m}, std::vector<PetscInt>(cEnd - cStart, 0)));
+  PetscCall(ca.Assemble(xLoc, disc.extAuxLoc, 0, NULL, A, NULL));
+  PetscCall(MatAssemblyBegin(A, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(A, MAT_FINAL_ASSEMBLY));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode AleExtension::AssemblyDifference(Discretization &disc, PetscReal *rel)
+{
+  MatHandle A, B;
+  VecHandle xLoc;
+  PetscReal nd, nr;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateLocalVector(disc.dmVec, xLoc.out()));
+  PetscCall(VecZeroEntries(xLoc));
+  PetscCall(MatDuplicate(A0_, MAT_DO_NOT_COPY_VALUES, A.out()));
+  PetscCall(MatDuplicate(A0_, MAT_DO_NOT_COPY_VALUES, B.out()));
+  PetscCall(AssembleLaplacian(disc, xLoc, A, false));
+  PetscCall(AssembleLaplacian(disc, xLoc, B, true));
+  PetscCall(MatNorm(B, NORM_FROBENIUS, &nr));
+  PetscCall(MatAXPY(A, -1.0, B, SAME_NONZERO_PATTERN));
+  PetscCall(MatNorm(A, NORM_FROBENIUS, &nd));
+  *rel = nr > 0 ? nd / nr : nd;
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode AleExtension::Setup(Discretization &disc)
 {
   DM        dm = disc.dmVec;
@@ -47,7 +92,9 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
   PetscCall(DMCreateMatrix(dm, A0_.out()));
   PetscCall(DMCreateLocalVector(dm, xLoc.out()));
   PetscCall(VecZeroEntries(xLoc));
-  PetscCall(DMPlexSNESComputeJacobianFEM(dm, xLoc, A0_, A0_, NULL));
+  bool reference;
+  PetscCall(ReadAssemblyKind(PetscObjectComm((PetscObject)dm), &reference));
+  PetscCall(AssembleLaplacian(disc, xLoc, A0_, reference));
   PetscCall(MatCreateVecs(A0_, NULL, b_.out()));
 
   PetscCall(RowsFromMask(dm, disc.wallMaskLoc, wallRows_, nullptr));

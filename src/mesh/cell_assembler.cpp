@@ -1,5 +1,7 @@
 #include "ifsi/cell_assembler.hpp"
 
+#include "ifsi/petsc_handle.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -37,6 +39,18 @@ PetscErrorCode IndexVector(DM dm, Vec *v)
 }
 
 } // namespace
+
+PetscErrorCode ReadAssemblyKind(MPI_Comm comm, bool *reference)
+{
+  const char *kinds[] = {"fast", "petscfe"};
+  PetscInt    kind    = 0;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, NULL, "Assembly", "ifsi");
+  PetscCall(PetscOptionsEList("-assembly", "volume terms: the cell assembler (fast) or PetscFE's (petscfe, the reference)", "", kinds, 2, kinds[kind], &kind, NULL));
+  PetscOptionsEnd();
+  *reference = kind == 1;
+  PetscFunctionReturn(0);
+}
 
 PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out)
 {
@@ -110,21 +124,19 @@ void CellAssembler::Jets(PetscInt q, const std::vector<Basis> &bases, const std:
   }
 }
 
-PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::string &fluidModel, const std::string &wallModel)
+PetscErrorCode CellAssembler::Setup(DM dm, DM dmAux, std::vector<VolumeModule> modules, std::vector<PetscInt> moduleOf)
 {
-  MPI_Comm        comm = PetscObjectComm((PetscObject)disc.dm.get());
-  DM              dm = disc.dm, dmAux = disc.dmAux;
+  MPI_Comm        comm = PetscObjectComm((PetscObject)dm);
   PetscDS         ds, dsAux;
   PetscFE         fe;
   PetscQuadrature quad;
   const PetscReal *pts, *wts;
   PetscInt        qdim, cStart, cEnd, Nf, NfAux;
   PetscFunctionBeginUser;
-  modules_.resize(2);
+  modules_ = std::move(modules);
+  module_  = std::move(moduleOf);
   sets_.clear();
-  PetscCall(GetVolumeModule(comm, fluidModel, &modules_[0]));
-  PetscCall(GetVolumeModule(comm, wallModel, &modules_[1]));
-  dim_ = disc.dim;
+  PetscCall(DMGetDimension(dm, &dim_));
   PetscCall(DMGetDS(dm, &ds));
   PetscCall(DMGetDS(dmAux, &dsAux));
   PetscCall(PetscDSGetDiscretization(ds, 0, (PetscObject *)&fe));
@@ -135,7 +147,7 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
   PetscCall(TabulateFields(dsAux, aux_));
   PetscCall(PetscDSGetNumFields(ds, &Nf));
   PetscCall(PetscDSGetNumFields(dsAux, &NfAux));
-  PetscCheck(Nf == 2, comm, PETSC_ERR_SUP, "the cell assembler expects the fields (w, p)");
+  PetscCheck(Nf <= 2, comm, PETSC_ERR_SUP, "the cell assembler handles at most two fields");
   PetscCall(PetscDSGetTotalDimension(ds, &totDim_));
   PetscCall(PetscDSGetTotalDimension(dsAux, &totDimAux_));
   {
@@ -150,8 +162,10 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
   // per-cell caches
   PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
   const PetscInt nc = cEnd - cStart;
-  geomSize_         = dim_ + 2 * dim_ * dim_ + 1;
-  module_.resize(nc), lidx_.resize(nc * totDim_), gidx_.resize(nc * totDim_), aidx_.resize(nc * totDimAux_), geom_.resize(nc * geomSize_);
+  PetscCheck((PetscInt)module_.size() == nc, PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "%d module indices for %d cells", (int)module_.size(), (int)nc);
+  for (PetscInt m : module_) PetscCheck(m >= 0 && m < (PetscInt)modules_.size(), PETSC_COMM_SELF, PETSC_ERR_ARG_OUTOFRANGE, "module index %d of %d", (int)m, (int)modules_.size());
+  geomSize_ = dim_ + 2 * dim_ * dim_ + 1;
+  lidx_.resize(nc * totDim_), gidx_.resize(nc * totDim_), aidx_.resize(nc * totDimAux_), geom_.resize(nc * geomSize_);
   {
     VecHandle    idx, idxAux;
     PetscSection s, gs;
@@ -161,11 +175,7 @@ PetscErrorCode CellAssembler::Setup(const Discretization &disc, const std::strin
     PetscCall(DMGetGlobalSection(dm, &gs));
     for (PetscInt c = cStart; c < cEnd; ++c) {
       const PetscInt k = c - cStart;
-      PetscInt       vf, vw, n, *gi = NULL;
-      PetscCall(DMLabelGetValue(disc.fluid.label, c, &vf));
-      PetscCall(DMLabelGetValue(disc.wall.label, c, &vw));
-      PetscCheck(vf == disc.fluid.value || vw == disc.wall.value, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is in neither the fluid nor the wall group", (int)c);
-      module_[k] = vf == disc.fluid.value ? 0 : 1;
+      PetscInt       n, *gi = NULL;
       PetscCall(ClosureOffsets(dm, idx, c, totDim_, &lidx_[k * totDim_]));
       PetscCall(ClosureOffsets(dmAux, idxAux, c, totDimAux_, &aidx_[k * totDimAux_]));
       PetscCall(DMPlexGetClosureIndices(dm, s, gs, c, PETSC_TRUE, &n, &gi, NULL, NULL));
