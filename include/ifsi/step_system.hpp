@@ -93,9 +93,9 @@ private:
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
   PetscErrorCode CacheStiffnessMaps();                                      // φ_i at the AUX_E offsets, once
-  const std::vector<PetscReal> &StiffnessMapOf(size_t i);
   PetscErrorCode WriteStiffnessMap(const std::vector<PetscReal> &e);       // the AUX_E field := e
   PetscErrorCode SetupCommon(Discretization &disc, const Physics &ph);
+  PetscErrorCode SetupCellAssembler(Discretization &disc);
   // flux pieces: the boundary's velocity dofs into the pattern of M0; b on the current geometry; M_i = b bᵀ
   struct Flux {
     std::vector<PetscInt> dofs;  // global velocity dofs of the boundary's closure (all ranks, sorted)

@@ -108,35 +108,42 @@ PetscErrorCode StepSystem::ComputeJacobian(Mat J) { return AssembleTerms(J, NULL
 
 PetscErrorCode StepSystem::ComputeResidual(Vec r) { return AssembleTerms(NULL, r, referenceAssembly_); }
 
+// The cell assembler with the modules of -fluid_model and -wall_model on the fluid and wall cells
+PetscErrorCode StepSystem::SetupCellAssembler(Discretization &disc)
+{
+  MPI_Comm                  comm     = PetscObjectComm((PetscObject)disc.dm.get());
+  char                      fluid[64] = "ale_navier_stokes", wall[64] = "linear_elastic";
+  std::vector<VolumeModule> modules(2);
+  std::vector<PetscInt>     moduleOf;
+  PetscInt                  cStart, cEnd;
+  PetscFunctionBeginUser;
+  PetscCall(ReadAssemblyKind(comm, &referenceAssembly_));
+  PetscOptionsBegin(comm, NULL, "Step assembly", "ifsi");
+  PetscCall(PetscOptionsString("-fluid_model", "physics module of the fluid cells", "", fluid, fluid, sizeof(fluid), NULL));
+  PetscCall(PetscOptionsString("-wall_model", "physics module of the wall cells", "", wall, wall, sizeof(wall), NULL));
+  PetscOptionsEnd();
+  PetscCheck(!referenceAssembly_ || (std::string(fluid) == "ale_navier_stokes" && std::string(wall) == "linear_elastic"), comm, PETSC_ERR_USER_INPUT,
+             "-assembly petscfe has the default modules only (ale_navier_stokes, linear_elastic)");
+  PetscCall(GetVolumeModule(comm, fluid, &modules[0]));
+  PetscCall(GetVolumeModule(comm, wall, &modules[1]));
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscInt vf, vw;
+    PetscCall(DMLabelGetValue(disc.fluid.label, c, &vf));
+    PetscCall(DMLabelGetValue(disc.wall.label, c, &vw));
+    PetscCheck(vf == disc.fluid.value || vw == disc.wall.value, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is in neither the fluid nor the wall group", (int)c);
+    moduleOf.push_back(vf == disc.fluid.value ? 0 : 1);
+  }
+  PetscCall(cells_.Setup(disc.dm, disc.dmAux, std::move(modules), std::move(moduleOf)));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
 {
   PetscFunctionBeginUser;
   disc_ = &disc;
   ph_   = ph;
-  {
-    char fluid[64] = "ale_navier_stokes", wall[64] = "linear_elastic";
-    PetscCall(ReadAssemblyKind(PetscObjectComm((PetscObject)disc.dm.get()), &referenceAssembly_));
-    PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step assembly", "ifsi");
-    PetscCall(PetscOptionsString("-fluid_model", "physics module of the fluid cells", "", fluid, fluid, sizeof(fluid), NULL));
-    PetscCall(PetscOptionsString("-wall_model", "physics module of the wall cells", "", wall, wall, sizeof(wall), NULL));
-    PetscOptionsEnd();
-    PetscCheck(!referenceAssembly_ || (std::string(fluid) == "ale_navier_stokes" && std::string(wall) == "linear_elastic"), PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT,
-               "-assembly petscfe has the default modules only (ale_navier_stokes, linear_elastic)");
-    std::vector<VolumeModule> modules(2);
-    std::vector<PetscInt>     moduleOf;
-    PetscInt                  cStart, cEnd;
-    PetscCall(GetVolumeModule(PetscObjectComm((PetscObject)disc.dm.get()), fluid, &modules[0]));
-    PetscCall(GetVolumeModule(PetscObjectComm((PetscObject)disc.dm.get()), wall, &modules[1]));
-    PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
-    for (PetscInt c = cStart; c < cEnd; ++c) {
-      PetscInt vf, vw;
-      PetscCall(DMLabelGetValue(disc.fluid.label, c, &vf));
-      PetscCall(DMLabelGetValue(disc.wall.label, c, &vw));
-      PetscCheck(vf == disc.fluid.value || vw == disc.wall.value, PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "cell %d is in neither the fluid nor the wall group", (int)c);
-      moduleOf.push_back(vf == disc.fluid.value ? 0 : 1);
-    }
-    PetscCall(cells_.Setup(disc.dm, disc.dmAux, std::move(modules), std::move(moduleOf)));
-  }
+  PetscCall(SetupCellAssembler(disc));
   PetscCall(GetLogStages(&log_));
   PetscCall(DMCreateMatrix(disc.dm, M0_.out()));
   flux_.resize(pieces_.size());
@@ -206,18 +213,13 @@ PetscErrorCode StepSystem::SetupCells(Discretization &disc, const Physics &ph, P
 PetscErrorCode StepSystem::SetPiece(size_t i, PetscReal t)
 {
   PetscFunctionBeginUser;
-  if (pieces_[i].map) PetscCall(WriteStiffnessMap(StiffnessMapOf(i)));
+  if (pieces_[i].map) PetscCall(WriteStiffnessMap(mapValues_[i]));
   PetscCall(SetConstants(0.0, t, {{pieces_[i].weight, 1.0}}));
   PetscFunctionReturn(0);
 }
 
 // The stiffness maps φ_i never change: each is evaluated once (its cell values at the AUX_E
 // offsets) and written from there
-const std::vector<PetscReal> &StepSystem::StiffnessMapOf(size_t i)
-{
-  return mapValues_[i];
-}
-
 PetscErrorCode StepSystem::CacheStiffnessMaps()
 {
   PetscSection       s;
@@ -269,7 +271,7 @@ PetscErrorCode StepSystem::SetCombinedStiffness(const std::vector<PetscReal> &th
   PetscFunctionBeginUser;
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (!pieces_[i].map) continue;
-    const std::vector<PetscReal> &phi = StiffnessMapOf(i);
+    const std::vector<PetscReal> &phi = mapValues_[i];
     for (size_t c = 0; c < e.size(); ++c) e[c] += theta[i] * phi[c];
   }
   PetscCall(WriteStiffnessMap(e));
