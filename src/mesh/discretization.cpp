@@ -40,7 +40,7 @@ PetscErrorCode CreateFE(DM dm, PetscInt Nc, PetscInt degree, PetscInt qorder, co
 // degree d(p − 1)): 6 in 2D (12 points), 7 in 3D (31 points). PETSc's Lagrange default for this
 // order (-quadrature_degree -1) is the Stroud conical rule with 2p + 1 points per direction (25 on a
 // triangle, 125 on a tetrahedron); on the shipped pipe and tube the two give the same wall motion
-// to 3e-11 and 2e-13 (docs/theory.md §2.4).
+// to 3e-11 and 2e-13 (docs/theory.md §3, "Cell quadrature").
 PetscErrorCode SetCellQuadrature(MPI_Comm comm, PetscInt dim, PetscInt p, PetscFE fe)
 {
   PetscInt        k = 2 * p + dim * (p - 1);

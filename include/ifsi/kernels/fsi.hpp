@@ -119,7 +119,7 @@ inline void WallFactors(const PetscScalar c[], PetscReal *a, PetscReal *b)
 
 // The volume kernels come in two region modules (src/fsi/physics_modules.cpp registers them by
 // name): the ALE Navier–Stokes fluid (fluid_*: every term ∝ C_BASE) and the thick linear-elastic
-// wall (wall_*). The fast cell assembler (src/fsi/cell_assembler.cpp) calls each region's set on
+// wall (wall_*). The cell assembler (src/mesh/cell_assembler.cpp) calls each region's set on
 // its own cells; the PetscFE reference path registers the χ-dispatching kernels at the end of
 // this block, which call the same functions.
 
