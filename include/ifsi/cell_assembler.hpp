@@ -35,6 +35,10 @@ struct VolumeModule {
 // -assembly fast|petscfe: the cell assembler (default) or PETSc's PetscFE path (the reference)
 PetscErrorCode ReadAssemblyKind(MPI_Comm comm, bool *reference);
 
+// ‖A − B‖_F / ‖B‖_F for two matrices of one pattern (A is overwritten with A − B): how far the
+// cell assembler's matrix A is from the reference B
+PetscErrorCode RelativeDifference(Mat A, Mat B, PetscReal *rel);
+
 class CellAssembler {
 public:
   // dm's fields (at most two) with the auxiliary fields of dmAux (its local vector is given to
@@ -59,6 +63,9 @@ private:
     PetscInt               dpOff = 0; // its physical derivatives in Dp_
   };
   PetscErrorCode TabulateFields(PetscDS ds, std::vector<Basis> &out);
+  // Fe_, Ke_ += the contributions of point q (weight wq) of the cell whose jets are loaded
+  void AddResidualAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[]);
+  void AddJacobianAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[]);
   // values (and, where wanted, gradients) of the fields at point q
   void Jets(PetscInt q, const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, unsigned gradMask, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) const;
 

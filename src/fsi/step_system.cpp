@@ -433,10 +433,9 @@ PetscErrorCode StepSystem::AssemblyDifference(PetscReal *matErr, PetscReal *vecE
     PetscCall(AssembleTerms(withMatrix ? A.get() : NULL, a, false));
     PetscCall(AssembleTerms(withMatrix ? B.get() : NULL, b, true));
     if (withMatrix) {
-      PetscCall(MatNorm(B, NORM_FROBENIUS, &nr));
-      PetscCall(MatAXPY(A, -1.0, B, SAME_NONZERO_PATTERN));
-      PetscCall(MatNorm(A, NORM_FROBENIUS, &nd));
-      *matErr = std::max(*matErr, nr > 0 ? nd / nr : nd);
+      PetscReal rel;
+      PetscCall(RelativeDifference(A, B, &rel));
+      *matErr = std::max(*matErr, rel);
     }
     PetscCall(VecNorm(b, NORM_2, &nr));
     PetscCall(VecAXPY(a, -1.0, b));

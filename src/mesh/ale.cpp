@@ -68,7 +68,6 @@ PetscErrorCode AleExtension::AssemblyDifference(Discretization &disc, PetscReal 
 {
   MatHandle A, B;
   VecHandle xLoc;
-  PetscReal nd, nr;
   PetscFunctionBeginUser;
   PetscCall(DMCreateLocalVector(disc.dmVec, xLoc.out()));
   PetscCall(VecZeroEntries(xLoc));
@@ -76,10 +75,7 @@ PetscErrorCode AleExtension::AssemblyDifference(Discretization &disc, PetscReal 
   PetscCall(MatDuplicate(A0_, MAT_DO_NOT_COPY_VALUES, B.out()));
   PetscCall(AssembleLaplacian(disc, xLoc, A, false));
   PetscCall(AssembleLaplacian(disc, xLoc, B, true));
-  PetscCall(MatNorm(B, NORM_FROBENIUS, &nr));
-  PetscCall(MatAXPY(A, -1.0, B, SAME_NONZERO_PATTERN));
-  PetscCall(MatNorm(A, NORM_FROBENIUS, &nd));
-  *rel = nr > 0 ? nd / nr : nd;
+  PetscCall(RelativeDifference(A, B, rel));
   PetscFunctionReturn(0);
 }
 

@@ -52,6 +52,17 @@ PetscErrorCode ReadAssemblyKind(MPI_Comm comm, bool *reference)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode RelativeDifference(Mat A, Mat B, PetscReal *rel)
+{
+  PetscReal nd, nr;
+  PetscFunctionBeginUser;
+  PetscCall(MatNorm(B, NORM_FROBENIUS, &nr));
+  PetscCall(MatAXPY(A, -1.0, B, SAME_NONZERO_PATTERN));
+  PetscCall(MatNorm(A, NORM_FROBENIUS, &nd));
+  *rel = nr > 0 ? nd / nr : nd;
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode CellAssembler::TabulateFields(PetscDS ds, std::vector<Basis> &out)
 {
   PetscInt         Nf;
@@ -201,11 +212,88 @@ PetscErrorCode CellAssembler::Setup(DM dm, DM dmAux, std::vector<VolumeModule> m
   PetscFunctionReturn(0);
 }
 
+// Fe_ += the residual of point q (weight wq, at xq) from the module's f0, f1
+void CellAssembler::AddResidualAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[])
+{
+  const PetscInt dim = dim_, Nf = (PetscInt)fields_.size(), NfA = (PetscInt)aux_.size();
+  for (PetscInt fi = 0; fi < Nf; ++fi) {
+    const Basis &b = fields_[fi];
+    if (!mod.f0[fi] && !mod.f1[fi]) continue;
+    std::fill(f0_.begin(), f0_.end(), 0.0);
+    std::fill(f1_.begin(), f1_.end(), 0.0);
+    if (mod.f0[fi]) mod.f0[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f0_.data());
+    if (mod.f1[fi]) mod.f1[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f1_.data());
+    const ScalarSet &sc = sets_[b.set];
+    for (PetscInt i = 0; i < b.Nb; ++i) {
+      const PetscInt   ci = b.comp[i];
+      const PetscReal *dp = &Dp_[sc.dpOff + b.node[i] * dim];
+      PetscScalar      s  = sc.B[q * sc.n + b.node[i]] * f0_[ci];
+      for (PetscInt d = 0; d < dim; ++d) s += dp[d] * f1_[ci * dim + d];
+      Fe_[b.off + i] += wq * s;
+    }
+  }
+}
+
+// Ke_ += the Jacobian of point q from the module's g0..g3, field pair by field pair
+void CellAssembler::AddJacobianAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[])
+{
+  const PetscInt dim = dim_, Nf = (PetscInt)fields_.size(), NfA = (PetscInt)aux_.size();
+  for (PetscInt fi = 0; fi < Nf; ++fi)
+    for (PetscInt fj = 0; fj < Nf; ++fj) {
+      PetscPointJac const *gk = mod.g[fi][fj];
+      if (!gk[0] && !gk[1] && !gk[2] && !gk[3]) continue;
+      const Basis     &bI = fields_[fi], &bJ = fields_[fj];
+      const ScalarSet &sI = sets_[bI.set], &sJ = sets_[bJ.set];
+      for (PetscInt t = 0; t < 4; ++t) {
+        if (!gk[t]) continue;
+        std::fill(g_[t].begin(), g_[t].end(), 0.0);
+        gk[t](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, 0.0, xq, nc, c, g_[t].data());
+      }
+      const PetscScalar *g0 = gk[0] ? g_[0].data() : NULL, *g1 = gk[1] ? g_[1].data() : NULL, *g2 = gk[2] ? g_[2].data() : NULL, *g3 = gk[3] ? g_[3].data() : NULL;
+      const PetscInt     NcJ = bJ.Nc, st = 1 + dim;
+      // H[ci][k][j], k = 0: g0 φ_j + g1·∇φ_j, k = 1 + m: (g2 φ_j + g3 ∇φ_j)_m, for test component
+      // ci: the trial side once per point, so that each entry is a (1 + dim)-term product
+      // with the test side, contiguous in j (the compiler vectorises the row update)
+      const PetscInt NbJ = bJ.Nb;
+      for (PetscInt j = 0; j < NbJ; ++j) {
+        const PetscReal Bj = sJ.B[q * sJ.n + bJ.node[j]], *Dj = &Dp_[sJ.dpOff + bJ.node[j] * dim];
+        for (PetscInt ci = 0; ci < bI.Nc; ++ci) {
+          const PetscInt idx = ci * NcJ + bJ.comp[j];
+          PetscScalar   *h   = &H_[ci * st * NbJ + j];
+          PetscScalar    v0  = g0 ? g0[idx] * Bj : 0.0;
+          if (g1)
+            for (PetscInt l = 0; l < dim; ++l) v0 += g1[idx * dim + l] * Dj[l];
+          h[0] = v0;
+          for (PetscInt m = 0; m < dim; ++m) {
+            PetscScalar v = g2 ? g2[idx * dim + m] * Bj : 0.0;
+            if (g3)
+              for (PetscInt l = 0; l < dim; ++l) v += g3[(idx * dim + m) * dim + l] * Dj[l];
+            h[(1 + m) * NbJ] = v;
+          }
+        }
+      }
+      for (PetscInt i = 0; i < bI.Nb; ++i) {
+        const PetscReal             Bi = wq * sI.B[q * sI.n + bI.node[i]], *Di = &Dp_[sI.dpOff + bI.node[i] * dim];
+        const PetscScalar          *h   = &H_[bI.comp[i] * st * NbJ];
+        PetscScalar *PETSC_RESTRICT row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
+        if (dim == 2) {
+          const PetscReal    d0 = wq * Di[0], d1 = wq * Di[1];
+          const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ;
+          for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j];
+        } else {
+          const PetscReal    d0 = wq * Di[0], d1 = wq * Di[1], d2 = wq * Di[2];
+          const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ, *h3 = h + 3 * NbJ;
+          for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j] + d2 * h3[j];
+        }
+      }
+    }
+}
+
 PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc)
 {
   const PetscScalar *x, *ax;
   PetscScalar       *f = NULL;
-  const PetscInt     dim = dim_, Nf = (PetscInt)fields_.size(), NfA = (PetscInt)aux_.size(), nCells = (PetscInt)module_.size();
+  const PetscInt     dim = dim_, nCells = (PetscInt)module_.size();
   const PetscInt     qdim = (PetscInt)(qpts_.size() / std::max<PetscInt>(Nq_, 1));
   PetscFunctionBeginUser;
   PetscCall(VecGetArrayRead(xLoc, &x));
@@ -239,73 +327,8 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
         for (PetscInt j = 0; j < dim; ++j) xq[i] += Jc[i * dim + j] * (qpts_[q * qdim + j] + 1.0);
       }
       const PetscReal wq = detJ * qw_[q];
-      if (f)
-        for (PetscInt fi = 0; fi < Nf; ++fi) {
-          const Basis &b = fields_[fi];
-          if (!mod.f0[fi] && !mod.f1[fi]) continue;
-          std::fill(f0_.begin(), f0_.end(), 0.0);
-          std::fill(f1_.begin(), f1_.end(), 0.0);
-          if (mod.f0[fi]) mod.f0[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f0_.data());
-          if (mod.f1[fi]) mod.f1[fi](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, xq, nc, c, f1_.data());
-          const ScalarSet &sc = sets_[b.set];
-          for (PetscInt i = 0; i < b.Nb; ++i) {
-            const PetscInt   ci = b.comp[i];
-            const PetscReal *dp = &Dp_[sc.dpOff + b.node[i] * dim];
-            PetscScalar      s  = sc.B[q * sc.n + b.node[i]] * f0_[ci];
-            for (PetscInt d = 0; d < dim; ++d) s += dp[d] * f1_[ci * dim + d];
-            Fe_[b.off + i] += wq * s;
-          }
-        }
-      if (J)
-        for (PetscInt fi = 0; fi < Nf; ++fi)
-          for (PetscInt fj = 0; fj < Nf; ++fj) {
-            PetscPointJac const *gk = mod.g[fi][fj];
-            if (!gk[0] && !gk[1] && !gk[2] && !gk[3]) continue;
-            const Basis &bI = fields_[fi], &bJ = fields_[fj];
-            const ScalarSet &sI = sets_[bI.set], &sJ = sets_[bJ.set];
-            for (PetscInt t = 0; t < 4; ++t) {
-              if (!gk[t]) continue;
-              std::fill(g_[t].begin(), g_[t].end(), 0.0);
-              gk[t](dim, Nf, NfA, uOff_.data(), uOffx_.data(), u_.data(), NULL, ux_.data(), aOff_.data(), aOffx_.data(), a_.data(), NULL, ax_.data(), 0.0, 0.0, xq, nc, c, g_[t].data());
-            }
-            const PetscScalar *g0 = gk[0] ? g_[0].data() : NULL, *g1 = gk[1] ? g_[1].data() : NULL, *g2 = gk[2] ? g_[2].data() : NULL, *g3 = gk[3] ? g_[3].data() : NULL;
-            const PetscInt     NcJ = bJ.Nc, st = 1 + dim;
-            // H[ci][k][j], k = 0: g0 φ_j + g1·∇φ_j, k = 1 + m: (g2 φ_j + g3 ∇φ_j)_m, for test component
-            // ci: the trial side once per point, so that each entry is a (1 + dim)-term product
-            // with the test side, contiguous in j (the compiler vectorises the row update)
-            const PetscInt NbJ = bJ.Nb;
-            for (PetscInt j = 0; j < NbJ; ++j) {
-              const PetscReal Bj = sJ.B[q * sJ.n + bJ.node[j]], *Dj = &Dp_[sJ.dpOff + bJ.node[j] * dim];
-              for (PetscInt ci = 0; ci < bI.Nc; ++ci) {
-                const PetscInt idx = ci * NcJ + bJ.comp[j];
-                PetscScalar   *h   = &H_[ci * st * NbJ + j];
-                PetscScalar    v0  = g0 ? g0[idx] * Bj : 0.0;
-                if (g1)
-                  for (PetscInt l = 0; l < dim; ++l) v0 += g1[idx * dim + l] * Dj[l];
-                h[0] = v0;
-                for (PetscInt m = 0; m < dim; ++m) {
-                  PetscScalar v = g2 ? g2[idx * dim + m] * Bj : 0.0;
-                  if (g3)
-                    for (PetscInt l = 0; l < dim; ++l) v += g3[(idx * dim + m) * dim + l] * Dj[l];
-                  h[(1 + m) * NbJ] = v;
-                }
-              }
-            }
-            for (PetscInt i = 0; i < bI.Nb; ++i) {
-              const PetscReal    Bi = wq * sI.B[q * sI.n + bI.node[i]], *Di = &Dp_[sI.dpOff + bI.node[i] * dim];
-              const PetscScalar *h  = &H_[bI.comp[i] * st * NbJ];
-              PetscScalar *PETSC_RESTRICT row = &Ke_[(bI.off + i) * totDim_ + bJ.off];
-              if (dim == 2) {
-                const PetscReal d0 = wq * Di[0], d1 = wq * Di[1];
-                const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ;
-                for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j];
-              } else {
-                const PetscReal d0 = wq * Di[0], d1 = wq * Di[1], d2 = wq * Di[2];
-                const PetscScalar *h0 = h, *h1 = h + NbJ, *h2 = h + 2 * NbJ, *h3 = h + 3 * NbJ;
-                for (PetscInt j = 0; j < NbJ; ++j) row[j] += Bi * h0[j] + d0 * h1[j] + d1 * h2[j] + d2 * h3[j];
-              }
-            }
-          }
+      if (f) AddResidualAt(q, wq, xq, mod, nc, c);
+      if (J) AddJacobianAt(q, wq, xq, mod, nc, c);
     }
     if (f)
       for (PetscInt i = 0; i < totDim_; ++i) f[li[i]] += Fe_[i];
