@@ -41,6 +41,7 @@ add_library(ifsi_core
   src/mesh/ale.cpp
   src/fsi/physics_modules.cpp
   src/fsi/step_system.cpp
+  src/fsi/step_solver.cpp
   src/fsi/effects.cpp
   src/fsi/parameterization.cpp
   src/fsi/fsi_state.cpp

@@ -33,6 +33,10 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
 // mesh). Where the target has fewer dofs per point (P2 → P1) the leading ones are copied.
 PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo);
 
+// A global vector of disc.dm that is > 0 on the velocity dofs in the closure of a wall cell (the
+// interface included) and 0 elsewhere: the wall/fluid split of the step system's velocity block.
+PetscErrorCode CreateWallVelocityMark(const Discretization &disc, Vec *mark);
+
 // Load ∇_X d of a dmVec local vector into the aux field AUX_GRADD.
 PetscErrorCode LoadDisplacementGradient(Discretization &disc, Vec dLoc);
 

@@ -53,6 +53,8 @@ public:
   PetscErrorCode Assemble(PetscReal tNext);
   // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
   PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w);
+  // Solve M(θ)ᵀ x = b with the operator of the last Solve (the adjoint). Errors on a failed solve.
+  PetscErrorCode SolveTranspose(Vec b, Vec x);
   // Full step residual F(w; θ) = M(θ) w + r(θ) under the current aux fields, at a local state
   // wLoc that holds the essential-BC values of tNext (forward sensitivities differentiate it
   // with respect to the aux fields).
@@ -124,6 +126,10 @@ private:
   std::vector<Flux>           flux_; // per piece (used by flux pieces only)
   VecHandle                   fluxB_, fluxW_; // AddFluxResidual's b and global w (made when a flux piece exists)
   KSPHandle                   ksp_;
+  bool                        solverConfigured_ = false; // ConfigureVelocitySplit done
+  KSPHandle                   kspT_;                     // Mᵀ's solver where KSPSolveTranspose cannot be used
+  MatHandle                   Mt_;
+  bool                        mtCurrent_ = false;        // Mt_ = M_ᵀ of the last Solve
   PetscReal                   tNext_ = 0;
   PetscReal                   miScale_ = 1; // this step's C_DT over the C_DT = Δt of the M_i
   PetscInt                    lastIts_ = 0;

@@ -280,14 +280,11 @@ struct InstantProblem {
   // adjoint gradient dJ/dθ_i = −λᵀ(M_i w + r_i), Mᵀλ = coef B_wᵀ W res (same factors, transpose solve)
   PetscErrorCode Gradient(std::vector<PetscReal> &g)
   {
-    KSPConvergedReason reason;
     PetscFunctionBeginUser;
     PetscCall(MatMultTranspose(Bw, wres, rhs));
     PetscCall(VecScale(rhs, coef));
-    PetscCall(KSPSolveTranspose(sys->ksp(), rhs, lambda));
+    PetscCall(sys->SolveTranspose(rhs, lambda));
     ++adjointSolves;
-    PetscCall(KSPGetConvergedReason(sys->ksp(), &reason));
-    PetscCheck(reason >= 0, PetscObjectComm((PetscObject)w), PETSC_ERR_NOT_CONVERGED, "adjoint solve failed: %s", KSPConvergedReasons[reason]);
     PetscCall(sys->ParameterGradient(w, lambda, g)); // λᵀ(M_i w + r_i): dot products or an element loop
     for (PetscReal &v : g) v = -v;
     PetscFunctionReturn(0);

@@ -3,6 +3,7 @@
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/log.hpp"
 #include "ifsi/physics_modules.hpp"
+#include "ifsi/step_solver.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -164,6 +165,10 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, M_.out()));
   PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
   PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)disc.dm.get()), "fwd_", ksp_.out()));
+  // the DM gives -fwd_pc_type fieldsplit its fields (velocity, pressure) by name; inactive: the
+  // operators are ours, not computed through the DM
+  PetscCall(KSPSetDM(ksp_, disc.dm));
+  PetscCall(KSPSetDMActive(ksp_, PETSC_FALSE));
   PetscFunctionReturn(0);
 }
 
@@ -476,6 +481,11 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
     }
     PetscCall(VecScale(rhs_, -1.0));
     PetscCall(KSPSetOperators(ksp_, M_, M_));
+    mtCurrent_ = false;
+    if (!solverConfigured_) {
+      PetscCall(ConfigureVelocitySplit(ksp_, *disc_));
+      solverConfigured_ = true;
+    }
     PetscCall(KSPSolve(ksp_, rhs_, w));
     PetscCall(KSPGetConvergedReason(ksp_, &reason));
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
@@ -488,6 +498,38 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
     PetscCheck(std::isfinite(lastRes_), PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_FP, "step solve at t = %g produced a non-finite solution", (double)tNext_);
     return PetscErrorCode(0);
   }));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SolveTranspose(Vec b, Vec x)
+{
+  KSPConvergedReason reason;
+  PetscBool          explicitT;
+  KSP                ksp = ksp_;
+  PetscFunctionBeginUser;
+  PetscCall(SolverNeedsExplicitTranspose(ksp_, &explicitT));
+  if (!explicitT) PetscCall(KSPSolveTranspose(ksp_, b, x));
+  else {
+    // Mᵀ assembled and solved forward by a second solver with the same options (the fieldsplit
+    // of Mᵀ has the same blocks, transposed); Mᵀ is rebuilt when M has changed since
+    if (!kspT_) {
+      PetscCall(MatTranspose(M_, MAT_INITIAL_MATRIX, Mt_.out()));
+      PetscCall(CreateDirectSolver(PetscObjectComm((PetscObject)ksp_.get()), "fwd_", kspT_.out()));
+      PetscCall(KSPSetDM(kspT_, disc_->dm));
+      PetscCall(KSPSetDMActive(kspT_, PETSC_FALSE));
+      PetscCall(KSPSetOperators(kspT_, Mt_, Mt_));
+      PetscCall(ConfigureVelocitySplit(kspT_, *disc_));
+    } else if (!mtCurrent_) {
+      Mat mt = Mt_; // reused in place
+      PetscCall(MatTranspose(M_, MAT_REUSE_MATRIX, &mt));
+      PetscCall(KSPSetOperators(kspT_, Mt_, Mt_));
+    }
+    mtCurrent_ = true;
+    PetscCall(KSPSolve(kspT_, b, x));
+    ksp = kspT_;
+  }
+  PetscCall(KSPGetConvergedReason(ksp, &reason));
+  PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp), PETSC_ERR_NOT_CONVERGED, "adjoint step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
   PetscFunctionReturn(0);
 }
 

@@ -161,6 +161,27 @@ PetscErrorCode AddWallPressureConstraint(DM dm, const std::vector<PetscInt> &flu
   PetscFunctionReturn(0);
 }
 
+// The rigid-body modes of the velocity space on its own sub-DM, composed on its PetscFE: PETSc's
+// DMCreateSubDM passes them on to the field's IS and PCFIELDSPLIT to the velocity block, so that
+// an algebraic multigrid there (-fwd_fieldsplit_velocity_pc_type gamg) aggregates the wall's
+// elasticity with its near null space. Built on the constrained global layout (the Dirichlet
+// dofs removed), the same layout the fieldsplit's velocity block has.
+PetscErrorCode AttachVelocityNearNullSpace(DM dm, PetscFE feW)
+{
+  PetscInt     field = 0;
+  IS           is;
+  DM           sub;
+  MatNullSpace sp;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateSubDM(dm, 1, &field, &is, &sub));
+  PetscCall(DMPlexCreateRigidBody(sub, 0, &sp));
+  PetscCall(PetscObjectCompose((PetscObject)feW, "nearnullspace", (PetscObject)sp));
+  PetscCall(MatNullSpaceDestroy(&sp));
+  PetscCall(ISDestroy(&is));
+  PetscCall(DMDestroy(&sub));
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo)
@@ -272,6 +293,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   }
   PetscCall(AttachPressureKernels(disc.dm, disc.bcs));
   PetscCall(SetupEffectBoundaries(disc));
+  PetscCall(AttachVelocityNearNullSpace(disc.dm, feW));
 
   // --- auxiliary fields of the step kernels
   PetscCall(DMClone(mesh, disc.dmAux.out()));
@@ -331,6 +353,47 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscCall(DMSetField(disc.dmGrad, 0, NULL, (PetscObject)feGrad.get()));
   PetscCall(DMCreateDS(disc.dmGrad));
   PetscCall(DMCreateLocalVector(disc.dmGrad, disc.gradLoc.out()));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CreateWallVelocityMark(const Discretization &disc, Vec *mark)
+{
+  DM           dm = disc.dm;
+  PetscSection s;
+  Vec          loc;
+  IS           cells;
+  PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalSection(dm, &s));
+  PetscCall(DMGetLocalVector(dm, &loc));
+  PetscCall(VecZeroEntries(loc));
+  PetscCall(VecGetArray(loc, &a));
+  PetscCall(DMLabelGetStratumIS(disc.wall.label, disc.wall.value, &cells));
+  if (cells) {
+    const PetscInt *c;
+    PetscInt        n;
+    PetscCall(ISGetLocalSize(cells, &n));
+    PetscCall(ISGetIndices(cells, &c));
+    for (PetscInt i = 0; i < n; ++i) {
+      PetscInt *cl = NULL, ncl;
+      PetscCall(DMPlexGetTransitiveClosure(dm, c[i], PETSC_TRUE, &ncl, &cl));
+      for (PetscInt k = 0; k < ncl; ++k) {
+        PetscInt dof, off;
+        PetscCall(PetscSectionGetFieldDof(s, cl[2 * k], 0, &dof));
+        PetscCall(PetscSectionGetFieldOffset(s, cl[2 * k], 0, &off));
+        for (PetscInt d = 0; d < dof; ++d) a[off + d] = 1.0;
+      }
+      PetscCall(DMPlexRestoreTransitiveClosure(dm, c[i], PETSC_TRUE, &ncl, &cl));
+    }
+    PetscCall(ISRestoreIndices(cells, &c));
+    PetscCall(ISDestroy(&cells));
+  }
+  PetscCall(VecRestoreArray(loc, &a));
+  // ADD: a point shared between ranks is marked if any rank sees a wall cell around it
+  PetscCall(DMCreateGlobalVector(dm, mark));
+  PetscCall(VecZeroEntries(*mark));
+  PetscCall(DMLocalToGlobal(dm, loc, ADD_VALUES, *mark));
+  PetscCall(DMRestoreLocalVector(dm, &loc));
   PetscFunctionReturn(0);
 }
 

@@ -1,0 +1,53 @@
+#!/usr/bin/python3
+"""The iterative step solver of options/solver-fieldsplit.opts (FGMRES, Schur fieldsplit with the
+velocity block split into wall and fluid dofs) on the 3D tube, 2 ranks, against the default
+MUMPS LU of the whole step system:
+- forward: the same wall motion (to the Krylov tolerance, 1e-10 relative residual), with a
+  bounded number of outer iterations per step;
+- the adjoint through the assembled transpose (3.18's Schur fieldsplit has no transpose apply):
+  the per-instant estimate's Taylor remainders are O(h²), and its estimates from noisy data are
+  the LU's (with noise the gradient at the optimum is not zero: solving with M instead of Mᵀ for
+  the adjoint makes the fit at t = 2 ms fail; at the first instant, from rest, M is symmetric up
+  to the sign of the pressure rows, so the Taylor test there cannot see that mistake)."""
+import json
+import re
+import subprocess
+
+import numpy as np
+from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, read_interface, run
+
+case = ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-T", 0.003]
+iterative = ["-options_file", f"{OPTIONS}/solver-fieldsplit.opts", "-fwd_ksp_converged_reason"]
+
+lu_dir, it_dir = outdir("lu"), outdir("fieldsplit")
+run(case + ["-output_fields", 0, "-output_dir", lu_dir, "-synthetic_data", f"{lu_dir}/noisy.h5", "-noise_level", 0.05], ranks=2)
+_, so, _ = run(case + iterative + ["-output_fields", 0, "-output_dir", it_dir], ranks=2)
+its = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so)]
+D_lu = read_interface(f"{lu_dir}/interface.h5")["displacement"]
+D_it = read_interface(f"{it_dir}/interface.h5")["displacement"]
+diff = np.abs(D_it - D_lu).max() / np.abs(D_lu).max()
+print(f"outer iterations per step {its}; max |d_fieldsplit - d_LU| / max |d_LU| = {diff:.2e}")
+check(len(its) == 3 and max(its) <= 40, "fieldsplit: every step converges in <= 40 outer iterations")
+check(diff < 1e-7, "fieldsplit: the wall motion of the LU solve (relative 1e-7)")
+
+
+def estimate(extra):
+    out = outdir("est")
+    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(a) for a in case + extra + [
+        "-data", f"{lu_dir}/noisy.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out]]
+    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if p.returncode:
+        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
+    with open(f"{out}/estimate.json") as f:
+        return p.stdout, [i["E"] for i in json.load(f)["instants"]]
+
+
+so, E_it = estimate(iterative + ["-taylor_test"])
+rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+print("fieldsplit adjoint: Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
+check(len(rates) >= 3 and min(rates) > 1.9, "fieldsplit adjoint (assembled transpose): Taylor remainder O(h^2)")
+_, E_lu = estimate([])
+rel = max(abs(a / b - 1) for a, b in zip(E_it, E_lu))
+print(f"E per instant, fieldsplit {['%.6e' % e for e in E_it]}, LU {['%.6e' % e for e in E_lu]}: max rel. difference {rel:.2e}")
+check(len(E_it) == len(E_lu) == 3 and rel < 1e-6, "fieldsplit: the LU's estimates (relative 1e-6)")
+finish()
