@@ -182,6 +182,50 @@ PetscErrorCode AttachVelocityNearNullSpace(DM dm, PetscFE feW)
   PetscFunctionReturn(0);
 }
 
+// Label "ifsi_face_cells" (value 1) on dmGrad: the cells with a face on a natural boundary of the
+// step problem (open boundaries, effect boundaries). Only the face kernels read ∇d (AUX_GRADD),
+// so LoadDisplacementGradient projects it on these cells only (elsewhere it stays 0, unread).
+PetscErrorCode MarkNaturalBoundaryCells(Discretization &disc)
+{
+  DMLabel  cells;
+  PetscDS  ds;
+  PetscInt nb;
+  PetscFunctionBeginUser;
+  PetscCall(DMCreateLabel(disc.dmGrad, "ifsi_face_cells"));
+  PetscCall(DMGetLabel(disc.dmGrad, "ifsi_face_cells", &cells));
+  PetscCall(DMGetDS(disc.dm, &ds));
+  PetscCall(PetscDSGetNumBoundary(ds, &nb));
+  for (PetscInt b = 0; b < nb; ++b) {
+    DMBoundaryConditionType type;
+    DMLabel                 label;
+    const PetscInt         *values;
+    PetscInt                nv;
+    PetscCall(PetscDSGetBoundary(ds, b, NULL, &type, NULL, &label, &nv, &values, NULL, NULL, NULL, NULL, NULL, NULL));
+    if (type & DM_BC_ESSENTIAL) continue;
+    for (PetscInt v = 0; v < nv; ++v) {
+      IS points;
+      PetscCall(DMLabelGetStratumIS(label, values[v], &points));
+      if (!points) continue;
+      const PetscInt *p;
+      PetscInt        n;
+      PetscCall(ISGetLocalSize(points, &n));
+      PetscCall(ISGetIndices(points, &p));
+      for (PetscInt i = 0; i < n; ++i) {
+        PetscInt h, ns;
+        const PetscInt *supp;
+        PetscCall(DMPlexGetPointHeight(disc.dm, p[i], &h));
+        if (h != 1) continue; // the label's closure completion (edges, vertices)
+        PetscCall(DMPlexGetSupportSize(disc.dm, p[i], &ns));
+        PetscCall(DMPlexGetSupport(disc.dm, p[i], &supp));
+        for (PetscInt k = 0; k < ns; ++k) PetscCall(DMLabelSetValue(cells, supp[k], 1));
+      }
+      PetscCall(ISRestoreIndices(points, &p));
+      PetscCall(ISDestroy(&points));
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode CopyFieldLocal(DM dmFrom, Vec from, PetscInt fFrom, DM dmTo, Vec to, PetscInt fTo)
@@ -353,6 +397,8 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscCall(DMSetField(disc.dmGrad, 0, NULL, (PetscObject)feGrad.get()));
   PetscCall(DMCreateDS(disc.dmGrad));
   PetscCall(DMCreateLocalVector(disc.dmGrad, disc.gradLoc.out()));
+  PetscCall(VecZeroEntries(disc.gradLoc));
+  PetscCall(MarkNaturalBoundaryCells(disc));
   PetscFunctionReturn(0);
 }
 
@@ -402,8 +448,14 @@ PetscErrorCode LoadDisplacementGradient(Discretization &disc, Vec dLoc)
   void (*funcs[1])(PetscInt, PetscInt, PetscInt, const PetscInt[], const PetscInt[], const PetscScalar[], const PetscScalar[], const PetscScalar[], const PetscInt[], const PetscInt[], const PetscScalar[], const PetscScalar[], const PetscScalar[], PetscReal,
                    const PetscReal[], PetscInt, const PetscScalar[], PetscScalar[]) = {kernels::gradient_of_field0};
   PetscFunctionBeginUser;
-  // nodal values of ∇d_h at each cell's vertices: exact for the cell-wise linear gradient of P2 d_h
-  PetscCall(DMProjectFieldLocal(disc.dmGrad, 0.0, dLoc, funcs, INSERT_ALL_VALUES, disc.gradLoc));
+  // nodal values of ∇d_h at each cell's vertices: exact for the cell-wise linear gradient of P2
+  // d_h; on the cells next to a natural boundary only (the face kernels' cells)
+  DMLabel        cells;
+  const PetscInt one = 1;
+  PetscInt       nMarked;
+  PetscCall(DMGetLabel(disc.dmGrad, "ifsi_face_cells", &cells));
+  PetscCall(DMLabelGetStratumSize(cells, 1, &nMarked));
+  if (nMarked > 0) PetscCall(DMProjectFieldLabelLocal(disc.dmGrad, 0.0, cells, 1, &one, 0, NULL, dLoc, funcs, INSERT_ALL_VALUES, disc.gradLoc));
   PetscCall(CopyFieldLocal(disc.dmGrad, disc.gradLoc, 0, disc.dmAux, disc.auxLoc, kernels::AUX_GRADD));
   PetscFunctionReturn(0);
 }
