@@ -161,27 +161,6 @@ PetscErrorCode AddWallPressureConstraint(DM dm, const std::vector<PetscInt> &flu
   PetscFunctionReturn(0);
 }
 
-// The rigid-body modes of the velocity space on its own sub-DM, composed on its PetscFE: PETSc's
-// DMCreateSubDM passes them on to the field's IS and PCFIELDSPLIT to the velocity block, so that
-// an algebraic multigrid there (-fwd_fieldsplit_velocity_pc_type gamg) aggregates the wall's
-// elasticity with its near null space. Built on the constrained global layout (the Dirichlet
-// dofs removed), the same layout the fieldsplit's velocity block has.
-PetscErrorCode AttachVelocityNearNullSpace(DM dm, PetscFE feW)
-{
-  PetscInt     field = 0;
-  IS           is;
-  DM           sub;
-  MatNullSpace sp;
-  PetscFunctionBeginUser;
-  PetscCall(DMCreateSubDM(dm, 1, &field, &is, &sub));
-  PetscCall(DMPlexCreateRigidBody(sub, 0, &sp));
-  PetscCall(PetscObjectCompose((PetscObject)feW, "nearnullspace", (PetscObject)sp));
-  PetscCall(MatNullSpaceDestroy(&sp));
-  PetscCall(ISDestroy(&is));
-  PetscCall(DMDestroy(&sub));
-  PetscFunctionReturn(0);
-}
-
 // Label "ifsi_face_cells" (value 1) on dmGrad: the cells with a face on a natural boundary of the
 // step problem (open boundaries, effect boundaries). Only the face kernels read ∇d (AUX_GRADD),
 // so LoadDisplacementGradient projects it on these cells only (elsewhere it stays 0, unread).
@@ -337,7 +316,6 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   }
   PetscCall(AttachPressureKernels(disc.dm, disc.bcs));
   PetscCall(SetupEffectBoundaries(disc));
-  PetscCall(AttachVelocityNearNullSpace(disc.dm, feW));
 
   // --- auxiliary fields of the step kernels
   PetscCall(DMClone(mesh, disc.dmAux.out()));
