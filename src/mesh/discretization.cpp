@@ -182,24 +182,21 @@ PetscErrorCode MarkNaturalBoundaryCells(Discretization &disc)
     PetscCall(PetscDSGetBoundary(ds, b, NULL, &type, NULL, &label, &nv, &values, NULL, NULL, NULL, NULL, NULL, NULL));
     if (type & DM_BC_ESSENTIAL) continue;
     for (PetscInt v = 0; v < nv; ++v) {
-      IS points;
-      PetscCall(DMLabelGetStratumIS(label, values[v], &points));
-      if (!points) continue;
-      const PetscInt *p;
+      IS              faces;
+      const PetscInt *f;
       PetscInt        n;
-      PetscCall(ISGetLocalSize(points, &n));
-      PetscCall(ISGetIndices(points, &p));
+      PetscCall(GetLabelFaces(disc.dm, LabelRef{label, values[v]}, &faces));
+      PetscCall(ISGetLocalSize(faces, &n));
+      PetscCall(ISGetIndices(faces, &f));
       for (PetscInt i = 0; i < n; ++i) {
-        PetscInt h, ns;
+        PetscInt        ns;
         const PetscInt *supp;
-        PetscCall(DMPlexGetPointHeight(disc.dm, p[i], &h));
-        if (h != 1) continue; // the label's closure completion (edges, vertices)
-        PetscCall(DMPlexGetSupportSize(disc.dm, p[i], &ns));
-        PetscCall(DMPlexGetSupport(disc.dm, p[i], &supp));
+        PetscCall(DMPlexGetSupportSize(disc.dm, f[i], &ns));
+        PetscCall(DMPlexGetSupport(disc.dm, f[i], &supp));
         for (PetscInt k = 0; k < ns; ++k) PetscCall(DMLabelSetValue(cells, supp[k], 1));
       }
-      PetscCall(ISRestoreIndices(points, &p));
-      PetscCall(ISDestroy(&points));
+      PetscCall(ISRestoreIndices(faces, &f));
+      PetscCall(ISDestroy(&faces));
     }
   }
   PetscFunctionReturn(0);
@@ -382,42 +379,28 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
 
 PetscErrorCode CreateWallVelocityMark(const Discretization &disc, Vec *mark)
 {
-  DM           dm = disc.dm;
-  PetscSection s;
-  Vec          loc;
-  IS           cells;
-  PetscScalar *a;
+  std::vector<PetscInt> wallMark;
+  PetscSection          s;
+  PetscInt              pStart, pEnd;
+  Vec                   loc;
+  PetscScalar          *a;
   PetscFunctionBeginUser;
-  PetscCall(DMGetLocalSection(dm, &s));
-  PetscCall(DMGetLocalVector(dm, &loc));
+  PetscCall(MarkClosure(disc.dm, disc.wall, wallMark)); // consistent across ranks
+  PetscCall(DMGetLocalSection(disc.dm, &s));
+  PetscCall(PetscSectionGetChart(s, &pStart, &pEnd));
+  PetscCall(DMGetLocalVector(disc.dm, &loc));
   PetscCall(VecZeroEntries(loc));
   PetscCall(VecGetArray(loc, &a));
-  PetscCall(DMLabelGetStratumIS(disc.wall.label, disc.wall.value, &cells));
-  if (cells) {
-    const PetscInt *c;
-    PetscInt        n;
-    PetscCall(ISGetLocalSize(cells, &n));
-    PetscCall(ISGetIndices(cells, &c));
-    for (PetscInt i = 0; i < n; ++i) {
-      PetscInt *cl = NULL, ncl;
-      PetscCall(DMPlexGetTransitiveClosure(dm, c[i], PETSC_TRUE, &ncl, &cl));
-      for (PetscInt k = 0; k < ncl; ++k) {
-        PetscInt dof, off;
-        PetscCall(PetscSectionGetFieldDof(s, cl[2 * k], 0, &dof));
-        PetscCall(PetscSectionGetFieldOffset(s, cl[2 * k], 0, &off));
-        for (PetscInt d = 0; d < dof; ++d) a[off + d] = 1.0;
-      }
-      PetscCall(DMPlexRestoreTransitiveClosure(dm, c[i], PETSC_TRUE, &ncl, &cl));
-    }
-    PetscCall(ISRestoreIndices(cells, &c));
-    PetscCall(ISDestroy(&cells));
+  for (PetscInt p = pStart; p < pEnd; ++p) {
+    PetscInt dof, off;
+    PetscCall(PetscSectionGetFieldDof(s, p, 0, &dof));
+    PetscCall(PetscSectionGetFieldOffset(s, p, 0, &off));
+    for (PetscInt d = 0; d < dof; ++d) a[off + d] = wallMark[p - pStart] ? 1.0 : 0.0;
   }
   PetscCall(VecRestoreArray(loc, &a));
-  // ADD: a point shared between ranks is marked if any rank sees a wall cell around it
-  PetscCall(DMCreateGlobalVector(dm, mark));
-  PetscCall(VecZeroEntries(*mark));
-  PetscCall(DMLocalToGlobal(dm, loc, ADD_VALUES, *mark));
-  PetscCall(DMRestoreLocalVector(dm, &loc));
+  PetscCall(DMCreateGlobalVector(disc.dm, mark));
+  PetscCall(DMLocalToGlobal(disc.dm, loc, INSERT_VALUES, *mark));
+  PetscCall(DMRestoreLocalVector(disc.dm, &loc));
   PetscFunctionReturn(0);
 }
 
