@@ -24,10 +24,14 @@ struct Discretization {
   VecHandle gradLoc;        // dmGrad local work vector
   LabelRef  fluid, wall, interface;
   BoundaryConditions bcs;
-  std::vector<LabelRef> effectBoundaries; // groups with effect kernels (src/fsi/effects.cpp): they read the aux fields
+  std::vector<LabelRef> effectBoundaries; // groups with kernels of extraBoundaries (the effects' surfaces): they read the aux fields
 };
 
-PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc);
+// Kernels on surfaces beyond -bc_list (the diagnosis effects' own: src/fsi/effects.cpp), set after
+// the boundary conditions and before the aux fields are attached; each adds its label to
+// disc.effectBoundaries.
+using BoundarySetup = std::function<PetscErrorCode(Discretization &)>;
+PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc, const BoundarySetup &extraBoundaries = {});
 
 // Copy field `fFrom` of a local vector on dmFrom into field `fTo` of a local vector on dmTo (same
 // mesh). Where the target has fewer dofs per point (P2 → P1) the leading ones are copied.

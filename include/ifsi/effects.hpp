@@ -16,8 +16,10 @@
 //                              through it, implicit (a rank-one piece)   [dyn s/cm⁴ in 2D]
 // `-effects a,b,...` names the effects a command considers: `ifsi forward` switches them on with
 // the values -<name> v (stiffness_segments: -stiffness_segments_values v2,...,vK), `ifsi diagnose`
-// takes them as candidates. Adding an effect: one entry in kEffects (src/fsi/effects.cpp) and, if
-// it needs one, a kernel weight in kernels/fsi.hpp.
+// takes them as candidates. Adding an effect: one creator (an EffectModule: its description, its
+// pieces, its own surface if it has one, its option values if not the scalar -<name>) registered
+// by name (src/fsi/effects.cpp for the library, EffectRegister from elsewhere) and, if it needs
+// one, a kernel weight in kernels/fsi.hpp. diagnose, forward and the tests see it from there.
 #include "ifsi/discretization.hpp"
 #include "ifsi/step_system.hpp"
 
@@ -39,8 +41,23 @@ struct Effect {
   std::vector<std::string> names;  // parameter names for reports
 };
 
-// every effect name of the library, in its order
-std::vector<std::string> EffectLibrary();
+// What an effect of the library is, filled by its registered creator.
+struct EffectModule {
+  EffectInfo info;
+  // kernels on a surface the effect acts on (called once per distinct function, before the DS
+  // is used); nullptr: the effect acts through kernels that exist anyway
+  PetscErrorCode (*setupBoundary)(Discretization &) = nullptr;
+  // its affine pieces and parameter names on this discretisation (required)
+  PetscErrorCode (*pieces)(Discretization &, Effect *) = nullptr;
+  // its forward values (values sized to the pieces); nullptr: the one scalar option -<name>
+  PetscErrorCode (*readValues)(MPI_Comm, const Effect &, std::vector<PetscReal> *) = nullptr;
+};
+using EffectCreator = PetscErrorCode (*)(EffectModule *);
+
+// add (or replace) an effect of the library
+PetscErrorCode EffectRegister(const std::string &name, EffectCreator create);
+// every effect name of the library, in its order of registration
+PetscErrorCode EffectLibrary(std::vector<std::string> *names);
 // -effects (validated against the library; empty when not given)
 PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names);
 // kernels on the groups that effects in -effects need (the tissue boundary); before the DS is

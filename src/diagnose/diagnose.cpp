@@ -85,7 +85,9 @@ PetscErrorCode SetCandidateList(MPI_Comm comm, std::vector<std::string> *names)
   PetscCall(PetscOptionsHasName(NULL, NULL, "-effects", &set));
   if (!set) {
     std::string all;
-    for (const std::string &n : EffectLibrary()) all += (all.empty() ? "" : ",") + n;
+    std::vector<std::string> library;
+    PetscCall(EffectLibrary(&library));
+    for (const std::string &n : library) all += (all.empty() ? "" : ",") + n;
     PetscCall(PetscOptionsSetValue(NULL, "-effects", all.c_str()));
   }
   PetscCall(ReadEffectList(comm, names));

@@ -1,4 +1,6 @@
-// The model-gap effects (include/ifsi/effects.hpp): physics in kernels/fsi.hpp, one entry each here.
+// The model-gap effects (include/ifsi/effects.hpp): each effect is one creator registered by name
+// (PetscFunctionList, as the physics modules are) that describes it, returns its affine pieces and,
+// if it acts on a surface of its own, sets that surface's kernels up. Physics in kernels/fsi.hpp.
 #include "ifsi/effects.hpp"
 
 #include "ifsi/kernels/fsi.hpp"
@@ -19,26 +21,11 @@ std::string StringOption(const char *name, const std::string &dflt)
   return buf;
 }
 
-// the library: the scales are what changes the pipe's wall motion by ≈ 10 % (docs/diagnose.md)
-const std::vector<EffectInfo> kEffects = {
-  {"tissue_stiffness", "k_s", "dyn/cm^3", "elastic support of the wall by the surrounding tissue", 0.0, 1e9, 1e5, true},
-  {"tissue_damping", "c_s", "dyn s/cm^3", "viscous support of the wall by the surrounding tissue", 0.0, 1e7, 200.0, true},
-  {"wall_viscosity", "E_v", "dyn s/cm^2", "Kelvin-Voigt viscosity of the wall", 0.0, 1e7, 300.0, true},
-  {"inlet_pressure_scale", "s", "1", "relative error of the imposed inlet pressure, P -> (1 + s) P", -0.9, 10.0, 0.1, false},
-  {"stiffness_segments", "dE", "dyn/cm^2", "axial stiffness heterogeneity: E + dE_j on segment j", -1e9, 1e9, 1e5, false},
-  {"outlet_resistance", "R", "dyn s/cm^4 (3D: cm^5)", "lumped resistance of the downstream vessels: outlet traction -R Q n", 0.0, 1e9, 30.0, true},
-};
-
-const EffectInfo *Find(const std::string &name)
+// one parameter that multiplies the kernel weight `weight` (M_i ∝ Δt^dtPower)
+void SingleWeight(const EffectInfo &info, int weight, int dtPower, Effect *e)
 {
-  for (const EffectInfo &e : kEffects)
-    if (e.name == name) return &e;
-  return nullptr;
-}
-
-bool NeedsTissue(const std::vector<std::string> &names)
-{
-  return std::any_of(names.begin(), names.end(), [](const std::string &n) { return n == "tissue_stiffness" || n == "tissue_damping"; });
+  e->pieces.push_back({StiffnessBasis(), weight, dtPower});
+  e->names.push_back(info.symbol);
 }
 
 // the kernel slot of the open boundary named by `option` (an effect acting on it)
@@ -53,41 +40,16 @@ PetscErrorCode OpenBoundarySlot(const Discretization &disc, const std::string &e
   PetscFunctionReturn(0);
 }
 
-} // namespace
-
-std::vector<std::string> EffectLibrary()
+// --- tissue support (k_s, c_s): a traction on -tissue_boundary, shared by both tissue effects
+PetscErrorCode SetupTissueBoundary(Discretization &disc)
 {
-  std::vector<std::string> n;
-  for (const EffectInfo &e : kEffects) n.push_back(e.name);
-  return n;
-}
-
-PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names)
-{
-  PetscFunctionBeginUser;
-  *names = SplitList(StringOption("-effects", ""));
-  for (const std::string &n : *names) {
-    std::string all;
-    for (const EffectInfo &e : kEffects) all += (all.empty() ? "" : "|") + e.name;
-    PetscCheck(Find(n), comm, PETSC_ERR_USER_INPUT, "unknown effect '%s' in -effects (%s)", n.c_str(), all.c_str());
-    PetscCheck(std::count(names->begin(), names->end(), n) == 1, comm, PETSC_ERR_USER_INPUT, "effect '%s' appears twice in -effects", n.c_str());
-  }
-  PetscFunctionReturn(0);
-}
-
-PetscErrorCode SetupEffectBoundaries(Discretization &disc)
-{
-  MPI_Comm                 comm = PetscObjectComm((PetscObject)disc.dm.get());
-  std::vector<std::string> names;
-  PetscFunctionBeginUser;
-  PetscCall(ReadEffectList(comm, &names));
-  if (!NeedsTissue(names)) PetscFunctionReturn(0);
   const std::string group = StringOption("-tissue_boundary", "wall_outer");
   LabelRef          lab;
+  PetscInt          bd;
+  PetscWeakForm     wf;
+  PetscDS           ds;
+  PetscFunctionBeginUser;
   PetscCall(GetRequiredLabel(disc.dm, group, "-tissue_boundary (the tissue effects' surface)", &lab));
-  PetscInt      bd;
-  PetscWeakForm wf;
-  PetscDS       ds;
   PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, "tissue", lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
   PetscCall(DMGetDS(disc.dm, &ds));
   PetscCall(PetscDSGetBoundary(ds, bd, &wf, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL));
@@ -97,68 +59,254 @@ PetscErrorCode SetupEffectBoundaries(Discretization &disc)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode CheckTissueBoundary(const Discretization &disc, const std::string &name)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(!disc.effectBoundaries.empty(), PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "effect '%s' must be listed in -effects (its boundary kernels are set up with the discretisation)", name.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode TissueStiffnessPieces(Discretization &disc, Effect *e)
+{
+  PetscFunctionBeginUser;
+  PetscCall(CheckTissueBoundary(disc, e->info.name));
+  SingleWeight(e->info, kernels::C_KS, 1, e);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode TissueDampingPieces(Discretization &disc, Effect *e)
+{
+  PetscFunctionBeginUser;
+  PetscCall(CheckTissueBoundary(disc, e->info.name));
+  SingleWeight(e->info, kernels::C_CS, 0, e);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode TissueStiffness(EffectModule *m)
+{
+  m->info          = {"tissue_stiffness", "k_s", "dyn/cm^3", "elastic support of the wall by the surrounding tissue", 0.0, 1e9, 1e5, true};
+  m->setupBoundary = SetupTissueBoundary;
+  m->pieces        = TissueStiffnessPieces;
+  return 0;
+}
+
+PetscErrorCode TissueDamping(EffectModule *m)
+{
+  m->info          = {"tissue_damping", "c_s", "dyn s/cm^3", "viscous support of the wall by the surrounding tissue", 0.0, 1e7, 200.0, true};
+  m->setupBoundary = SetupTissueBoundary;
+  m->pieces        = TissueDampingPieces;
+  return 0;
+}
+
+// --- Kelvin–Voigt wall viscosity E_v: a weight of the wall module's kernels
+PetscErrorCode WallViscosityPieces(Discretization &, Effect *e)
+{
+  SingleWeight(e->info, kernels::C_EV, 0, e);
+  return 0;
+}
+
+PetscErrorCode WallViscosity(EffectModule *m)
+{
+  m->info   = {"wall_viscosity", "E_v", "dyn s/cm^2", "Kelvin-Voigt viscosity of the wall", 0.0, 1e7, 300.0, true};
+  m->pieces = WallViscosityPieces;
+  return 0;
+}
+
+// --- inlet pressure scale s: P → (1 + s) P on -pressure_scale_boundary
+PetscErrorCode PressureScalePieces(Discretization &disc, Effect *e)
+{
+  int slot;
+  PetscFunctionBeginUser;
+  PetscCall(OpenBoundarySlot(disc, e->info.name, "-pressure_scale_boundary", "inlet", &slot));
+  SingleWeight(e->info, kernels::C_PSCALE0 + slot, 0, e);
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InletPressureScale(EffectModule *m)
+{
+  m->info   = {"inlet_pressure_scale", "s", "1", "relative error of the imposed inlet pressure, P -> (1 + s) P", -0.9, 10.0, 0.1, false};
+  m->pieces = PressureScalePieces;
+  return 0;
+}
+
+// --- outlet resistance R: traction −R Q n on -resistance_boundary, Q = ∫ u·n ds
+PetscErrorCode OutletResistancePieces(Discretization &disc, Effect *e)
+{
+  int slot;
+  PetscFunctionBeginUser;
+  PetscCall(OpenBoundarySlot(disc, e->info.name, "-resistance_boundary", "outlet", &slot));
+  SingleWeight(e->info, kernels::C_NLOAD0 + slot, 0, e);
+  e->pieces.back().fluxSlot = slot; // the rank-one piece b bᵀ of the flux functional (StepSystem)
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode OutletResistance(EffectModule *m)
+{
+  m->info   = {"outlet_resistance", "R", "dyn s/cm^4 (3D: cm^5)", "lumped resistance of the downstream vessels: outlet traction -R Q n", 0.0, 1e9, 30.0, true};
+  m->pieces = OutletResistancePieces;
+  return 0;
+}
+
+// --- axial stiffness segments δE_2..δE_K: stiffness maps of segments 2..K
+PetscErrorCode StiffnessSegmentsPieces(Discretization &disc, Effect *e)
+{
+  MPI_Comm  comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscInt  K = 3, axis = 0;
+  PetscReal lo[3], hi[3];
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-stiffness_segments", &K, NULL));
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-stiffness_segments_axis", &axis, NULL));
+  PetscCheck(K >= 2 && K <= 32, comm, PETSC_ERR_USER_INPUT, "-stiffness_segments must be in 2..32 (got %d)", (int)K);
+  PetscCheck(axis >= 0 && axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-stiffness_segments_axis %d is not an axis of this %dD mesh", (int)axis, (int)disc.dim);
+  PetscCall(DMGetBoundingBox(disc.dm, lo, hi));
+  const PetscReal x0 = lo[axis], L = hi[axis] - lo[axis];
+  for (PetscInt j = 1; j < K; ++j) {
+    auto phi = [x0, L, K, axis, j](Discretization &d) {
+      return SetStiffnessMap(d, [=](PetscInt, const PetscReal *x) {
+        const PetscInt seg = std::min(K - 1, (PetscInt)std::floor((x[axis] - x0) / L * K));
+        return seg == j ? 1.0 : 0.0;
+      });
+    };
+    e->pieces.push_back(StiffnessPiece(phi));
+    e->names.push_back("dE_seg" + std::to_string(j + 1));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessSegmentsValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
+{
+  PetscBool set = PETSC_FALSE;
+  PetscInt  n   = (PetscInt)values->size();
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-stiffness_segments_values", values->data(), &n, &set));
+  PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect %s: -stiffness_segments_values needs %d values (dE of segments 2..K)", e.info.name.c_str(), (int)values->size());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessSegments(EffectModule *m)
+{
+  m->info       = {"stiffness_segments", "dE", "dyn/cm^2", "axial stiffness heterogeneity: E + dE_j on segment j", -1e9, 1e9, 1e5, false};
+  m->pieces     = StiffnessSegmentsPieces;
+  m->readValues = StiffnessSegmentsValues;
+  return 0;
+}
+
+// the library, in the order diagnose tries it; EffectRegister adds to it
+PetscFunctionList &Registry()
+{
+  static PetscFunctionList list = nullptr;
+  return list;
+}
+
+PetscErrorCode RegisterLibrary()
+{
+  static bool done = false;
+  PetscFunctionBeginUser;
+  if (done) PetscFunctionReturn(0);
+  done = true; // PetscFunctionListAdd allocates; PetscFinalize frees the list
+  PetscCall(PetscFunctionListAdd(&Registry(), "tissue_stiffness", TissueStiffness));
+  PetscCall(PetscFunctionListAdd(&Registry(), "tissue_damping", TissueDamping));
+  PetscCall(PetscFunctionListAdd(&Registry(), "wall_viscosity", WallViscosity));
+  PetscCall(PetscFunctionListAdd(&Registry(), "inlet_pressure_scale", InletPressureScale));
+  PetscCall(PetscFunctionListAdd(&Registry(), "stiffness_segments", StiffnessSegments));
+  PetscCall(PetscFunctionListAdd(&Registry(), "outlet_resistance", OutletResistance));
+  PetscFunctionReturn(0);
+}
+
+// the module of `name`, or an error naming the library
+PetscErrorCode FindModule(MPI_Comm comm, const std::string &name, const char *where, EffectModule *m)
+{
+  EffectCreator create = nullptr;
+  PetscFunctionBeginUser;
+  PetscCall(RegisterLibrary());
+  PetscCall(PetscFunctionListFind(Registry(), name.c_str(), &create));
+  if (!create) {
+    std::vector<std::string> all;
+    std::string              known;
+    PetscCall(EffectLibrary(&all));
+    for (const std::string &n : all) known += (known.empty() ? "" : "|") + n;
+    SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown effect '%s'%s (%s)", name.c_str(), where, known.c_str());
+  }
+  *m = EffectModule();
+  PetscCall(create(m));
+  PetscCheck(m->info.name == name && m->pieces, comm, PETSC_ERR_PLIB, "effect '%s': its creator must name it and give its pieces", name.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode EffectRegister(const std::string &name, EffectCreator create)
+{
+  PetscFunctionBeginUser;
+  PetscCall(RegisterLibrary());
+  PetscCall(PetscFunctionListAdd(&Registry(), name.c_str(), create));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode EffectLibrary(std::vector<std::string> *names)
+{
+  const char **array = nullptr;
+  int          n     = 0;
+  PetscFunctionBeginUser;
+  PetscCall(RegisterLibrary());
+  PetscCall(PetscFunctionListGet(Registry(), &array, &n));
+  names->clear();
+  for (int i = 0; i < n && array[i]; ++i) names->push_back(array[i]);
+  PetscCall(PetscFree(array));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names)
+{
+  PetscFunctionBeginUser;
+  *names = SplitList(StringOption("-effects", ""));
+  for (const std::string &n : *names) {
+    EffectModule m;
+    PetscCall(FindModule(comm, n, " in -effects", &m));
+    PetscCheck(std::count(names->begin(), names->end(), n) == 1, comm, PETSC_ERR_USER_INPUT, "effect '%s' appears twice in -effects", n.c_str());
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SetupEffectBoundaries(Discretization &disc)
+{
+  MPI_Comm                                        comm = PetscObjectComm((PetscObject)disc.dm.get());
+  std::vector<std::string>                        names;
+  std::vector<PetscErrorCode (*)(Discretization &)> done; // a surface shared by two effects is set up once
+  PetscFunctionBeginUser;
+  PetscCall(ReadEffectList(comm, &names));
+  for (const std::string &n : names) {
+    EffectModule m;
+    PetscCall(FindModule(comm, n, "", &m));
+    if (!m.setupBoundary || std::count(done.begin(), done.end(), m.setupBoundary)) continue;
+    PetscCall(m.setupBoundary(disc));
+    done.push_back(m.setupBoundary);
+  }
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode CreateEffect(Discretization &disc, const std::string &name, Effect *e)
 {
-  MPI_Comm          comm = PetscObjectComm((PetscObject)disc.dm.get());
-  const EffectInfo *info = Find(name);
+  EffectModule m;
   PetscFunctionBeginUser;
-  PetscCheck(info, comm, PETSC_ERR_USER_INPUT, "unknown effect '%s'", name.c_str());
-  e->info = *info;
+  PetscCall(FindModule(PetscObjectComm((PetscObject)disc.dm.get()), name, "", &m));
+  e->info = m.info;
   e->pieces.clear();
   e->names.clear();
-  if (name == "tissue_stiffness" || name == "tissue_damping") {
-    PetscCheck(!disc.effectBoundaries.empty(), comm, PETSC_ERR_USER_INPUT, "effect '%s' must be listed in -effects (its boundary kernels are set up with the discretisation)", name.c_str());
-    if (name == "tissue_stiffness") e->pieces.push_back({StiffnessBasis(), kernels::C_KS, 1});
-    else e->pieces.push_back({StiffnessBasis(), kernels::C_CS, 0});
-    e->names.push_back(info->symbol);
-  } else if (name == "wall_viscosity") {
-    e->pieces.push_back({StiffnessBasis(), kernels::C_EV, 0});
-    e->names.push_back(info->symbol);
-  } else if (name == "inlet_pressure_scale") {
-    int slot;
-    PetscCall(OpenBoundarySlot(disc, name, "-pressure_scale_boundary", "inlet", &slot));
-    e->pieces.push_back({StiffnessBasis(), kernels::C_PSCALE0 + slot, 0});
-    e->names.push_back(info->symbol);
-  } else if (name == "outlet_resistance") {
-    int slot;
-    PetscCall(OpenBoundarySlot(disc, name, "-resistance_boundary", "outlet", &slot));
-    AffinePiece piece{StiffnessBasis(), kernels::C_NLOAD0 + slot, 0};
-    piece.fluxSlot = slot; // traction −R Q n, Q = ∫ u·n ds: the rank-one piece b bᵀ (StepSystem)
-    e->pieces.push_back(piece);
-    e->names.push_back(info->symbol);
-  } else if (name == "stiffness_segments") {
-    PetscInt  K = 3, axis = 0;
-    PetscReal lo[3], hi[3];
-    PetscCall(PetscOptionsGetInt(NULL, NULL, "-stiffness_segments", &K, NULL));
-    PetscCall(PetscOptionsGetInt(NULL, NULL, "-stiffness_segments_axis", &axis, NULL));
-    PetscCheck(K >= 2 && K <= 32, comm, PETSC_ERR_USER_INPUT, "-stiffness_segments must be in 2..32 (got %d)", (int)K);
-    PetscCheck(axis >= 0 && axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-stiffness_segments_axis %d is not an axis of this %dD mesh", (int)axis, (int)disc.dim);
-    PetscCall(DMGetBoundingBox(disc.dm, lo, hi));
-    const PetscReal x0 = lo[axis], L = hi[axis] - lo[axis];
-    for (PetscInt j = 1; j < K; ++j) {
-      auto phi = [x0, L, K, axis, j](Discretization &d) {
-        return SetStiffnessMap(d, [=](PetscInt, const PetscReal *x) {
-          const PetscInt seg = std::min(K - 1, (PetscInt)std::floor((x[axis] - x0) / L * K));
-          return seg == j ? 1.0 : 0.0;
-        });
-      };
-      e->pieces.push_back(StiffnessPiece(phi));
-      e->names.push_back("dE_seg" + std::to_string(j + 1));
-    }
-  }
+  PetscCall(m.pieces(disc, e));
   PetscFunctionReturn(0);
 }
 
 PetscErrorCode ReadEffectValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
 {
-  PetscBool set = PETSC_FALSE;
+  EffectModule m;
+  PetscBool    set = PETSC_FALSE;
   PetscFunctionBeginUser;
+  PetscCall(FindModule(comm, e.info.name, "", &m));
   values->assign(e.pieces.size(), 0.0);
-  if (e.info.name == "stiffness_segments") {
-    PetscInt n = (PetscInt)values->size();
-    PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-stiffness_segments_values", values->data(), &n, &set));
-    PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect stiffness_segments: -stiffness_segments_values needs %d values (dE of segments 2..K)", (int)values->size());
-  } else {
+  if (m.readValues) PetscCall(m.readValues(comm, e, values));
+  else {
+    PetscCheck(values->size() == 1, comm, PETSC_ERR_PLIB, "effect %s has %d parameters: it needs its own readValues", e.info.name.c_str(), (int)values->size());
     PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &(*values)[0], &set));
     PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "effect %s is in -effects: give its value with -%s (%s, in %s)", e.info.name.c_str(), e.info.name.c_str(), e.info.symbol.c_str(), e.info.unit.c_str());
   }

@@ -173,7 +173,7 @@ PetscErrorCode FsiCase::Create(MPI_Comm comm)
   PetscCall(ReadPhysics(comm, ph));
   PetscCall(ReadLabels(comm, lb));
   PetscCall(CreateMesh(comm, mo, mesh.out()));
-  PetscCall(CreateDiscretization(mesh, lb, disc));
+  PetscCall(CreateDiscretization(mesh, lb, disc, SetupEffectBoundaries));
   PetscFunctionReturn(0);
 }
 

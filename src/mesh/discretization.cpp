@@ -1,7 +1,5 @@
 #include "ifsi/discretization.hpp"
 
-#include "ifsi/effects.hpp"
-
 #include "ifsi/kernels/fsi.hpp"
 
 #include <petscsf.h>
@@ -272,7 +270,7 @@ PetscErrorCode SetStiffnessMap(Discretization &disc, const std::function<PetscRe
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc)
+PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretization &disc, const BoundarySetup &extraBoundaries)
 {
   MPI_Comm comm = PetscObjectComm((PetscObject)mesh);
   PetscFunctionBeginUser;
@@ -312,7 +310,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
     PetscCall(PetscDSSetJacobian(ds, 1, 0, NULL, kernels::g1_pw, NULL, NULL));
   }
   PetscCall(AttachPressureKernels(disc.dm, disc.bcs));
-  PetscCall(SetupEffectBoundaries(disc));
+  if (extraBoundaries) PetscCall(extraBoundaries(disc));
 
   // --- auxiliary fields of the step kernels
   PetscCall(DMClone(mesh, disc.dmAux.out()));
