@@ -144,6 +144,61 @@ PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions
 
 namespace {
 
+// BLMVM's starting quasi-Newton matrix diag(d): a shell with the MatMult and MatSolve that the
+// LMVM matrix asks of a user J0
+PetscErrorCode DiagMult(Mat J0, Vec x, Vec y)
+{
+  Vec d;
+  PetscFunctionBeginUser;
+  PetscCall(MatShellGetContext(J0, &d));
+  PetscCall(VecPointwiseMult(y, d, x));
+  PetscFunctionReturn(0);
+}
+PetscErrorCode DiagSolve(Mat J0, Vec x, Vec y)
+{
+  Vec d;
+  PetscFunctionBeginUser;
+  PetscCall(MatShellGetContext(J0, &d));
+  PetscCall(VecPointwiseDivide(y, x, d));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode AttachDiagonalH0(Tao tao, Vec x, PetscBool *lmvm, Vec *d, Mat *H0)
+{
+  PetscInt nl, n;
+  PetscFunctionBeginUser;
+  *d = NULL, *H0 = NULL;
+  PetscCall(PetscObjectTypeCompareAny((PetscObject)tao, lmvm, TAOBLMVM, TAOLMVM, ""));
+  if (!*lmvm) PetscFunctionReturn(0);
+  PetscCall(VecDuplicate(x, d));
+  PetscCall(VecSet(*d, 1.0));
+  PetscCall(VecGetLocalSize(x, &nl));
+  PetscCall(VecGetSize(x, &n));
+  PetscCall(MatCreateShell(PetscObjectComm((PetscObject)x), nl, nl, n, n, *d, H0));
+  PetscCall(MatShellSetOperation(*H0, MATOP_MULT, (void (*)(void))DiagMult));
+  PetscCall(MatShellSetOperation(*H0, MATOP_SOLVE, (void (*)(void))DiagSolve));
+  PetscCall(TaoLMVMSetH0(tao, *H0));
+  PetscFunctionReturn(0);
+}
+
+std::vector<PetscReal> GaussNewtonDiagonal(const EstimateOptions &eo, const std::vector<PetscReal> &H, const std::vector<PetscReal> &g, PetscReal J, const std::vector<PetscReal> &x0)
+{
+  const size_t           m = x0.size();
+  std::vector<PetscReal> diag(m);
+  PetscReal              g2 = 0;
+  for (size_t i = 0; i < m; ++i) g2 += std::pow(g[i] * eo.dThetadx(x0[i]), 2);
+  for (size_t i = 0; i < m; ++i) {
+    const PetscReal s = eo.dThetadx(x0[i]);
+    diag[i]           = H[i * m + i] * s * s;
+    if (!(diag[i] > 0) || !std::isfinite(diag[i])) diag[i] = J > 0 && g2 > 0 ? g2 / (2 * J) : 1.0;
+  }
+  return diag;
+}
+
+namespace {
+
 
 PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
 {
@@ -244,6 +299,8 @@ struct InstantProblem {
   PetscInt               stateSolves = 0, adjointSolves = 0;
   std::vector<PetscReal> lastTheta;
   PetscReal              lastJ = 0;
+  bool                   primed = false; // the state and gradient at lastTheta are current (PrimeAt)
+  std::vector<PetscReal> lastGradient;   // dJ/dθ at lastTheta (misfit only) when primed
 
   PetscInt  n() const { return sys->numParameters(); }
   PetscReal Theta(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
@@ -287,19 +344,17 @@ struct InstantProblem {
     ++adjointSolves;
     PetscCall(sys->ParameterGradient(w, lambda, g)); // λᵀ(M_i w + r_i): dot products or an element loop
     for (PetscReal &v : g) v = -v;
+    lastGradient = g;
     PetscFunctionReturn(0);
   }
-  // Gauss–Newton (Laplace) standard deviations at the last state: S_i = coef B_w ∂w/∂θ_i with
-  // M ∂w/∂θ_i = −(M_i w + r_i) (n back-substitutions with the same factors), covariance
-  // σ² (SᵀWS)⁻¹, σ² = 1 when W holds 1/σ² from the data, else the residual variance.
-  PetscErrorCode LaplaceStd(bool haveSigma, PetscInt nObs, std::vector<PetscReal> &std)
+  // Gauss–Newton Hessian H = SᵀWS (m × m) at the last state: S_i = coef B_w ∂w/∂θ_i with
+  // M ∂w/∂θ_i = −(M_i w + r_i) (m back-substitutions with the step's factors)
+  PetscErrorCode GaussNewtonMatrix(std::vector<PetscReal> &H)
   {
     const PetscInt         m = n();
     std::vector<VecHandle> S(m);
     VecHandle              WS;
     PetscFunctionBeginUser;
-    std.assign(m, INFINITY);
-    if (sys->cellwise()) PetscFunctionReturn(0); // n back-substitutions per instant for a field: not done (reported as -1)
     PetscCall(VecDuplicate(res, WS.out()));
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(sys->ParameterDerivative(i, w, tmp));
@@ -314,8 +369,7 @@ struct InstantProblem {
       PetscCall(MatMult(Bw, lambda, S[i]));
       PetscCall(VecScale(S[i], coef));
     }
-    // H = SᵀWS (m × m, small)
-    std::vector<PetscReal> H(m * m);
+    H.assign(m * m, 0.0);
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(VecPointwiseMult(WS, weight, S[i]));
       for (PetscInt j = 0; j < m; ++j) {
@@ -324,7 +378,35 @@ struct InstantProblem {
         H[i * m + j] = PetscRealPart(v);
       }
     }
-    std = LaplaceStdFromH(H, m, lastJ, nObs, haveSigma);
+    PetscFunctionReturn(0);
+  }
+  // Laplace standard deviations at the last state: covariance σ² H⁻¹, σ² = 1 when W holds 1/σ²
+  // from the data, else the residual variance.
+  PetscErrorCode LaplaceStd(bool haveSigma, PetscInt nObs, std::vector<PetscReal> &std)
+  {
+    std::vector<PetscReal> H;
+    PetscFunctionBeginUser;
+    std.assign(n(), INFINITY);
+    if (sys->cellwise()) PetscFunctionReturn(0); // n back-substitutions per instant for a field: not done (reported as -1)
+    PetscCall(GaussNewtonMatrix(H));
+    std = LaplaceStdFromH(H, n(), lastJ, nObs, haveSigma);
+    PetscFunctionReturn(0);
+  }
+  // BLMVM's starting model at θ: the state there (kept for TAO's first evaluation, `primed`) and
+  // the diagonal of the Gauss–Newton Hessian of J + R in the optimiser's variable
+  PetscErrorCode PrimeAt(const EstimateOptions &eo, const std::vector<PetscReal> &theta, Vec d)
+  {
+    PetscReal              J;
+    std::vector<PetscReal> H, g, x0;
+    PetscFunctionBeginUser;
+    std::vector<PetscReal> th; // θ as TAO will see it: θ(x(θ)) (log ∘ exp may move the last bit)
+    for (PetscReal t : theta) x0.push_back(ToX(t)), th.push_back(Theta(x0.back()));
+    PetscCall(Misfit(th, &J));
+    PetscCall(Gradient(g));
+    PetscCall(GaussNewtonMatrix(H));
+    J += reg.Add(th, g, &H);
+    PetscCall(SetX(d, GaussNewtonDiagonal(eo, H, g, J, x0)));
+    primed = true;
     PetscFunctionReturn(0);
   }
 };
@@ -359,8 +441,12 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   PetscFunctionBeginUser;
   PetscCall(GatherX(X, *P, x));
   for (PetscReal v : x) theta.push_back(P->Theta(v));
-  PetscCall(P->Misfit(theta, f));
-  PetscCall(P->Gradient(g));
+  if (P->primed && theta == P->lastTheta) *f = P->lastJ, g = P->lastGradient; // TAO's first evaluation: PrimeAt's
+  else {
+    PetscCall(P->Misfit(theta, f));
+    PetscCall(P->Gradient(g));
+  }
+  P->primed = false;
   *f += P->reg.Add(theta, g);
   for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
   PetscCall(SetX(G, g));
@@ -549,6 +635,11 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   hist.prob = &prob;
   PetscCall(TaoSetMonitor(tao, HistoryMonitor, &hist, NULL));
   PetscCall(TaoSetFromOptions(tao)); // the user's -inv_tao_* options, once
+  // BLMVM's first step from the Gauss–Newton Hessian of each instant's start (AttachDiagonalH0)
+  MatHandle H0;
+  VecHandle h0diag;
+  PetscBool lmvm;
+  PetscCall(AttachDiagonalH0(tao, x, &lmvm, h0diag.out(), H0.out()));
   PetscBool userGatol;
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
 
@@ -642,6 +733,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         std::vector<PetscReal> x0;
         for (PetscReal t : theta0) x0.push_back(prob.ToX(t));
         PetscCall(SetX(x, x0));
+        if (lmvm && !prob.sys->cellwise()) PetscCall(prob.PrimeAt(eo, theta0, h0diag));
         PetscCall(TaoSolve(tao));
         PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
         PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);

@@ -194,6 +194,15 @@ PetscErrorCode SetX(Vec X, const std::vector<PetscReal> &x);
 // bounds E_min..E_max in the optimiser's variable, 50 iterations; the caller applies
 // TaoSetFromOptions once.
 PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions &eo, PetscErrorCode (*fg)(Tao, Vec, PetscReal *, Vec, void *), void *ctx, Tao *tao, Vec *x);
+// BLMVM scales its first step for a zero-residual problem (2J/|g|², PETSc 3.18): under noise that
+// step overshoots, often to a bound, and the line search spends state solves coming back. Its
+// quasi-Newton model starts instead from diag(d) (d set by the caller before each solve: the
+// Gauss–Newton Hessian's diagonal, GaussNewtonDiagonal). *lmvm: whether the TAO type has such a
+// model (BLMVM, LMVM); if not, nothing is attached. After TaoSetFromOptions.
+PetscErrorCode AttachDiagonalH0(Tao tao, Vec x, PetscBool *lmvm, Vec *d, Mat *H0);
+// d_i = H_ii (dθ_i/dx_i)² of an m×m Gauss–Newton Hessian H in θ at x0; where it has no
+// curvature, BLMVM's own scaling |g|²/(2J) (g in θ)
+std::vector<PetscReal> GaussNewtonDiagonal(const EstimateOptions &eo, const std::vector<PetscReal> &H, const std::vector<PetscReal> &g, PetscReal J, const std::vector<PetscReal> &x0);
 
 // One estimate (an instant, or a window of instants) for the summary.
 struct EstimateRecord {

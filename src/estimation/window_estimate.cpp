@@ -189,40 +189,10 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionReturn(0);
 }
 
-// The starting model of BLMVM's quasi-Newton matrix: J0 = diag(d), a shell with MatMult and
-// MatSolve (what the LMVM matrix asks of a user J0), d set before each instant's solve.
-PetscErrorCode DiagMult(Mat J0, Vec x, Vec y)
-{
-  Vec d;
-  PetscFunctionBeginUser;
-  PetscCall(MatShellGetContext(J0, &d));
-  PetscCall(VecPointwiseMult(y, d, x));
-  PetscFunctionReturn(0);
-}
-PetscErrorCode DiagSolve(Mat J0, Vec x, Vec y)
-{
-  Vec d;
-  PetscFunctionBeginUser;
-  PetscCall(MatShellGetContext(J0, &d));
-  PetscCall(VecPointwiseDivide(y, x, d));
-  PetscFunctionReturn(0);
-}
-
-// d = diag of the Gauss–Newton Hessian SᵀWS in the optimiser's variable x (θ = θ(x)) at the
-// start; where it has no curvature, BLMVM's own first scaling |g|²/(2J)
 PetscErrorCode SetGaussNewtonDiag(Vec d, const EstimateOptions &eo, const WindowEval &ev, const std::vector<PetscReal> &x0)
 {
-  const PetscInt         m = (PetscInt)x0.size();
-  std::vector<PetscReal> diag(m);
-  PetscReal              g2 = 0;
   PetscFunctionBeginUser;
-  for (PetscInt i = 0; i < m; ++i) g2 += std::pow(ev.g[i] * eo.dThetadx(x0[i]), 2);
-  for (PetscInt i = 0; i < m; ++i) {
-    const PetscReal s = eo.dThetadx(x0[i]);
-    diag[i]           = ev.H[i * m + i] * s * s;
-    if (!(diag[i] > 0) || !std::isfinite(diag[i])) diag[i] = ev.J > 0 && g2 > 0 ? g2 / (2 * ev.J) : 1.0;
-  }
-  PetscCall(SetX(d, diag));
+  PetscCall(SetX(d, GaussNewtonDiagonal(eo, ev.H, ev.g, ev.J, x0)));
   PetscFunctionReturn(0);
 }
 
@@ -244,24 +214,12 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   si.prob = &prob, si.eo = &eo, si.reg = eo.Reg(), si.m = m;
   PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &tao, x.out()));
   PetscCall(TaoSetFromOptions(tao));
-  // BLMVM scales its first step for a zero-residual problem (2J/|g|², PETSc 3.18): under noise
-  // that step overshoots to a bound, and the projected line search can fail there (the README
-  // job's dt/2 refit, warm-started at the fitted E, stopped so at t = 1 ms). Its quasi-Newton
-  // model starts from the Gauss–Newton Hessian of each instant's starting point instead.
+  // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
+  // job's dt/2 refit, warm-started at the fitted E, stopped on a bound at t = 1 ms without it)
   MatHandle H0;
   VecHandle h0diag;
   PetscBool lmvm;
-  PetscCall(PetscObjectTypeCompareAny((PetscObject)tao, &lmvm, TAOBLMVM, TAOLMVM, ""));
-  if (lmvm) {
-    PetscInt nl;
-    PetscCall(VecDuplicate(x, h0diag.out()));
-    PetscCall(VecSet(h0diag, 1.0));
-    PetscCall(VecGetLocalSize(x, &nl));
-    PetscCall(MatCreateShell(comm, nl, nl, m, m, h0diag.get(), H0.out()));
-    PetscCall(MatShellSetOperation(H0, MATOP_MULT, (void (*)(void))DiagMult));
-    PetscCall(MatShellSetOperation(H0, MATOP_SOLVE, (void (*)(void))DiagSolve));
-    PetscCall(TaoLMVMSetH0(tao, H0));
-  }
+  PetscCall(AttachDiagonalH0(tao, x, &lmvm, h0diag.out(), H0.out()));
   PetscBool userGatol;
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
   std::vector<PetscReal> theta(m, eo.E0);
