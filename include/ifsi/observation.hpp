@@ -27,6 +27,9 @@ PetscErrorCode ReadSyntheticOptions(MPI_Comm comm, SyntheticOptions &so);
 class InterfaceRecorder {
 public:
   PetscErrorCode Setup(Discretization &disc);
+  // Room for n instants (rank 0): a run of known length records without the vector's doubling,
+  // which would keep up to twice the history (and three times while it moves)
+  PetscErrorCode Reserve(PetscInt n);
   // Record η (dmVec local vector) at time t.
   PetscErrorCode Record(PetscReal t, Vec etaLoc);
   // Write all recorded instants (rank 0; temporary file then rename). attrs: name=value pairs.

@@ -109,6 +109,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
+  PetscCall(rec.Reserve(N));
   Progress progress(N - n0);
   for (PetscInt n = n0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;

@@ -173,6 +173,18 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode InterfaceRecorder::Reserve(PetscInt n)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank) {
+    times_.reserve(n);
+    data_.reserve((size_t)n * np_ * dim_);
+  }
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
 {
   const PetscScalar *e;
