@@ -112,14 +112,20 @@ PetscErrorCode WallViscosity(EffectModule *m)
   return 0;
 }
 
-// --- inlet pressure scale s: P → (1 + s) P on -pressure_scale_boundary
+// --- effects on an open boundary: one parameter weighting its kernel slot (weight0 + slot)
+PetscErrorCode OpenBoundaryWeight(Discretization &disc, Effect *e, const char *option, const char *dflt, int weight0, int *slot)
+{
+  PetscFunctionBeginUser;
+  PetscCall(OpenBoundarySlot(disc, e->info.name, option, dflt, slot));
+  SingleWeight(e->info, weight0 + *slot, 0, e);
+  PetscFunctionReturn(0);
+}
+
+// inlet pressure scale s: P → (1 + s) P on -pressure_scale_boundary
 PetscErrorCode PressureScalePieces(Discretization &disc, Effect *e)
 {
   int slot;
-  PetscFunctionBeginUser;
-  PetscCall(OpenBoundarySlot(disc, e->info.name, "-pressure_scale_boundary", "inlet", &slot));
-  SingleWeight(e->info, kernels::C_PSCALE0 + slot, 0, e);
-  PetscFunctionReturn(0);
+  return OpenBoundaryWeight(disc, e, "-pressure_scale_boundary", "inlet", kernels::C_PSCALE0, &slot);
 }
 
 PetscErrorCode InletPressureScale(EffectModule *m)
@@ -129,13 +135,12 @@ PetscErrorCode InletPressureScale(EffectModule *m)
   return 0;
 }
 
-// --- outlet resistance R: traction −R Q n on -resistance_boundary, Q = ∫ u·n ds
+// outlet resistance R: traction −R Q n on -resistance_boundary, Q = ∫ u·n ds
 PetscErrorCode OutletResistancePieces(Discretization &disc, Effect *e)
 {
   int slot;
   PetscFunctionBeginUser;
-  PetscCall(OpenBoundarySlot(disc, e->info.name, "-resistance_boundary", "outlet", &slot));
-  SingleWeight(e->info, kernels::C_NLOAD0 + slot, 0, e);
+  PetscCall(OpenBoundaryWeight(disc, e, "-resistance_boundary", "outlet", kernels::C_NLOAD0, &slot));
   e->pieces.back().fluxSlot = slot; // the rank-one piece b bᵀ of the flux functional (StepSystem)
   PetscFunctionReturn(0);
 }
