@@ -201,7 +201,7 @@ PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions
 // model (BLMVM, LMVM); if not, nothing is attached. After TaoSetFromOptions.
 PetscErrorCode AttachDiagonalH0(Tao tao, Vec x, PetscBool *lmvm, Vec *d, Mat *H0);
 // d_i = H_ii (dθ_i/dx_i)² of an m×m Gauss–Newton Hessian H in θ at x0; where it has no
-// curvature, BLMVM's own scaling |g|²/(2J) (g in θ)
+// curvature, BLMVM's own scaling |g_x|²/(2J) (g given in θ, g_x = g dθ/dx)
 std::vector<PetscReal> GaussNewtonDiagonal(const EstimateOptions &eo, const std::vector<PetscReal> &H, const std::vector<PetscReal> &g, PetscReal J, const std::vector<PetscReal> &x0);
 
 // One estimate (an instant, or a window of instants) for the summary.

@@ -189,13 +189,6 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode SetGaussNewtonDiag(Vec d, const EstimateOptions &eo, const WindowEval &ev, const std::vector<PetscReal> &x0)
-{
-  PetscFunctionBeginUser;
-  PetscCall(SetX(d, GaussNewtonDiagonal(eo, ev.H, ev.g, ev.J, x0)));
-  PetscFunctionReturn(0);
-}
-
 } // namespace
 
 PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records,
@@ -254,7 +247,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
       if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
       si.primed = true;
-      PetscCall(SetGaussNewtonDiag(h0diag, eo, si.ev, x0));
+      PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
     }
     PetscCall(TaoSolve(tao));
     TaoConvergedReason reason;
