@@ -2,10 +2,14 @@
 // ALE map: the fluid mesh displacement is the harmonic extension of the wall displacement
 // (paper eq. 2.2) on the reference fluid mesh. Dofs in the closure of wall cells take η;
 // on the sections listed in -ale_bc_list the components -ale_bc_<name>_components (default
-// all) are held at zero, so nodes slide in the section's plane. The operator never changes:
-// it is factored once (KSP prefix ale_).
+// all) are held at zero, so nodes slide in the section's plane, or, with -ale_bc_<name>_follow,
+// set to the affine fit (in the other coordinates) of that component of η on the section's rim
+// (its interface nodes): the section stays plane and meets the wall's end where the end moves
+// along the section's normal (docs/theory.md §4). The operator never changes: it is factored
+// once (KSP prefix ale_).
 #include "ifsi/discretization.hpp"
 
+#include <array>
 #include <vector>
 
 namespace ifsi {
@@ -20,10 +24,20 @@ public:
 
 private:
   PetscErrorCode        AssembleLaplacian(Discretization &disc, Vec xLoc, Mat A, bool reference);
-  MatHandle             A0_, A_;
-  KSPHandle             ksp_;
-  VecHandle             b_;
-  std::vector<PetscInt> wallRows_, slideRows_; // global rows, owned
+  // a section whose held component follows its rim: owned global rows and their dof locations
+  struct FollowingSection {
+    PetscInt                               comp = 0;
+    std::vector<PetscInt>                  rows, rimRows;
+    std::vector<std::array<PetscReal, 3>> X, rimX;
+  };
+  PetscErrorCode                FollowRims(const PetscScalar *eta, PetscInt rs, PetscScalar *b) const;
+  MatHandle                     A0_, A_;
+  KSPHandle                     ksp_;
+  VecHandle                     b_;
+  std::vector<PetscInt>         wallRows_, slideRows_; // global rows, owned
+  std::vector<FollowingSection> following_;
+  PetscInt                      dim_ = 0;
+  MPI_Comm                      comm_ = MPI_COMM_NULL;
 };
 
 // Discrete geometric consistency of the ALE update (docs/theory.md §4): the fluid volume

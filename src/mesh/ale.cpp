@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
 #include <sstream>
 
 namespace ifsi {
@@ -34,6 +35,55 @@ PetscErrorCode RowsFromMask(DM dm, Vec maskLoc, std::vector<PetscInt> &rows, con
     }
   PetscCall(VecRestoreArrayRead(g, &a));
   PetscCall(DMRestoreGlobalVector(dm, &g));
+  PetscFunctionReturn(0);
+}
+
+// owned global rows of local offsets (a dof shared by ranks is kept by its owner only)
+PetscErrorCode OwnedRows(DM dm, const std::map<PetscInt, std::array<PetscReal, 3>> &local, std::vector<PetscInt> &rows, std::vector<std::array<PetscReal, 3>> &X)
+{
+  ISLocalToGlobalMapping l2g;
+  PetscInt               rs, re;
+  Vec                    g;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetLocalToGlobalMapping(dm, &l2g));
+  PetscCall(DMGetGlobalVector(dm, &g));
+  PetscCall(VecGetOwnershipRange(g, &rs, &re));
+  PetscCall(DMRestoreGlobalVector(dm, &g));
+  for (const auto &kv : local) {
+    PetscInt r;
+    PetscCall(ISLocalToGlobalMappingApply(l2g, 1, &kv.first, &r));
+    if (r < rs || r >= re) continue; // another rank's (or constrained: negative)
+    rows.push_back(r), X.push_back(kv.second);
+  }
+  PetscFunctionReturn(0);
+}
+
+// the location of point p's dofs: the mean of the coordinates of the vertices in its closure
+PetscErrorCode PointLocation(DM dm, PetscInt p, std::array<PetscReal, 3> &X)
+{
+  Vec                cLoc;
+  PetscSection       cs;
+  const PetscScalar *c;
+  PetscInt          *cl = NULL, ncl, vStart, vEnd, nv = 0, dim;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetCoordinateDim(dm, &dim));
+  PetscCall(DMGetCoordinatesLocal(dm, &cLoc));
+  PetscCall(DMGetCoordinateSection(dm, &cs));
+  PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+  PetscCall(VecGetArrayRead(cLoc, &c));
+  X = {0, 0, 0};
+  PetscCall(DMPlexGetTransitiveClosure(dm, p, PETSC_TRUE, &ncl, &cl));
+  for (PetscInt j = 0; j < ncl; ++j) {
+    const PetscInt q = cl[2 * j];
+    if (q < vStart || q >= vEnd) continue;
+    PetscInt off;
+    PetscCall(PetscSectionGetOffset(cs, q, &off));
+    for (PetscInt k = 0; k < dim; ++k) X[k] += PetscRealPart(c[off + k]);
+    ++nv;
+  }
+  PetscCall(DMPlexRestoreTransitiveClosure(dm, p, PETSC_TRUE, &ncl, &cl));
+  PetscCall(VecRestoreArrayRead(cLoc, &c));
+  for (auto &x : X) x /= PetscMax(nv, 1);
   PetscFunctionReturn(0);
 }
 
@@ -85,6 +135,9 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
   VecHandle xLoc, slideLoc;
   PetscInt  dim = disc.dim;
   PetscFunctionBeginUser;
+  dim_  = dim;
+  comm_ = PetscObjectComm((PetscObject)dm);
+  following_.clear();
   PetscCall(DMCreateMatrix(dm, A0_.out()));
   PetscCall(DMCreateLocalVector(dm, xLoc.out()));
   PetscCall(VecZeroEntries(xLoc));
@@ -102,11 +155,13 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
     PetscBool set;
     PetscCall(PetscOptionsGetString(NULL, NULL, "-ale_bc_list", buf, sizeof(buf), &set));
     std::stringstream ss(buf);
-    std::string       name;
-    PetscSection      s;
-    PetscScalar      *a;
+    std::string        name;
+    PetscSection       s;
+    PetscScalar       *a;
+    const PetscScalar *wallMask;
     PetscCall(DMGetLocalSection(dm, &s));
     PetscCall(VecGetArray(slideLoc, &a));
+    PetscCall(VecGetArrayRead(disc.wallMaskLoc, &wallMask));
     while (std::getline(ss, name, ',')) {
       if (name.empty()) continue;
       LabelRef lab;
@@ -114,6 +169,10 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
       PetscCall(GetRequiredLabel(dm, name, "-ale_bc_list", &lab));
       PetscCall(PetscOptionsGetIntArray(NULL, NULL, ("-ale_bc_" + name + "_components").c_str(), comps, &nc, &set));
       if (!set) nc = dim;
+      PetscBool follow = PETSC_FALSE;
+      PetscCall(PetscOptionsGetBool(NULL, NULL, ("-ale_bc_" + name + "_follow").c_str(), &follow, NULL));
+      PetscCheck(!follow || nc == 1, PetscObjectComm((PetscObject)dm), PETSC_ERR_USER_INPUT, "-ale_bc_%s_follow needs one held component (-ale_bc_%s_components: the section's normal), got %d", name.c_str(), name.c_str(), (int)nc);
+      std::map<PetscInt, std::array<PetscReal, 3>> rowsX, rimX; // local offset -> location
       IS              faces;
       const PetscInt *f;
       PetscInt        nf;
@@ -129,13 +188,27 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
           PetscCall(PetscSectionGetOffset(s, cl[2 * j], &off));
           for (PetscInt k = 0; k < dof / dim; ++k)
             for (PetscInt c = 0; c < nc; ++c) a[off + k * dim + comps[c]] = 1.0;
+          if (follow && dof > 0) {
+            std::array<PetscReal, 3> X;
+            PetscCall(PointLocation(dm, cl[2 * j], X));
+            const PetscInt o = off + comps[0]; // P2: one node per point
+            (PetscRealPart(wallMask[o]) > 0.5 ? rimX : rowsX)[o] = X;
+          }
         }
         PetscCall(DMPlexRestoreTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
       }
       PetscCall(ISRestoreIndices(faces, &f));
       PetscCall(ISDestroy(&faces));
+      if (follow) {
+        FollowingSection fs;
+        fs.comp = comps[0];
+        PetscCall(OwnedRows(dm, rowsX, fs.rows, fs.X));
+        PetscCall(OwnedRows(dm, rimX, fs.rimRows, fs.rimX));
+        following_.push_back(fs);
+      }
     }
     PetscCall(VecRestoreArray(slideLoc, &a));
+    PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wallMask));
   }
   PetscCall(RowsFromMask(dm, slideLoc, slideRows_, &wallRows_));
 
@@ -164,6 +237,7 @@ PetscErrorCode AleExtension::Extend(Vec eta, Vec d)
     PetscCall(VecGetArray(b_, &b));
     for (PetscInt r : wallRows_) b[r - rs] = e[r - rs];
     for (PetscInt r : slideRows_) b[r - rs] = 0.0;
+    PetscCall(FollowRims(e, rs, b));
     PetscCall(VecRestoreArray(b_, &b));
     PetscCall(VecRestoreArrayRead(eta, &e));
     PetscCall(KSPSolve(ksp_, b_, d));
@@ -171,6 +245,68 @@ PetscErrorCode AleExtension::Extend(Vec eta, Vec d)
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "ALE extension solve failed: %s", KSPConvergedReasons[reason]);
     return PetscErrorCode(0);
   }));
+  PetscFunctionReturn(0);
+}
+
+// b on the following sections: the affine least-squares fit, in the coordinates other than the
+// held component, of η's held component on the rim (exact through two corners in 2D; a plane
+// through a circular rim in 3D); a constant where the rim cannot carry the affine fit
+PetscErrorCode AleExtension::FollowRims(const PetscScalar *eta, PetscInt rs, PetscScalar *b) const
+{
+  PetscFunctionBeginUser;
+  for (const FollowingSection &fs : following_) {
+    std::vector<PetscInt> other;
+    for (PetscInt k = 0; k < dim_; ++k)
+      if (k != fs.comp) other.push_back(k);
+    const PetscInt      m = 1 + (PetscInt)other.size();
+    std::vector<double> N(m * m + m, 0.0); // normal equations and right-hand side, summed over ranks
+    auto                basis = [&](const std::array<PetscReal, 3> &X, std::vector<double> &phi) {
+      phi.assign(1, 1.0);
+      for (PetscInt k : other) phi.push_back(X[k]);
+    };
+    std::vector<double> phi;
+    for (size_t i = 0; i < fs.rimRows.size(); ++i) {
+      basis(fs.rimX[i], phi);
+      for (PetscInt r = 0; r < m; ++r) {
+        for (PetscInt c = 0; c < m; ++c) N[r * m + c] += phi[r] * phi[c];
+        N[m * m + r] += phi[r] * PetscRealPart(eta[fs.rimRows[i] - rs]);
+      }
+    }
+    PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, N.data(), (int)N.size(), MPI_DOUBLE, MPI_SUM, comm_));
+    std::vector<double> coef(m, 0.0);
+    PetscCheck(N[0] > 0, comm_, PETSC_ERR_USER_INPUT, "ALE: a section set to follow its rim (-ale_bc_*_follow) touches no interface node");
+    // Gaussian elimination with partial pivoting; a pivot below 1e-10 of the diagonal's scale
+    // (a rim on a line in 3D, one corner in 2D) drops to the mean
+    std::vector<double> A(N.begin(), N.begin() + m * m), r(N.begin() + m * m, N.end());
+    bool                ok = true;
+    for (PetscInt k = 0; k < m && ok; ++k) {
+      PetscInt p = k;
+      for (PetscInt i = k + 1; i < m; ++i)
+        if (std::abs(A[i * m + k]) > std::abs(A[p * m + k])) p = i;
+      if (std::abs(A[p * m + k]) <= 1e-10 * std::abs(A[k * m + k] + N[k * m + k])) ok = false;
+      if (!ok) break;
+      for (PetscInt c = 0; c < m; ++c) std::swap(A[k * m + c], A[p * m + c]);
+      std::swap(r[k], r[p]);
+      for (PetscInt i = k + 1; i < m; ++i) {
+        const double l = A[i * m + k] / A[k * m + k];
+        for (PetscInt c = k; c < m; ++c) A[i * m + c] -= l * A[k * m + c];
+        r[i] -= l * r[k];
+      }
+    }
+    if (ok)
+      for (PetscInt k = m - 1; k >= 0; --k) {
+        double v = r[k];
+        for (PetscInt c = k + 1; c < m; ++c) v -= A[k * m + c] * coef[c];
+        coef[k] = v / A[k * m + k];
+      }
+    else coef.assign(m, 0.0), coef[0] = N[m * m] / N[0];
+    for (size_t i = 0; i < fs.rows.size(); ++i) {
+      basis(fs.X[i], phi);
+      double v = 0;
+      for (PetscInt k = 0; k < m; ++k) v += coef[k] * phi[k];
+      b[fs.rows[i] - rs] = v;
+    }
+  }
   PetscFunctionReturn(0);
 }
 
