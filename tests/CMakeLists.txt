@@ -11,6 +11,9 @@ add_test(NAME backflow_kernels COMMAND test_backflow_kernels)
 add_executable(test_statistics test_statistics.cpp)
 target_link_libraries(test_statistics PRIVATE ifsi_core)
 add_test(NAME statistics COMMAND test_statistics)
+add_executable(test_richardson test_richardson.cpp)
+target_link_libraries(test_richardson PRIVATE ifsi_core)
+add_test(NAME richardson COMMAND test_richardson)
 
 set(IFSI_TEST_ENV
   "IFSI_BIN=$<TARGET_FILE:ifsi>"

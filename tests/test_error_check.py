@@ -4,7 +4,10 @@ Data from a run with dt/4 (same mesh, 1 % Gaussian noise with sigma in the file)
 dt = 1 ms by backward Euler, whose time error biases E by several percent. The refit at dt/2
 must move E towards the truth (it halves a first-order error), the reported discretisation
 error must exceed the noise std (so the run says discretisation, not noise, limits it), and the
-summary must carry the three error measures: Laplace std, the refit changes and chi^2."""
+summary must carry the three error measures: Laplace std, the refit changes and chi^2. The h
+part: on a mesh that is not a refinement the order in h is reported as not established; on a
+refined one (-dm_refine 1) the coarser level is refitted too and the observed order and the
+Richardson estimate must be those of the three refits' E (recomputed here from their files)."""
 import json
 import subprocess
 
@@ -41,6 +44,30 @@ check(abs(E_dt - E_true) < 0.75 * abs(E - E_true), "error_check: the dt/2 refit 
 check(ec.get("limited_by") == "discretisation" and ec["discretisation_error"] > ec["noise_std"] > 0, "error_check: discretisation error above the noise std is reported as the limit")
 check(s.get("chi2_per_datum") is not None and 0.5 < s["chi2_per_datum"] < 1e4 and s["sigma_from_data"], "summary: chi2 per datum with sigma from the data")
 check(len(line) == 1, "error_check: one summary line with the three error measures")
+ho = ec.get("h_order", {})
+check(ho.get("established") is False and "coarser" in ho.get("why", "") and "h_double" not in ec, "error_check on an unrefined mesh: order in h not established, said so")
+# a refined mesh: refits at 2h (-dm_refine 0), h, h/2 (-dm_refine 2) give the observed order
+out_r = outdir("est_refined")
+estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out_r, "-error_check",
+          "-mesh_h", 0.2, "-dm_refine", 1])
+with open(f"{out_r}/estimate.json") as f:
+    sr = json.load(f)
+ecr = sr["error_check"]
+E1 = sr["E_mean"]
+E0 = json.load(open(f"{out_r}/error_check_h_double/estimate.json"))["E_mean"]
+E2 = json.load(open(f"{out_r}/error_check_h_half/estimate.json"))["E_mean"]
+import math
+d1, d2 = E1 - E0, E2 - E1
+hor = ecr.get("h_order", {})
+print(f"refined mesh: E(2h) {E0:.6e}, E(h) {E1:.6e}, E(h/2) {E2:.6e}; h_order {hor}")
+check(ecr["h_double"]["dm_refine"] == 0 and ecr["h_half"]["dm_refine"] == 2, "error_check on a refined mesh: refits on the coarser and the finer level recorded")
+if d1 * d2 > 0 and abs(d2) < abs(d1):
+    p = math.log2(d1 / d2)
+    err = d2 * 2 ** p / (2 ** p - 1)
+    check(hor.get("established") is True and abs(hor["order"] - p) < 1e-9 and abs(hor["error_estimate"] - err) < 1e-9 * E1, "error_check: observed order and Richardson estimate from the three fits")
+    check(abs(ecr["discretisation_error"] - max(abs(err), abs(ecr["dt_half"]["change"]))) < 1e-9 * E1, "error_check: the h part of the bar is the Richardson estimate")
+else:
+    check(hor.get("established") is False and hor.get("why"), "error_check: non-monotone changes give no order, and say why")
 # per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
 out_pi = outdir("est_pi")
 estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out_pi, "-error_check", "-error_check_h", 0])
