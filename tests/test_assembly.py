@@ -11,7 +11,7 @@ import re
 
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
-PIPE = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2]
+PIPE = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-dm_refine", 0]
 EFFECTS = ["-effects", "tissue_stiffness,tissue_damping,wall_viscosity,inlet_pressure_scale,stiffness_segments,outlet_resistance",
            "-tissue_stiffness", 1e5, "-tissue_damping", 200, "-wall_viscosity", 300, "-inlet_pressure_scale", 0.1,
            "-stiffness_segments_values", "1e5,-2e5", "-outlet_resistance", 30]

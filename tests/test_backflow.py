@@ -15,7 +15,7 @@ import numpy as np
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
 import re
 
-PIPE = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-output_fields", 0, "-checkpoint_every", 0]
+PIPE = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-dm_refine", 0, "-output_fields", 0, "-checkpoint_every", 0]
 OFF = ["-bc_inlet_backflow", "none", "-bc_outlet_backflow", "none"]
 VELOCITY = ["-bc_inlet_backflow", "velocity", "-bc_outlet_backflow", "velocity"]
 

@@ -13,7 +13,7 @@ import numpy as np
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, rate, read_interface, run
 
 T, dts = 2e-3, [2.5e-4, 1.25e-4, 6.25e-5, 3.125e-5]
-base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-T", T,
+base = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-dm_refine", 0, "-T", T,
         "-bc_inlet_value", "(t<0.01)*2e4*sin(pi*t/0.01)^2", "-output_fields", 0, "-checkpoint_every", 0]
 
 
