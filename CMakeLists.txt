@@ -12,6 +12,7 @@ pkg_check_modules(PETSC REQUIRED IMPORTED_TARGET petsc>=3.18)
 pkg_check_modules(MUPARSER REQUIRED IMPORTED_TARGET muparser)
 find_package(MPI REQUIRED COMPONENTS C CXX)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(LAPACK REQUIRED) # small dense solves (petscblaslapack.h): PETSc does not re-export it
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
 find_program(GMSH_EXECUTABLE gmsh REQUIRED)
@@ -59,7 +60,7 @@ add_library(ifsi_core
   src/diagnose/diagnose.cpp
 )
 target_include_directories(ifsi_core PUBLIC ${CMAKE_SOURCE_DIR}/include ${METIS_INCLUDE_DIR} ${HDF5_C_INCLUDE})
-target_link_libraries(ifsi_core PUBLIC PkgConfig::PETSC PkgConfig::MUPARSER MPI::MPI_CXX nlohmann_json::nlohmann_json ${METIS_LIBRARY} ${HDF5_C_LIB})
+target_link_libraries(ifsi_core PUBLIC PkgConfig::PETSC PkgConfig::MUPARSER MPI::MPI_CXX nlohmann_json::nlohmann_json LAPACK::LAPACK ${METIS_LIBRARY} ${HDF5_C_LIB})
 target_compile_definitions(ifsi_core PUBLIC IFSI_GMSH="${GMSH_EXECUTABLE}" IFSI_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
 
 add_executable(ifsi src/main.cpp)

@@ -4,6 +4,8 @@
 #include "ifsi/log.hpp"
 #include "ifsi/kernels/fsi.hpp"
 
+#include <petscblaslapack.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -273,36 +275,19 @@ PetscErrorCode AleExtension::FollowRims(const PetscScalar *eta, PetscInt rs, Pet
       }
     }
     PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, N.data(), (int)N.size(), MPI_DOUBLE, MPI_SUM, comm_));
-    std::vector<double> coef(m, 0.0);
     PetscCheck(N[0] > 0, comm_, PETSC_ERR_USER_INPUT, "ALE: a section set to follow its rim (-ale_bc_*_follow) touches no interface node");
-    // Gaussian elimination with partial pivoting; a pivot below 1e-10 of the diagonal's scale
-    // (a rim on a line in 3D, one corner in 2D) drops to the mean
-    std::vector<double> A(N.begin(), N.begin() + m * m), r(N.begin() + m * m, N.end());
-    bool                ok = true;
-    for (PetscInt k = 0; k < m && ok; ++k) {
-      PetscInt p = k;
-      for (PetscInt i = k + 1; i < m; ++i)
-        if (std::abs(A[i * m + k]) > std::abs(A[p * m + k])) p = i;
-      if (std::abs(A[p * m + k]) <= 1e-10 * std::abs(A[k * m + k] + N[k * m + k])) ok = false;
-      if (!ok) break;
-      for (PetscInt c = 0; c < m; ++c) std::swap(A[k * m + c], A[p * m + c]);
-      std::swap(r[k], r[p]);
-      for (PetscInt i = k + 1; i < m; ++i) {
-        const double l = A[i * m + k] / A[k * m + k];
-        for (PetscInt c = k; c < m; ++c) A[i * m + c] -= l * A[k * m + c];
-        r[i] -= l * r[k];
-      }
-    }
-    if (ok)
-      for (PetscInt k = m - 1; k >= 0; --k) {
-        double v = r[k];
-        for (PetscInt c = k + 1; c < m; ++c) v -= A[k * m + c] * coef[c];
-        coef[k] = v / A[k * m + k];
-      }
-    else coef.assign(m, 0.0), coef[0] = N[m * m] / N[0];
+    // the (symmetric) normal equations by LAPACK; a singular one (a rim on a line in 3D, one
+    // corner in 2D) drops to the mean
+    std::vector<PetscScalar>  A(N.begin(), N.begin() + m * m), coef(N.begin() + m * m, N.end());
+    std::vector<PetscBLASInt> pivots(m);
+    PetscBLASInt              n = (PetscBLASInt)m, one = 1, info = 0;
+    PetscCallBLAS("LAPACKgesv", LAPACKgesv_(&n, &one, A.data(), &n, pivots.data(), coef.data(), &n, &info));
+    bool ok = info == 0;
+    for (PetscInt k = 0; ok && k < m; ++k) ok = std::isfinite(PetscRealPart(coef[k])) && PetscAbsScalar(A[k * m + k]) > 1e-10 * PetscAbsReal(N[k * m + k]);
+    if (!ok) coef.assign(m, 0.0), coef[0] = N[m * m] / N[0];
     for (size_t i = 0; i < fs.rows.size(); ++i) {
       basis(fs.X[i], phi);
-      double v = 0;
+      PetscScalar v = 0;
       for (PetscInt k = 0; k < m; ++k) v += coef[k] * phi[k];
       b[fs.rows[i] - rs] = v;
     }
