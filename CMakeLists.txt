@@ -13,6 +13,7 @@ pkg_check_modules(MUPARSER REQUIRED IMPORTED_TARGET muparser)
 find_package(MPI REQUIRED COMPONENTS C CXX)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(LAPACK REQUIRED) # small dense solves (petscblaslapack.h): PETSc does not re-export it
+find_package(Boost 1.71 REQUIRED) # header-only Boost.Math: the χ² tail of the least-squares statistics
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
 find_program(GMSH_EXECUTABLE gmsh REQUIRED)
@@ -30,7 +31,9 @@ endif()
 
 # src/ by layer, in the order of the data flow: core (options, expressions) → mesh (mesh,
 # spaces, boundary conditions, ALE) → fsi (the step system, its parameters and effects, the time
-# loop) → estimation (per-instant and window fits) → diagnose (the model-gap workflow); io beside.
+# loop) → lsq (the least-squares layer: window problem, dense algebra, statistics, Taylor test,
+# the bounded fit) → estimation (per-instant and window fits) and diagnose (the model-gap
+# workflow), both on lsq; io beside.
 add_library(ifsi_core
   src/core/expression.cpp
   src/core/options.cpp
@@ -47,20 +50,25 @@ add_library(ifsi_core
   src/fsi/parameterization.cpp
   src/fsi/fsi_state.cpp
   src/fsi/forward.cpp
+  src/io/files.cpp
   src/io/measurement.cpp
   src/io/observation.cpp
   src/io/output.cpp
   src/io/checkpoint.cpp
+  src/lsq/dense.cpp
+  src/lsq/statistics.cpp
+  src/lsq/observed.cpp
+  src/lsq/taylor.cpp
+  src/lsq/window_problem.cpp
+  src/lsq/bounded_fit.cpp
   src/estimation/estimate.cpp
   src/estimation/window_estimate.cpp
-  src/diagnose/statistics.cpp
-  src/diagnose/fit.cpp
   src/diagnose/noise.cpp
   src/diagnose/report.cpp
   src/diagnose/diagnose.cpp
 )
 target_include_directories(ifsi_core PUBLIC ${CMAKE_SOURCE_DIR}/include ${METIS_INCLUDE_DIR} ${HDF5_C_INCLUDE})
-target_link_libraries(ifsi_core PUBLIC PkgConfig::PETSC PkgConfig::MUPARSER MPI::MPI_CXX nlohmann_json::nlohmann_json LAPACK::LAPACK ${METIS_LIBRARY} ${HDF5_C_LIB})
+target_link_libraries(ifsi_core PUBLIC PkgConfig::PETSC PkgConfig::MUPARSER MPI::MPI_CXX nlohmann_json::nlohmann_json LAPACK::LAPACK Boost::headers ${METIS_LIBRARY} ${HDF5_C_LIB})
 target_compile_definitions(ifsi_core PUBLIC IFSI_GMSH="${GMSH_EXECUTABLE}" IFSI_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
 
 add_executable(ifsi src/main.cpp)

@@ -5,13 +5,14 @@
 //   linear model);
 // - χ² tails against tabulated quantiles; under "no effect" T averages k over 4000 noise draws;
 // - the one-sided rule and the projected cosine of two parallel / orthogonal columns.
-#include "../src/diagnose/statistics.hpp"
+#include "ifsi/lsq/dense.hpp"
+#include "ifsi/lsq/statistics.hpp"
 
 #include <cmath>
 #include <cstdio>
 #include <random>
 
-using namespace ifsi::diagnose;
+using namespace ifsi::lsq;
 
 static int failures = 0;
 static void check(bool ok, const char *what, double v)

@@ -64,6 +64,20 @@ PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp);
 // the sum over ranks (INFOG(21), INFOG(22)); -1 when the PC is not a MUMPS factorisation.
 PetscErrorCode DirectSolverMemory(KSP ksp, PetscReal *maxMB, PetscReal *sumMB);
 
+// Options set for a nested run (a refit at Δt/2, a model on the refined mesh) and restored after it.
+class OptionOverrides {
+public:
+  PetscErrorCode Set(const std::string &name, const std::string &value); // "" sets a flag without a value
+  PetscErrorCode Restore();                                              // every Set undone, in reverse
+
+private:
+  struct Saved {
+    std::string name, value;
+    PetscBool   had;
+  };
+  std::vector<Saved> saved_;
+};
+
 // Error if the options database holds an option that nothing queried (a typo must not be ignored).
 PetscErrorCode CheckUnusedOptions(MPI_Comm comm);
 

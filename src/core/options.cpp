@@ -141,4 +141,26 @@ PetscErrorCode CheckUnusedOptions(MPI_Comm comm)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode OptionOverrides::Set(const std::string &name, const std::string &value)
+{
+  const char *val = nullptr;
+  PetscBool   had;
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsFindPair(NULL, NULL, name.c_str(), &val, &had));
+  saved_.push_back({name, had && val ? val : "", had});
+  PetscCall(PetscOptionsSetValue(NULL, name.c_str(), value.empty() ? NULL : value.c_str()));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode OptionOverrides::Restore()
+{
+  PetscFunctionBeginUser;
+  for (auto it = saved_.rbegin(); it != saved_.rend(); ++it) {
+    if (it->had) PetscCall(PetscOptionsSetValue(NULL, it->name.c_str(), it->value.empty() ? NULL : it->value.c_str()));
+    else PetscCall(PetscOptionsClearValue(NULL, it->name.c_str()));
+  }
+  saved_.clear();
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi

@@ -5,11 +5,9 @@
 // residual maps (residual_round<r>.h5); scripts/plot_diagnose.py draws the PNGs.
 #include "ifsi/diagnose.hpp"
 
-#include "../estimation/window_problem.hpp"
 #include "fit.hpp"
 #include "noise.hpp"
 #include "report.hpp"
-#include "statistics.hpp"
 
 #include "ifsi/observation.hpp"
 

@@ -1,35 +1,42 @@
 #pragma once
-// The window fit of `ifsi diagnose`: bounded Levenberg–Marquardt on the window least-squares
-// problem (WindowProblem: the same misfit, gradient and Gauss–Newton matrix as `ifsi estimate
-// -estimate_mode window`) over a subset of the parameters, the others held at their values.
-// A misspecified model leaves a large residual, where plain Gauss–Newton can oscillate: the
-// damping λ grows on every rejected step and shrinks on every accepted one, so the misfit
-// decreases monotonically and the last accepted iterate is always the best. Stopping rule tied
-// to the statistics: every step component below 1 % of the parameter's Laplace std. On the
-// iteration limit the best iterate is returned with converged = false (the caller warns).
-#include "../estimation/window_problem.hpp"
+// The parameter space of `ifsi diagnose` (the wall stiffness and each candidate effect's
+// parameters) on the least-squares layer: its fits are lsq::BoundedFit (the solver `ifsi estimate
+// -estimate_mode window` uses), its score tests lsq::ScoreTest.
+#include "ifsi/lsq/bounded_fit.hpp"
+#include "ifsi/lsq/statistics.hpp"
+#include "ifsi/lsq/window_problem.hpp"
 
 #include <string>
 #include <vector>
 
 namespace ifsi::diagnose {
 
-// the optimiser's view of θ: x_i = θ_i / scale_i within [lo_i, hi_i] (physical bounds)
-struct ParameterSpace {
-  std::vector<std::string> names;
-  std::vector<PetscReal>   scale, lo, hi;
-  std::vector<bool>        nullAtBound; // the effect's null value is its lower bound
-  std::vector<int>         group;       // -1: wall stiffness, else the index of the effect
+// the least-squares layer (include/ifsi/lsq/)
+using lsq::BuildInstantMap;
+using lsq::Chi2Tail;
+using lsq::FitResult;
+using lsq::InstantMap;
+using lsq::ProjectedCosine;
+using lsq::Projected;
+using lsq::ProjectOut;
+using lsq::ScoreResult;
+using lsq::ScoreTest;
+using lsq::WindowEval;
+using lsq::WindowProblem;
+
+// x_i = θ_i / scale_i within [lo_i, hi_i] (physical bounds), and what diagnose needs beside
+struct ParameterSpace : lsq::Variables {
+  std::vector<bool> nullAtBound; // the effect's null value is its lower bound
+  std::vector<int>  group;       // -1: wall stiffness, else the index of the effect
 };
 
-struct FitResult {
-  std::vector<PetscReal> theta, std; // std: Laplace, sqrt(diag H⁻¹) over the fitted ones (W = 1/σ²)
-  WindowEval             ev;         // at theta (misfit, g, H over the fitted parameters)
-  PetscInt               its = 0, evaluations = 0;
-  bool                   converged = false;
-  std::string            why;
-};
-
-PetscErrorCode FitWindow(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, const ParameterSpace &ps, const std::vector<bool> &fitted, const std::vector<PetscReal> &theta0, PetscInt maxIt, const std::string &label, FitResult &out);
+// one round's fit: the fitted parameters by lsq::BoundedFit (σ from the data's weights: the
+// step-below-1 %-of-the-Laplace-std rule), the others held at their values
+inline PetscErrorCode FitWindow(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, const ParameterSpace &ps, const std::vector<bool> &fitted, const std::vector<PetscReal> &theta0, PetscInt maxIt, const std::string &label, FitResult &out)
+{
+  lsq::FitControl ctl;
+  ctl.maxIt = maxIt, ctl.label = label, ctl.haveSigma = true;
+  return lsq::BoundedFit(comm, prob, nEnd, ps, fitted, theta0, ctl, out);
+}
 
 } // namespace ifsi::diagnose

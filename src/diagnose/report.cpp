@@ -1,5 +1,7 @@
 #include "report.hpp"
 
+#include "ifsi/io/files.hpp"
+
 #include <nlohmann/json.hpp>
 
 #include <cmath>
@@ -89,20 +91,6 @@ std::string Markdown(const DiagnoseReport &rep)
   return md.str();
 }
 
-PetscErrorCode WriteAtomically(const std::string &path, const std::string &text)
-{
-  PetscFunctionBeginUser;
-  const std::string tmp = path + ".tmp" + std::to_string(getpid());
-  {
-    std::ofstream f(tmp);
-    f << text;
-    f.flush();
-    PetscCheck(f.good(), PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
-  }
-  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
-  PetscFunctionReturn(0);
-}
-
 } // namespace
 
 std::string Join(const std::vector<std::string> &v)
@@ -141,7 +129,7 @@ PetscErrorCode WriteReport(MPI_Comm comm, const DiagnoseReport &rep)
     j["effects_added"] = added;
     j["verdict"]       = rep.rounds.back().decision;
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-    failed = WriteAtomically(rep.dir + "/report.json", j.dump(2) + "\n") != 0 || WriteAtomically(rep.dir + "/report.md", Markdown(rep)) != 0;
+    failed = io::WriteTextFile(rep.dir + "/report.json", j.dump(2) + "\n") != 0 || io::WriteTextFile(rep.dir + "/report.md", Markdown(rep)) != 0;
     PetscCall(PetscPopErrorHandler());
   }
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));

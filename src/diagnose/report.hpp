@@ -2,7 +2,6 @@
 // What one diagnosis round found, and the report writers (report.json, report.md; rank 0,
 // temporary file then rename).
 #include "fit.hpp"
-#include "statistics.hpp"
 
 #include <string>
 #include <utility>

@@ -3,9 +3,11 @@
 #include "estimate_internal.hpp"
 #include "ifsi/progress.hpp"
 
-#include "../diagnose/statistics.hpp"
+#include "ifsi/lsq/statistics.hpp"
+#include "ifsi/lsq/taylor.hpp"
 
 #include "ifsi/ale.hpp"
+#include "ifsi/io/files.hpp"
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/measurement.hpp"
 #include "ifsi/mesh.hpp"
@@ -14,7 +16,6 @@
 #include "ifsi/richardson.hpp"
 #include "ifsi/step_system.hpp"
 
-#include <hdf5.h>
 #include <nlohmann/json.hpp>
 #include <petsctao.h>
 
@@ -28,70 +29,6 @@
 #include <unistd.h>
 
 namespace ifsi {
-
-PetscErrorCode VecFromArray(Vec v, const double *a)
-{
-  PetscScalar *b;
-  PetscInt     n;
-  PetscFunctionBeginUser;
-  PetscCall(VecGetLocalSize(v, &n));
-  PetscCall(VecGetArray(v, &b));
-  for (PetscInt i = 0; i < n; ++i) b[i] = a[i]; // obs-space vectors live on rank 0
-  PetscCall(VecRestoreArray(v, &b));
-  PetscFunctionReturn(0);
-}
-
-void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, std::vector<double> &w)
-{
-  d.assign(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim);
-  w.resize(meas.np * meas.dim);
-  for (PetscInt i = 0; i < meas.np; ++i)
-    for (PetscInt c = 0; c < meas.dim; ++c) w[i * meas.dim + c] = meas.weight[k * meas.np + i];
-}
-
-// one dense inverse for estimation and diagnosis (src/diagnose/statistics.cpp: Gauss–Jordan,
-// partial pivoting, singular to 1e-13 of the largest entry, non-finite entries rejected)
-bool InvertSmall(std::vector<PetscReal> H, PetscInt m, std::vector<PetscReal> &Hinv) { return m > 0 && diagnose::Invert(std::move(H), (int)m, Hinv); }
-
-std::vector<PetscReal> LaplaceStdFromH(const std::vector<PetscReal> &H, PetscInt m, PetscReal J, PetscInt nObs, bool haveSigma)
-{
-  std::vector<PetscReal> stdv(m, INFINITY), Hinv;
-  if (!InvertSmall(H, m, Hinv) || !(haveSigma || nObs > m)) return stdv;
-  const PetscReal sigma2 = haveSigma ? 1.0 : 2.0 * J / (nObs - m);
-  for (PetscInt i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
-  return stdv;
-}
-
-void BuildInstantMap(const Measurements &meas, const Physics &ph, InstantMap *map, PetscInt *offGrid, PetscInt *skipped)
-{
-  *offGrid = *skipped = 0;
-  map->clear();
-  for (PetscInt k = 0; k < meas.nt; ++k) {
-    const PetscReal s = meas.times[k] / ph.dt;
-    PetscInt        n1 = (PetscInt)std::ceil(s - 1e-6);
-    PetscReal       a  = s - (n1 - 1);
-    if (a > 1) a = 1;
-    if (std::abs(a - 1) > 1e-6) ++*offGrid;
-    else a = 1;
-    if (map->count(n1)) ++*skipped;
-    (*map)[n1] = {k, a};
-  }
-}
-
-PetscErrorCode TaylorTest(MPI_Comm comm, PetscReal J0, PetscReal gd, const std::function<PetscErrorCode(PetscReal, PetscReal *)> &Jh)
-{
-  PetscReal prev = -1;
-  PetscFunctionBeginUser;
-  for (PetscReal h = 1e-2; h >= 1e-5; h /= 4) {
-    PetscReal J;
-    PetscCall(Jh(h, &J));
-    const PetscReal r = PetscAbsReal(J - J0 - h * gd);
-    PetscCall(PetscPrintf(comm, "taylor  h = %.3e  |J(E+h) - J(E)| = %.3e  |J(E+h) - J(E) - h dJ| = %.3e%s\n", (double)h, (double)PetscAbsReal(J - J0), (double)r,
-                          prev > 0 ? ("  rate " + std::to_string(std::log(prev / r) / std::log(4.0))).c_str() : ""));
-    prev = r;
-  }
-  PetscFunctionReturn(0);
-}
 
 // the parameter vector lives on rank 0; every rank needs θ
 PetscErrorCode GatherParameters(Vec X, PetscInt n, std::vector<PetscReal> &x)
@@ -121,7 +58,51 @@ PetscErrorCode SetX(Vec X, const std::vector<PetscReal> &x)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions &eo, PetscErrorCode (*fg)(Tao, Vec, PetscReal *, Vec, void *), void *ctx, Tao *tao, Vec *x)
+PetscErrorCode InstantConvergenceTest(Tao tao, void *ctx)
+{
+  auto              *s = static_cast<InstantStop *>(ctx);
+  TaoConvergedReason reason;
+  PetscInt           its, n;
+  PetscReal          f, gnorm, cnorm, xdiff;
+  Vec                X;
+  PetscFunctionBeginUser;
+  PetscCall(TaoDefaultConvergenceTest(tao, NULL)); // gatol, NaN, iteration and evaluation limits
+  PetscCall(TaoGetSolutionStatus(tao, &its, &f, &gnorm, &cnorm, &xdiff, &reason));
+  if (reason != TAO_CONTINUE_ITERATING && reason != TAO_DIVERGED_MAXITS) PetscFunctionReturn(0);
+  PetscCall(TaoGetSolution(tao, &X));
+  PetscCall(VecGetSize(X, &n));
+  std::vector<PetscReal> x, theta;
+  PetscCall(GatherParameters(X, n, x));
+  for (PetscReal v : x) theta.push_back(s->eo->Theta(v));
+  if (its > 0 && s->thetaPrev.size() == theta.size()) {
+    PetscReal step = 0;
+    for (size_t i = 0; i < theta.size(); ++i) step = PetscMax(step, PetscAbsReal(std::log(theta[i] / s->thetaPrev[i])));
+    const PetscReal decrease = (s->fPrev - f) / PetscMax(PetscAbsReal(s->fPrev), PETSC_MIN_REAL);
+    if (step <= s->eo->xtol) {
+      s->why = "step in log E below -estimate_xtol";
+      PetscCall(TaoSetConvergedReason(tao, TAO_CONVERGED_STEPTOL));
+    } else if (decrease >= 0 && decrease <= s->eo->ftol) {
+      s->why = "relative decrease of J below -estimate_ftol";
+      PetscCall(TaoSetConvergedReason(tao, TAO_CONVERGED_USER));
+    }
+  }
+  s->thetaPrev = theta, s->fPrev = f;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InstantResult(Tao tao, const InstantStop &stop, const std::vector<PetscReal> &solution, InstantOutcome *out)
+{
+  TaoConvergedReason reason;
+  PetscFunctionBeginUser;
+  PetscCall(TaoGetConvergedReason(tao, &reason));
+  out->converged = reason > 0;
+  out->stop      = !stop.why.empty() && reason > 0 ? stop.why : TaoConvergedReasons[reason];
+  out->theta     = solution;
+  if (!out->converged && !stop.bestTheta.empty()) out->theta = stop.bestTheta; // TAO may stop away from it (a failed line search)
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions &eo, PetscErrorCode (*fg)(Tao, Vec, PetscReal *, Vec, void *), void *ctx, InstantStop *stop, Tao *tao, Vec *x)
 {
   PetscMPIInt rank;
   VecHandle   lo, hi;
@@ -140,6 +121,8 @@ PetscErrorCode CreateInstantTao(MPI_Comm comm, PetscInt n, const EstimateOptions
   PetscCall(TaoSetObjectiveAndGradient(*tao, NULL, fg, ctx));
   PetscCall(TaoSetMaximumIterations(*tao, 50));
   PetscCall(TaoSetTolerances(*tao, PETSC_DEFAULT, 0.0, 0.0));
+  stop->eo = &eo;
+  PetscCall(TaoSetConvergenceTest(*tao, InstantConvergenceTest, stop));
   PetscFunctionReturn(0);
 }
 
@@ -244,14 +227,17 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
       PetscCall(def("-inv_tao_type", "bncg"));
       PetscCall(def("-inv_tao_bncg_type", "gd"));
       PetscCall(def("-inv_tao_max_it", "1000")); // gradient descent needs many iterations
+      PetscCall(PetscStrncpy(var, "scaled", sizeof(var))); // Algorithm 1 descends in E
     } else if (m == "bfgs-log") {
       PetscCall(def("-inv_tao_type", "lmvm"));
       PetscCall(PetscStrncpy(var, "log", sizeof(var)));
     }
     eo.method = m;
   }
-  PetscCall(PetscOptionsString("-estimate_variable", "scaled (E/E_ref) or log (log(E/E_ref))", "", var, var, sizeof(var), NULL));
+  PetscCall(PetscOptionsString("-estimate_variable", "log (log(E/E_ref), paper Remark 3) or scaled (E/E_ref)", "", var, var, sizeof(var), NULL));
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
+  PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
+  PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
   PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
   PetscCall(PetscOptionsReal("-reg_log_w1inf", "log-W^{1,inf} weight xi_W (paper Prop. 5; -E_param hat): J + xi_W/2 (max u_i + max |u_{i+1} - u_i|/dx), u = log^2(E/E_reg) at the nodes", "", eo.xiW, &eo.xiW, NULL));
@@ -274,6 +260,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0 && eo.xiW == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
   PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
+  PetscCheck(std::isfinite(eo.xtol) && eo.xtol >= 0 && std::isfinite(eo.ftol) && eo.ftol >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_xtol and -estimate_ftol must be >= 0");
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   if (eo.mode == "per-instant")
@@ -302,6 +289,7 @@ struct InstantProblem {
   PetscReal              lastJ = 0;
   bool                   primed = false; // the state and gradient at lastTheta are current (PrimeAt)
   std::vector<PetscReal> lastGradient;   // dJ/dθ at lastTheta (misfit only) when primed
+  InstantStop            stop;           // the stopping rule and the best iterate of the current solve
 
   PetscInt  n() const { return sys->numParameters(); }
   PetscReal Theta(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
@@ -390,7 +378,7 @@ struct InstantProblem {
     std.assign(n(), INFINITY);
     if (sys->cellwise()) PetscFunctionReturn(0); // n back-substitutions per instant for a field: not done (reported as -1)
     PetscCall(GaussNewtonMatrix(H));
-    std = LaplaceStdFromH(H, n(), lastJ, nObs, haveSigma);
+    std = lsq::LaplaceStd(H, n(), lastJ, nObs, haveSigma);
     PetscFunctionReturn(0);
   }
   // BLMVM's starting model at θ: the state there (kept for TAO's first evaluation, `primed`) and
@@ -449,6 +437,7 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
   }
   P->primed = false;
   *f += P->reg.Add(theta, g);
+  P->stop.Offer(*f, theta);
   for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
   PetscCall(SetX(G, g));
   PetscFunctionReturn(0);
@@ -521,7 +510,8 @@ nlohmann::ordered_json SummaryJson(const EstimateOutcome &o)
   for (const auto &r : res) {
     nlohmann::ordered_json e;
     e["t"] = r.t;
-    if (window) e["t_first"] = r.tFirst, e["n_instants"] = r.nInstants, e["converged"] = r.converged, e["stop"] = r.stop;
+    if (window) e["t_first"] = r.tFirst, e["n_instants"] = r.nInstants;
+    e["converged"] = r.converged, e["stop"] = r.stop;
     e["E"] = Number(r.theta[0]), e["laplace_std"] = Number(r.std[0]), e["theta"] = NumberList(r.theta), e["theta_std"] = NumberList(r.std);
     e["J"] = r.J, e["n_obs"] = r.nObs, e["chi2_per_datum"] = o.haveSigma && r.nObs > 0 ? Number(2 * r.J / r.nObs) : nlohmann::ordered_json(nullptr);
     e["gradient_norm"] = r.gnorm, e["iterations"] = r.its, e["state_solves"] = r.stateSolves, e["adjoint_solves"] = r.adjointSolves, e["sensitivity_solves"] = r.sensitivitySolves, e["reg_scale"] = r.regScale;
@@ -532,45 +522,28 @@ nlohmann::ordered_json SummaryJson(const EstimateOutcome &o)
   return j;
 }
 
-// rank 0 writes; temporary file, then rename (an earlier result survives a failed write)
+// rank 0 writes, atomically (an earlier result survives a failed write)
 PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  if (rank) PetscFunctionReturn(0);
-  const std::string tmp = path + ".tmp" + std::to_string(getpid());
-  {
-    std::ofstream f(tmp);
-    f << SummaryJson(o).dump(2) << "\n";
-    f.flush();
-    PetscCheck(f.good(), PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
-  }
-  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
+  if (!rank) PetscCall(io::WriteTextFile(path, SummaryJson(o).dump(2) + "\n"));
   PetscFunctionReturn(0);
 }
 
 // estimate.h5: the same records as estimate.json as arrays (n_est estimates × m parameters),
-// plus the parameter centroids of a cell-wise field. Rank 0; temporary file, then rename.
+// plus the parameter centroids of a cell-wise field. Rank 0, atomically.
 PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res)
 {
+  const unsigned long long ne = res.size(), m = par.size();
+  io::Hdf5Writer           h5;
   PetscFunctionBeginUser;
-  const std::string tmp = path + ".tmp" + std::to_string(getpid());
-  const hsize_t     ne = res.size(), m = par.size();
-  hid_t             f  = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  PetscCheck(f >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot create %s", tmp.c_str());
-  herr_t st    = 0;
-  auto   write = [&](const char *name, int rank, const hsize_t *dims, const std::vector<double> &v) {
-    hid_t sp = H5Screate_simple(rank, dims, NULL);
-    hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    st |= H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-    H5Dclose(ds);
-    H5Sclose(sp);
-  };
+  PetscCall(h5.Open(path));
   auto column = [&](const char *name, auto get) {
     std::vector<double> v;
     for (const auto &r : res) v.push_back(get(r));
-    write(name, 1, &ne, v);
+    h5.Dataset(name, {ne}, v.data());
   };
   column("t", [](const EstimateRecord &r) { return r.t; });
   column("t_first", [](const EstimateRecord &r) { return r.tFirst; });
@@ -581,20 +554,14 @@ PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterizatio
   column("adjoint_solves", [](const EstimateRecord &r) { return (double)r.adjointSolves; });
   column("sensitivity_solves", [](const EstimateRecord &r) { return (double)r.sensitivitySolves; });
   column("reg_scale", [](const EstimateRecord &r) { return r.regScale; });
+  column("converged", [](const EstimateRecord &r) { return r.converged ? 1.0 : 0.0; });
   std::vector<double> th, sd;
   for (const auto &r : res)
-    for (hsize_t i = 0; i < m; ++i) th.push_back(r.theta[i]), sd.push_back(std::isfinite(r.std[i]) ? r.std[i] : -1.0);
-  const hsize_t d2[2] = {ne, m};
-  write("theta", 2, d2, th);
-  write("theta_std", 2, d2, sd); // −1: not available
-  if (!par.centroids.empty()) {
-    const hsize_t dc[2] = {m, (hsize_t)dim};
-    write("parameter_centroids", 2, dc, par.centroids);
-  }
-  if (H5Fclose(f) < 0) st = -1;
-  if (st < 0) unlink(tmp.c_str());
-  PetscCheck(st >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
-  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s to %s", tmp.c_str(), path.c_str());
+    for (unsigned long long i = 0; i < m; ++i) th.push_back(r.theta[i]), sd.push_back(std::isfinite(r.std[i]) ? r.std[i] : -1.0);
+  h5.Dataset("theta", {ne, m}, th.data());
+  h5.Dataset("theta_std", {ne, m}, sd.data()); // −1: not available
+  if (!par.centroids.empty()) h5.Dataset("parameter_centroids", {m, (unsigned long long)dim}, par.centroids.data());
+  PetscCall(h5.Close());
   PetscFunctionReturn(0);
 }
 
@@ -631,7 +598,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
 
   Tao       tao;
   VecHandle x;
-  PetscCall(CreateInstantTao(comm, nTheta, eo, FormObjectiveGradient, &prob, &tao, x.out()));
+  PetscCall(CreateInstantTao(comm, nTheta, eo, FormObjectiveGradient, &prob, &prob.stop, &tao, x.out()));
   History hist;
   hist.prob = &prob;
   PetscCall(TaoSetMonitor(tao, HistoryMonitor, &hist, NULL));
@@ -670,7 +637,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         PetscReal gd = 0;
         for (PetscInt i = 0; i < nTheta; ++i) gd += g0[i] * dir[i];
         PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)eo.E0, (int)nTheta, (double)J0, (double)gd));
-        PetscCall(TaylorTest(comm, J0, gd, [&](PetscReal h, PetscReal *Jh) {
+        PetscCall(lsq::TaylorTest(comm, J0, gd, [&](PetscReal h, PetscReal *Jh) {
           std::vector<PetscReal> th(theta);
           for (PetscInt i = 0; i < nTheta; ++i) th[i] += h * dir[i];
           return prob.Misfit(th, Jh);
@@ -725,6 +692,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       TaoConvergedReason           reason;
       PetscInt                     its;
       PetscReal                    J, gnorm, cnorm, xdiff;
+      InstantOutcome               outcome;
       auto                         fitInstant = [&](PetscReal s) {
         PetscFunctionBeginUser;
         prob.reg.scale = s;
@@ -734,13 +702,17 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
         std::vector<PetscReal> x0;
         for (PetscReal t : theta0) x0.push_back(prob.ToX(t));
         PetscCall(SetX(x, x0));
+        prob.stop.Reset();
         if (lmvm && !prob.sys->cellwise()) PetscCall(prob.PrimeAt(eo, theta0, h0diag));
         PetscCall(TaoSolve(tao));
         PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
-        PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)tNext, TaoConvergedReasons[reason]);
-        std::vector<PetscReal> xs;
+        std::vector<PetscReal> xs, sol;
         PetscCall(GatherX(x, prob, xs));
-        for (PetscInt i = 0; i < nTheta; ++i) theta[i] = prob.Theta(xs[i]);
+        for (PetscInt i = 0; i < nTheta; ++i) sol.push_back(prob.Theta(xs[i]));
+        PetscCall(InstantResult(tao, prob.stop, sol, &outcome));
+        if (!outcome.converged)
+          PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the fit at t = %g stopped without converging (%s): its best iterate is kept (estimate.json: converged false)\n", (double)tNext, outcome.stop.c_str()));
+        theta = outcome.theta;
         if (prob.lastTheta != theta) PetscCall(prob.Misfit(theta, &J)); // state at the accepted estimate
         PetscFunctionReturn(0);
       };
@@ -776,7 +748,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       } else PetscCall(fitInstant(1.0));
       std::vector<PetscReal> std;
       PetscCall(prob.LaplaceStd(meas.hasSigma, nObs, std));
-      results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1, scale, nObs, true, "tao"});
+      results.push_back({meas.times[k], meas.times[k], prob.lastJ, gnorm, theta, std, its, prob.stateSolves, prob.adjointSolves, 0, 1, scale, nObs, outcome.converged, outcome.stop});
       std::ostringstream est;
       est.precision(8);
       if (nTheta <= 8)
@@ -787,7 +759,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       }
       if (eo.morozovTau > 0) est << "  (Morozov: weight x " << std::setprecision(3) << scale << ", 2J/n_obs = " << 2 * prob.lastJ / PetscMax(1, nObs) << ")";
       PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  state solves %d  adjoint solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)prob.lastJ, (double)gnorm, (int)its,
-                            (int)prob.stateSolves, (int)prob.adjointSolves, TaoConvergedReasons[reason], progress.Eta(n + 1).c_str()));
+                            (int)prob.stateSolves, (int)prob.adjointSolves, outcome.stop.c_str(), progress.Eta(n + 1).c_str()));
     }
     if (n == 0) {
       PetscCall(CheckUnusedOptions(comm));
@@ -867,12 +839,29 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   bool     oneStepInstants = true;
   PetscInt nPrev           = 0;
   for (const auto &kv : instantOfStep) oneStepInstants = oneStepInstants && kv.first == nPrev + 1, nPrev = kv.first;
+  out.kind = par.kind, out.names = par.names;
+  out.dt = ph.dt, out.dim = disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
+  {
+    PetscBool set;
+    PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &out.refine, &set));
+    if (!set) out.refine = 0;
+  }
+  const std::string partial = eo.dir + "/estimate.partial.json";
+  PetscErrorCode    ierr;
   if (eo.mode == "window" || !oneStepInstants) {
     VecHandle obsTemplate;
     PetscCall(obs.CreateObservationVec(obsTemplate.out()));
-    if (eo.mode == "window") PetscCall(RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history));
-    else PetscCall(RunPerInstantStepped(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history));
-  } else PetscCall(RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, results, fit, fitTimes, history));
+    if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history);
+    else ierr = RunPerInstantStepped(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, results, fit, fitTimes, history);
+  } else ierr = RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, results, fit, fitTimes, history);
+  if (ierr && !results.empty()) { // what was fitted before the failure stays on disk
+    out.results = results, out.history = history;
+    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+    const PetscErrorCode werr = WriteSummary(comm, partial, out);
+    PetscCall(PetscPopErrorHandler());
+    if (!werr) PetscCall(PetscPrintf(comm, "ifsi estimate: the %d estimate(s) made before the failure are in %s\n", (int)results.size(), partial.c_str()));
+  }
+  PetscCall(ierr);
   if (eo.gradientCheck > 0) {
     PetscCall(PetscPrintf(comm, "ifsi estimate: gradient check done (-gradient_check is a diagnostic: no estimate is made)\n"));
     PetscFunctionReturn(0);
@@ -893,14 +882,9 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   {
     int failed = 0;
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-    out.kind = par.kind, out.names = par.names, out.results = results, out.history = history;
-    out.dt = ph.dt, out.dim = disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
-    {
-      PetscBool set;
-      PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &out.refine, &set));
-      if (!set) out.refine = 0;
-    }
+    out.results = results, out.history = history;
     failed = WriteSummary(comm, eo.dir + "/estimate.json", out) != 0;
+    if (!rank && !failed) unlink(partial.c_str()); // a failed earlier run's partial results
     if (!rank && !failed) failed = 2 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, disc.dim, results) != 0);
     PetscCall(PetscPopErrorHandler());
     PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));

@@ -1,7 +1,12 @@
 // Window mode of `ifsi estimate` (DESIGN.md §3): one parameter set θ for a window of
-// measurement instants, fitted by projected Gauss–Newton on the window's least-squares problem
-// (window_problem.hpp: misfit, gradient and Gauss–Newton matrix from forward sensitivities).
-#include "window_problem.hpp"
+// measurement instants, fitted by the least-squares layer's bounded solver (lsq::BoundedFit,
+// Levenberg–Marquardt, the same as `ifsi diagnose`) on the window's problem (lsq::WindowProblem:
+// misfit, gradient and Gauss–Newton matrix from forward sensitivities); and the stepped
+// per-instant mode (TAO per instant on the same window problem).
+#include "estimate_internal.hpp"
+#include "ifsi/lsq/bounded_fit.hpp"
+#include "ifsi/lsq/statistics.hpp"
+#include "ifsi/lsq/window_problem.hpp"
 #include "ifsi/progress.hpp"
 
 #include <cmath>
@@ -10,139 +15,11 @@
 
 namespace ifsi {
 
-PetscErrorCode WindowTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscReal J0, const std::vector<PetscReal> &dir, PetscReal gd)
-{
-  PetscFunctionBeginUser;
-  PetscCall(TaylorTest(comm, J0, gd, [&](PetscReal h, PetscReal *Jh) {
-    std::vector<PetscReal> th(theta);
-    WindowEval             evh;
-    PetscFunctionBeginUser;
-    for (size_t i = 0; i < th.size(); ++i) th[i] += h * dir[i];
-    PetscCall(prob.Evaluate(th, n1, evh));
-    *Jh = evh.J;
-    PetscFunctionReturn(0);
-  }));
-  PetscFunctionReturn(0);
-}
+using lsq::WindowEval;
+using lsq::WindowProblem;
+using lsq::WindowTaylorTest;
 
 namespace {
-
-// objective in x (scaled or log E) with Tikhonov (2.10), its gradient and Gauss–Newton matrix
-struct Model {
-  PetscReal              f;
-  std::vector<PetscReal> gx, Hx;
-};
-
-Model MakeModel(const WindowEval &ev, const std::vector<PetscReal> &x, const EstimateOptions &eo)
-{
-  const size_t m = x.size();
-  Model                  md{ev.J, std::vector<PetscReal>(m), std::vector<PetscReal>(m * m)};
-  std::vector<PetscReal> g(ev.g), H(ev.H);
-  md.f += eo.Reg().Add(ev.theta, g, &H);
-  for (size_t i = 0; i < m; ++i) {
-    const PetscReal Di = eo.dThetadx(x[i]);
-    md.gx[i]           = Di * g[i];
-    for (size_t l = 0; l < m; ++l) md.Hx[i * m + l] = Di * eo.dThetadx(x[l]) * H[i * m + l];
-  }
-  return md;
-}
-
-struct GaussNewtonResult {
-  WindowEval  ev; // at the accepted θ; the stepper is left there
-  PetscInt    its = 0;
-  PetscReal   pgnorm = 0;
-  bool        converged = false;
-  std::string why;
-};
-
-// Projected Gauss–Newton over the window's steps up to nEnd, from θ; backtracking (Armijo) on
-// the projected path P(x + λ Δx). Prints one line per iteration; θ per iteration into history.
-PetscErrorCode GaussNewton(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, PetscReal gatol, std::vector<PetscReal> theta, const EstimateOptions &eo, const std::vector<std::string> &names, const std::string &label,
-                           std::vector<std::vector<PetscReal>> *history, GaussNewtonResult &out)
-{
-  const PetscInt         m   = (PetscInt)theta.size();
-  const PetscReal        xlo = eo.ToX(eo.Emin), xhi = eo.ToX(eo.Emax);
-  std::vector<PetscReal> x(m);
-  auto                   thetaX = [&](const std::vector<PetscReal> &xv) {
-    std::vector<PetscReal> t(m);
-    for (PetscInt i = 0; i < m; ++i) t[i] = eo.Theta(xv[i]);
-    return t;
-  };
-  PetscFunctionBeginUser;
-  out = GaussNewtonResult();
-  for (PetscInt i = 0; i < m; ++i) x[i] = eo.ToX(theta[i]);
-  WindowEval &ev = out.ev;
-  PetscCall(prob.Evaluate(theta, nEnd, ev));
-  Model md = MakeModel(ev, x, eo);
-  if (history) history->push_back(ev.theta);
-  for (out.its = 0;; ++out.its) {
-    // projected gradient: components pushing against an active bound do not count
-    PetscReal pg = 0;
-    for (PetscInt i = 0; i < m; ++i) {
-      const bool atLo = x[i] <= xlo && md.gx[i] > 0, atHi = x[i] >= xhi && md.gx[i] < 0;
-      if (!atLo && !atHi) pg += md.gx[i] * md.gx[i];
-    }
-    out.pgnorm = std::sqrt(pg);
-    {
-      std::ostringstream est;
-      est.precision(8);
-      for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << names[i] << " = " << std::scientific << ev.theta[i];
-      PetscCall(PetscPrintf(comm, "%s  GN it %2d  %s  J = %.6e  |g| = %.3e\n", label.c_str(), (int)out.its, est.str().c_str(), (double)md.f, (double)out.pgnorm));
-    }
-    if (out.pgnorm <= gatol) {
-      out.converged = true, out.why = "gradient below tolerance";
-      break;
-    }
-    if (out.its >= eo.gnMaxIt) {
-      out.why = "iteration limit";
-      break;
-    }
-    // Gauss–Newton step on the free parameters; those at a bound that the gradient pushes
-    // against stay there (their rows and columns are replaced by the identity)
-    std::vector<PetscReal> Hinv, dx(m, 0.0), xt(m), Hf(md.Hx), gf(md.gx);
-    std::vector<bool>      held(m, false);
-    for (PetscInt i = 0; i < m; ++i) held[i] = (x[i] <= xlo && md.gx[i] > 0) || (x[i] >= xhi && md.gx[i] < 0);
-    for (PetscInt i = 0; i < m; ++i)
-      if (held[i]) {
-        for (PetscInt l = 0; l < m; ++l) Hf[i * m + l] = Hf[l * m + i] = 0.0;
-        Hf[i * m + i] = 1.0, gf[i] = 0.0;
-      }
-    PetscCheck(InvertSmall(Hf, m, Hinv), comm, PETSC_ERR_NOT_CONVERGED, "%s: the Gauss-Newton matrix is singular (the data do not see every parameter)", label.c_str());
-    for (PetscInt i = 0; i < m; ++i)
-      for (PetscInt l = 0; l < m; ++l) dx[i] -= Hinv[i * m + l] * gf[l];
-    bool       accepted = false;
-    PetscReal  lambda = 1, stepNorm = 0;
-    WindowEval evTrial;
-    Model      mdTrial;
-    for (int ls = 0; ls < 12 && !accepted; ++ls, lambda *= 0.5) {
-      PetscReal decrease = 0;
-      stepNorm           = 0;
-      for (PetscInt i = 0; i < m; ++i) {
-        xt[i] = PetscMin(xhi, PetscMax(xlo, x[i] + lambda * dx[i]));
-        decrease += md.gx[i] * (xt[i] - x[i]);
-        stepNorm = PetscMax(stepNorm, PetscAbsReal(xt[i] - x[i]) / PetscMax(1.0, PetscAbsReal(x[i])));
-      }
-      if (stepNorm <= eo.gnXtol || decrease >= 0) break; // nothing left to gain along this path
-      PetscCall(prob.Evaluate(thetaX(xt), nEnd, evTrial));
-      mdTrial  = MakeModel(evTrial, xt, eo);
-      accepted = mdTrial.f <= md.f + 1e-4 * decrease + 1e-13 * PetscAbsReal(md.f); // roundoff allowance at the optimum
-    }
-    if (!accepted) {
-      out.converged = stepNorm <= eo.gnXtol;
-      out.why       = out.converged ? "step below tolerance" : "no decrease along the projected Gauss-Newton direction";
-      if (!evTrial.theta.empty()) PetscCall(prob.Evaluate(ev.theta, nEnd, ev)); // the stepper ends at the accepted θ
-      break;
-    }
-    x = xt, ev = evTrial, md = mdTrial;
-    if (history) history->push_back(ev.theta);
-    if (stepNorm <= 10 * eo.gnXtol) {
-      ++out.its;
-      out.converged = true, out.why = "step below tolerance";
-      break;
-    }
-  }
-  PetscFunctionReturn(0);
-}
 
 // the sensitivity gradient SᵀW(Bη − d) against J over the steps up to n1: J(θ + hδ) − J(θ) −
 // h ∇J·δ = O(h²) along a fixed direction δ (relative to θ)
@@ -169,6 +46,7 @@ struct SteppedInstant {
   PetscInt                             m = 0, nEnd = 0;
   WindowEval                           ev;
   bool                                 primed = false; // ev holds this instant's window at the start θ
+  InstantStop                          stop;
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ per evaluation (first instant)
 };
 
@@ -183,6 +61,7 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   P->primed = false;
   std::vector<PetscReal> g(P->ev.g);
   *f = P->ev.J + P->reg.Add(theta, g);
+  P->stop.Offer(*f, theta);
   for (size_t i = 0; i < x.size(); ++i) g[i] *= P->eo->dThetadx(x[i]);
   if (P->history) P->history->push_back(theta);
   PetscCall(SetX(G, g));
@@ -205,7 +84,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCheck(eo.morozovTau <= 0 && eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-reg_morozov and -gradient_check need one time step per measurement instant in per-instant mode");
   PetscCall(prob.Setup(obsTemplate));
   si.prob = &prob, si.eo = &eo, si.reg = eo.Reg(), si.m = m;
-  PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &tao, x.out()));
+  PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, &tao, x.out()));
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
   // job's dt/2 refit, warm-started at the fitted E, stopped on a bound at t = 1 ms without it)
@@ -249,26 +128,31 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       si.primed = true;
       PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
     }
+    si.stop.Reset();
     PetscCall(TaoSolve(tao));
     TaoConvergedReason reason;
     PetscInt           its;
     PetscReal          J, gnorm, cnorm, xdiff;
     PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
-    PetscCheck(reason > 0, comm, PETSC_ERR_NOT_CONVERGED, "optimisation at t = %g did not converge: %s", (double)meas.times[k], TaoConvergedReasons[reason]);
-    std::vector<PetscReal> xs;
+    std::vector<PetscReal> xs, sol;
     PetscCall(GatherParameters(x, m, xs));
-    for (PetscInt i = 0; i < m; ++i) theta[i] = eo.Theta(xs[i]);
+    for (PetscInt i = 0; i < m; ++i) sol.push_back(eo.Theta(xs[i]));
+    InstantOutcome outcome;
+    PetscCall(InstantResult(tao, si.stop, sol, &outcome));
+    if (!outcome.converged)
+      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the fit at t = %g stopped without converging (%s): its best iterate is kept (estimate.json: converged false)\n", (double)meas.times[k], outcome.stop.c_str()));
+    theta = outcome.theta;
     if (si.ev.theta != theta) PetscCall(prob.Evaluate(theta, n1, si.ev)); // the stepper ends at the accepted θ
     const WindowEval            &ev   = si.ev;
-    const std::vector<PetscReal> stdv = LaplaceStdFromH(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
-    records.push_back({meas.times[k], meas.times[k], ev.J, gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, true, "tao"});
+    const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
+    records.push_back({meas.times[k], meas.times[k], ev.J, gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, outcome.converged, outcome.stop});
     fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
     fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
     PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)gnorm, (int)its,
-                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), TaoConvergedReasons[reason], progress.Eta(n1).c_str()));
+                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1).c_str()));
     n0 = n1;
   }
   PetscCall(TaoDestroy(&tao));
@@ -314,8 +198,11 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     if (eo.continuation)
       for (size_t s = 1; s < win.size(); s *= 2) stages.push_back(s);
     stages.push_back(win.size());
-    GaussNewtonResult gn;
-    PetscInt          its = 0;
+    lsq::FitResult  gn;
+    PetscInt        its = 0;
+    lsq::Variables  vars; // x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
+    const Regularization reg = eo.Reg();
+    for (PetscInt i = 0; i < m; ++i) vars.names.push_back(fs.par.names[i]), vars.scale.push_back(eo.Eref), vars.lo.push_back(eo.Emin), vars.hi.push_back(eo.Emax), vars.logScale.push_back(eo.variable == "log");
     for (size_t stage : stages) {
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
       for (size_t j = 0; j < stage; ++j) {
@@ -325,8 +212,11 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       }
       std::ostringstream label;
       label << "window " << wi + 1 << "/" << windows.size() << " (t " << std::fixed << std::setprecision(5) << meas.times[instants.at(win.front()).k] << ".." << meas.times[instants.at(win[stage - 1]).k] << ")";
-      PetscCall(GaussNewton(comm, prob, win[stage - 1], eo.gatolRel * (dataNorm + eo.Reg().weight()), theta, eo, fs.par.names, label.str(), first ? &history : nullptr, gn));
-      // Armijo steps only decrease J: the last accepted iterate is the best; a large-residual fit
+      lsq::FitControl ctl;
+      ctl.maxIt = eo.gnMaxIt, ctl.gatol = eo.gatolRel * (dataNorm + reg.weight()), ctl.xtol = eo.gnXtol, ctl.haveSigma = meas.hasSigma;
+      ctl.reg = &reg, ctl.label = label.str(), ctl.history = first ? &history : nullptr;
+      PetscCall(lsq::BoundedFit(comm, prob, win[stage - 1], vars, std::vector<bool>(m, true), theta, ctl, gn));
+      // accepted steps only decrease f: the last accepted iterate is the best; a large-residual fit
       // (a model that misses an effect) may stop on a limit, and then still reports it
       if (!gn.converged) PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: %s did not converge (%s, see -window_max_it): the best iterate is reported (estimate.json: converged false)\n", label.str().c_str(), gn.why.c_str()));
       theta = gn.ev.theta;
@@ -334,7 +224,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     const WindowEval &ev = gn.ev;
     // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
-    const std::vector<PetscReal> stdv = LaplaceStdFromH(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
+    const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
     records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size(), 1.0, ev.nObs, gn.converged, gn.why});
     fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());

@@ -1,5 +1,7 @@
 #include "ifsi/checkpoint.hpp"
 
+#include "ifsi/io/files.hpp"
+
 #include "ifsi/petsc_handle.hpp"
 
 #include <petscviewerhdf5.h>
@@ -29,10 +31,10 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_size(comm, &size));
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  const std::string tmp = path + ".tmp";
+  io::AtomicFile file(path, comm); // one name on every rank (the writer is collective)
   {
     PetscViewer v;
-    PetscCall(PetscViewerHDF5Open(comm, tmp.c_str(), FILE_MODE_WRITE, &v));
+    PetscCall(PetscViewerHDF5Open(comm, file.tmp().c_str(), FILE_MODE_WRITE, &v));
     for (const auto &nv : vecs) {
       VecHandle p;
       PetscCall(PlainLike(nv.second, nv.first, p.out()));
@@ -48,10 +50,7 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "ranks", PETSC_INT, &ranks));
     PetscCall(PetscViewerDestroy(&v));
   }
-  int failed = 0;
-  if (!rank) failed = std::rename(tmp.c_str(), path.c_str()) != 0;
-  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
-  PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot rename %s", tmp.c_str());
+  PetscCall(file.Commit(comm));
   PetscFunctionReturn(0);
 }
 

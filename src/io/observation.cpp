@@ -1,4 +1,6 @@
 #include "ifsi/observation.hpp"
+
+#include "ifsi/io/files.hpp"
 #include "ifsi/log.hpp"
 
 #include <hdf5.h>
@@ -370,40 +372,17 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
                                     const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma)
 {
+  const unsigned long long np = points.size() / dim, nt = times.size(), D = dim;
+  io::Hdf5Writer           h5;
   PetscFunctionBeginUser;
-  const std::string tmp = path + ".tmp" + std::to_string(getpid());
-  const hsize_t     np = points.size() / dim, nt = times.size();
-  hid_t             f  = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  PetscCheck(f >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_OPEN, "cannot create %s", tmp.c_str());
-  auto write = [&](const char *name, int rank, const hsize_t *dims, const double *data) {
-    hid_t sp = H5Screate_simple(rank, dims, NULL);
-    hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-    herr_t st = H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data);
-    H5Dclose(ds);
-    H5Sclose(sp);
-    return st;
-  };
-  hsize_t d2[2] = {np, (hsize_t)dim}, d1[1] = {nt}, d3[3] = {nt, np, (hsize_t)dim};
-  herr_t  st = 0;
-  st |= write("points", 2, d2, points.data());
-  if (!normals.empty()) st |= write("normals", 2, d2, normals.data());
-  st |= write("times", 1, d1, times.data());
-  st |= write("displacement", 3, d3, disp.data());
-  if (sigma) {
-    hsize_t ds[2] = {nt, np};
-    st |= write("sigma", 2, ds, sigma->data());
-  }
-  for (const auto &a : attrs) {
-    hid_t sp = H5Screate(H5S_SCALAR);
-    hid_t at = H5Acreate2(f, a.first.c_str(), H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);
-    st |= H5Awrite(at, H5T_NATIVE_DOUBLE, &a.second);
-    H5Aclose(at);
-    H5Sclose(sp);
-  }
-  if (H5Fclose(f) < 0) st = -1; // data are flushed here
-  if (st < 0) unlink(tmp.c_str());
-  PetscCheck(st >= 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "writing %s failed", tmp.c_str());
-  PetscCheck(std::rename(tmp.c_str(), path.c_str()) == 0, PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot rename %s to %s", tmp.c_str(), path.c_str());
+  PetscCall(h5.Open(path));
+  h5.Dataset("points", {np, D}, points.data());
+  if (!normals.empty()) h5.Dataset("normals", {np, D}, normals.data());
+  h5.Dataset("times", {nt}, times.data());
+  h5.Dataset("displacement", {nt, np, D}, disp.data());
+  if (sigma) h5.Dataset("sigma", {nt, np}, sigma->data());
+  for (const auto &a : attrs) h5.Attribute(a.first.c_str(), a.second);
+  PetscCall(h5.Close());
   PetscFunctionReturn(0);
 }
 

@@ -12,13 +12,13 @@
 // follows from the same (linear) update as the state with homogeneous boundary data. Nothing
 // is stored per step: a Gauss–Newton evaluation is one forward run plus n_θ sensitivities.
 // Shared by `ifsi estimate -estimate_mode window`, its stepped per-instant mode and `ifsi diagnose`
-// (one least-squares problem: J, its gradient and Gauss–Newton matrix over a window). Not a public
-// interface.
-#include "estimate_internal.hpp"
+// (one least-squares problem: J, its gradient and Gauss–Newton matrix over a window).
+#include "ifsi/fsi_state.hpp"
+#include "ifsi/lsq/observed.hpp"
 
 #include <vector>
 
-namespace ifsi {
+namespace ifsi::lsq {
 
 struct WindowEval {
   PetscReal              J = 0;        // misfit part
@@ -218,4 +218,4 @@ private:
 // J(θ + h dir) − J0 − h gd = O(h²) when the gradient is right
 PetscErrorCode WindowTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscReal J0, const std::vector<PetscReal> &dir, PetscReal gd);
 
-} // namespace ifsi
+} // namespace ifsi::lsq

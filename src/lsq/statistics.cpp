@@ -1,38 +1,15 @@
-#include "statistics.hpp"
+#include "ifsi/lsq/statistics.hpp"
+
+#include "ifsi/lsq/dense.hpp"
+
+#include <boost/math/special_functions/gamma.hpp>
 
 #include <algorithm>
 #include <cmath>
 
-namespace ifsi::diagnose {
+namespace ifsi::lsq {
 
 namespace {
-
-// regularised upper incomplete gamma Q(a, x) (series for x < a + 1, continued fraction otherwise)
-double GammaQ(double a, double x)
-{
-  if (x <= 0) return 1.0;
-  const double lg = std::lgamma(a);
-  if (x < a + 1) {
-    double ap = a, sum = 1.0 / a, del = sum;
-    for (int n = 0; n < 1000; ++n) {
-      ap += 1, del *= x / ap, sum += del;
-      if (std::abs(del) < std::abs(sum) * 1e-15) break;
-    }
-    return 1.0 - sum * std::exp(-x + a * std::log(x) - lg);
-  }
-  double b = x + 1 - a, c = 1e300, d = 1 / b, h = d; // Lentz
-  for (int i = 1; i < 1000; ++i) {
-    const double an = -i * (i - a);
-    b += 2, d = an * d + b, c = b + an / c;
-    if (std::abs(d) < 1e-300) d = 1e-300;
-    if (std::abs(c) < 1e-300) c = 1e-300;
-    d = 1 / d;
-    const double del = d * c;
-    h *= del;
-    if (std::abs(del - 1) < 1e-15) break;
-  }
-  return std::exp(-x + a * std::log(x) - lg) * h;
-}
 
 std::vector<double> Sub(const std::vector<double> &H, int m, const std::vector<int> &r, const std::vector<int> &c)
 {
@@ -44,30 +21,20 @@ std::vector<double> Sub(const std::vector<double> &H, int m, const std::vector<i
 
 } // namespace
 
-double Chi2Tail(double x, double k) { return GammaQ(0.5 * k, 0.5 * x); }
-
-bool Invert(std::vector<double> M, int n, std::vector<double> &inv)
+double Chi2Tail(double x, double k)
 {
-  inv.assign(n * n, 0.0);
-  for (int i = 0; i < n; ++i) inv[i * n + i] = 1.0;
-  double scale = 0;
-  for (double v : M) scale = std::max(scale, std::abs(v));
-  for (int c = 0; c < n; ++c) {
-    int p = c;
-    for (int r = c + 1; r < n; ++r)
-      if (std::abs(M[r * n + c]) > std::abs(M[p * n + c])) p = r;
-    if (!(std::abs(M[p * n + c]) > 1e-13 * scale)) return false;
-    for (int j = 0; j < n; ++j) std::swap(M[c * n + j], M[p * n + j]), std::swap(inv[c * n + j], inv[p * n + j]);
-    const double d = M[c * n + c];
-    for (int j = 0; j < n; ++j) M[c * n + j] /= d, inv[c * n + j] /= d;
-    for (int r = 0; r < n; ++r) {
-      if (r == c) continue;
-      const double f = M[r * n + c];
-      if (f == 0) continue;
-      for (int j = 0; j < n; ++j) M[r * n + j] -= f * M[c * n + j], inv[r * n + j] -= f * inv[c * n + j];
-    }
-  }
-  return true;
+  if (!(x > 0) || !(k > 0)) return 1.0; // (no degrees of freedom: no evidence)
+  if (std::isinf(x)) return 0.0;
+  return boost::math::gamma_q(0.5 * k, 0.5 * x); // Q(k/2, x/2) = P(χ²_k > x)
+}
+
+std::vector<double> LaplaceStd(const std::vector<double> &H, int m, double J, long nObs, bool haveSigma)
+{
+  std::vector<double> stdv(m, INFINITY), Hinv;
+  if (m <= 0 || !Invert(H, m, Hinv) || !(haveSigma || nObs > m)) return stdv;
+  const double sigma2 = haveSigma ? 1.0 : 2.0 * J / (nObs - m);
+  for (int i = 0; i < m; ++i) stdv[i] = Hinv[i * m + i] > 0 ? std::sqrt(sigma2 * Hinv[i * m + i]) : INFINITY;
+  return stdv;
 }
 
 Projected ProjectOut(const std::vector<double> &H, const std::vector<double> &g, int m, const std::vector<int> &A, const std::vector<int> &C)
@@ -126,4 +93,4 @@ double ProjectedCosine(const std::vector<double> &H, int m, const std::vector<in
   return pr.info[1] / std::sqrt(pr.info[0] * pr.info[3]);
 }
 
-} // namespace ifsi::diagnose
+} // namespace ifsi::lsq

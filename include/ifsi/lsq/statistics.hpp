@@ -1,15 +1,20 @@
 #pragma once
-// Statistics of the model-gap diagnosis (docs/diagnose.md), on the Gauss–Newton quantities of
-// the window least-squares problem J(θ) = ½ rᵀ W r with W = 1/σ²: gradient g = Sᵀ W r and
-// information H = Sᵀ W S (dense, row-major), over the fitted parameters A and a candidate's
-// parameters C at the fit (γ_C = 0). Plain C++: no PETSc, tested on its own.
+// Statistics of a least-squares fit J(θ) = ½ rᵀ W r (estimate's Laplace std, diagnose's score
+// tests; docs/diagnose.md), on its Gauss–Newton quantities: gradient g = Sᵀ W r and information
+// H = Sᵀ W S (dense, row-major). The score test works over the fitted parameters A and a
+// candidate's parameters C at the fit (γ_C = 0). Plain C++: no PETSc, tested on its own.
 #include <string>
 #include <vector>
 
-namespace ifsi::diagnose {
+namespace ifsi::lsq {
 
-// upper tail P(X > x) of the χ² distribution with k degrees of freedom
+// upper tail P(X > x) of the χ² distribution with k degrees of freedom (Boost.Math)
 double Chi2Tail(double x, double k);
+
+// Laplace (Gauss–Newton) standard deviations sqrt(σ² diag H⁻¹) of an m-parameter fit: σ² = 1
+// when W holds 1/σ² from the data (haveSigma), else the residual variance 2J/(n_obs − m);
+// infinite where H is singular, or without σ when there are no more observations than parameters.
+std::vector<double> LaplaceStd(const std::vector<double> &H, int m, double J, long nObs, bool haveSigma);
 
 // the Schur complement of the fitted block: information of C with A refitted,
 // I_C = H_CC − H_CA H_AA⁻¹ H_AC, and the effective score u_C = −(g_C − H_CA H_AA⁻¹ g_A)
@@ -38,7 +43,4 @@ ScoreResult ScoreTest(const Projected &pr, bool nullAtBound);
 // candidates: I_ab / √(I_aa I_bb) of the joint Schur complement)
 double ProjectedCosine(const std::vector<double> &H, int m, const std::vector<int> &A, int a, int b);
 
-// small dense inverse (row-major), false if singular to ~1e-13 relative
-bool Invert(std::vector<double> M, int n, std::vector<double> &inv);
-
-} // namespace ifsi::diagnose
+} // namespace ifsi::lsq

@@ -1,0 +1,166 @@
+#include "ifsi/lsq/bounded_fit.hpp"
+
+#include "ifsi/lsq/dense.hpp"
+#include "ifsi/lsq/statistics.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+namespace ifsi::lsq {
+
+namespace {
+
+// f = J + R at an evaluation, its gradient and Gauss–Newton matrix in x over the fitted indices F
+struct ModelX {
+  PetscReal           f = 0;
+  std::vector<double> g, H;
+};
+
+ModelX MakeModel(const WindowEval &ev, const Variables &v, const std::vector<int> &F, const Regularization *reg)
+{
+  const size_t           k = F.size(), m = ev.theta.size();
+  std::vector<PetscReal> g(ev.g), H(ev.H);
+  ModelX                 md;
+  md.f = ev.J + (reg ? reg->Add(ev.theta, g, &H) : 0.0);
+  md.g.assign(k, 0.0), md.H.assign(k * k, 0.0);
+  for (size_t a = 0; a < k; ++a) {
+    const PetscReal Da = v.dThetadx(F[a], v.X(F[a], ev.theta[F[a]]));
+    md.g[a]            = Da * g[F[a]];
+    for (size_t b = 0; b < k; ++b) md.H[a * k + b] = Da * v.dThetadx(F[b], v.X(F[b], ev.theta[F[b]])) * H[F[a] * m + F[b]];
+  }
+  return md;
+}
+
+// Laplace std in x of the misfit part (W = 1/σ²); infinite where SᵀWS is singular
+std::vector<double> MisfitStdX(const WindowEval &ev, const Variables &v, const std::vector<int> &F)
+{
+  const size_t        k = F.size(), m = ev.theta.size();
+  std::vector<double> Hx(k * k);
+  for (size_t a = 0; a < k; ++a)
+    for (size_t b = 0; b < k; ++b) Hx[a * k + b] = v.dThetadx(F[a], v.X(F[a], ev.theta[F[a]])) * v.dThetadx(F[b], v.X(F[b], ev.theta[F[b]])) * ev.H[F[a] * m + F[b]];
+  return LaplaceStd(Hx, (int)k, 0.0, 0, true);
+}
+
+bool AtBoundPushed(const Variables &v, int i, PetscReal theta, double gx) { return (theta <= v.lo[i] && gx > 0) || (theta >= v.hi[i] && gx < 0); }
+
+std::string Describe(const Variables &v, const std::vector<int> &F, const std::vector<PetscReal> &theta)
+{
+  std::ostringstream o;
+  o.precision(8);
+  for (size_t a = 0; a < F.size(); ++a) o << (a ? ", " : "") << v.names[F[a]] << " = " << std::scientific << theta[F[a]];
+  return o.str();
+}
+
+} // namespace
+
+PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, const Variables &v, const std::vector<bool> &fitted, const std::vector<PetscReal> &theta0, const FitControl &ctl, FitResult &out)
+{
+  std::vector<int> F;
+  for (size_t i = 0; i < fitted.size(); ++i)
+    if (fitted[i]) F.push_back((int)i);
+  const int              k = (int)F.size();
+  std::vector<PetscReal> theta(theta0), lastEvaluated;
+  double                 lambda = 1e-3;
+  PetscFunctionBeginUser;
+  out = FitResult();
+  for (int i : F) theta[i] = std::min(v.hi[i], std::max(v.lo[i], theta[i]));
+  prob.SetActive(fitted);
+  PetscCall(prob.Evaluate(theta, nEnd, out.ev));
+  lastEvaluated = theta;
+  ++out.evaluations;
+  if (ctl.history) ctl.history->push_back(theta);
+  ModelX              md = MakeModel(out.ev, v, F, ctl.reg);
+  std::vector<double> sx = MisfitStdX(out.ev, v, F);
+  for (out.its = 0;; ++out.its) {
+    double pg = 0;
+    for (int a = 0; a < k; ++a)
+      if (!AtBoundPushed(v, F[a], theta[F[a]], md.g[a])) pg += md.g[a] * md.g[a];
+    out.pgnorm = std::sqrt(pg);
+    PetscCall(PetscPrintf(comm, "%s  it %2d  %s  f = %.6e  |g| = %.3e  lambda = %.1e\n", ctl.label.c_str(), (int)out.its, Describe(v, F, theta).c_str(), (double)md.f, (double)out.pgnorm, lambda));
+    if (ctl.gatol > 0 && out.pgnorm <= ctl.gatol) {
+      out.converged = true, out.why = "gradient below tolerance";
+      break;
+    }
+    if (out.its >= ctl.maxIt) {
+      out.why = "iteration limit (the best iterate is kept)";
+      break;
+    }
+    std::vector<bool> held(k);
+    double            dmax = 0;
+    for (int a = 0; a < k; ++a) held[a] = AtBoundPushed(v, F[a], theta[F[a]], md.g[a]), dmax = std::max(dmax, md.H[a * k + a]);
+    bool                   accepted = false, belowStd = false, belowXtol = false; // of a (nearly) undamped step
+    double                 stepNorm = 0;
+    std::vector<PetscReal> thetaT(theta);
+    std::vector<double>    dx(k);
+    for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
+      // damped step on the free parameters; the held ones keep their value
+      std::vector<double> A(md.H), d(k);
+      for (int a = 0; a < k; ++a) {
+        A[a * k + a] += lambda * std::max(md.H[a * k + a], 1e-12 * dmax);
+        d[a] = -md.g[a];
+        if (held[a]) {
+          for (int b = 0; b < k; ++b) A[a * k + b] = A[b * k + a] = 0.0;
+          A[a * k + a] = 1.0, d[a] = 0.0;
+        }
+      }
+      PetscCheck(Solve(A, k, d), comm, PETSC_ERR_NOT_CONVERGED, "%s: the damped Gauss-Newton matrix is singular (the data do not see every parameter)", ctl.label.c_str());
+      double pred = 0, rel = 0;
+      stepNorm    = 0;
+      for (int a = 0; a < k; ++a) {
+        const int    i  = F[a];
+        const double x  = v.X(i, theta[i]);
+        const double xt = v.X(i, std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a])))); // projected on the bounds
+        dx[a]     = xt - x;
+        thetaT[i] = v.Theta(i, xt);
+        stepNorm  = std::max(stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
+        rel       = std::max(rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say)
+      }
+      for (int a = 0; a < k; ++a) {
+        pred -= md.g[a] * dx[a];
+        for (int b = 0; b < k; ++b) pred -= 0.5 * dx[a] * md.H[a * k + b] * dx[b];
+      }
+      // a (nearly) undamped step far below the noise std or below xtol: converged (a heavily
+      // damped step is small for another reason)
+      belowStd  = lambda <= 1e-2 && ctl.haveSigma && rel < ctl.stdFraction;
+      belowXtol = lambda <= 1e-2 && stepNorm <= ctl.xtol;
+      if (belowStd || belowXtol) break; // not worth an evaluation
+      if (pred <= 0) {
+        lambda *= 4;
+        continue;
+      }
+      WindowEval evT;
+      PetscCall(prob.Evaluate(thetaT, nEnd, evT));
+      lastEvaluated = thetaT;
+      ++out.evaluations;
+      const ModelX mdT = MakeModel(evT, v, F, ctl.reg);
+      const double rho = (md.f - mdT.f) / pred;
+      if (mdT.f < md.f) {
+        accepted = true;
+        theta = thetaT, out.ev = evT, md = mdT;
+        lambda = std::max(1e-6, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
+        if (ctl.history) ctl.history->push_back(theta);
+        belowStd  = ctl.haveSigma && rel < ctl.stdFraction; // the step just taken was already negligible
+        belowXtol = stepNorm <= 10 * ctl.xtol;
+      } else lambda *= 4;
+    }
+    if (accepted) sx = MisfitStdX(out.ev, v, F);
+    if (belowStd || belowXtol) {
+      if (accepted) ++out.its;
+      out.converged = true;
+      out.why       = belowStd ? "step below " + std::to_string((int)std::lround(100 * ctl.stdFraction)) + " % of the Laplace std" : "step below tolerance";
+      break;
+    }
+    if (!accepted) {
+      out.why = "no decrease along the damped Gauss-Newton direction (the best iterate is kept)";
+      break;
+    }
+  }
+  out.theta = theta, out.f = md.f;
+  out.std.assign(theta.size(), 0.0);
+  for (int a = 0; a < k; ++a) out.std[F[a]] = sx[a] * v.dThetadx(F[a], v.X(F[a], theta[F[a]]));
+  if (lastEvaluated != theta) PetscCall(prob.Evaluate(theta, nEnd, out.ev)); // the stepper ends at the accepted θ
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi::lsq
