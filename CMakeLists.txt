@@ -62,7 +62,13 @@ add_library(ifsi_core
   src/lsq/window_problem.cpp
   src/lsq/bounded_fit.cpp
   src/estimation/estimate.cpp
+  src/estimation/estimate_options.cpp
+  src/estimation/instant_tao.cpp
+  src/estimation/per_instant.cpp
+  src/estimation/morozov.cpp
   src/estimation/window_estimate.cpp
+  src/estimation/error_check.cpp
+  src/estimation/summary.cpp
   src/diagnose/noise.cpp
   src/diagnose/report.cpp
   src/diagnose/diagnose.cpp

@@ -1,6 +1,7 @@
 #include "report.hpp"
 
 #include "ifsi/io/files.hpp"
+#include "ifsi/io/json.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -14,16 +15,10 @@ namespace ifsi::diagnose {
 
 namespace {
 
-using Json = nlohmann::ordered_json;
+using io::Json;
 
-Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
-
-Json Nums(const std::vector<double> &v)
-{
-  Json a = Json::array();
-  for (double x : v) a.push_back(Num(x));
-  return a;
-}
+Json Num(double v) { return io::Number(v); }
+Json Nums(const std::vector<double> &v) { return io::NumberList(v); }
 
 Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
 {

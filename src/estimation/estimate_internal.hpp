@@ -5,7 +5,10 @@
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/lsq/observed.hpp"
 #include "ifsi/lsq/regularization.hpp"
+#include "ifsi/io/json.hpp"
 #include "ifsi/measurement.hpp"
+#include "ifsi/observation.hpp"
+#include "ifsi/parameterization.hpp"
 
 #include <petsctao.h>
 
@@ -123,5 +126,56 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
 // one-step case. Same outputs as RunWindowMode, one record per instant.
 PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records,
                                     std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+
+// The options of `ifsi estimate` from the database, checked (src/estimation/estimate_options.cpp).
+PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo);
+
+// Per-instant mode with one step per instant (src/estimation/per_instant.cpp): TAO at each
+// instant on its own step (one-step adjoint), warm start; same outputs as RunWindowMode.
+PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, std::vector<EstimateRecord> &results, std::vector<double> &fit,
+                                 std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+
+// Morozov's discrepancy principle (src/estimation/morozov.cpp): the largest weight s of the
+// regularisation whose fit still explains the data to the noise level, 2J(s) <= target (2J grows
+// with s); fit(s, &twoJ) fits with weight s. Brackets by factors of 10 from 1e-10, then bisects
+// in log s (8 steps); 0 when even the unregularised fit exceeds the level. Ends with a fit at the
+// returned weight.
+PetscErrorCode MorozovWeight(PetscReal target, const std::function<PetscErrorCode(PetscReal, PetscReal *)> &fit, PetscReal *scale);
+
+// What one estimation run produced: enough to write (and rewrite) its summary.
+struct EstimateOutcome {
+  EstimateOptions                     eo;
+  std::string                         kind, timeScheme = "be";
+  std::vector<std::string>            names;
+  std::vector<EstimateRecord>         results;
+  std::vector<std::vector<PetscReal>> history;
+  std::vector<double>                 fit, fitTimes; // B η at the measurement instants (rank 0)
+  PetscReal                           dt = 0;
+  PetscInt                            refine = 0;
+  PetscInt                            dim = 0;
+  bool                                haveSigma = false;
+  io::Json                            errorCheck; // null until -error_check adds it
+  std::vector<PetscReal>              ThetaMean() const
+  {
+    std::vector<PetscReal> mean(names.size(), 0.0);
+    for (const auto &r : results)
+      for (size_t i = 0; i < mean.size(); ++i) mean[i] += r.theta[i] / results.size();
+    return mean;
+  }
+};
+
+
+// estimate.json / estimate.h5 (src/estimation/summary.cpp)
+io::Json       SummaryJson(const EstimateOutcome &o);
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o);
+PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res);
+
+// One estimation from the options database (src/estimation/estimate.cpp): fit, then fit.h5,
+// estimate.json and estimate.h5.
+PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out);
+
+// -error_check (src/estimation/error_check.cpp): refits at Δt/2, h/2 (and 2h) from the estimate,
+// the observed order in h, and the error bar beside the noise std and χ²; rewrites estimate.json.
+PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o);
 
 } // namespace ifsi

@@ -1,0 +1,147 @@
+// -error_check of `ifsi estimate`: the discretisation error bar of an estimate (docs/inverse.md,
+// "Three error measures").
+#include "estimate_internal.hpp"
+
+#include "ifsi/io/json.hpp"
+#include "ifsi/richardson.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+namespace ifsi {
+
+namespace {
+
+std::string Format(const char *fmt, double v)
+{
+  char b[64];
+  std::snprintf(b, sizeof(b), fmt, v);
+  return b;
+}
+
+// One -error_check refit: the same case with one option changed, from the estimate.
+struct Refit {
+  std::string            key, what;
+  EstimateOutcome        r;
+  std::vector<PetscReal> perRecord; // relative change of each record (instant or window); empty if the records differ
+  Refit(std::string k, std::string w) : key(std::move(k)), what(std::move(w)) { }
+};
+
+PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::string &option, const std::string &value, Refit &f)
+{
+  const PetscReal   E   = o.ThetaMean()[0];
+  const std::string dir = o.eo.dir + "/error_check_" + f.key;
+  PetscFunctionBeginUser;
+  PetscCall(PetscPrintf(comm, "ifsi estimate: error check, refit with %s from E = %.6e into %s\n", f.what.c_str(), (double)E, dir.c_str()));
+  OptionOverrides ov;
+  PetscCall(ov.Set(option, value));
+  PetscCall(ov.Set("-output_dir", dir));
+  PetscCall(ov.Set("-E0", Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, E)))));
+  PetscCall(ov.Set("-error_check", "0"));
+  PetscCall(ov.Set("-taylor_test", "0"));
+  const PetscErrorCode ierr = RunEstimateCase(comm, f.r);
+  PetscCall(ov.Restore());
+  PetscCall(ierr);
+  // per record: a per-instant E carries far more time error than the mean (verification §11)
+  bool same = f.r.results.size() == o.results.size() && o.results.size() > 1;
+  for (size_t k = 0; same && k < o.results.size(); ++k) same = PetscAbsReal(f.r.results[k].t - o.results[k].t) <= 1e-9 * PetscMax(1.0, PetscAbsReal(o.results[k].t));
+  for (size_t k = 0; same && k < o.results.size(); ++k) f.perRecord.push_back((f.r.results[k].theta[0] - o.results[k].theta[0]) / o.results[k].theta[0]);
+  PetscFunctionReturn(0);
+}
+
+// the JSON block of a refit and its part of the summary line
+io::Json RefitJson(const EstimateOutcome &o, const Refit &f, std::string &line)
+{
+  const PetscReal        E = o.ThetaMean()[0], Ef = f.r.ThetaMean()[0];
+  io::Json j = {{"refit", f.what}, {"dt", f.r.dt}, {"dm_refine", f.r.refine}, {"E_mean", io::Number(Ef)}, {"theta_mean", io::NumberList(f.r.ThetaMean())}, {"change", io::Number(Ef - E)}, {"relative_change", io::Number((Ef - E) / E)}, {"output_dir", o.eo.dir + "/error_check_" + f.key}};
+  line += "  " + f.what + ": " + Format("%+.3f %%", 100 * (Ef - E) / E);
+  if (!f.perRecord.empty()) {
+    size_t w = 0;
+    for (size_t k = 0; k < f.perRecord.size(); ++k)
+      if (PetscAbsReal(f.perRecord[k]) > PetscAbsReal(f.perRecord[w])) w = k;
+    j["relative_change_per_record"] = io::NumberList(f.perRecord);
+    j["worst_record"]               = {{"t", o.results[w].t}, {"relative_change", io::Number(f.perRecord[w])}};
+    line += std::string(" (per ") + (o.eo.mode == "window" ? "window" : "instant") + ": worst " + Format("%+.2f %%", 100 * f.perRecord[w]) + " at t = " + Format("%g", o.results[w].t) + ")";
+  }
+  return j;
+}
+
+// The h part of the error bar. With the coarser level of the mesh hierarchy (the base mesh
+// refined at least once) the three fits 2h, h, h/2 give an observed order and a Richardson
+// estimate of E's spatial error (include/ifsi/richardson.hpp); without it, or where the changes
+// do not shrink monotonically, the order is not established and the larger change is the bar.
+io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *coarse, PetscReal &bar, std::string &line)
+{
+  const PetscReal        E = o.ThetaMean()[0], Ef = fine.r.ThetaMean()[0];
+  io::Json j;
+  if (!coarse) {
+    bar = PetscAbsReal(Ef - E);
+    j   = {{"established", false}, {"why", "no coarser mesh: the base mesh is not a refinement (give it as -dm_refine >= 1 of a coarser one for an order)"}};
+    line += "  h order: not established (no coarser level)";
+    return j;
+  }
+  const PetscReal     Ec = coarse->r.ThetaMean()[0];
+  const ObservedOrder p  = ObserveOrder(Ec, E, Ef);
+  bar                    = p.established ? PetscAbsReal(p.error) : PetscMax(PetscAbsReal(Ef - E), PetscAbsReal(E - Ec));
+  j                      = {{"established", p.established}, {"order", io::Number(p.order)}, {"richardson_limit", io::Number(p.limit)}, {"error_estimate", io::Number(p.error)}, {"relative_error_estimate", io::Number(p.error / E)}};
+  if (!p.established) j["why"] = p.why;
+  line += p.established ? "  h order " + Format("%.2f", p.order) + ", Richardson error of E " + Format("%+.3f %%", 100 * p.error / E) : "  h order: not established (" + p.why + ")";
+  if (!fine.perRecord.empty() && coarse->perRecord.size() == fine.perRecord.size()) {
+    std::vector<PetscReal> orders, errors;
+    for (size_t k = 0; k < fine.perRecord.size(); ++k) { // relative to each record's E: q = 1 + change
+      const ObservedOrder pk = ObserveOrder(1 + coarse->perRecord[k], 1.0, 1 + fine.perRecord[k]);
+      orders.push_back(pk.order), errors.push_back(pk.error);
+    }
+    j["order_per_record"] = io::NumberList(orders), j["relative_error_estimate_per_record"] = io::NumberList(errors);
+  }
+  return j;
+}
+
+// -error_check: the discretisation error bar of the estimate. Refit from the estimate with Δt/2
+// and on the mesh refined once (and, when the mesh is itself a refinement, on the coarser level):
+// the changes of E are what the fit's own discretisation moves it by; the Δt part is taken at the
+// change (the scheme's order is known: verification §11), the h part at its Richardson estimate
+// when an order is observed. Reported beside the noise std (Laplace) and χ² per datum.
+} // namespace
+
+PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
+{
+  const PetscReal E     = o.ThetaMean()[0];
+  PetscReal       noise = 0, worst = 0;
+  PetscInt        nNoise = 0;
+  std::string     line;
+  PetscFunctionBeginUser;
+  for (const auto &r : o.results)
+    if (std::isfinite(r.std[0])) noise += r.std[0], ++nNoise;
+  noise = nNoise ? noise / nNoise : INFINITY;
+  io::Json check;
+  Refit                  dtHalf("dt_half", "dt/2");
+  PetscCall(RefitWith(comm, o, "-dt", Format("%.17g", o.dt / 2), dtHalf));
+  check["dt_half"] = RefitJson(o, dtHalf, line);
+  worst            = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);
+  if (o.eo.errorCheckH) {
+    Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
+    PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine + 1), hHalf));
+    check["h_half"] = RefitJson(o, hHalf, line);
+    if (o.refine >= 1) {
+      PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine - 1), hDouble));
+      check["h_double"] = RefitJson(o, hDouble, line);
+    }
+    PetscReal hBar = 0;
+    check["h_order"] = SpatialOrder(o, hHalf, o.refine >= 1 ? &hDouble : nullptr, hBar, line);
+    worst            = PetscMax(worst, hBar);
+  }
+  const bool discLimited = worst > noise;
+  check["noise_std"]            = io::Number(noise);
+  check["discretisation_error"] = io::Number(worst);
+  check["limited_by"]           = discLimited ? "discretisation" : "noise";
+  o.errorCheck                  = check;
+  const io::Json chi2 = SummaryJson(o)["chi2_per_datum"];
+  PetscCall(PetscPrintf(comm, "ifsi estimate: E = %.6e; noise std (Laplace) %.3f %%; discretisation (change on refitting)%s; chi2 per datum %s: %s limits this estimate\n", (double)E, (double)(100 * noise / E), line.c_str(),
+                        chi2.is_null() ? "n/a (no sigma in the data)" : Format("%.3g", chi2.get<double>()).c_str(), discLimited ? "discretisation, not noise," : "noise"));
+  PetscCall(WriteSummary(comm, o.eo.dir + "/estimate.json", o));
+  PetscFunctionReturn(0);
+}
+
+
+} // namespace ifsi

@@ -1,0 +1,119 @@
+// The options of `ifsi estimate` (every one listed by -help with its default).
+#include "estimate_internal.hpp"
+
+#include <petscsys.h>
+
+#include <cmath>
+
+namespace ifsi {
+
+namespace {
+
+// -estimate_method (inside ReadEstimateOptions' PetscOptionsBegin): the paper's named methods as TAO configurations (explicit -inv_tao_* options
+// still win); may set the variable (var)
+PetscErrorCode ReadMethod(PetscOptionItems *PetscOptionsObject, MPI_Comm comm, EstimateOptions &eo, char *var, size_t len)
+{
+  PetscFunctionBeginUser;
+  char method[32] = "blmvm";
+  PetscCall(PetscOptionsString("-estimate_method", "blmvm (default), sd (steepest descent, Algorithm 1) or bfgs-log (BFGS on log E, Remark 3)", "", method, method, sizeof(method), NULL));
+  const std::string m = method;
+  PetscCheck(m == "blmvm" || m == "sd" || m == "bfgs-log", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_method %s (blmvm, sd, bfgs-log)", method);
+  auto def = [](const char *name, const char *value) {
+    PetscBool has;
+    PetscFunctionBeginUser;
+    PetscCall(PetscOptionsHasName(NULL, NULL, name, &has));
+    if (!has) PetscCall(PetscOptionsSetValue(NULL, name, value));
+    PetscFunctionReturn(0);
+  };
+  PetscCheck(m == "blmvm" || eo.mode == "per-instant", comm, PETSC_ERR_USER_INPUT, "-estimate_method %s is a per-instant optimiser (window mode uses the bounded least-squares fit)", method);
+  if (m == "sd") {
+    PetscCall(def("-inv_tao_type", "bncg"));
+    PetscCall(def("-inv_tao_bncg_type", "gd"));
+    PetscCall(def("-inv_tao_max_it", "1000")); // gradient descent needs many iterations
+    PetscCall(PetscStrncpy(var, "scaled", len)); // Algorithm 1 descends in E
+  } else if (m == "bfgs-log") {
+    PetscCall(def("-inv_tao_type", "lmvm"));
+    PetscCall(PetscStrncpy(var, "log", len));
+  }
+  eo.method = m;
+  PetscFunctionReturn(0);
+}
+
+// consistency of the values read (one clear error each)
+PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
+{
+  PetscFunctionBeginUser;
+  if (eo.Eref <= 0) eo.Eref = eo.E0;
+  PetscCheck(std::isfinite(eo.Eref) && eo.Eref > 0, comm, PETSC_ERR_USER_INPUT, "-E_ref must be positive");
+  if (eo.Ereg <= 0) eo.Ereg = eo.E0;
+  PetscCheck(std::isfinite(eo.xi) && eo.xi >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_tikhonov must be >= 0");
+  PetscCheck(std::isfinite(eo.xiLog) && eo.xiLog >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log must be >= 0");
+  PetscCheck(std::isfinite(eo.xiW) && eo.xiW >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log_w1inf must be >= 0");
+  PetscCheck(std::isfinite(eo.morozovTau) && eo.morozovTau >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_morozov must be >= 0");
+  if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0 && eo.xiW == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
+  PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
+  PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
+  PetscCheck(std::isfinite(eo.xtol) && eo.xtol >= 0 && std::isfinite(eo.ftol) && eo.ftol >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_xtol and -estimate_ftol must be >= 0");
+  PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
+  PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
+  if (eo.mode == "per-instant")
+    for (const char *w : {"-window_instants", "-window_max_it", "-window_xtol", "-window_continuation"}) {
+      PetscBool has;
+      PetscCall(PetscOptionsHasName(NULL, NULL, w, &has));
+      PetscCheck(!has, comm, PETSC_ERR_USER_INPUT, "%s applies to -estimate_mode window only", w);
+    }
+  PetscCheck(eo.windowInstants >= 0 && eo.gnMaxIt >= 1 && eo.gnXtol > 0, comm, PETSC_ERR_USER_INPUT, "-window_instants must be >= 0, -window_max_it >= 1 and -window_xtol > 0");
+  PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", eo.variable.c_str());
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
+{
+  char      data[PETSC_MAX_PATH_LEN] = "", dir[PETSC_MAX_PATH_LEN], var[32];
+  PetscBool set;
+  PetscFunctionBeginUser;
+  PetscCall(PetscStrncpy(dir, eo.dir.c_str(), sizeof(dir)));
+  PetscCall(PetscStrncpy(var, eo.variable.c_str(), sizeof(var)));
+  PetscOptionsBegin(comm, "", "Estimation options", "ifsi");
+  PetscCall(PetscOptionsString("-data", "measurement file (HDF5: points, times, displacement[, mask, sigma])", "", data, data, sizeof(data), &set));
+  PetscCall(PetscOptionsString("-output_dir", "directory for results", "", dir, dir, sizeof(dir), NULL));
+  {
+    char mode[32];
+    PetscCall(PetscStrncpy(mode, eo.mode.c_str(), sizeof(mode)));
+    PetscCall(PetscOptionsString("-estimate_mode", "per-instant (paper Problem 2, TAO per instant) or window (one estimate per window of instants, Gauss-Newton with forward sensitivities)", "", mode, mode, sizeof(mode), NULL));
+    eo.mode = mode;
+    PetscCheck(eo.mode == "per-instant" || eo.mode == "window", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_mode %s (per-instant, window)", mode);
+  }
+  PetscCall(PetscOptionsInt("-window_instants", "window mode: measurement instants per window (0: all in one)", "", eo.windowInstants, &eo.windowInstants, NULL));
+  PetscCall(PetscOptionsInt("-window_max_it", "window mode: Gauss-Newton iterations per window", "", eo.gnMaxIt, &eo.gnMaxIt, NULL));
+  PetscCall(PetscOptionsBool("-window_continuation", "window mode: fit the first 1, 2, 4, ... instants of a window before all (robust far from the optimum)", "", eo.continuation, &eo.continuation, NULL));
+  PetscCall(PetscOptionsReal("-window_xtol", "window mode: stop when the relative Gauss-Newton step is below this", "", eo.gnXtol, &eo.gnXtol, NULL));
+  PetscCall(PetscOptionsReal("-E0", "initial guess of E at the first instant", "", eo.E0, &eo.E0, NULL));
+  PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
+  PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
+  PetscCall(PetscOptionsReal("-E_ref", "scale of E seen by the optimiser (default E0)", "", eo.Eref, &eo.Eref, NULL));
+  PetscCall(ReadMethod(PetscOptionsObject, comm, eo, var, sizeof(var)));
+  PetscCall(PetscOptionsString("-estimate_variable", "log (log(E/E_ref), paper Remark 3) or scaled (E/E_ref)", "", var, var, sizeof(var), NULL));
+  PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
+  PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
+  PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
+  PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
+  PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
+  PetscCall(PetscOptionsReal("-reg_log_w1inf", "log-W^{1,inf} weight xi_W (paper Prop. 5; -E_param hat): J + xi_W/2 (max u_i + max |u_{i+1} - u_i|/dx), u = log^2(E/E_reg) at the nodes", "", eo.xiW, &eo.xiW, NULL));
+  PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the regularisation (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
+  PetscCall(PetscOptionsReal("-reg_morozov", "tau > 0: scale the regularisation weights at each instant so that 2J = tau n_obs (Morozov's discrepancy principle; data with sigma)", "", eo.morozovTau, &eo.morozovTau, NULL));
+  PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
+  PetscCall(PetscOptionsBool("-error_check", "refit with dt/2 (and h/2, see -error_check_h) from the estimate and report the change of E beside the noise std: the discretisation error bar", "", eo.errorCheck, &eo.errorCheck, NULL));
+  PetscCall(PetscOptionsBool("-error_check_h", "with -error_check: also refit on the mesh refined once (-dm_refine + 1; 4x the unknowns in 2D, 8x in 3D) and, when the mesh is itself refined (-dm_refine >= 1), on the coarser level: an observed order in h and a Richardson estimate", "", eo.errorCheckH, &eo.errorCheckH, NULL));
+  PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
+  PetscOptionsEnd();
+  PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");
+  eo.data = data, eo.dir = dir, eo.variable = var;
+  PetscCall(CheckEstimateOptions(comm, eo));
+  PetscFunctionReturn(0);
+}
+
+
+} // namespace ifsi

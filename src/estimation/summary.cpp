@@ -1,0 +1,106 @@
+// The results of `ifsi estimate` on disk: estimate.json (records, χ², the error check) and
+// estimate.h5 (the same records as arrays), written atomically through io/.
+#include "estimate_internal.hpp"
+
+#include "ifsi/io/files.hpp"
+#include "ifsi/io/json.hpp"
+#include "ifsi/parameterization.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace ifsi {
+
+// estimate.json: one record per instant (per-instant mode) or per window (window mode), the
+// misfit against the noise level, and (with -error_check) the discretisation error bar
+io::Json SummaryJson(const EstimateOutcome &o)
+{
+  const EstimateOptions &eo     = o.eo;
+  const bool             window = eo.mode == "window";
+  const size_t           m      = o.names.size();
+  const auto            &res    = o.results;
+  std::vector<PetscReal> mean(m, 0.0), var(m, 0.0);
+  for (const auto &r : res)
+    for (size_t i = 0; i < m; ++i) mean[i] += r.theta[i] / res.size();
+  for (const auto &r : res)
+    for (size_t i = 0; i < m; ++i) var[i] += (r.theta[i] - mean[i]) * (r.theta[i] - mean[i]) / std::max<size_t>(1, res.size() - 1);
+  for (auto &v : var) v = std::sqrt(v);
+  const std::string over = window ? "windows" : "instants";
+  io::Json    j;
+  j["data"] = eo.data, j["mode"] = eo.mode, j["parameterization"] = o.kind, j["parameters"] = o.names;
+  j["time_scheme"] = o.timeScheme, j["dt"] = o.dt, j["dm_refine"] = o.refine;
+  j["E0"] = eo.E0, j["E_min"] = eo.Emin, j["E_max"] = eo.Emax, j["variable"] = eo.variable;
+  j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
+  if (window) j["window_instants"] = eo.windowInstants;
+  j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);
+  j["theta_mean"] = io::NumberList(mean), j["theta_std_over_" + over] = io::NumberList(var);
+  io::Json hist = io::Json::array();
+  for (const auto &h : o.history) hist.push_back(m == 1 ? io::Number(h[0]) : io::NumberList(h));
+  j[std::string("first_") + (window ? "window" : "instant") + "_history"] = hist;
+  // misfit against the noise level: χ² per datum = 2J/n_obs with W = 1/σ² from the data (≈ 1
+  // when the model explains the data to the noise)
+  PetscReal J = 0;
+  PetscInt  nObs = 0;
+  for (const auto &r : res) J += r.J, nObs += r.nObs;
+  j["sigma_from_data"] = o.haveSigma;
+  j["chi2_per_datum"]  = o.haveSigma && nObs > 0 ? io::Number(2 * J / nObs) : io::Json(nullptr);
+  io::Json list = io::Json::array();
+  for (const auto &r : res) {
+    io::Json e;
+    e["t"] = r.t;
+    if (window) e["t_first"] = r.tFirst, e["n_instants"] = r.nInstants;
+    e["converged"] = r.converged, e["stop"] = r.stop;
+    e["E"] = io::Number(r.theta[0]), e["laplace_std"] = io::Number(r.std[0]), e["theta"] = io::NumberList(r.theta), e["theta_std"] = io::NumberList(r.std);
+    e["J"] = r.J, e["n_obs"] = r.nObs, e["chi2_per_datum"] = o.haveSigma && r.nObs > 0 ? io::Number(2 * r.J / r.nObs) : io::Json(nullptr);
+    e["gradient_norm"] = r.gnorm, e["iterations"] = r.its, e["state_solves"] = r.stateSolves, e["adjoint_solves"] = r.adjointSolves, e["sensitivity_solves"] = r.sensitivitySolves, e["reg_scale"] = r.regScale;
+    list.push_back(e);
+  }
+  j[over] = list;
+  if (!o.errorCheck.is_null()) j["error_check"] = o.errorCheck;
+  return j;
+}
+
+// rank 0 writes, atomically (an earlier result survives a failed write)
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o)
+{
+  PetscMPIInt rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) PetscCall(io::WriteTextFile(path, SummaryJson(o).dump(2) + "\n"));
+  PetscFunctionReturn(0);
+}
+
+// estimate.h5: the same records as estimate.json as arrays (n_est estimates × m parameters),
+// plus the parameter centroids of a cell-wise field. Rank 0, atomically.
+PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res)
+{
+  const unsigned long long ne = res.size(), m = par.size();
+  io::Hdf5Writer           h5;
+  PetscFunctionBeginUser;
+  PetscCall(h5.Open(path));
+  auto column = [&](const char *name, auto get) {
+    std::vector<double> v;
+    for (const auto &r : res) v.push_back(get(r));
+    h5.Dataset(name, {ne}, v.data());
+  };
+  column("t", [](const EstimateRecord &r) { return r.t; });
+  column("t_first", [](const EstimateRecord &r) { return r.tFirst; });
+  column("J", [](const EstimateRecord &r) { return r.J; });
+  column("gradient_norm", [](const EstimateRecord &r) { return r.gnorm; });
+  column("iterations", [](const EstimateRecord &r) { return (double)r.its; });
+  column("state_solves", [](const EstimateRecord &r) { return (double)r.stateSolves; });
+  column("adjoint_solves", [](const EstimateRecord &r) { return (double)r.adjointSolves; });
+  column("sensitivity_solves", [](const EstimateRecord &r) { return (double)r.sensitivitySolves; });
+  column("reg_scale", [](const EstimateRecord &r) { return r.regScale; });
+  column("converged", [](const EstimateRecord &r) { return r.converged ? 1.0 : 0.0; });
+  std::vector<double> th, sd;
+  for (const auto &r : res)
+    for (unsigned long long i = 0; i < m; ++i) th.push_back(r.theta[i]), sd.push_back(std::isfinite(r.std[i]) ? r.std[i] : -1.0);
+  h5.Dataset("theta", {ne, m}, th.data());
+  h5.Dataset("theta_std", {ne, m}, sd.data()); // −1: not available
+  if (!par.centroids.empty()) h5.Dataset("parameter_centroids", {m, (unsigned long long)dim}, par.centroids.data());
+  PetscCall(h5.Close());
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi
