@@ -55,6 +55,10 @@ PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb);
 // "a,b,,c" → {a, b, c}: the comma lists of options (-bc_list, -E_groups, ...)
 std::vector<std::string> SplitList(const std::string &s);
 
+// The value of the string option `name` into *value, left as is (the default) when absent;
+// *set (if given) says which. PETSc errors are reported, not swallowed.
+PetscErrorCode GetStringOption(const std::string &name, std::string *value, PetscBool *set = nullptr);
+
 // Create `dir` (and parents) on rank 0; an error on every rank if that fails.
 PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir);
 

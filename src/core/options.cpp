@@ -163,4 +163,15 @@ PetscErrorCode OptionOverrides::Restore()
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode GetStringOption(const std::string &name, std::string *value, PetscBool *set)
+{
+  char      buf[4096];
+  PetscBool has;
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetString(NULL, NULL, name.c_str(), buf, sizeof(buf), &has));
+  if (has) *value = buf;
+  if (set) *set = has;
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi

@@ -35,41 +35,41 @@ struct DiagnoseOptions {
 
 PetscErrorCode ReadDiagnoseOptions(MPI_Comm comm, PetscReal Edefault, DiagnoseOptions &o)
 {
-  char      buf[PETSC_MAX_PATH_LEN];
-  PetscBool set;
+  char      data[PETSC_MAX_PATH_LEN] = "", dir[PETSC_MAX_PATH_LEN], defect[64] = "h,dt";
+  PetscBool set, noiseSet;
   PetscFunctionBeginUser;
-  PetscCall(PetscOptionsGetString(NULL, NULL, "-data", buf, sizeof(buf), &set));
-  PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "ifsi diagnose needs -data FILE.h5 (the measured displacement)");
-  o.data = buf;
-  PetscCall(PetscOptionsGetString(NULL, NULL, "-output_dir", buf, sizeof(buf), &set));
-  if (set) o.dir = buf;
   o.E0 = Edefault;
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-E0", &o.E0, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-E_min", &o.Emin, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-E_max", &o.Emax, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-diagnose_alpha", &o.alpha, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-noise_std", &o.noiseStd, &set));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-diagnose_confounding_cosine", &o.confound, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-diagnose_identifiable_share", &o.identifiable, NULL));
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-diagnose_min_share", &o.minShare, NULL));
+  PetscCall(PetscStrncpy(dir, o.dir.c_str(), sizeof(dir)));
+  PetscOptionsBegin(comm, "", "Diagnosis options", "ifsi");
+  PetscCall(PetscOptionsString("-data", "measured displacement (HDF5, as for ifsi estimate)", "", data, data, sizeof(data), &set));
+  PetscCall(PetscOptionsString("-output_dir", "directory for report.json, report.md and the residual files", "", dir, dir, sizeof(dir), NULL));
+  PetscCall(PetscOptionsReal("-E0", "initial E (default: -E of the case)", "", o.E0, &o.E0, NULL));
+  PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", o.Emin, &o.Emin, NULL));
+  PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", o.Emax, &o.Emax, NULL));
+  PetscCall(PetscOptionsReal("-diagnose_alpha", "significance level of the score tests (Bonferroni over the candidates of a round)", "", o.alpha, &o.alpha, NULL));
+  PetscCall(PetscOptionsReal("-noise_std", "noise std of the data (default: sigma from the data file, else estimated from the data)", "", o.noiseStd, &o.noiseStd, &noiseSet));
+  PetscCall(PetscOptionsReal("-diagnose_confounding_cosine", "projected cosine above which two candidates count as confounded", "", o.confound, &o.confound, NULL));
+  PetscCall(PetscOptionsReal("-diagnose_identifiable_share", "least share of a candidate's sensitivity not explained by the fitted ones", "", o.identifiable, &o.identifiable, NULL));
+  PetscCall(PetscOptionsReal("-diagnose_min_share", "least predicted share of the misfit above the noise for a candidate to be added", "", o.minShare, &o.minShare, NULL));
+  PetscCall(PetscOptionsInt("-diagnose_max_rounds", "rounds of add-and-refit", "", o.maxRounds, &o.maxRounds, NULL));
+  PetscCall(PetscOptionsInt("-diagnose_max_it", "iterations per fit (the bounded least-squares solver)", "", o.maxIt, &o.maxIt, NULL));
+  PetscCall(PetscOptionsBool("-diagnose_plots", "draw the round figures (scripts/plot_diagnose.py)", "", o.plots, &o.plots, NULL));
+  PetscCall(PetscOptionsBool("-diagnose_taylor_test", "check the window sensitivities of every parameter (Taylor remainders) and stop", "", o.taylor, &o.taylor, NULL));
+  PetscCall(PetscOptionsString("-diagnose_defect", "discretisation defect check: h, dt, h,dt or none", "", defect, defect, sizeof(defect), NULL));
+  PetscOptionsEnd();
+  PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "ifsi diagnose needs -data FILE.h5 (the measured displacement)");
+  o.data = data, o.dir = dir;
   PetscCheck(o.minShare >= 0 && o.minShare <= 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_min_share must be in [0, 1]");
-  PetscCall(PetscOptionsGetInt(NULL, NULL, "-diagnose_max_rounds", &o.maxRounds, NULL));
-  PetscCall(PetscOptionsGetInt(NULL, NULL, "-diagnose_max_it", &o.maxIt, NULL));
   PetscCheck(o.Emin > 0 && o.Emin < o.Emax, comm, PETSC_ERR_USER_INPUT, "need 0 < E_min < E_max (got %g, %g)", (double)o.Emin, (double)o.Emax);
   PetscCheck(o.E0 >= o.Emin && o.E0 <= o.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g is outside [E_min, E_max]", (double)o.E0);
   PetscCheck(o.alpha > 0 && o.alpha < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_alpha must be in (0, 1)");
-  PetscCheck(!set || (std::isfinite(o.noiseStd) && o.noiseStd > 0), comm, PETSC_ERR_USER_INPUT, "-noise_std must be positive");
+  PetscCheck(!noiseSet || (std::isfinite(o.noiseStd) && o.noiseStd > 0), comm, PETSC_ERR_USER_INPUT, "-noise_std must be positive");
   PetscCheck(o.confound > 0 && o.confound < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_confounding_cosine must be in (0, 1)");
   PetscCheck(o.maxRounds >= 0 && o.maxIt > 0, comm, PETSC_ERR_USER_INPUT, "-diagnose_max_rounds must be >= 0 and -diagnose_max_it > 0");
-  PetscCall(PetscOptionsGetBool(NULL, NULL, "-diagnose_plots", &o.plots, NULL));
-  PetscCall(PetscOptionsGetBool(NULL, NULL, "-diagnose_taylor_test", &o.taylor, NULL));
-  PetscCall(PetscOptionsGetString(NULL, NULL, "-diagnose_defect", buf, sizeof(buf), &set));
-  if (set) {
-    o.defectH = o.defectDt = false;
-    for (const std::string &k : SplitList(buf)) {
-      PetscCheck(k == "h" || k == "dt" || k == "none", comm, PETSC_ERR_USER_INPUT, "-diagnose_defect takes h, dt, h,dt or none (got '%s')", k.c_str());
-      o.defectH |= k == "h", o.defectDt |= k == "dt";
-    }
+  o.defectH = o.defectDt = false;
+  for (const std::string &k : SplitList(defect)) {
+    PetscCheck(k == "h" || k == "dt" || k == "none", comm, PETSC_ERR_USER_INPUT, "-diagnose_defect takes h, dt, h,dt or none (got '%s')", k.c_str());
+    o.defectH |= k == "h", o.defectDt |= k == "dt";
   }
   PetscFunctionReturn(0);
 }
@@ -433,6 +433,7 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
       PetscCall(DefectSize(comm, meas, rd.fit.ev, defect, &rd.defectRms));
       PetscCall(PetscPrintf(comm, "%s: discretisation defect (refined %s) rms %.3g noise std; refitting on the corrected data\n", label.c_str(), o.defectH && o.defectDt ? "mesh and dt/2" : o.defectH ? "mesh" : "dt/2", rd.defectRms));
       PetscCall(win.Reset(fc, fs, CorrectedData(meas, rd.fit.ev, defect)));
+      rd.thetaUncorrected = rd.fit.theta; // its change on the corrected data: the discretisation error bar
       PetscCall(FitWindow(comm, *win.prob, win.nEnd, ps, fitted, rd.fit.theta, o.maxIt, label + " (corrected)", rd.fit));
     }
     if (!rd.fit.converged) PetscCall(PetscPrintf(comm, "ifsi diagnose: WARNING: round %d fit did not converge (%s): the best iterate is reported\n", (int)(r + 1), rd.fit.why.c_str()));

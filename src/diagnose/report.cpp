@@ -20,11 +20,31 @@ using io::Json;
 Json Num(double v) { return io::Number(v); }
 Json Nums(const std::vector<double> &v) { return io::NumberList(v); }
 
+} // namespace
+
+ErrorBar ErrorBarOf(const RoundResult &rd, int i)
+{
+  ErrorBar b;
+  b.noise        = rd.fit.std[i];
+  b.misfitScaled = b.noise * std::sqrt(std::max(1.0, rd.chi2));
+  if (!rd.thetaUncorrected.empty()) b.discretisation = std::abs(rd.fit.theta[i] - rd.thetaUncorrected[i]);
+  b.dominant = "noise";
+  double big = b.noise;
+  if (b.misfitScaled > big) b.dominant = "misfit (chi2/dof above 1)", big = b.misfitScaled;
+  if (std::isfinite(b.discretisation) && b.discretisation > big) b.dominant = "discretisation";
+  return b;
+}
+
+namespace {
+
 Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
 {
   Json r, par = Json::array(), cands = Json::array();
   r["round"] = rd.round;
-  for (int i : rd.fitted) par.push_back({{"name", ps.names[i]}, {"value", Num(rd.fit.theta[i])}, {"std", Num(rd.fit.std[i])}});
+  for (int i : rd.fitted) {
+    const ErrorBar b = ErrorBarOf(rd, i);
+    par.push_back({{"name", ps.names[i]}, {"value", Num(rd.fit.theta[i])}, {"std", Num(rd.fit.std[i])}, {"misfit_scaled_std", Num(b.misfitScaled)}, {"discretisation_change", Num(b.discretisation)}, {"dominant_error", b.dominant}});
+  }
   r["parameters"] = par;
   r["fit"]        = {{"converged", rd.fit.converged}, {"why", rd.fit.why}, {"iterations", rd.fit.its}, {"evaluations", rd.fit.evaluations}};
   r["misfit"]     = {{"J", Num(rd.fit.ev.J)}, {"n_obs", rd.nObs}, {"chi2_per_dof", Num(rd.chi2)}, {"p_value", Num(rd.pMisfit)}, {"discretisation_defect_rms", Num(rd.defectRms)}};
@@ -99,7 +119,10 @@ PetscErrorCode PrintRound(MPI_Comm comm, const ParameterSpace &ps, const RoundRe
 {
   PetscFunctionBeginUser;
   PetscCall(PetscPrintf(comm, "round %d: chi2/dof = %.4f (p = %.3g), fit %s\n", rd.round, rd.chi2, rd.pMisfit, rd.fit.why.c_str()));
-  for (int i : rd.fitted) PetscCall(PetscPrintf(comm, "  %s = %.6e +- %.3e\n", ps.names[i].c_str(), (double)rd.fit.theta[i], (double)rd.fit.std[i]));
+  for (int i : rd.fitted) {
+    const ErrorBar b = ErrorBarOf(rd, i);
+    PetscCall(PetscPrintf(comm, "  %s = %.6e +- %.3e (noise std); misfit-scaled std %.3e; discretisation change %.3e: %s dominates\n", ps.names[i].c_str(), (double)rd.fit.theta[i], b.noise, b.misfitScaled, b.discretisation, b.dominant.c_str()));
+  }
   for (const CandidateResult &c : rd.candidates)
     PetscCall(PetscPrintf(comm, "  candidate %-22s T = %10.4g  p = %9.3g  adjusted %9.3g  share of the gap %8.3g  identifiable %.3f%s\n", c.name.c_str(), c.score.T, c.score.p, c.pAdjusted, c.gapShare, c.score.identifiable,
                           c.significant ? "  significant" : c.confoundedWithFit ? "  confounded with the fit" : ""));

@@ -37,9 +37,20 @@ struct CandidateResult {
   std::vector<std::pair<std::string, double>> cosines; // projected cosines with the other 1-parameter candidates
 };
 
+// The three error bars of a fitted parameter (as `ifsi estimate -error_check` reports them): the
+// noise std (Laplace, W = 1/σ²), the same scaled by sqrt(χ²/dof) where the misfit is above the
+// noise (a model or discretisation error the noise std does not see), and the change of the
+// estimate when the data are corrected for the model's discretisation defect (the refined mesh
+// and/or Δt/2 of -diagnose_defect; NaN when that is off); `dominant` names the largest.
+struct ErrorBar {
+  double      noise = 0, misfitScaled = 0, discretisation = NAN;
+  std::string dominant;
+};
+
 struct RoundResult {
   int                          round = 0;
   FitResult                    fit;
+  std::vector<PetscReal>       thetaUncorrected; // the fit before the defect correction (empty: none)
   std::vector<int>             fitted;
   PetscInt                     nObs = 0;
   double                       chi2 = 0, pMisfit = 0, defectRms = 0; // defectRms: the discretisation defect in noise stds
@@ -59,6 +70,7 @@ struct DiagnoseReport {
 };
 
 std::string    Join(const std::vector<std::string> &v);
+ErrorBar       ErrorBarOf(const RoundResult &rd, int i); // of parameter i (fitted)
 PetscErrorCode PrintRound(MPI_Comm comm, const ParameterSpace &ps, const RoundResult &rd);
 PetscErrorCode WriteReport(MPI_Comm comm, const DiagnoseReport &rep);
 

@@ -13,14 +13,6 @@ namespace ifsi {
 
 namespace {
 
-std::string StringOption(const char *name, const std::string &dflt)
-{
-  char      buf[256];
-  PetscBool set = PETSC_FALSE;
-  if (PetscOptionsGetString(NULL, NULL, name, buf, sizeof(buf), &set) || !set) return dflt;
-  return buf;
-}
-
 // one parameter that multiplies the kernel weight `weight` (M_i ∝ Δt^dtPower)
 void SingleWeight(const EffectInfo &info, int weight, int dtPower, Effect *e)
 {
@@ -31,8 +23,9 @@ void SingleWeight(const EffectInfo &info, int weight, int dtPower, Effect *e)
 // the kernel slot of the open boundary named by `option` (an effect acting on it)
 PetscErrorCode OpenBoundarySlot(const Discretization &disc, const std::string &effect, const char *option, const char *dflt, int *slot)
 {
-  const std::string b = StringOption(option, dflt);
+  std::string b = dflt;
   PetscFunctionBeginUser;
+  PetscCall(GetStringOption(option, &b));
   *slot = -1;
   for (const PressureBC &pb : disc.bcs.pressure)
     if (pb.name == b) *slot = pb.slot;
@@ -43,12 +36,13 @@ PetscErrorCode OpenBoundarySlot(const Discretization &disc, const std::string &e
 // --- tissue support (k_s, c_s): a traction on -tissue_boundary, shared by both tissue effects
 PetscErrorCode SetupTissueBoundary(Discretization &disc)
 {
-  const std::string group = StringOption("-tissue_boundary", "wall_outer");
+  std::string group = "wall_outer";
   LabelRef          lab;
   PetscInt          bd;
   PetscWeakForm     wf;
   PetscDS           ds;
   PetscFunctionBeginUser;
+  PetscCall(GetStringOption("-tissue_boundary", &group));
   PetscCall(GetRequiredLabel(disc.dm, group, "-tissue_boundary (the tissue effects' surface)", &lab));
   PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, "tissue", lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
   PetscCall(DMGetDS(disc.dm, &ds));
@@ -263,8 +257,10 @@ PetscErrorCode EffectLibrary(std::vector<std::string> *names)
 
 PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names)
 {
+  std::string list;
   PetscFunctionBeginUser;
-  *names = SplitList(StringOption("-effects", ""));
+  PetscCall(GetStringOption("-effects", &list));
+  *names = SplitList(list);
   for (const std::string &n : *names) {
     EffectModule m;
     PetscCall(FindModule(comm, n, " in -effects", &m));

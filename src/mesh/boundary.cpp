@@ -41,15 +41,6 @@ constexpr std::array<OpenBoundaryKernels, sizeof...(S)> MakeSlots(std::integer_s
 }
 constexpr auto kOpenBoundaryKernels = MakeSlots(std::make_integer_sequence<int, kernels::kMaxPressureSlots>{});
 
-PetscErrorCode GetStringOption(const std::string &name, std::string *value, PetscBool *set)
-{
-  char buf[4096];
-  PetscFunctionBeginUser;
-  PetscCall(PetscOptionsGetString(NULL, NULL, name.c_str(), buf, sizeof(buf), set));
-  if (*set) *value = buf;
-  PetscFunctionReturn(0);
-}
-
 PetscErrorCode ParseExpression(MPI_Comm comm, const std::string &opt, const std::string &text, Expression *e)
 {
   PetscFunctionBeginUser;
