@@ -1,5 +1,7 @@
 #include "noise.hpp"
 
+#include "ifsi/lsq/dense.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -34,22 +36,17 @@ double NoiseFromRoughness(const Measurements &meas)
     }
     if (!below || !above) continue; // an end point: the quadratic would extrapolate
     // normal equations of [1 s s²]: weights of the value at 0 = first row of (VᵀV)⁻¹Vᵀ
-    double V[4][3], N[3][3] = {{0}}, Ni[3][3];
+    double              V[4][3];
+    std::vector<double> N(9, 0.0), Ni;
     for (int q = 0; q < 4; ++q) V[q][0] = 1, V[q][1] = s[q], V[q][2] = s[q] * s[q];
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b)
-        for (int q = 0; q < 4; ++q) N[a][b] += V[q][a] * V[q][b];
-    const double det = N[0][0] * (N[1][1] * N[2][2] - N[1][2] * N[2][1]) - N[0][1] * (N[1][0] * N[2][2] - N[1][2] * N[2][0]) + N[0][2] * (N[1][0] * N[2][1] - N[1][1] * N[2][0]);
-    if (!(std::abs(det) > 1e-14)) continue;
-    for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) {
-        const int a1 = (a + 1) % 3, a2 = (a + 2) % 3, b1 = (b + 1) % 3, b2 = (b + 2) % 3;
-        Ni[b][a] = (N[a1][b1] * N[a2][b2] - N[a1][b2] * N[a2][b1]) / det;
-      }
+        for (int q = 0; q < 4; ++q) N[a * 3 + b] += V[q][a] * V[q][b];
+    if (!lsq::Invert(N, 3, Ni)) continue; // neighbours too close to one another
     double cw[4], factor = 1;
     for (int q = 0; q < 4; ++q) {
       cw[q] = 0;
-      for (int b = 0; b < 3; ++b) cw[q] += Ni[0][b] * V[q][b];
+      for (int b = 0; b < 3; ++b) cw[q] += Ni[b] * V[q][b]; // first row of (VᵀV)⁻¹
       factor += cw[q] * cw[q];
     }
     for (PetscInt k = 0; k < meas.nt; ++k) {

@@ -232,7 +232,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
-    PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  GN iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
+    PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
                           (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), gn.why.c_str()));
     n0 = n1;
   }

@@ -32,14 +32,15 @@ ModelX MakeModel(const WindowEval &ev, const Variables &v, const std::vector<int
   return md;
 }
 
-// Laplace std in x of the misfit part (W = 1/σ²); infinite where SᵀWS is singular
-std::vector<double> MisfitStdX(const WindowEval &ev, const Variables &v, const std::vector<int> &F)
+// Laplace std in x of the misfit part: W = 1/σ² (haveSigma), else scaled by the residual
+// variance 2J/(n_obs − k); infinite where SᵀWS is singular
+std::vector<double> MisfitStdX(const WindowEval &ev, const Variables &v, const std::vector<int> &F, bool haveSigma)
 {
   const size_t        k = F.size(), m = ev.theta.size();
   std::vector<double> Hx(k * k);
   for (size_t a = 0; a < k; ++a)
     for (size_t b = 0; b < k; ++b) Hx[a * k + b] = v.dThetadx(F[a], v.X(F[a], ev.theta[F[a]])) * v.dThetadx(F[b], v.X(F[b], ev.theta[F[b]])) * ev.H[F[a] * m + F[b]];
-  return LaplaceStd(Hx, (int)k, 0.0, 0, true);
+  return LaplaceStd(Hx, (int)k, ev.J, ev.nObs, haveSigma);
 }
 
 bool AtBoundPushed(const Variables &v, int i, PetscReal theta, double gx) { return (theta <= v.lo[i] && gx > 0) || (theta >= v.hi[i] && gx < 0); }
@@ -71,7 +72,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
   ++out.evaluations;
   if (ctl.history) ctl.history->push_back(theta);
   ModelX              md = MakeModel(out.ev, v, F, ctl.reg);
-  std::vector<double> sx = MisfitStdX(out.ev, v, F);
+  std::vector<double> sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
   for (out.its = 0;; ++out.its) {
     double pg = 0;
     for (int a = 0; a < k; ++a)
@@ -114,7 +115,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         dx[a]     = xt - x;
         thetaT[i] = v.Theta(i, xt);
         stepNorm  = std::max(stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
-        rel       = std::max(rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say)
+        rel       = std::max(rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say; a zero residual: only xtol)
       }
       for (int a = 0; a < k; ++a) {
         pred -= md.g[a] * dx[a];
@@ -122,7 +123,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
       }
       // a (nearly) undamped step far below the noise std or below xtol: converged (a heavily
       // damped step is small for another reason)
-      belowStd  = lambda <= 1e-2 && ctl.haveSigma && rel < ctl.stdFraction;
+      belowStd  = lambda <= 1e-2 && rel < ctl.stdFraction;
       belowXtol = lambda <= 1e-2 && stepNorm <= ctl.xtol;
       if (belowStd || belowXtol) break; // not worth an evaluation
       if (pred <= 0) {
@@ -140,11 +141,11 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         theta = thetaT, out.ev = evT, md = mdT;
         lambda = std::max(1e-6, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
         if (ctl.history) ctl.history->push_back(theta);
-        belowStd  = ctl.haveSigma && rel < ctl.stdFraction; // the step just taken was already negligible
+        belowStd  = rel < ctl.stdFraction; // the step just taken was already negligible
         belowXtol = stepNorm <= 10 * ctl.xtol;
       } else lambda *= 4;
     }
-    if (accepted) sx = MisfitStdX(out.ev, v, F);
+    if (accepted) sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
     if (belowStd || belowXtol) {
       if (accepted) ++out.its;
       out.converged = true;

@@ -8,7 +8,9 @@
 // grows on every rejected step and shrinks on every accepted one, so f decreases monotonically
 // and the last accepted iterate is the best. Parameters at a bound that the gradient pushes
 // against are held there for the step. Stopping (any one, all scale-free or tied to the data):
-//   - every step component below `stdFraction` of its Laplace std (σ from the data: haveSigma);
+//   - every step component below `stdFraction` of its Laplace std (W = 1/σ² from the data:
+//     haveSigma; else the std scaled by the residual variance 2J/(n_obs − k), which is zero for
+//     a zero residual, where only xtol stops);
 //   - the relative step max_i |Δx_i|/max(1, |x_i|) below xtol;
 //   - the projected gradient below gatol (0: off);
 // on the iteration limit, or when no damping gives a decrease, the best iterate is returned with
@@ -36,15 +38,15 @@ struct FitControl {
   PetscInt    maxIt       = 20;
   PetscReal   gatol       = 0;    // projected gradient in x (0: off)
   PetscReal   xtol        = 1e-9; // relative step in x
-  PetscReal   stdFraction = 1e-2; // step against the Laplace std (only with haveSigma)
-  bool        haveSigma   = true; // W = 1/σ² from the data
+  PetscReal   stdFraction = 1e-2; // step against the Laplace std
+  bool        haveSigma   = true; // W = 1/σ² from the data (else the std is scaled by the residual variance)
   const Regularization *reg = nullptr; // R(θ), or none
   std::string label;                   // prefix of the per-iteration line
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ at the start and after every accepted step
 };
 
 struct FitResult {
-  std::vector<PetscReal> theta, std; // std: Laplace of the misfit, sqrt(diag (SᵀWS)⁻¹) over the fitted ones (0 elsewhere)
+  std::vector<PetscReal> theta, std; // std: Laplace of the misfit over the fitted ones (0 elsewhere)
   WindowEval             ev;         // at theta (the stepper is left there)
   PetscReal              f = 0, pgnorm = 0; // J + R and the projected gradient norm (in x) at theta
   PetscInt               its = 0, evaluations = 0;
