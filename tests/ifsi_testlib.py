@@ -27,9 +27,11 @@ ENV.setdefault("IFSI_MESH_CACHE", os.path.join(tempfile.gettempdir(), "ifsi-test
 _failures = []
 
 
-def run(args, ranks=1, cwd=None, check=True):
-    """Run `ifsi forward ARGS` on `ranks` MPI ranks; returns (returncode, stdout, stderr)."""
-    cmd = [BIN, "forward"] + [str(a) for a in args]
+def run(args, ranks=1, cwd=None, check=True, command="forward"):
+    """Run `ifsi COMMAND ARGS` (forward, estimate, diagnose) on `ranks` MPI ranks (mpirun when
+    ranks > 1); returns (returncode, stdout, stderr). With check, a non-zero exit stops the test
+    with the command and the tails of its output."""
+    cmd = [BIN, command] + [str(a) for a in args]
     if ranks > 1:
         cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none"] + cmd
     p = subprocess.run(cmd, cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -15,9 +15,8 @@
 - bad input: unknown effect, negative bounds, the tissue group missing from the mesh."""
 import json
 import os
-import subprocess
 
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", "0.2", "-T", "6e-3"]
@@ -29,23 +28,16 @@ def data(name, extra):
     return f"{d}/m.h5"
 
 
-def ifsi(cmd, args, check_rc=True):
-    p = subprocess.run(["mpirun", "-n", "2", "--bind-to", "none", BIN, cmd] + base + [str(a) for a in args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if check_rc and p.returncode:
-        raise SystemExit(f"ifsi {cmd} failed:\n" + p.stdout[-3000:] + p.stderr[-3000:])
-    return p
-
-
 def diagnose(path, extra=()):
     d = outdir("diag")
-    p = ifsi("diagnose", ["-data", path, "-output_dir", d, "-diagnose_defect", "h", *extra])
+    _, so, _ = run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", *extra], ranks=2, command="diagnose")
     with open(f"{d}/report.json") as f:
         rep = json.load(f)
     for rd in rep["rounds"]:
         pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
         sig = [c["name"] for c in rd["candidates"] if c["significant"]]
         print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); significant: {sig}; {rd['decision']}")
-    return rep, d, p.stdout
+    return rep, d, so
 
 
 def E_of(rd):
@@ -92,7 +84,7 @@ check(rep["effects_added"] == [] and "misfit unexplained" in rep["verdict"], f"o
 
 # --- iteration limits: the best iterate, flagged
 d = outdir("est")
-ifsi("estimate", ["-data", kv, "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-window_continuation", 0, "-window_max_it", 1, "-output_dir", d])
+run(base + ["-data", kv, "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-window_continuation", 0, "-window_max_it", 1, "-output_dir", d], ranks=2, command="estimate")
 with open(f"{d}/estimate.json") as f:
     w = json.load(f)["windows"][0]
 check(w["converged"] is False and w["E"] > 0, f"ifsi estimate window fit on the iteration limit: best iterate E = {w['E']:.4g} written, converged false ({w['stop']})")
@@ -104,7 +96,7 @@ check(r1["fit"]["converged"] is False and E_of(r1) > 0 and "WARNING" in so, "ifs
 for what, extra, msg in [("unknown effect", ["-effects", "plaque"], "unknown effect 'plaque'"),
                          ("negative bounds", ["-E_min", -1], "need 0 < E_min < E_max"),
                          ("tissue group missing", ["-effects", "tissue_damping", "-tissue_boundary", "adventitia"], "no physical group 'adventitia'")]:
-    p = ifsi("diagnose", ["-data", kv, "-output_dir", outdir("bad"), *extra], check_rc=False)
-    lines = [l for l in p.stderr.splitlines() if l.startswith("ifsi: error:")]
-    check(p.returncode != 0 and len(lines) == 1 and msg in lines[0], f"bad input, {what}: " + (lines[0] if lines else p.stderr[-200:]))
+    rc, _, se = run(base + ["-data", kv, "-output_dir", outdir("bad"), *extra], ranks=2, check=False, command="diagnose")
+    lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    check(rc != 0 and len(lines) == 1 and msg in lines[0], f"bad input, {what}: " + (lines[0] if lines else se[-200:]))
 finish()

@@ -10,19 +10,11 @@ outlet after ≈ 15 ms, and before that R has nothing to act on.
    E-only fit's (the factor is printed and must exceed 5).
 """
 import json
-import subprocess
 
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true, R_true = 1.3e6, 30.0
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", "0.2", "-T", "2e-2"]
-
-
-def diagnose(args):
-    p = subprocess.run(["mpirun", "-n", "2", "--bind-to", "none", BIN, "diagnose"] + base + [str(a) for a in args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode:
-        raise SystemExit("ifsi diagnose failed:\n" + p.stdout[-3000:] + p.stderr[-3000:])
-    return p.stdout
 
 
 d = outdir("res-data")
@@ -30,7 +22,7 @@ run(base + ["-dm_refine", 1, "-output_fields", 0, "-output_dir", d, "-synthetic_
             "-effects", "outlet_resistance", "-outlet_resistance", R_true], ranks=2)
 
 # --- 1. Taylor test of the sensitivities
-so = diagnose(["-data", f"{d}/m.h5", "-effects", "outlet_resistance", "-diagnose_taylor_test", "-output_dir", outdir("res-taylor")])
+_, so, _ = run(base + ["-data", f"{d}/m.h5", "-effects", "outlet_resistance", "-diagnose_taylor_test", "-output_dir", outdir("res-taylor")], ranks=2, command="diagnose")
 rates, current = {}, None
 for line in so.splitlines():
     if line.startswith("taylor test of "):
@@ -45,7 +37,7 @@ for name in ("E", "R"):
 
 # --- 2. hidden resistance
 out = outdir("res-diag")
-so = diagnose(["-data", f"{d}/m.h5", "-diagnose_defect", "h", "-output_dir", out])
+_, so, _ = run(base + ["-data", f"{d}/m.h5", "-diagnose_defect", "h", "-output_dir", out], ranks=2, command="diagnose")
 with open(f"{out}/report.json") as f:
     rep = json.load(f)
 for rd in rep["rounds"]:

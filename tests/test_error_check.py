@@ -9,29 +9,20 @@ part: on a mesh that is not a refinement the order in h is reported as not estab
 refined one (-dm_refine 1) the coarser level is refitted too and the observed order and the
 Richardson estimate must be those of the three refits' E (recomputed here from their files)."""
 import json
-import subprocess
 
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", "2e-3"]
-
-
-def estimate(args, ok=True):
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + base + [str(a) for a in args]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if ok and p.returncode:
-        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    return p
 
 
 ddir = outdir("data")
 run(base + ["-dt", 2.5e-4, "-output_fields", 0, "-output_dir", ddir, "-synthetic_data", f"{ddir}/m.h5",
             "-noise_level", 0.01, "-noise_type", "gaussian", "-noise_seed", 3, "-sample_steps", 4], ranks=2)
 out = outdir("est")
-p = estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out, "-error_check"])
-line = [l for l in p.stdout.splitlines() if "limits this estimate" in l]
-print(line[0] if line else p.stdout[-1500:])
+_, so, _ = run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out, "-error_check"], ranks=2, command="estimate")
+line = [l for l in so.splitlines() if "limits this estimate" in l]
+print(line[0] if line else so[-1500:])
 with open(f"{out}/estimate.json") as f:
     s = json.load(f)
 ec = s.get("error_check", {})
@@ -48,8 +39,8 @@ ho = ec.get("h_order", {})
 check(ho.get("established") is False and "coarser" in ho.get("why", "") and "h_double" not in ec, "error_check on an unrefined mesh: order in h not established, said so")
 # a refined mesh: refits at 2h (-dm_refine 0), h, h/2 (-dm_refine 2) give the observed order
 out_r = outdir("est_refined")
-estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out_r, "-error_check",
-          "-mesh_h", 0.2, "-dm_refine", 1])
+run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out_r, "-error_check",
+            "-mesh_h", 0.2, "-dm_refine", 1], ranks=2, command="estimate")
 with open(f"{out_r}/estimate.json") as f:
     sr = json.load(f)
 ecr = sr["error_check"]
@@ -70,7 +61,7 @@ else:
     check(hor.get("established") is False and hor.get("why"), "error_check: non-monotone changes give no order, and say why")
 # per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
 out_pi = outdir("est_pi")
-estimate(["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out_pi, "-error_check", "-error_check_h", 0])
+run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
 with open(f"{out_pi}/estimate.json") as f:
     spi = json.load(f)
 with open(f"{out_pi}/error_check_dt_half/estimate.json") as f:
@@ -81,7 +72,7 @@ got = rec.get("relative_change_per_record", [])
 print(f"per-instant dt/2 changes {got}, from the files {want}; worst {rec.get('worst_record')}")
 check(len(got) == len(want) == 2 and all(abs(g - w) < 1e-12 for g, w in zip(got, want)), "error_check per instant: every instant's dt/2 change recorded")
 check(rec.get("worst_record", {}).get("relative_change") == max(got, key=abs) if got else False, "error_check per instant: the largest change is the worst record")
-bad = estimate(["-data", f"{ddir}/m.h5", "-E_param", "cells", "-output_dir", outdir("bad"), "-error_check"], ok=False)
-err = [l for l in bad.stderr.splitlines() if "error_check" in l]
-check(bad.returncode != 0 and len(err) >= 1, "error_check with -E_param cells: clear error, non-zero exit")
+bad_rc, _, bad_se = run(base + ["-data", f"{ddir}/m.h5", "-E_param", "cells", "-output_dir", outdir("bad"), "-error_check"], ranks=2, check=False, command="estimate")
+err = [l for l in bad_se.splitlines() if "error_check" in l]
+check(bad_rc != 0 and len(err) >= 1, "error_check with -E_param cells: clear error, non-zero exit")
 finish()

@@ -11,19 +11,14 @@ import shutil
 
 import h5py
 import numpy as np
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
-import subprocess
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
 
 
 def estimate(args, ranks=2, check_rc=True):
-    cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none", BIN, "estimate"] + base + [str(a) for a in args]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if check_rc and p.returncode:
-        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    return p.returncode, p.stdout, p.stderr
+    return run(base + args, ranks=ranks, check=check_rc, command="estimate")
 
 
 data_dir = outdir("data")
@@ -146,16 +141,12 @@ for kind, popts, truth in [("groups", ["-E_param", "groups", "-E_groups", "wall_
 # central differences, on 2 ranks and on 1 (the numbering by centroid does not depend on the
 # partition, so the components must agree).
 def cell_check(ranks):
-    cmd = (["mpirun", "-n", str(ranks), "--bind-to", "none"] if ranks > 1 else []) + [BIN, "estimate"] + base + [str(a) for a in
-        ["-data", data, "-E_param", "cells", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-taylor_test", "-gradient_check", 4,
-         "-output_dir", outdir("cells")]]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode:
-        raise SystemExit("cell-wise gradient check failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    rates = [float(l.split("rate")[1]) for l in p.stdout.splitlines() if l.startswith("taylor") and "rate" in l]
-    comps = {l.split()[2]: (float(l.split()[4]), float(l.split()[7]), float(l.split()[10])) for l in p.stdout.splitlines() if l.startswith("gradient check  ")}
-    ncells = [int(l.split("parameter(s)")[0].split(",")[-1]) for l in p.stdout.splitlines() if "parameter(s)" in l]
-    return rates, comps, ncells, p.stdout + p.stderr
+    _, so, se = estimate(["-data", data, "-E_param", "cells", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-taylor_test", "-gradient_check", 4,
+                          "-output_dir", outdir("cells")], ranks=ranks)
+    rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+    comps = {l.split()[2]: (float(l.split()[4]), float(l.split()[7]), float(l.split()[10])) for l in so.splitlines() if l.startswith("gradient check  ")}
+    ncells = [int(l.split("parameter(s)")[0].split(",")[-1]) for l in so.splitlines() if "parameter(s)" in l]
+    return rates, comps, ncells, so + se
 r2, c2, n2, log2 = cell_check(2)
 r1, c1, n1, log1 = cell_check(1)
 print("cells:", n2, "parameters; Taylor rates", " ".join(f"{r:.3f}" for r in r2))

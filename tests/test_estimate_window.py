@@ -9,9 +9,8 @@
   since the previous instant uses the instant's estimate, so E is recovered to 1e-6 (Taylor test
   of the per-instant gradient through four steps)."""
 import json
-import subprocess
 
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
@@ -19,11 +18,7 @@ bounds = ["-E_min", 1e3, "-E_max", 1e8]
 
 
 def estimate(args):
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + base + [str(a) for a in args]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode:
-        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    return p.stdout
+    return run(base + args, ranks=2, command="estimate")[1]
 
 
 def rates(so):

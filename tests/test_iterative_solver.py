@@ -11,10 +11,9 @@ MUMPS LU of the whole step system:
   to the sign of the pressure rows, so the Taylor test there cannot see that mistake)."""
 import json
 import re
-import subprocess
 
 import numpy as np
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, read_interface, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
 
 case = ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-T", 0.003]
 iterative = ["-options_file", f"{OPTIONS}/solver-fieldsplit.opts", "-fwd_ksp_converged_reason"]
@@ -33,13 +32,9 @@ check(diff < 1e-7, "fieldsplit: the wall motion of the LU solve (relative 1e-7)"
 
 def estimate(extra):
     out = outdir("est")
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(a) for a in case + extra + [
-        "-data", f"{lu_dir}/noisy.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out]]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode:
-        raise SystemExit("estimate failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
+    _, so, _ = run(case + extra + ["-data", f"{lu_dir}/noisy.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out], ranks=2, command="estimate")
     with open(f"{out}/estimate.json") as f:
-        return p.stdout, [i["E"] for i in json.load(f)["instants"]]
+        return so, [i["E"] for i in json.load(f)["instants"]]
 
 
 so, E_it = estimate(iterative + ["-taylor_test"])
