@@ -5,13 +5,14 @@ ranks, on a short coarse pipe (the structured pipe2d.geo, h = 0.2, -dm_refine 0,
 pressure wave reaches the outlet within the 4-step window and the outlet resistance acts):
 1. `ifsi forward -effects NAME -NAME v -check_jacobian`: the residual/Jacobian consistency
    ‖r(θ; x + δ) − r(θ; x) − M(θ) δ‖ / ‖M(θ) δ‖ of the step system with the effect switched on is at
-   roundoff at every step. A correct kernel gives 3-4e-16 on this case. A factor 2 (or a sign) in
-   an effect's Jacobian term only gives 1e-5 (the outlet resistance) to 1e-1 (the stiffness map
-   left out of the wall Jacobian). The bound, 1e-12, is far from both.
+   roundoff at every step. Correct kernels give 3.0-3.7e-16 on this case; a factor 2 or a sign in
+   one effect's Jacobian term only gives 7.7e-5 (2 b b^T for the outlet resistance) to 1.06 (the
+   sign of E_v in the wall Jacobian, BDF2). The bound, 1e-12, is far from both.
 2. `ifsi diagnose -effects NAME -diagnose_taylor_test` on noisy synthetic data: the window
    sensitivities of E and of each parameter of the effect pass the Taylor test, i.e. the remainder
-   J(θ + h s e_i) − J(θ) − h s g_i falls at rate 2 (within 0.1) over the three smallest steps. A
-   wrong parameter derivative gives rate 1.
+   J(θ + h s e_i) − J(θ) − h s g_i falls at rate 2 (within 0.1) over the three smallest steps
+   (correct: 1.998-2.003). A wrong parameter derivative gives rate 1.00. A Jacobian-only break is
+   invisible here (the forward solve and the sensitivities share M), except the resistance's.
 docs/verification.md ("Effects: Jacobian consistency and Taylor tests") lists the breaks that were
 made in each effect's terms to see these checks fail."""
 import re
