@@ -50,13 +50,26 @@ def at_noise(rd, alpha=0.01):
 
 # --- no hidden effect
 print("no hidden effect:")
-rep, d0, _ = diagnose(data("none", []))
+path0 = data("none", [])
+rep, d0, _ = diagnose(path0)
 r1 = rep["rounds"][0]
 check(rep["effects_added"] == [] and rep["verdict"].startswith("no missing effect"), "no hidden effect: nothing named, 'no missing effect detected'")
 check(at_noise(r1), f"no hidden effect: misfit at the noise level (chi2/dof {r1['misfit']['chi2_per_dof']:.4f})")
 ks = next(c for c in r1["candidates"] if c["name"] == "tissue_stiffness")
 check(ks["confounded_with_fitted"] and not ks["significant"], f"tissue stiffness reported as confounded with E (identifiable share {ks['identifiable_share']:.1e})")
 check(os.path.exists(f"{d0}/report.md") and os.path.exists(f"{d0}/residual_round1.h5"), "report.md and the residual map are written")
+# the three error bars of a fitted parameter: noise std, misfit-scaled std, and the change on the
+# defect-corrected data, which must be the difference to a fit of the uncorrected data
+# (-diagnose_defect none) up to the fit's stopping rule (1 % of the noise std)
+pE = next(q for q in r1["parameters"] if q["name"] == "E")
+rep_none, _, _ = diagnose(path0, ["-diagnose_defect", "none", "-diagnose_max_rounds", 0])
+E_none = E_of(rep_none["rounds"][0])
+pN = next(q for q in rep_none["rounds"][0]["parameters"] if q["name"] == "E")
+print(f"error bars of E: noise std {pE['std']:.4g}, misfit-scaled {pE['misfit_scaled_std']:.4g}, discretisation change {pE['discretisation_change']:.4g} "
+      f"(fit without the defect correction: E = {E_none:.6g}, |difference| {abs(pE['value'] - E_none):.4g}); dominant: {pE['dominant_error']}")
+check(pE["misfit_scaled_std"] >= pE["std"] and pE["dominant_error"] in ("noise", "misfit (chi2/dof above 1)", "discretisation"), "error bars: misfit-scaled std >= noise std, a dominant one named")
+check(abs(abs(pE["value"] - E_none) - pE["discretisation_change"]) <= 0.03 * pE["std"] + 1e-9 * E_true, "error bars: the discretisation change is the difference to the uncorrected fit")
+check(pN["discretisation_change"] is None, "error bars: no discretisation change without the defect correction (null)")
 
 # --- wall viscosity hidden
 print("hidden Kelvin-Voigt wall viscosity E_v = 100:")

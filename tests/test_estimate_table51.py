@@ -9,9 +9,8 @@ structured h = 0.1 mesh, the first 2 ms (20 instants), 2 ranks.
 - an iteration limit that cannot be met does not abort the run: the best iterate is kept with
   converged = false in estimate.json and a warning."""
 import json
-import subprocess
 
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true = 1.3e6
 case = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.1, "-dm_refine", 0, "-T", 2e-3]
@@ -19,11 +18,7 @@ bounds = ["-E_min", 1e3, "-E_max", 1e9]
 
 
 def estimate(args):
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(a) for a in case + bounds + args]
-    p = subprocess.run(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode:
-        raise SystemExit("estimate failed:\n" + p.stdout[-3000:] + p.stderr[-3000:])
-    return p.stdout
+    return run(case + bounds + args, ranks=2, command="estimate")[1]
 
 
 def instants(out):
