@@ -45,6 +45,49 @@ std::vector<double> MisfitStdX(const WindowEval &ev, const Variables &v, const s
 
 bool AtBoundPushed(const Variables &v, int i, PetscReal theta, double gx) { return (theta <= v.lo[i] && gx > 0) || (theta >= v.hi[i] && gx < 0); }
 
+// One damped Gauss–Newton step from θ on the free parameters (the held ones keep their value),
+// projected on the bounds: the trial θ, the model's predicted decrease of f, the relative step
+// max |Δx|/max(1, |x|) and the step against the Laplace std (max |Δx_a|/std_a).
+struct Trial {
+  std::vector<PetscReal> theta;
+  double                 pred = 0, stepNorm = 0, rel = 0;
+  bool                   solved = true;
+};
+
+Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md, const std::vector<bool> &held, const std::vector<double> &sx, double lambda, const std::vector<PetscReal> &theta)
+{
+  const int           k = (int)F.size();
+  double              dmax = 0;
+  Trial               tr;
+  std::vector<double> A(md.H), d(k), dx(k);
+  for (int a = 0; a < k; ++a) dmax = std::max(dmax, md.H[a * k + a]);
+  for (int a = 0; a < k; ++a) {
+    A[a * k + a] += lambda * std::max(md.H[a * k + a], 1e-12 * dmax);
+    d[a] = -md.g[a];
+    if (held[a]) {
+      for (int b = 0; b < k; ++b) A[a * k + b] = A[b * k + a] = 0.0;
+      A[a * k + a] = 1.0, d[a] = 0.0;
+    }
+  }
+  tr.theta  = theta;
+  tr.solved = Solve(A, k, d);
+  if (!tr.solved) return tr;
+  for (int a = 0; a < k; ++a) {
+    const int    i  = F[a];
+    const double x  = v.X(i, theta[i]);
+    const double xt = v.X(i, std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a])))); // projected on the bounds
+    dx[a]       = xt - x;
+    tr.theta[i] = v.Theta(i, xt);
+    tr.stepNorm = std::max(tr.stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
+    tr.rel      = std::max(tr.rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say; a zero residual: only xtol)
+  }
+  for (int a = 0; a < k; ++a) {
+    tr.pred -= md.g[a] * dx[a];
+    for (int b = 0; b < k; ++b) tr.pred -= 0.5 * dx[a] * md.H[a * k + b] * dx[b];
+  }
+  return tr;
+}
+
 std::string Describe(const Variables &v, const std::vector<int> &F, const std::vector<PetscReal> &theta)
 {
   std::ostringstream o;
@@ -88,39 +131,16 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
       break;
     }
     std::vector<bool> held(k);
-    double            dmax = 0;
-    for (int a = 0; a < k; ++a) held[a] = AtBoundPushed(v, F[a], theta[F[a]], md.g[a]), dmax = std::max(dmax, md.H[a * k + a]);
+    for (int a = 0; a < k; ++a) held[a] = AtBoundPushed(v, F[a], theta[F[a]], md.g[a]);
     bool                   accepted = false, belowStd = false, belowXtol = false; // of a (nearly) undamped step
     double                 stepNorm = 0;
     std::vector<PetscReal> thetaT(theta);
-    std::vector<double>    dx(k);
     for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
-      // damped step on the free parameters; the held ones keep their value
-      std::vector<double> A(md.H), d(k);
-      for (int a = 0; a < k; ++a) {
-        A[a * k + a] += lambda * std::max(md.H[a * k + a], 1e-12 * dmax);
-        d[a] = -md.g[a];
-        if (held[a]) {
-          for (int b = 0; b < k; ++b) A[a * k + b] = A[b * k + a] = 0.0;
-          A[a * k + a] = 1.0, d[a] = 0.0;
-        }
-      }
-      PetscCheck(Solve(A, k, d), comm, PETSC_ERR_NOT_CONVERGED, "%s: the damped Gauss-Newton matrix is singular (the data do not see every parameter)", ctl.label.c_str());
-      double pred = 0, rel = 0;
-      stepNorm    = 0;
-      for (int a = 0; a < k; ++a) {
-        const int    i  = F[a];
-        const double x  = v.X(i, theta[i]);
-        const double xt = v.X(i, std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a])))); // projected on the bounds
-        dx[a]     = xt - x;
-        thetaT[i] = v.Theta(i, xt);
-        stepNorm  = std::max(stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
-        rel       = std::max(rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say; a zero residual: only xtol)
-      }
-      for (int a = 0; a < k; ++a) {
-        pred -= md.g[a] * dx[a];
-        for (int b = 0; b < k; ++b) pred -= 0.5 * dx[a] * md.H[a * k + b] * dx[b];
-      }
+      const Trial tr = DampedStep(v, F, md, held, sx, lambda, theta);
+      PetscCheck(tr.solved, comm, PETSC_ERR_NOT_CONVERGED, "%s: the damped Gauss-Newton matrix is singular (the data do not see every parameter)", ctl.label.c_str());
+      const double pred = tr.pred, rel = tr.rel;
+      stepNorm          = tr.stepNorm;
+      thetaT            = tr.theta;
       // a (nearly) undamped step far below the noise std or below xtol: converged (a heavily
       // damped step is small for another reason)
       belowStd  = lambda <= 1e-2 && rel < ctl.stdFraction;
