@@ -44,7 +44,7 @@ for E0 in (1e4, 1e7):
     s = summary(out)
     w = s["windows"][0]
     err = abs(w["E"] / E_true - 1)
-    print(f"window, E0 = {E0:g}: E = {w['E']:.8e} (rel. error {err:.1e}), {w["iterations"]} iterations, {w['state_solves']} state + {w['sensitivity_solves']} sensitivity solves")
+    print(f"window, E0 = {E0:g}: E = {w['E']:.8e} (rel. error {err:.1e}), {w['iterations']} iterations, {w['state_solves']} state + {w['sensitivity_solves']} sensitivity solves")
     check(len(s["windows"]) == 1 and w["n_instants"] == 10 and err < 1e-4, f"window mode, E0 = {E0:g}: E recovered to better than 0.01%")
 
 # BDF2: the sensitivities carry the histories (w, eta, d, w_mesh at two levels) and the BDF
@@ -63,7 +63,7 @@ out = outdir("est")
 estimate(b2 + ["-data", f"{b2_dir}/interface.h5", "-T", 4e-3, "-E0", 1e7, *bounds, "-estimate_mode", "window", "-estimate_variable", "log", "-output_dir", out])
 w = summary(out)["windows"][0]
 err = abs(w["E"] / E_true - 1)
-print(f"window, BDF2, E0 = 1e7: E = {w['E']:.8e} (rel. error {err:.1e}), {w["iterations"]} iterations")
+print(f"window, BDF2, E0 = 1e7: E = {w['E']:.8e} (rel. error {err:.1e}), {w['iterations']} iterations")
 check(err < 1e-4, "window mode, BDF2: same-scheme data, E recovered to better than 0.01%")
 
 # piecewise-linear E along the pipe
