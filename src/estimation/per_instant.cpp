@@ -247,7 +247,6 @@ struct PerInstantRun {
     for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[ins.k * meas.np + i] > 0 ? meas.dim : 0;
     dataScale = 0;
     for (size_t l = 0; l < dk.size(); ++l) dataScale += 0.5 * wk[l] * dk[l] * dk[l]; // (the measurements are on every rank)
-    prob.stateSolves = prob.adjointSolves = 0;
     PetscFunctionReturn(0);
   }
 
@@ -418,6 +417,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       PetscFunctionReturn(0); // a diagnostic: no estimate
     }
     run.hist.active = results.empty();
+    run.prob.stateSolves = run.prob.adjointSolves = 0; // the fit's own (not the Taylor test's)
     PetscReal scale;
     PetscCall(run.FitInstant(t, theta, &scale));
     PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1), results));

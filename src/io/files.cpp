@@ -10,12 +10,7 @@ namespace ifsi::io {
 
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp" + std::to_string(getpid())) { }
 
-AtomicFile::AtomicFile(std::string path, MPI_Comm comm) : path_(std::move(path))
-{
-  long pid = (long)getpid();
-  MPI_Bcast(&pid, 1, MPI_LONG, 0, comm); // rank 0's: one name for all
-  tmp_ = path_ + ".tmp" + std::to_string(pid);
-}
+AtomicFile::AtomicFile(std::string path, MPI_Comm) : path_(std::move(path)), tmp_(path_ + ".tmp") { } // one name on every rank; a killed run's is overwritten by the next
 
 AtomicFile::~AtomicFile()
 {

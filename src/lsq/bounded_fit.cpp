@@ -75,11 +75,13 @@ Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md
   for (int a = 0; a < k; ++a) {
     const int    i  = F[a];
     const double x  = v.X(i, theta[i]);
-    const double xt = v.X(i, std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a])))); // projected on the bounds
-    dx[a]       = xt - x;
-    tr.theta[i] = v.Theta(i, xt);
+    const double th = std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a]))); // projected on the bounds, in θ: a bound is met exactly
+    dx[a]       = v.X(i, th) - x;
+    tr.theta[i] = th;
     tr.stepNorm = std::max(tr.stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
-    tr.rel      = std::max(tr.rel, std::isfinite(sx[a]) ? (sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY) : 0.0); // (unidentified: no say; a zero residual: only xtol)
+    // against the std: only where every free parameter has a finite, nonzero one (a singular misfit
+    // matrix or a zero residual leaves the stop to xtol and gatol)
+    if (!held[a]) tr.rel = std::max(tr.rel, std::isfinite(sx[a]) && sx[a] > 0 ? std::abs(dx[a]) / sx[a] : INFINITY);
   }
   for (int a = 0; a < k; ++a) {
     tr.pred -= md.g[a] * dx[a];
@@ -157,12 +159,13 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
       const ModelX mdT = MakeModel(evT, v, F, ctl.reg);
       const double rho = (md.f - mdT.f) / pred;
       if (mdT.f < md.f) {
+        const bool undamped = lambda <= 1e-2; // (a heavily damped step is small for another reason)
         accepted = true;
         theta = thetaT, out.ev = evT, md = mdT;
         lambda = std::max(1e-6, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
         if (ctl.history) ctl.history->push_back(theta);
-        belowStd  = rel < ctl.stdFraction; // the step just taken was already negligible
-        belowXtol = stepNorm <= 10 * ctl.xtol;
+        belowStd  = undamped && rel < ctl.stdFraction; // the step just taken was already negligible
+        belowXtol = undamped && stepNorm <= 10 * ctl.xtol;
       } else lambda *= 4;
     }
     if (accepted) sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 
 namespace ifsi::lsq {
 
@@ -25,7 +26,11 @@ double Chi2Tail(double x, double k)
 {
   if (!(x > 0) || !(k > 0)) return 1.0; // (no degrees of freedom: no evidence)
   if (std::isinf(x)) return 0.0;
-  return boost::math::gamma_q(0.5 * k, 0.5 * x); // Q(k/2, x/2) = P(χ²_k > x)
+  try {
+    return boost::math::gamma_q(0.5 * k, 0.5 * x); // Q(k/2, x/2) = P(χ²_k > x)
+  } catch (const std::exception &) { // Boost's default policy throws; nothing may cross the PETSc callers
+    return NAN;
+  }
 }
 
 std::vector<double> LaplaceStd(const std::vector<double> &H, int m, double J, long nObs, bool haveSigma)

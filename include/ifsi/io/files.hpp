@@ -12,8 +12,8 @@
 namespace ifsi::io {
 
 // `path` written through tmp(), renamed on Commit(); removed if never committed. The serial form
-// belongs to the calling rank; the collective one (a parallel HDF5 viewer) has one temporary name
-// on every rank of comm and is committed with Commit(comm).
+// belongs to the calling rank (temporary path.tmp<pid>); the collective one (a parallel HDF5
+// viewer) has the same temporary path.tmp on every rank of comm and is committed with Commit(comm).
 class AtomicFile {
 public:
   explicit AtomicFile(std::string path);
