@@ -245,8 +245,7 @@ struct PerInstantRun {
     PetscCall(VecFromArray(weightK, wk.data()));
     nObs = 0;
     for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[ins.k * meas.np + i] > 0 ? meas.dim : 0;
-    dataScale = 0;
-    for (size_t l = 0; l < dk.size(); ++l) dataScale += 0.5 * wk[l] * dk[l] * dk[l]; // (the measurements are on every rank)
+    dataScale = lsq::DataNorm(meas, ins.k);
     PetscFunctionReturn(0);
   }
 

@@ -109,12 +109,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(MakeOutputDirectory(comm, eo.dir));
       if (eo.taylor) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0));
     }
-    PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ |d_k|²_W
-    {
-      std::vector<double> dk, wk;
-      InstantData(meas, k, dk, wk);
-      for (size_t l = 0; l < dk.size(); ++l) dataNorm += 0.5 * wk[l] * dk[l] * dk[l];
-    }
+    const PetscReal dataNorm = lsq::DataNorm(meas, k); // J's natural scale for the stopping test
     if (!userGatol) {
       PetscReal ga, gr, gt;
       PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
@@ -205,11 +200,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     for (PetscInt i = 0; i < m; ++i) vars.names.push_back(fs.par.names[i]), vars.scale.push_back(eo.Eref), vars.lo.push_back(eo.Emin), vars.hi.push_back(eo.Emax), vars.logScale.push_back(eo.variable == "log");
     for (size_t stage : stages) {
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
-      for (size_t j = 0; j < stage; ++j) {
-        std::vector<double> dk, wk;
-        InstantData(meas, instants.at(win[j]).k, dk, wk);
-        for (size_t l = 0; l < dk.size(); ++l) dataNorm += 0.5 * wk[l] * dk[l] * dk[l];
-      }
+      for (size_t j = 0; j < stage; ++j) dataNorm += lsq::DataNorm(meas, instants.at(win[j]).k);
       std::ostringstream label;
       label << "window " << wi + 1 << "/" << windows.size() << " (t " << std::fixed << std::setprecision(5) << meas.times[instants.at(win.front()).k] << ".." << meas.times[instants.at(win[stage - 1]).k] << ")";
       lsq::FitControl ctl;

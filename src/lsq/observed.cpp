@@ -24,6 +24,15 @@ void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, s
     for (PetscInt c = 0; c < meas.dim; ++c) w[i * meas.dim + c] = meas.weight[k * meas.np + i];
 }
 
+PetscReal DataNorm(const Measurements &meas, PetscInt k)
+{
+  std::vector<double> d, w;
+  PetscReal           n = 0;
+  InstantData(meas, k, d, w);
+  for (size_t l = 0; l < d.size(); ++l) n += 0.5 * w[l] * d[l] * d[l]; // (the measurements are on every rank)
+  return n;
+}
+
 void BuildInstantMap(const Measurements &meas, const Physics &ph, InstantMap *map, PetscInt *offGrid, PetscInt *skipped)
 {
   *offGrid = *skipped = 0;

@@ -84,6 +84,8 @@ struct ObservedDisplacement {
 
 // Measured displacement and weights (mask/σ²) of instant k, per observation row (rank 0 layout).
 void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, std::vector<double> &w);
+// ½|d_k|²_W of instant k: the natural scale of its misfit (the stopping tolerances are relative to it)
+PetscReal DataNorm(const Measurements &meas, PetscInt k);
 PetscErrorCode VecFromArray(Vec v, const double *a); // fill the rank-0 entries of an obs vector
 
 
