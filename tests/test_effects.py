@@ -11,7 +11,9 @@ pressure wave reaches the outlet within the 4-step window and the outlet resista
 2. `ifsi diagnose -effects NAME -diagnose_taylor_test` on noisy synthetic data: the window
    sensitivities of E and of each parameter of the effect pass the Taylor test, i.e. the remainder
    J(θ + h s e_i) − J(θ) − h s g_i falls at rate 2 (within 0.1) over the three smallest steps
-   (correct: 1.998-2.003). A wrong parameter derivative gives rate 1.00. A Jacobian-only break is
+   (correct: 1.998-2.003). A wrong parameter derivative gives rate 1.00. For the located
+   stiffness patches also a run of patches as one combined parameter (the sum of its pieces'
+   derivatives, one sensitivity solve: diagnose's located run). A Jacobian-only break is
    invisible here (the forward solve and the sensitivities share M), except the resistance's.
 docs/verification.md ("Effects: Jacobian consistency and Taylor tests") lists the breaks that were
 made in each effect's terms to see these checks fail."""
@@ -32,8 +34,16 @@ VALUES = {
     "wall_viscosity": ["-wall_viscosity", 300],
     "inlet_pressure_scale": ["-inlet_pressure_scale", 0.1],
     "stiffness_segments": ["-stiffness_segments_values", "1e5,2e5"],
+    "stiffness_patches": ["-stiffness_patches_values", "1e5,-1e5,2e5,5e4"],  # top, then bottom
     "outlet_resistance": ["-outlet_resistance", 30],
 }
+
+# what an effect is made of, for the forward and the diagnose runs alike: 2 bins x 2 sides of
+# stiffness patches (the default 12 x 2 would be 24 Taylor tests)
+SETUP = {"stiffness_patches": ["-stiffness_patches_bins", 2]}
+# parameters the Taylor test has beyond the effect's own: a located effect's run of patches as one
+# combined parameter (as diagnose adds a located run), here all the top patches
+COMBINED = {"stiffness_patches": ["dE_top[0,1.5]"]}
 
 # the library, from the unknown-effect error
 rc, _, se = run(case + forward_only + ["-effects", "no_such_effect", "-output_dir", outdir("effects-list")], ranks=1, check=False)
@@ -64,7 +74,7 @@ def taylor_rates(so):
 for name in [n for n in library if n in VALUES]:
     for scheme in ("be", "bdf2"):
         tag = f"{name}, {scheme}"
-        opts = case + ["-time_scheme", scheme, "-effects", name] + VALUES[name]
+        opts = case + ["-time_scheme", scheme, "-effects", name] + SETUP.get(name, []) + VALUES[name]
         # 1. residual/Jacobian consistency at every step
         _, so, _ = run(opts + forward_only + ["-check_jacobian", "-output_dir", outdir("effects-jac")], ranks=2)
         errs = [float(x) for x in re.findall(r"^step +\d+ +residual/Jacobian consistency (\S+)", so, re.M)]
@@ -72,11 +82,12 @@ for name in [n for n in library if n in VALUES]:
         print(f"{tag}: parameters {params}; consistency per step " + " ".join(f"{e:.2e}" for e in errs))
         check(len(errs) == STEPS and max(errs) < JACOBIAN_TOL, f"{tag}: residual/Jacobian consistency at roundoff (max {max(errs, default=float('nan')):.2e} < {JACOBIAN_TOL:g})")
         # 2. Taylor test of the window sensitivities of E and of the effect's parameters
-        _, so, _ = run(case + ["-time_scheme", scheme, "-data", f"{ddir}/m.h5", "-effects", name, "-diagnose_taylor_test",
+        _, so, _ = run(case + ["-time_scheme", scheme, "-data", f"{ddir}/m.h5", "-effects", name, *SETUP.get(name, []), "-diagnose_taylor_test",
                                "-output_dir", outdir("effects-taylor")], ranks=2, command="diagnose")
         rates = taylor_rates(so)
-        check(len(params) >= 1 and set(rates) == {"E", *params}, f"{tag}: Taylor tests of E and {', '.join(params)} (got {', '.join(rates)})")
-        for p in ["E"] + params:
+        tested = params + COMBINED.get(name, [])
+        check(len(params) >= 1 and set(rates) == {"E", *tested}, f"{tag}: Taylor tests of E and {', '.join(tested)} (got {', '.join(rates)})")
+        for p in ["E"] + tested:
             r = rates.get(p, [])
             print(f"  {p}: rates " + " ".join(f"{x:.3f}" for x in r))
             check(len(r) >= 3 and all(abs(x - 2) < 0.1 for x in r[-3:]), f"{tag}: window sensitivity of {p}, Taylor remainder at rate 2")

@@ -4,7 +4,9 @@
 // - T/2 against the exact misfit drop when C is added and everything refitted (exact for a
 //   linear model);
 // - χ² tails against tabulated quantiles; under "no effect" T averages k over 4000 noise draws;
-// - the one-sided rule and the projected cosine of two parallel / orthogonal columns.
+// - the one-sided rule and the projected cosine of two parallel / orthogonal columns;
+// - the run scan of a located candidate: the run of the hidden signal wins, and its T/2 is the
+//   exact misfit drop of a refit with the run's summed column added (linear model).
 #include "ifsi/lsq/dense.hpp"
 #include "ifsi/lsq/statistics.hpp"
 
@@ -150,6 +152,44 @@ int main()
   const double cpar = ProjectedCosine(H2, m, A, 3, 4), cind = ProjectedCosine(H, m, A, 2, 4);
   check(std::abs(cpar - 1.0) < 1e-10, "projected cosine of columns parallel up to A = 1", cpar);
   check(std::abs(cind) < 0.25, "projected cosine of independent random columns is small", cind);
+  // run scan: two lanes of 4 patches (columns 2..9 of a wider S), the signal on lane 1, bins 1..2
+  {
+    const int                        mp = 10;
+    std::vector<std::vector<double>> Sp(mp, std::vector<double>(n));
+    for (auto &c : Sp)
+      for (double &v : c) v = N(gen);
+    std::vector<double> dp(n), Hp(mp * mp, 0.0), gp(mp, 0.0), rp(n);
+    for (int r = 0; r < n; ++r) dp[r] = 1.1 * Sp[0][r] + 0.3 * Sp[1][r] + 0.6 * (Sp[7][r] + Sp[8][r]) + 0.3 * N(gen);
+    const double JA = LeastSquaresMisfit(Sp, {0, 1}, dp);
+    // the residual of the A-fit: d minus its projection on S_A (θ_A from the normal equations)
+    std::vector<double> HA(4, 0.0), bA2(2, 0.0), HAi, t(2, 0.0);
+    for (int i = 0; i < 2; ++i) {
+      for (int j = 0; j < 2; ++j)
+        for (int r = 0; r < n; ++r) HA[i * 2 + j] += Sp[i][r] * Sp[j][r];
+      for (int r = 0; r < n; ++r) bA2[i] += Sp[i][r] * dp[r];
+    }
+    Invert(HA, 2, HAi);
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j) t[i] += HAi[i * 2 + j] * bA2[j];
+    for (int r = 0; r < n; ++r) rp[r] = t[0] * Sp[0][r] + t[1] * Sp[1][r] - dp[r];
+    for (int i = 0; i < mp; ++i) {
+      for (int j = 0; j < mp; ++j)
+        for (int r = 0; r < n; ++r) Hp[i * mp + j] += Sp[i][r] * Sp[j][r];
+      for (int r = 0; r < n; ++r) gp[i] += Sp[i][r] * rp[r];
+    }
+    const std::vector<int>                        Cp = {2, 3, 4, 5, 6, 7, 8, 9}; // lane 0: positions 0..3, lane 1: 4..7
+    const std::vector<std::vector<std::vector<int>>> lanes = {{{0}, {1}, {2}, {3}}, {{4}, {5}, {6}, {7}}, {{0, 4}, {1, 5}, {2, 6}, {3, 7}}};
+    const std::vector<RunScore>                   runs  = ScanRuns(ProjectOut(Hp, gp, mp, {0, 1}, Cp), lanes);
+    size_t                                        best  = 0;
+    for (size_t i = 0; i < runs.size(); ++i)
+      if (runs[i].score.T > runs[best].score.T) best = i;
+    check(runs.size() == 30 && runs[best].lane == 1 && runs[best].first == 1 && runs[best].last == 2, "run scan: the hidden run (lane 1, bins 1..2) has the largest T", runs[best].score.T);
+    std::vector<std::vector<double>> Su = {Sp[0], Sp[1], std::vector<double>(n)};
+    for (int r = 0; r < n; ++r) Su[2][r] = Sp[7][r] + Sp[8][r];
+    const double drop = JA - LeastSquaresMisfit(Su, {0, 1, 2}, dp);
+    check(std::abs(runs[best].score.drop - drop) < 1e-10 * drop, "run scan: T/2 = exact misfit drop of the refit with the run's column", std::abs(runs[best].score.drop - drop) / drop);
+    check(std::abs(runs[best].score.gamma[0] - 0.6) < 0.1, "run scan: one-step estimate near the hidden 0.6", runs[best].score.gamma[0]);
+  }
   std::printf("%d failed\n", failures);
   return failures ? 1 : 0;
 }

@@ -46,8 +46,10 @@ public:
   PetscErrorCode Setup(DM dm, DM dmAux, std::vector<VolumeModule> modules, std::vector<PetscInt> moduleOf);
   // J += volume Jacobian and fLoc += volume residual at the local state xLoc (with its boundary
   // values), the local aux vector auxLoc and the kernel constants c; either J or fLoc may be NULL.
-  // J is not assembled (MatAssembly is the caller's, after the boundary terms).
-  PetscErrorCode Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc);
+  // J is not assembled (MatAssembly is the caller's, after the boundary terms). cells (optional,
+  // one flag per local cell): only the flagged cells, for a term known to vanish elsewhere (a
+  // stiffness piece is zero where its map is).
+  PetscErrorCode Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc, const std::vector<char> *cells = nullptr);
 
 private:
   // A field's basis: component comp[b] and scalar node node[b] of each basis function b (a

@@ -11,6 +11,14 @@
 //   stiffness_segments    δE_2..δE_K   E + δE_j on axial segment j of -stiffness_segments K
 //                              (default 3) equal segments along -stiffness_segments_axis
 //                              (default 0) of the mesh; segment 1 carries E alone   [dyn/cm²]
+//   stiffness_patches     δE per patch: E + δE on patch (side s, axial bin b) of the wall, with
+//                              -stiffness_patches_bins K (default 12) equal bins along
+//                              -stiffness_patches_axis (default 0) and -stiffness_patches_sides
+//                              S sides (2D: 2, top/bottom of the transverse coordinate's centre;
+//                              3D: 4 angular sectors around the axis). A located effect: diagnose
+//                              does not test it as a group but scans the contiguous runs of
+//                              patches along each side (and all sides), so that it names where
+//                              the wall differs (a plaque)                         [dyn/cm²]
 //   outlet_resistance     R    lumped downstream resistance on -resistance_boundary (default
 //                              outlet, an open boundary): traction −R Q n, Q = ∫ u·n ds the flux
 //                              through it, implicit (a rank-one piece)   [dyn s/cm⁴ in 2D]
@@ -33,12 +41,22 @@ struct EffectInfo {
   PetscReal   lower, upper; // bounds of each parameter (physical units)
   PetscReal   scale;        // a typical size: the optimiser's unit and the report's
   bool        nullAtBound;  // γ = 0 is the lower bound (k_s, c_s, E_v ≥ 0): one-sided score test
+  bool        located = false; // its parameters are patches of the wall (Effect::patches)
+};
+
+// The patches of a located effect: parameter i acts on side side[i] for x0[i] < x_axis < x1[i].
+struct PatchLayout {
+  int                      axis = 0;
+  std::vector<std::string> sides; // names ("top", "bottom"; "sector1", ...)
+  std::vector<int>         side;  // per parameter
+  std::vector<double>      x0, x1;
 };
 
 struct Effect {
   EffectInfo               info;
   std::vector<AffinePiece> pieces; // one per parameter
   std::vector<std::string> names;  // parameter names for reports
+  PatchLayout              patches; // a located effect's (info.located)
 };
 
 // What an effect of the library is, filled by its registered creator.

@@ -8,6 +8,9 @@
 //   -E_param cells                        one value per wall cell (φ_i = indicator of cell i),
 //                                         numbered by centroid (x, then y, then z), so the same on
 //                                         any number of ranks; no matrix per parameter (StepSystem)
+//   -E_param profile -E_profile "p(x,y,z)"  one E, E(x) = E p(x) at the cell centroids (p > 0 on
+//                                         the wall): a known heterogeneity, e.g. a plaque
+//                                         "1 + 2*(y>0)*(x>2)*(x<3.5)" (E x3 on the top wall)
 // The forward run takes θ from -E_values v1,v2,... (default: -E for every parameter).
 #include "ifsi/step_system.hpp"
 

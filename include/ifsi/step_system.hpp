@@ -86,11 +86,13 @@ private:
   PetscErrorCode SetCombined(const std::vector<PetscReal> &theta, PetscReal t); // F_base + Σ θ_i F_i in one assembly
   PetscReal      MiScale(size_t i) const { return pieces_[i].dtPower ? miScale_ : 1.0; }
   PetscInt       StepOf(PetscReal tNext) const { return (PetscInt)std::lround(tNext / ph_.dt) - 1; } // the step n ending at t^{n+1} = tNext
-  PetscErrorCode ComputeJacobian(Mat J);
-  PetscErrorCode ComputeResidual(Vec r);
+  PetscErrorCode ComputeJacobian(Mat J, const std::vector<char> *cells = nullptr);
+  PetscErrorCode ComputeResidual(Vec r, const std::vector<char> *cells = nullptr);
   // J (if not NULL) and r (if not NULL) at xbcLoc_ and the current constants and aux fields, in one
-  // pass: the cell assembler and the DS's boundary terms, or PetscFE's path (reference = true)
-  PetscErrorCode AssembleTerms(Mat J, Vec r, bool reference);
+  // pass: the cell assembler and the DS's boundary terms, or PetscFE's path (reference = true);
+  // cells: the cell assembler's volume terms on these cells only (a piece's support)
+  PetscErrorCode AssembleTerms(Mat J, Vec r, bool reference, const std::vector<char> *cells = nullptr);
+  const std::vector<char> *Support(size_t i) const { return support_[i].empty() ? nullptr : &support_[i]; }
   PetscErrorCode AddBoundaryTerms(Mat J, Vec fLoc);
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
@@ -117,6 +119,8 @@ private:
   const LogStages            *log_ = nullptr;
   std::vector<PetscInt>       eOffsets_;  // AUX_E offset of each local cell
   std::vector<std::vector<PetscReal>> mapValues_; // per piece: its stiffness map φ_i per cell (empty without a map)
+  std::vector<std::vector<char>>      support_;   // per piece: the cells where φ_i ≠ 0 (empty: all cells), so that
+                                                  // a piece of a few cells (a stiffness patch) costs a few cells
   Physics                     ph_;
   std::vector<AffinePiece>    pieces_;
   MatHandle                   M0_, M_;

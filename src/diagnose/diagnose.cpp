@@ -26,7 +26,7 @@ using namespace diagnose;
 
 struct DiagnoseOptions {
   std::string              data, dir = "ifsi-diagnose";
-  PetscReal                E0 = -1, Emin = 1e3, Emax = 1e9, alpha = 0.01, noiseStd = -1, confound = 0.95, identifiable = 0.01, minShare = 0.25;
+  PetscReal                E0 = -1, Emin = 1e3, Emax = 1e9, alpha = 0.01, noiseStd = -1, confound = 0.95, identifiable = 0.01, minShare = 0.25, locationLevel = 0.95;
   PetscInt                 maxRounds = 3, maxIt = 30;
   bool                     defectH = true, defectDt = true; // -diagnose_defect h,dt
   PetscBool                plots = PETSC_TRUE;              // -diagnose_plots
@@ -51,6 +51,7 @@ PetscErrorCode ReadDiagnoseOptions(MPI_Comm comm, PetscReal Edefault, DiagnoseOp
   PetscCall(PetscOptionsReal("-diagnose_confounding_cosine", "projected cosine above which two candidates count as confounded", "", o.confound, &o.confound, NULL));
   PetscCall(PetscOptionsReal("-diagnose_identifiable_share", "least share of a candidate's sensitivity not explained by the fitted ones", "", o.identifiable, &o.identifiable, NULL));
   PetscCall(PetscOptionsReal("-diagnose_min_share", "least predicted share of the misfit above the noise for a candidate to be added", "", o.minShare, &o.minShare, NULL));
+  PetscCall(PetscOptionsReal("-diagnose_location_level", "confidence level of a located effect's set of plausible runs", "", o.locationLevel, &o.locationLevel, NULL));
   PetscCall(PetscOptionsInt("-diagnose_max_rounds", "rounds of add-and-refit", "", o.maxRounds, &o.maxRounds, NULL));
   PetscCall(PetscOptionsInt("-diagnose_max_it", "iterations per fit (the bounded least-squares solver)", "", o.maxIt, &o.maxIt, NULL));
   PetscCall(PetscOptionsBool("-diagnose_plots", "draw the round figures (scripts/plot_diagnose.py)", "", o.plots, &o.plots, NULL));
@@ -63,6 +64,7 @@ PetscErrorCode ReadDiagnoseOptions(MPI_Comm comm, PetscReal Edefault, DiagnoseOp
   PetscCheck(o.Emin > 0 && o.Emin < o.Emax, comm, PETSC_ERR_USER_INPUT, "need 0 < E_min < E_max (got %g, %g)", (double)o.Emin, (double)o.Emax);
   PetscCheck(o.E0 >= o.Emin && o.E0 <= o.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g is outside [E_min, E_max]", (double)o.E0);
   PetscCheck(o.alpha > 0 && o.alpha < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_alpha must be in (0, 1)");
+  PetscCheck(o.locationLevel > 0 && o.locationLevel < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_location_level must be in (0, 1)");
   PetscCheck(!noiseSet || (std::isfinite(o.noiseStd) && o.noiseStd > 0), comm, PETSC_ERR_USER_INPUT, "-noise_std must be positive");
   PetscCheck(o.confound > 0 && o.confound < 1, comm, PETSC_ERR_USER_INPUT, "-diagnose_confounding_cosine must be in (0, 1)");
   PetscCheck(o.maxRounds >= 0 && o.maxIt > 0, comm, PETSC_ERR_USER_INPUT, "-diagnose_max_rounds must be >= 0 and -diagnose_max_it > 0");
@@ -100,7 +102,7 @@ ParameterSpace MakeSpace(const FsiStepper &fs, const DiagnoseOptions &o)
   for (size_t e = 0; e < fs.effects.size(); ++e) {
     const EffectInfo &in = fs.effects[e].info;
     for (const std::string &n : fs.effects[e].names) {
-      const bool relToE = in.name == "stiffness_segments"; // E + δE_j stays positive
+      const bool relToE = in.name == "stiffness_segments" || in.located; // E + δE_j stays positive
       ps.names.push_back(n), ps.scale.push_back(in.scale), ps.nullAtBound.push_back(in.nullAtBound), ps.group.push_back((int)e);
       ps.lo.push_back(relToE ? -0.9 * o.E0 : in.lower), ps.hi.push_back(relToE ? 10 * o.E0 : in.upper);
     }
@@ -193,7 +195,7 @@ PetscErrorCode ResidualMap(MPI_Comm comm, const Measurements &meas, const Window
 // it leaves what the case's own discretisation would see: the candidates then compete for the
 // physics, not for the discretisation error (which a score test on a coarse model readily takes for
 // an effect: docs/diagnose.md).
-PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Measurements &meas, const std::vector<PetscReal> &theta, const WindowEval &coarse, const DiagnoseOptions &o, std::vector<double> &defect)
+PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Measurements &meas, const std::vector<PetscReal> &theta, const std::vector<Direction> &combined, const WindowEval &coarse, const DiagnoseOptions &o, std::vector<double> &defect)
 {
   OptionOverrides ov;
   PetscFunctionBeginUser;
@@ -226,7 +228,7 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       PetscCall(obs.Setup(fc.disc, meas));
       BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
       PetscCall(obs.CreateObservationVec(tmpl.out()));
-      WindowProblem fine(fc, fs, obs.Bw(), meas, instants);
+      WindowProblem fine(fc, fs, obs.Bw(), meas, instants, combined); // the same pieces (effects, patches by position)
       PetscCall(fine.Setup(tmpl));
       PetscCall(fine.BeginWindow(0));
       fine.SetActive(std::vector<bool>(theta.size(), false));
@@ -255,6 +257,62 @@ Measurements CorrectedData(const Measurements &meas, const WindowEval &ev, const
   return c;
 }
 
+// A located effect (stiffness patches): the scan over the contiguous runs of its patches along
+// each side and along all sides together, each run one combined parameter (ScanRuns); the best
+// identifiable run is the candidate, its p Bonferroni-corrected over the runs scanned, and the runs
+// within the χ²₂ quantile of its T (a likelihood-ratio set for the run's two ends) say how well
+// the data place it.
+CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const Projected &pr, const DiagnoseOptions &o)
+{
+  const PatchLayout &lay = eff.patches;
+  CandidateResult    c;
+  c.located = true;
+  // lanes: each side's bins in axial order, then (with several sides) every side at once
+  std::vector<double> xs(lay.x0);
+  std::sort(xs.begin(), xs.end());
+  xs.erase(std::unique(xs.begin(), xs.end()), xs.end());
+  const size_t S = lay.sides.size(), K = xs.size();
+  std::vector<std::vector<std::vector<int>>> lanes(S + (S > 1), std::vector<std::vector<int>>(K));
+  for (size_t j = 0; j < C.size(); ++j) {
+    const size_t b = std::lower_bound(xs.begin(), xs.end(), lay.x0[j]) - xs.begin();
+    lanes[lay.side[j]][b].push_back((int)j);
+    if (S > 1) lanes[S][b].push_back((int)j);
+  }
+  std::vector<RunScore> runs = ScanRuns(pr, lanes);
+  runs.erase(std::remove_if(runs.begin(), runs.end(), [&](const RunScore &r) { return r.score.identifiable < o.identifiable; }), runs.end());
+  c.loc.runs  = (int)runs.size();
+  c.loc.level = o.locationLevel;
+  if (runs.empty()) { // every run is confounded with the fit
+    c.confoundedWithFit = true;
+    c.score.dof = 1;
+    return c;
+  }
+  const RunScore &best = *std::max_element(runs.begin(), runs.end(), [](const RunScore &a, const RunScore &b) { return a.score.T < b.score.T; });
+  auto laneName = [&](int l) { return l < (int)S ? lay.sides[l] : std::string("all sides"); };
+  auto lo = [&](const RunScore &r) { return xs[r.first]; };
+  auto hi = [&](const RunScore &r) { return xs[r.last] + (lay.x1[0] - lay.x0[0]); }; // equal bins
+  c.score   = best.score;
+  c.score.p = std::min(1.0, best.score.p * (double)runs.size());
+  c.loc.side = laneName(best.lane), c.loc.x0 = lo(best), c.loc.x1 = hi(best);
+  char name[128];
+  std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", c.loc.side == "all sides" ? "all" : c.loc.side.c_str(), c.loc.x0, c.loc.x1);
+  c.loc.parameter = name;
+  c.names         = {name};
+  for (int b = best.first; b <= best.last; ++b)
+    for (int j : lanes[best.lane][b]) c.idx.push_back(C[j]), c.loc.direction.push_back({C[j], 1.0});
+  // the plausible runs: T ≥ T_best − q, q the χ²₂ quantile −2 ln(1 − level)
+  const double q = -2.0 * std::log(1.0 - o.locationLevel);
+  c.loc.startLo = c.loc.endLo = INFINITY, c.loc.startHi = c.loc.endHi = -INFINITY;
+  for (const RunScore &r : runs) {
+    if (r.score.T < best.score.T - q) continue;
+    ++c.loc.inSet;
+    c.loc.startLo = std::min(c.loc.startLo, lo(r)), c.loc.startHi = std::max(c.loc.startHi, lo(r));
+    c.loc.endLo = std::min(c.loc.endLo, hi(r)), c.loc.endHi = std::max(c.loc.endHi, hi(r));
+    if (std::find(c.loc.sides.begin(), c.loc.sides.end(), laneName(r.lane)) == c.loc.sides.end()) c.loc.sides.push_back(laneName(r.lane));
+  }
+  return c;
+}
+
 // score tests of the candidates outside the model, at the fit (their γ = 0), with the fitted
 // parameters refitted; one evaluation with every sensitivity
 PetscErrorCode ScoreCandidates(WindowProblem &prob, PetscInt nEnd, const ParameterSpace &ps, const FsiStepper &fs, const std::vector<bool> &fitted, const std::vector<bool> &inModel, const std::vector<PetscReal> &theta,
@@ -275,12 +333,16 @@ PetscErrorCode ScoreCandidates(WindowProblem &prob, PetscInt nEnd, const Paramet
   out.clear();
   for (size_t e = 0; e < fs.effects.size(); ++e) {
     if (inModel[e]) continue;
-    CandidateResult c;
+    const std::vector<int> C = IndicesOf(ps, (int)e);
+    CandidateResult        c;
+    if (fs.effects[e].info.located) c = ScanLocated(fs.effects[e], C, ProjectOut(H, g, m, A, C), o);
+    else {
+      c.idx   = C;
+      c.names = fs.effects[e].names;
+      c.score = ScoreTest(ProjectOut(H, g, m, A, C), fs.effects[e].info.nullAtBound);
+    }
     c.effect = (int)e;
     c.name   = fs.effects[e].info.name;
-    c.idx    = IndicesOf(ps, (int)e);
-    c.names  = fs.effects[e].names;
-    c.score  = ScoreTest(ProjectOut(H, g, m, A, c.idx), fs.effects[e].info.nullAtBound);
     c.pAdjusted   = std::min(1.0, c.score.p * nCand);
     // significant, and it explains a real part of the gap: a model far from the data inflates every
     // statistic (its residual is model error, not noise), so a candidate must be predicted to remove
@@ -355,6 +417,7 @@ struct Window { // the least-squares problem on (corrected) data
   std::unique_ptr<WindowProblem> prob;
   FsiState                       initial; // the state at t = 0 (the stepper ends every evaluation at the window's end)
   bool                           haveInitial = false;
+  std::vector<Direction>         combined; // the located runs added (parameters beyond the pieces)
   PetscErrorCode Reset(FsiCase &fc, FsiStepper &fs, const Measurements &d)
   {
     PetscFunctionBeginUser;
@@ -366,7 +429,7 @@ struct Window { // the least-squares problem on (corrected) data
     PetscCall(fs.st.CopyFrom(initial));
     prob.reset();
     data = std::make_unique<Measurements>(d);
-    prob = std::make_unique<WindowProblem>(fc, fs, Bw, *data, *instants);
+    prob = std::make_unique<WindowProblem>(fc, fs, Bw, *data, *instants, combined);
     PetscCall(prob->Setup(tmpl));
     PetscCall(prob->BeginWindow(0));
     PetscFunctionReturn(0);
@@ -390,12 +453,12 @@ PetscErrorCode SensitivityTaylorTests(MPI_Comm comm, WindowProblem &prob, PetscI
   std::vector<PetscReal> theta(m);
   WindowEval             ev;
   PetscFunctionBeginUser;
-  for (int i = 0; i < m; ++i) theta[i] = ps.group[i] < 0 ? o.E0 : std::min(ps.hi[i], std::max(ps.lo[i], 0.5 * ps.scale[i]));
+  for (int i = 0; i < m; ++i) theta[i] = ps.group[i] == -1 ? o.E0 : std::min(ps.hi[i], std::max(ps.lo[i], 0.5 * ps.scale[i]));
   prob.SetActive(std::vector<bool>(m, true));
   PetscCall(prob.Evaluate(theta, nEnd, ev));
   prob.SetActive(std::vector<bool>(m, false)); // J alone below
   for (int i = 0; i < m; ++i) {
-    const PetscReal step = ps.group[i] < 0 ? 0.1 * o.E0 : ps.scale[i];
+    const PetscReal step = ps.group[i] == -1 ? 0.1 * o.E0 : ps.scale[i];
     PetscCall(PetscPrintf(comm, "taylor test of %s at %g: J = %.10e, dJ/dh = %.10e\n", ps.names[i].c_str(), (double)theta[i], (double)ev.J, (double)(ev.g[i] * step)));
     std::vector<PetscReal> axis(m, 0.0);
     axis[i] = step;
@@ -405,17 +468,52 @@ PetscErrorCode SensitivityTaylorTests(MPI_Comm comm, WindowProblem &prob, PetscI
   PetscFunctionReturn(0);
 }
 
+// a run of patches as one more parameter of the space (bounds and scale of its first patch),
+// fitted from `value`, and of the window problem (rebuilt on its current data)
+PetscErrorCode AddCombined(FsiCase &fc, FsiStepper &fs, Window &win, const std::string &name, const Direction &dir, PetscReal value, ParameterSpace &ps, std::vector<bool> &fitted, std::vector<PetscReal> &theta)
+{
+  const int a = (int)dir.front().first, i = (int)ps.names.size();
+  PetscFunctionBeginUser;
+  ps.names.push_back(name), ps.scale.push_back(ps.scale[a]), ps.lo.push_back(ps.lo[a]), ps.hi.push_back(ps.hi[a]), ps.nullAtBound.push_back(false), ps.group.push_back(-2);
+  fitted.push_back(true), theta.push_back(std::min(ps.hi[i], std::max(ps.lo[i], value)));
+  win.combined.push_back(dir);
+  const Measurements current(*win.data);
+  PetscCall(win.Reset(fc, fs, current));
+  PetscFunctionReturn(0);
+}
+
+// -diagnose_taylor_test: a located effect's combined parameters are tested too, on one run (the
+// patches of its first side)
+PetscErrorCode AddTaylorRuns(FsiCase &fc, FsiStepper &fs, Window &win, ParameterSpace &ps, std::vector<bool> &fitted, std::vector<PetscReal> &theta)
+{
+  PetscFunctionBeginUser;
+  for (size_t e = 0; e < fs.effects.size(); ++e) {
+    if (!fs.effects[e].info.located) continue;
+    const PatchLayout &lay = fs.effects[e].patches;
+    const std::vector<int> C = IndicesOf(ps, (int)e);
+    Direction              dir;
+    double                 x0 = INFINITY, x1 = -INFINITY;
+    for (size_t j = 0; j < C.size(); ++j)
+      if (lay.side[j] == 0) dir.push_back({C[j], 1.0}), x0 = std::min(x0, lay.x0[j]), x1 = std::max(x1, lay.x1[j]);
+    char name[128];
+    std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", lay.sides[0].c_str(), x0, x1);
+    if (!dir.empty()) PetscCall(AddCombined(fc, fs, win, name, dir, 0.0, ps, fitted, theta));
+  }
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Window &win, const Measurements &meas, const DiagnoseOptions &o, DiagnoseReport &rep)
 {
-  const ParameterSpace   ps = MakeSpace(fs, o);
-  const int              m  = (int)ps.names.size();
+  ParameterSpace         ps = MakeSpace(fs, o); // grows by a parameter per located run added
+  int                    m  = (int)ps.names.size();
   std::vector<bool>      fitted(m, false), inModel(fs.effects.size(), false);
   std::vector<PetscReal> theta(m, 0.0);
   PetscFunctionBeginUser;
   for (int i = 0; i < m; ++i)
-    if (ps.group[i] < 0) fitted[i] = true, theta[i] = o.E0;
+    if (ps.group[i] == -1) fitted[i] = true, theta[i] = o.E0;
   PetscCall(win.Reset(fc, fs, meas));
   if (o.taylor) {
+    PetscCall(AddTaylorRuns(fc, fs, win, ps, fitted, theta));
     PetscCall(SensitivityTaylorTests(comm, *win.prob, win.nEnd, ps, o));
     PetscCall(CheckUnusedOptions(comm));
     rep.space = ps;
@@ -429,7 +527,7 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
     if (r == 0) PetscCall(CheckUnusedOptions(comm));
     if (o.defectH || o.defectDt) { // the discretisation defect at this fit, then the fit again on the corrected data
       std::vector<double> defect;
-      PetscCall(DiscretisationDefect(comm, fc.ph, meas, rd.fit.theta, rd.fit.ev, o, defect));
+      PetscCall(DiscretisationDefect(comm, fc.ph, meas, rd.fit.theta, win.combined, rd.fit.ev, o, defect));
       PetscCall(DefectSize(comm, meas, rd.fit.ev, defect, &rd.defectRms));
       PetscCall(PetscPrintf(comm, "%s: discretisation defect (refined %s) rms %.3g noise std; refitting on the corrected data\n", label.c_str(), o.defectH && o.defectDt ? "mesh and dt/2" : o.defectH ? "mesh" : "dt/2", rd.defectRms));
       PetscCall(win.Reset(fc, fs, CorrectedData(meas, rd.fit.ev, defect)));
@@ -459,12 +557,17 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
     }
     const CandidateResult &w = rd.candidates[best];
     rd.added                 = w.name;
-    rd.decision              = "add " + w.name + (rd.confounded.empty() ? std::string() : " (confounded with " + Join(rd.confounded) + ": the data explain the gap about as well with either)");
-    inModel[w.effect]        = true;
-    for (size_t a = 0; a < w.idx.size(); ++a) { // start from the one-step estimate, inside the bounds
-      const int i = w.idx[a];
-      fitted[i]   = true;
-      theta[i]    = std::min(ps.hi[i], std::max(ps.lo[i], (PetscReal)w.score.gamma[a]));
+    rd.decision              = "add " + w.name + (w.located ? " (" + w.loc.Describe() + ")" : "") + (rd.confounded.empty() ? std::string() : " (confounded with " + Join(rd.confounded) + ": the data explain the gap about as well with either)");
+    if (w.located) { // its best run becomes one combined parameter; the patches stay candidates (another plaque)
+      PetscCall(AddCombined(fc, fs, win, w.loc.parameter, w.loc.direction, (PetscReal)w.score.gamma[0], ps, fitted, theta));
+      m = (int)ps.names.size();
+    } else {
+      inModel[w.effect] = true;
+      for (size_t a = 0; a < w.idx.size(); ++a) { // start from the one-step estimate, inside the bounds
+        const int i = w.idx[a];
+        fitted[i]   = true;
+        theta[i]    = std::min(ps.hi[i], std::max(ps.lo[i], (PetscReal)w.score.gamma[a]));
+      }
     }
     rep.rounds.push_back(rd);
   }
@@ -516,7 +619,7 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   PetscCall(PetscPrintf(comm, "ifsi diagnose: %s, %d points x %d instants, noise std %.4g (%s), candidates: %s\n", o.data.c_str(), (int)meas.np, (int)instants.size(), rep.noise.sigma, rep.noise.source.c_str(), Join(candidates).c_str()));
   VecHandle obsTemplate;
   PetscCall(obs.CreateObservationVec(obsTemplate.out()));
-  Window win{obs.Bw(), obsTemplate, &instants, instants.rbegin()->first, nullptr, nullptr, {}, false};
+  Window win{obs.Bw(), obsTemplate, &instants, instants.rbegin()->first, nullptr, nullptr, {}, false, {}};
   rep.data = o.data, rep.dir = o.dir, rep.alpha = o.alpha, rep.timeScheme = fc.ph.time_scheme, rep.dt = fc.ph.dt;
   rep.defect = o.defectH && o.defectDt ? "refined mesh and dt/2" : o.defectH ? "refined mesh" : o.defectDt ? "dt/2" : "none";
   PetscCall(RunDiagnoseRounds(comm, fc, fs, win, meas, o, rep));

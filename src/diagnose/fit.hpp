@@ -14,11 +14,14 @@ namespace ifsi::diagnose {
 // the least-squares layer (include/ifsi/lsq/)
 using lsq::BuildInstantMap;
 using lsq::Chi2Tail;
+using lsq::Direction;
 using lsq::FitResult;
 using lsq::InstantMap;
 using lsq::ProjectedCosine;
 using lsq::Projected;
 using lsq::ProjectOut;
+using lsq::RunScore;
+using lsq::ScanRuns;
 using lsq::ScoreResult;
 using lsq::ScoreTest;
 using lsq::WindowEval;
@@ -27,7 +30,7 @@ using lsq::WindowProblem;
 // x_i = θ_i / scale_i within [lo_i, hi_i] (physical bounds), and what diagnose needs beside
 struct ParameterSpace : lsq::Variables {
   std::vector<bool> nullAtBound; // the effect's null value is its lower bound
-  std::vector<int>  group;       // -1: wall stiffness, else the index of the effect
+  std::vector<int>  group;       // -1: wall stiffness, -2: a located run (a combined parameter), else the index of the effect
 };
 
 // one round's fit: the fitted parameters by lsq::BoundedFit (σ from the data's weights: the

@@ -22,6 +22,14 @@ Json Nums(const std::vector<double> &v) { return io::NumberList(v); }
 
 } // namespace
 
+std::string Location::Describe() const
+{
+  char buf[512];
+  const std::string where = side == "all sides" ? "all sides of the wall" : "the " + side + " wall";
+  std::snprintf(buf, sizeof(buf), "E + dE on %s, %.4g < x < %.4g; %.0f %% set of %d of %d runs: start %.4g..%.4g, end %.4g..%.4g, sides %s", where.c_str(), x0, x1, 100 * level, inSet, runs, startLo, startHi, endLo, endHi, Join(sides).c_str());
+  return buf;
+}
+
 ErrorBar ErrorBarOf(const RoundResult &rd, int i)
 {
   ErrorBar b;
@@ -59,6 +67,9 @@ Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
     cj["score_towards_bound"] = c.score.wrongSign, cj["significant"] = c.significant, cj["confounded_with_fitted"] = c.confoundedWithFit, cj["significant_but_confounded"] = c.significantButConfounded;
     for (const auto &[n, v] : c.cosines) cos[n] = Num(v);
     cj["projected_cosines"] = cos;
+    if (c.located)
+      cj["location"] = {{"side", c.loc.side}, {"parameter", c.loc.parameter}, {"x", Nums({c.loc.x0, c.loc.x1})}, {"start_range", Nums({c.loc.startLo, c.loc.startHi})}, {"end_range", Nums({c.loc.endLo, c.loc.endHi})},
+                        {"sides", c.loc.sides}, {"runs_scanned", c.loc.runs}, {"runs_in_set", c.loc.inSet}, {"level", c.loc.level}};
     cands.push_back(cj);
   }
   r["candidates"] = cands;
@@ -99,6 +110,8 @@ std::string Markdown(const DiagnoseReport &rep)
       const std::string v = c.significant ? "significant" : c.significantButConfounded ? "significant, but confounded with the fitted parameters" : c.confoundedWithFit ? "confounded with the fitted parameters" : c.score.wrongSign ? "score towards its bound" : "-";
       md << "| " << c.name << " | " << c.score.dof << " | " << c.score.T << " | " << c.score.p << " | " << c.pAdjusted << " | " << c.score.drop << " | " << c.gapShare << " | " << g.str() << " | " << c.score.identifiable << " | " << v << " |\n";
     }
+    for (const CandidateResult &c : rd.candidates)
+      if (c.located && c.loc.runs > 0) md << "\nWhere " << c.name << " would act (best of its runs): " << c.loc.Describe() << ".\n";
     if (!rd.confounded.empty()) md << "\nConfounded with the winner (projected cosine above the threshold, similar statistic): " << Join(rd.confounded) << ". Data that separate them: a longer window, another pulse shape, or the outer-wall motion.\n";
     md << "\nDecision: " << rd.decision << ".\n";
   }
@@ -126,6 +139,8 @@ PetscErrorCode PrintRound(MPI_Comm comm, const ParameterSpace &ps, const RoundRe
   for (const CandidateResult &c : rd.candidates)
     PetscCall(PetscPrintf(comm, "  candidate %-22s T = %10.4g  p = %9.3g  adjusted %9.3g  share of the gap %8.3g  identifiable %.3f%s\n", c.name.c_str(), c.score.T, c.score.p, c.pAdjusted, c.gapShare, c.score.identifiable,
                           c.significant ? "  significant" : c.confoundedWithFit ? "  confounded with the fit" : ""));
+  for (const CandidateResult &c : rd.candidates)
+    if (c.located && c.loc.runs > 0) PetscCall(PetscPrintf(comm, "  %s: best run %s = %.4g (one step): %s\n", c.name.c_str(), c.loc.parameter.c_str(), c.score.gamma.empty() ? 0.0 : c.score.gamma[0], c.loc.Describe().c_str()));
   PetscFunctionReturn(0);
 }
 

@@ -25,6 +25,19 @@ struct ResidualSummary {
   std::vector<double> worstPoint, timeProfile; // timeProfile: mean squared normalised residual per instant
 };
 
+// Where a located candidate's best run lies, with the runs as plausible as it (the set of runs
+// whose T is within the χ²₂ quantile of the best: its two ends are the unknowns)
+struct Location {
+  std::string              side, parameter; // the best run's lane ("top", "all sides", ...) and parameter name
+  double                   x0 = 0, x1 = 0;  // its axial extent
+  double                   startLo = 0, startHi = 0, endLo = 0, endHi = 0; // the set's range of starts and ends
+  std::vector<std::string> sides;           // the lanes in the set
+  int                      runs = 0, inSet = 0; // identifiable runs scanned, runs in the set
+  double                   level = 0.95;
+  lsq::Direction           direction;       // the run as a combined parameter (pieces, 1 each)
+  std::string              Describe() const;
+};
+
 struct CandidateResult {
   int                                       effect = -1;
   std::string                               name;
@@ -35,6 +48,8 @@ struct CandidateResult {
   double                                    gapShare  = 0; // predicted drop / the misfit above the noise level
   bool                                      significant = false, confoundedWithFit = false, significantButConfounded = false;
   std::vector<std::pair<std::string, double>> cosines; // projected cosines with the other 1-parameter candidates
+  bool                                      located = false; // a scan of runs (its score is the best run's, p Bonferroni-corrected over the runs)
+  Location                                  loc;
 };
 
 // The three error bars of a fitted parameter (as `ifsi estimate -error_check` reports them): the

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace ifsi {
 
@@ -190,6 +191,80 @@ PetscErrorCode StiffnessSegments(EffectModule *m)
   return 0;
 }
 
+// --- stiffness patches δE_{s,b}: stiffness maps of (side, axial bin) cells of the wall
+struct PatchGeometry {
+  PetscInt  K = 12, S = 2, axis = 0, dim = 2;
+  PetscReal lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+  PetscInt  Bin(const PetscReal *x) const { return std::max<PetscInt>(0, std::min(K - 1, (PetscInt)std::floor((x[axis] - lo[axis]) / (hi[axis] - lo[axis]) * K))); }
+  // 2D: top (0) above the transverse centre, bottom (1) below; 3D: the angular sector around the axis
+  PetscInt Side(const PetscReal *x) const
+  {
+    if (S == 1) return 0;
+    const PetscInt a = (axis + 1) % dim, b = (axis + 2) % dim;
+    const PetscReal u = x[a] - 0.5 * (lo[a] + hi[a]);
+    if (dim == 2) return u > 0 ? 0 : 1;
+    const PetscReal v = x[b] - 0.5 * (lo[b] + hi[b]), phi = std::atan2(v, u) + PETSC_PI; // (0, 2π]
+    return std::min(S - 1, (PetscInt)std::floor(phi / (2 * PETSC_PI) * S));
+  }
+};
+
+PetscErrorCode ReadPatchGeometry(const Discretization &disc, PatchGeometry *g)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscFunctionBeginUser;
+  g->dim = disc.dim, g->S = disc.dim == 2 ? 2 : 4;
+  PetscOptionsBegin(comm, "", "Stiffness patches (effect stiffness_patches)", "ifsi");
+  PetscCall(PetscOptionsInt("-stiffness_patches_bins", "axial bins of the wall", "", g->K, &g->K, NULL));
+  PetscCall(PetscOptionsInt("-stiffness_patches_axis", "the vessel axis", "", g->axis, &g->axis, NULL));
+  PetscCall(PetscOptionsInt("-stiffness_patches_sides", "sides of the wall (2D: 1 or 2, top/bottom; 3D: angular sectors)", "", g->S, &g->S, NULL));
+  PetscOptionsEnd();
+  PetscCheck(g->K >= 1 && g->K <= 64, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_bins must be in 1..64 (got %d)", (int)g->K);
+  PetscCheck(g->axis >= 0 && g->axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_axis %d is not an axis of this %dD mesh", (int)g->axis, (int)disc.dim);
+  PetscCheck(g->S >= 1 && g->S <= (disc.dim == 2 ? 2 : 16), comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_sides must be in 1..%d (got %d)", disc.dim == 2 ? 2 : 16, (int)g->S);
+  PetscCall(DMGetBoundingBox(disc.dm, g->lo, g->hi));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessPatchesPieces(Discretization &disc, Effect *e)
+{
+  PatchGeometry g;
+  PetscFunctionBeginUser;
+  PetscCall(ReadPatchGeometry(disc, &g));
+  PatchLayout &lay = e->patches;
+  lay       = PatchLayout();
+  lay.axis  = (int)g.axis;
+  for (PetscInt s = 0; s < g.S; ++s) lay.sides.push_back(g.S == 1 ? "wall" : g.dim == 2 ? (s ? "bottom" : "top") : "sector" + std::to_string(s + 1));
+  const PetscReal w = (g.hi[g.axis] - g.lo[g.axis]) / g.K;
+  for (PetscInt s = 0; s < g.S; ++s)
+    for (PetscInt b = 0; b < g.K; ++b) {
+      e->pieces.push_back(StiffnessPiece([g, s, b](Discretization &d) { return SetStiffnessMap(d, [g, s, b](PetscInt, const PetscReal *x) { return g.Side(x) == s && g.Bin(x) == b ? 1.0 : 0.0; }); }));
+      char name[96];
+      std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", lay.sides[s].c_str(), (double)(g.lo[g.axis] + b * w), (double)(g.lo[g.axis] + (b + 1) * w));
+      e->names.push_back(name);
+      lay.side.push_back((int)s), lay.x0.push_back(g.lo[g.axis] + b * w), lay.x1.push_back(g.lo[g.axis] + (b + 1) * w);
+    }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessPatchesValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
+{
+  PetscBool set = PETSC_FALSE;
+  PetscInt  n   = (PetscInt)values->size();
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-stiffness_patches_values", values->data(), &n, &set));
+  PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect %s: -stiffness_patches_values needs %d values (dE per patch, side by side, bins along the axis)", e.info.name.c_str(), (int)values->size());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessPatches(EffectModule *m)
+{
+  m->info         = {"stiffness_patches", "dE", "dyn/cm^2", "located stiffness heterogeneity: E + dE on a run of wall patches (a plaque)", -1e9, 1e9, 1e5, false};
+  m->info.located = true;
+  m->pieces       = StiffnessPatchesPieces;
+  m->readValues   = StiffnessPatchesValues;
+  return 0;
+}
+
 // the library, in the order diagnose tries it; EffectRegister adds to it
 PetscFunctionList &Registry()
 {
@@ -208,6 +283,7 @@ PetscErrorCode RegisterLibrary()
   PetscCall(PetscFunctionListAdd(&Registry(), "wall_viscosity", WallViscosity));
   PetscCall(PetscFunctionListAdd(&Registry(), "inlet_pressure_scale", InletPressureScale));
   PetscCall(PetscFunctionListAdd(&Registry(), "stiffness_segments", StiffnessSegments));
+  PetscCall(PetscFunctionListAdd(&Registry(), "stiffness_patches", StiffnessPatches));
   PetscCall(PetscFunctionListAdd(&Registry(), "outlet_resistance", OutletResistance));
   PetscFunctionReturn(0);
 }

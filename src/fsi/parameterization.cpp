@@ -1,8 +1,10 @@
 #include "ifsi/parameterization.hpp"
 
+#include "ifsi/expression.hpp"
 #include "ifsi/options.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <sstream>
 
@@ -62,15 +64,51 @@ PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization
   PetscFunctionReturn(0);
 }
 
+// one E times a given profile p(x, y, z) > 0 at the wall cell centroids (a known heterogeneity:
+// a plaque made for a test, a measured map)
+PetscErrorCode CreateProfileParameterization(Discretization &disc, const std::string &text, Parameterization *par)
+{
+  MPI_Comm    comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscInt    cStart, cEnd, bad = 0, gbad;
+  std::string why;
+  PetscFunctionBeginUser;
+  PetscCheck(!text.empty(), comm, PETSC_ERR_USER_INPUT, "-E_param profile needs -E_profile \"p(x,y,z)\" (E(x) = E p(x), p > 0 on the wall)");
+  std::shared_ptr<const Expression> p;
+  try {
+    p = std::make_shared<const Expression>(Expression::parse(text, "-E_profile"));
+  } catch (const std::exception &e) {
+    why = e.what();
+  }
+  PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
+  PetscCheck(!p->dependsOnTime(), comm, PETSC_ERR_USER_INPUT, "-E_profile must not depend on t");
+  auto value = [p](const PetscReal *x) { return (*p)(x[0], x[1], x[2], 0.0); };
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) { // positive and finite on every wall cell
+    PetscInt  v;
+    PetscReal vol, cen[3] = {0, 0, 0};
+    PetscCall(DMLabelGetValue(disc.wall.label, c, &v));
+    if (v != disc.wall.value) continue;
+    PetscCall(DMPlexComputeCellGeometryFVM(disc.dm, c, &vol, cen, NULL));
+    const double e = value(cen);
+    bad += !(std::isfinite(e) && e > 0);
+  }
+  PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "-E_profile \"%s\" is not positive and finite at %d wall cell centroids", text.c_str(), (int)gbad);
+  par->names = {"E"};
+  par->basis = {[value](Discretization &d) { return SetStiffnessMap(d, [value](PetscInt, const PetscReal *cen) { return value(cen); }); }};
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par)
 {
   MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
-  char     kind[32] = "constant", groups[1024] = "";
+  char     kind[32] = "constant", groups[1024] = "", profile[1024] = "";
   PetscFunctionBeginUser;
   PetscOptionsBegin(comm, "", "Parameterisation of E", "ifsi");
-  PetscCall(PetscOptionsString("-E_param", "constant, groups, hat or cells", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_param", "constant, groups, hat, cells or profile", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_profile", "E(x) = E p(x): the profile p(x,y,z) (-E_param profile)", "", profile, profile, sizeof(profile), NULL));
   PetscCall(PetscOptionsString("-E_groups", "cell groups with their own E (-E_param groups)", "", groups, groups, sizeof(groups), NULL));
   PetscOptionsEnd();
   par->kind = kind;
@@ -136,7 +174,9 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
     }
   } else if (par->kind == "cells") {
     PetscCall(CreateCellParameterization(disc, par));
-  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat, cells)", kind);
+  } else if (par->kind == "profile") {
+    PetscCall(CreateProfileParameterization(disc, profile, par));
+  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat, cells, profile)", kind);
   PetscFunctionReturn(0);
 }
 

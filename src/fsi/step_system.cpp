@@ -75,7 +75,7 @@ PetscErrorCode StepSystem::AddBoundaryTerms(Mat J, Vec fLoc)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference)
+PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference, const std::vector<char> *cells)
 {
   PetscFunctionBeginUser;
   PetscCall(PetscLogEventBegin(reference ? log_->refAssembly : log_->cellAssembly, 0, 0, 0, 0));
@@ -90,7 +90,7 @@ PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference)
     const PetscScalar *c;
     PetscCall(DMGetDS(disc_->dm, &ds));
     PetscCall(PetscDSGetConstants(ds, &nc, &c));
-    PetscCall(cells_.Assemble(xbcLoc_, disc_->auxLoc, nc, c, J, r ? fLoc_.get() : NULL));
+    PetscCall(cells_.Assemble(xbcLoc_, disc_->auxLoc, nc, c, J, r ? fLoc_.get() : NULL, cells));
     PetscCall(AddBoundaryTerms(J, r ? fLoc_.get() : NULL));
     if (J) {
       PetscCall(MatAssemblyBegin(J, MAT_FINAL_ASSEMBLY));
@@ -105,9 +105,9 @@ PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::ComputeJacobian(Mat J) { return AssembleTerms(J, NULL, referenceAssembly_); }
+PetscErrorCode StepSystem::ComputeJacobian(Mat J, const std::vector<char> *cells) { return AssembleTerms(J, NULL, referenceAssembly_, cells); }
 
-PetscErrorCode StepSystem::ComputeResidual(Vec r) { return AssembleTerms(NULL, r, referenceAssembly_); }
+PetscErrorCode StepSystem::ComputeResidual(Vec r, const std::vector<char> *cells) { return AssembleTerms(NULL, r, referenceAssembly_, cells); }
 
 // The cell assembler with the modules of -fluid_model and -wall_model on the fluid and wall cells
 PetscErrorCode StepSystem::SetupCellAssembler(Discretization &disc)
@@ -236,12 +236,15 @@ PetscErrorCode StepSystem::CacheStiffnessMaps()
   eOffsets_.resize(cEnd - cStart);
   for (PetscInt c = cStart; c < cEnd; ++c) PetscCall(PetscSectionGetFieldOffset(s, c, kernels::AUX_E, &eOffsets_[c - cStart]));
   mapValues_.assign(pieces_.size(), {});
+  support_.assign(pieces_.size(), {});
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (!pieces_[i].map) continue;
     PetscCall(pieces_[i].map(*disc_));
     PetscCall(VecGetArrayRead(disc_->auxLoc, &a));
     for (PetscInt off : eOffsets_) mapValues_[i].push_back(PetscRealPart(a[off]));
     PetscCall(VecRestoreArrayRead(disc_->auxLoc, &a));
+    // with C_BASE = 0 and only C_EW set, every volume term is E·φ_i·(...): zero where φ_i is
+    for (PetscReal v : mapValues_[i]) support_[i].push_back(v != 0.0);
   }
   PetscFunctionReturn(0);
 }
@@ -386,7 +389,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(VecDuplicate(r0_, ri_[i].out()));
     if (IsFlux(i)) continue; // b bᵀ on the step's geometry: Assemble
     PetscCall(SetPiece(i, 0.0));
-    PetscCall(ComputeJacobian(Mi_[i]));
+    PetscCall(ComputeJacobian(Mi_[i], Support(i)));
     MatInfo a, b;
     PetscCall(MatGetInfo(M0_, MAT_GLOBAL_SUM, &a));
     PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
@@ -414,7 +417,7 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
         continue;
       }
       PetscCall(SetPiece(i, tNext));
-      PetscCall(ComputeResidual(ri_[i]));
+      PetscCall(ComputeResidual(ri_[i], Support(i)));
     }
     return PetscErrorCode(0);
   }));
@@ -433,9 +436,9 @@ PetscErrorCode StepSystem::AssemblyDifference(PetscReal *matErr, PetscReal *vecE
   PetscCall(VecDuplicate(r0_, b.out()));
   *matErr = *vecErr = 0;
   // ‖fast − reference‖ / ‖reference‖ (Frobenius, 2-norm) of what the current constants give
-  auto compare = [&](bool withMatrix) -> PetscErrorCode {
+  auto compare = [&](bool withMatrix, const std::vector<char> *cells) -> PetscErrorCode { // cells: the piece's support (the reference: every cell)
     PetscReal nd, nr;
-    PetscCall(AssembleTerms(withMatrix ? A.get() : NULL, a, false));
+    PetscCall(AssembleTerms(withMatrix ? A.get() : NULL, a, false, cells));
     PetscCall(AssembleTerms(withMatrix ? B.get() : NULL, b, true));
     if (withMatrix) {
       PetscReal rel;
@@ -449,11 +452,11 @@ PetscErrorCode StepSystem::AssemblyDifference(PetscReal *matErr, PetscReal *vecE
     return 0;
   };
   PetscCall(SetConstants(1.0, tNext_, {}));
-  PetscCall(compare(true)); // M0, r0
+  PetscCall(compare(true, nullptr)); // M0, r0
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (IsFlux(i)) PetscCall(SetConstants(0.0, tNext_, {{kernels::C_NLOAD0 + pieces_[i].fluxSlot, 1.0}})); // b of the flux functional
     else PetscCall(SetPiece(i, tNext_));
-    PetscCall(compare(!IsFlux(i))); // M_i (here at t^{n+1}: it does not depend on t), r_i
+    PetscCall(compare(!IsFlux(i), IsFlux(i) ? nullptr : Support(i))); // M_i (here at t^{n+1}: it does not depend on t), r_i
   }
   PetscFunctionReturn(0);
 }

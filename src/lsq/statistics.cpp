@@ -53,7 +53,7 @@ Projected ProjectOut(const std::vector<double> &H, const std::vector<double> &g,
   for (int i = 0; i < k; ++i)
     for (int j = 0; j < a; ++j)
       for (int l = 0; l < a; ++l) X[i * a + j] += HCA[i * a + l] * HAAinv[l * a + j];
-  pr.info = HCC;
+  pr.info = pr.rawInfo = HCC;
   pr.score.assign(k, 0.0);
   pr.raw.resize(k);
   for (int i = 0; i < k; ++i) {
@@ -89,6 +89,39 @@ ScoreResult ScoreTest(const Projected &pr, bool nullAtBound)
   s.p    = Chi2Tail(s.T, k) * (nullAtBound && k == 1 ? 0.5 : 1.0);
   s.drop = 0.5 * s.T;
   return s;
+}
+
+std::vector<RunScore> ScanRuns(const Projected &pr, const std::vector<std::vector<std::vector<int>>> &lanes)
+{
+  std::vector<RunScore> out;
+  const int             k = (int)pr.score.size();
+  if (!pr.ok) return out;
+  std::vector<double> u(k);
+  for (size_t l = 0; l < lanes.size(); ++l)
+    for (size_t a = 0; a < lanes[l].size(); ++a) {
+      std::fill(u.begin(), u.end(), 0.0);
+      for (size_t b = a; b < lanes[l].size(); ++b) {
+        for (int i : lanes[l][b]) u[i] = 1.0;
+        double su = 0, Iu = 0, Hu = 0;
+        for (int i = 0; i < k; ++i) {
+          su += u[i] * pr.score[i];
+          for (int j = 0; j < k; ++j) Iu += u[i] * pr.info[i * k + j] * u[j], Hu += u[i] * pr.rawInfo[i * k + j] * u[j];
+        }
+        RunScore r;
+        r.lane = (int)l, r.first = (int)a, r.last = (int)b;
+        r.score.dof = 1;
+        r.score.gamma = {0.0};
+        if (Iu > 0 && Hu > 0) {
+          r.score.identifiable = Iu / Hu;
+          r.score.gamma[0]     = su / Iu;
+          r.score.T            = su * su / Iu;
+          r.score.p            = Chi2Tail(r.score.T, 1);
+          r.score.drop         = 0.5 * r.score.T;
+        }
+        out.push_back(r);
+      }
+    }
+  return out;
 }
 
 double ProjectedCosine(const std::vector<double> &H, int m, const std::vector<int> &A, int a, int b)

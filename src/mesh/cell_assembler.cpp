@@ -289,7 +289,7 @@ void CellAssembler::AddJacobianAt(PetscInt q, PetscReal wq, const PetscReal xq[]
     }
 }
 
-PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc)
+PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc, const std::vector<char> *cells)
 {
   const PetscScalar *x, *ax;
   PetscScalar       *f = NULL;
@@ -299,7 +299,9 @@ PetscErrorCode CellAssembler::Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const 
   PetscCall(VecGetArrayRead(xLoc, &x));
   PetscCall(VecGetArrayRead(auxLoc, &ax));
   if (fLoc) PetscCall(VecGetArray(fLoc, &f));
+  PetscCheck(!cells || (PetscInt)cells->size() == nCells, PETSC_COMM_SELF, PETSC_ERR_ARG_SIZ, "cell mask of %d cells for %d", (int)cells->size(), (int)nCells);
   for (PetscInt k = 0; k < nCells; ++k) {
+    if (cells && !(*cells)[k]) continue;
     const VolumeModule &mod = modules_[module_[k]];
     if (mod.scaleConstant >= 0 && c[mod.scaleConstant] == 0.0) continue; // every term of the region vanishes
     const PetscInt  *li = &lidx_[k * totDim_], *ai = &aidx_[k * totDimAux_];

@@ -22,6 +22,7 @@ struct Projected {
   std::vector<double> info;  // |C|×|C|
   std::vector<double> score; // |C|
   std::vector<double> raw;   // diag H_CC (the information before projection)
+  std::vector<double> rawInfo; // H_CC (|C|×|C|)
   bool                ok = false; // false when H_AA is singular
 };
 Projected ProjectOut(const std::vector<double> &H, const std::vector<double> &g, int m, const std::vector<int> &A, const std::vector<int> &C);
@@ -38,6 +39,18 @@ struct ScoreResult {
   bool                wrongSign = false;
 };
 ScoreResult ScoreTest(const Projected &pr, bool nullAtBound);
+
+// A scan over contiguous runs of a located candidate's parameters C (docs/diagnose.md, "where"):
+// lanes[l] lists lane l's bins in axial order, each bin a set of positions in C (one side: one
+// patch per bin; all sides: a patch per side). Run (l, first..last) is the 1-parameter candidate
+// u = Σ of its patches' indicators, with T_u = (uᵀ s)² / (uᵀ I u) from the projected score s and
+// information I (exactly the score test of that combined parameter), γ_u = uᵀ s / uᵀ I u and
+// identifiable = uᵀ I u / uᵀ H_CC u. Two-sided (a patch may be stiffer or softer).
+struct RunScore {
+  int         lane = 0, first = 0, last = 0;
+  ScoreResult score;
+};
+std::vector<RunScore> ScanRuns(const Projected &pr, const std::vector<std::vector<std::vector<int>>> &lanes);
 
 // cosine of the angle between two candidates' sensitivities after projecting out A (1-parameter
 // candidates: I_ab / √(I_aa I_bb) of the joint Schur complement)

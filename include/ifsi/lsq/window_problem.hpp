@@ -13,12 +13,18 @@
 // is stored per step: a Gauss–Newton evaluation is one forward run plus n_θ sensitivities.
 // Shared by `ifsi estimate -estimate_mode window`, its stepped per-instant mode and `ifsi diagnose`
 // (one least-squares problem: J, its gradient and Gauss–Newton matrix over a window).
+// Beyond the step system's parameters θ_1..θ_P the problem may carry combined parameters, each a
+// direction c in θ-space (θ = θ_pieces + Σ_e x_e c_e): a run of stiffness patches with one value
+// (diagnose's located effect). Its sensitivity is one solve, with ∂F/∂x_e = Σ_p c_ep ∂F/∂θ_p.
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/lsq/observed.hpp"
 
 #include <vector>
 
 namespace ifsi::lsq {
+
+// a combined parameter: the pieces it moves and by how much
+using Direction = std::vector<std::pair<PetscInt, PetscReal>>;
 
 struct WindowEval {
   PetscReal              J = 0;        // misfit part
@@ -32,12 +38,18 @@ struct WindowEval {
 
 class WindowProblem {
 public:
-  WindowProblem(FsiCase &fc, FsiStepper &fs, Mat Bw, const Measurements &meas, const InstantMap &instants) : fc_(fc), fs_(fs), Bw_(Bw), meas_(meas), instants_(instants) {}
+  WindowProblem(FsiCase &fc, FsiStepper &fs, Mat Bw, const Measurements &meas, const InstantMap &instants, std::vector<Direction> combined = {})
+    : fc_(fc), fs_(fs), Bw_(Bw), meas_(meas), instants_(instants), combined_(std::move(combined)) {}
+
+  // the step system's parameters, then the combined ones
+  PetscInt NumParameters() const { return fs_.sys.numParameters() + (PetscInt)combined_.size(); }
 
   PetscErrorCode Setup(Vec obsTemplate)
   {
-    const PetscInt m = fs_.sys.numParameters();
+    const PetscInt m = NumParameters(), P = fs_.sys.numParameters();
     PetscFunctionBeginUser;
+    for (const Direction &d : combined_)
+      for (const auto &[p, c] : d) PetscCheck(p >= 0 && p < P && !fs_.sys.cellwise(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "combined parameter: piece %d of %d", (int)p, (int)P);
     PetscCall(start_.Setup(fc_.disc, fc_.ph));
     PetscCall(pert_.Setup(fc_.disc, fc_.ph));
     sens_.resize(m);
@@ -52,6 +64,7 @@ public:
     PetscCall(bEta_.Setup(obsTemplate, fc_.ph)); // Bη = 0 at rest
     PetscCall(bEtaStart_.Setup(obsTemplate, fc_.ph));
     PetscCall(VecDuplicate(fs_.st.w, rhs_.out()));
+    PetscCall(VecDuplicate(fs_.st.w, dF_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fm_.out()));
     PetscCall(VecDuplicate(fs_.st.wLoc, wNewLoc_.out()));
@@ -76,14 +89,14 @@ public:
 
   PetscErrorCode Evaluate(const std::vector<PetscReal> &thetaIn, PetscInt n1, WindowEval &ev)
   {
-    const std::vector<PetscReal> theta(thetaIn); // thetaIn may be ev.theta, reset below
-    const PetscInt m  = fs_.sys.numParameters();
+    const std::vector<PetscReal> x(thetaIn), theta(PieceValues(thetaIn)); // thetaIn may be ev.theta, reset below
+    const PetscInt m  = NumParameters();
     const Physics &ph = fc_.ph;
     StepSystem    &sys = fs_.sys;
     FsiState      &st  = fs_.st;
     PetscFunctionBeginUser;
     ev = WindowEval();
-    ev.theta = theta;
+    ev.theta = x;
     ev.g.assign(m, 0.0);
     ev.H.assign(m * m, 0.0);
     PetscCall(st.CopyFrom(start_));
@@ -103,7 +116,7 @@ public:
       for (PetscInt i = 0; i < m; ++i) {
         if (!Active(i)) continue;
         // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
-        PetscCall(sys.ParameterDerivative(i, st.w, rhs_));
+        PetscCall(ParameterDerivative(i, st.w, rhs_));
         PetscReal sensMax;
         PetscCall(sens_[i].MaxAbs(&sensMax));
         if (n > n0_ && sensMax > 0) {
@@ -143,10 +156,35 @@ public:
   PetscInt stateSolves = 0, sensitivitySolves = 0;
 
 private:
+  // θ of the step system's pieces from the problem's parameters (the pieces' own, plus the combined ones)
+  std::vector<PetscReal> PieceValues(const std::vector<PetscReal> &x) const
+  {
+    const PetscInt         P = fs_.sys.numParameters();
+    std::vector<PetscReal> theta(x.begin(), x.begin() + std::min<size_t>(x.size(), P));
+    for (size_t e = 0; e < combined_.size() && P + e < x.size(); ++e)
+      for (const auto &[p, c] : combined_[e]) theta[p] += c * x[P + e];
+    return theta;
+  }
+  // ∂F/∂x_i at the state w of the last Assemble (a piece's, or Σ_p c_p ∂F/∂θ_p)
+  PetscErrorCode ParameterDerivative(PetscInt i, Vec w, Vec out)
+  {
+    const PetscInt P = fs_.sys.numParameters();
+    PetscFunctionBeginUser;
+    if (i < P) PetscCall(fs_.sys.ParameterDerivative(i, w, out));
+    else {
+      PetscCall(VecZeroEntries(out));
+      for (const auto &[p, c] : combined_[i - P]) {
+        PetscCall(fs_.sys.ParameterDerivative(p, w, dF_));
+        PetscCall(VecAXPY(out, c, dF_));
+      }
+    }
+    PetscFunctionReturn(0);
+  }
+
   // residual and sensitivity rows of one instant: Bη = Base(α) + Coefficient(α) B_w w, S_i likewise
   PetscErrorCode AddInstant(const Instant &ins, PetscInt n, WindowEval &ev)
   {
-    const PetscInt  m  = fs_.sys.numParameters();
+    const PetscInt  m  = NumParameters();
     const PetscReal ad = bEta_.Coefficient(ins.alpha, n);
     std::vector<double> dk, wk;
     PetscFunctionBeginUser;
@@ -204,6 +242,7 @@ private:
   Mat                     Bw_;
   const Measurements     &meas_;
   const InstantMap       &instants_;
+  std::vector<Direction>  combined_;
   PetscInt                n0_ = 0;
   FsiState                start_, pert_;
   std::vector<FsiState>   sens_;
@@ -211,7 +250,7 @@ private:
   std::vector<ObservedDisplacement> bsEta_;
   std::vector<VecHandle>  Sk_;
   std::vector<bool>       active_;
-  VecHandle               base_, res_, wres_, inc_, dataK_, weightK_, rhs_, Fp_, Fm_, wNewLoc_;
+  VecHandle               base_, res_, wres_, inc_, dataK_, weightK_, rhs_, dF_, Fp_, Fm_, wNewLoc_;
 };
 
 // Taylor remainders of the window misfit along a direction from θ (J0 = J(θ), gd = ∇J·dir):
