@@ -10,6 +10,8 @@
   smaller than the E-only fit's;
 - two hidden effects (wall viscosity and a 5 % inlet-pressure error): both added, in two rounds;
 - an effect outside the library (axially clamped wall ends): "unexplained", nothing added;
+- the three error bars of E: the discretisation change is the move to the uncorrected fit, its h/2 and
+  dt/2 parts (both defects on) those of runs with one defect each;
 - the window fit on the mismatched model stopped by its iteration limit (ifsi estimate
   -window_max_it 1, ifsi diagnose -diagnose_max_it 1) still reports its best iterate, flagged;
 - bad input: unknown effect, negative bounds, the tissue group missing from the mesh."""
@@ -70,6 +72,18 @@ print(f"error bars of E: noise std {pE['std']:.4g}, misfit-scaled {pE['misfit_sc
 check(pE["misfit_scaled_std"] >= pE["std"] and pE["dominant_error"] in ("noise", "misfit (chi2/dof above 1)", "discretisation"), "error bars: misfit-scaled std >= noise std, a dominant one named")
 check(abs(abs(pE["value"] - E_none) - pE["discretisation_change"]) <= 0.03 * pE["std"] + 1e-9 * E_true, "error bars: the discretisation change is the difference to the uncorrected fit")
 check(pN["discretisation_change"] is None, "error bars: no discretisation change without the defect correction (null)")
+# its h/2 and dt/2 parts: with both defects on, each is fitted alone; each part must be the change of a
+# run with that defect only (the h run above, a dt run here), to 3 % of the noise std
+rep_hdt, _, _ = diagnose(path0, ["-diagnose_defect", "h,dt", "-diagnose_max_rounds", 0])
+rep_dt, _, _ = diagnose(path0, ["-diagnose_defect", "dt", "-diagnose_max_rounds", 0])
+pB = next(q for q in rep_hdt["rounds"][0]["parameters"] if q["name"] == "E")
+pT = next(q for q in rep_dt["rounds"][0]["parameters"] if q["name"] == "E")
+print(f"error bars of E with h,dt: total {pB['discretisation_change']:.4g}, h/2 part {pB['discretisation_change_h']:.4g} (h alone {pE['discretisation_change']:.4g}), "
+      f"dt/2 part {pB['discretisation_change_dt']:.4g} (dt alone {pT['discretisation_change']:.4g}); dominant: {pB['dominant_error']}")
+check(abs(pB["discretisation_change_h"] - pE["discretisation_change"]) <= 0.03 * pE["std"] + 1e-9 * E_true
+      and abs(pB["discretisation_change_dt"] - pT["discretisation_change"]) <= 0.03 * pE["std"] + 1e-9 * E_true,
+      "error bars: the h/2 and dt/2 parts are the changes of the runs with one defect each")
+check(pE["discretisation_change_dt"] is None and pT["discretisation_change_h"] is None, "error bars: the part of a defect that is off is null")
 
 # --- wall viscosity hidden
 print("hidden Kelvin-Voigt wall viscosity E_v = 100:")

@@ -190,24 +190,24 @@ PetscErrorCode ResidualMap(MPI_Comm comm, const Measurements &meas, const Window
   PetscFunctionReturn(0);
 }
 
-// The model's discretisation defect at θ, B η(θ) on the refined case (-dm_refine + 1 and/or
-// Δt/2) minus B η(θ) on the case itself, at the fitted instants (rank 0). Subtracted from the data,
-// it leaves what the case's own discretisation would see: the candidates then compete for the
-// physics, not for the discretisation error (which a score test on a coarse model readily takes for
-// an effect: docs/diagnose.md).
-PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Measurements &meas, const std::vector<PetscReal> &theta, const std::vector<Direction> &combined, const WindowEval &coarse, const DiagnoseOptions &o, std::vector<double> &defect)
+// The model's discretisation defect at θ, B η(θ) on the refined case (-dm_refine + 1: refineH, or
+// Δt/2: halveDt) minus B η(θ) on the case itself, at the fitted instants (rank 0). Subtracted from
+// the data, it leaves what the case's own discretisation would see: the candidates then compete
+// for the physics, not for the discretisation error (which a score test on a coarse model readily
+// takes for an effect: docs/diagnose.md).
+PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Measurements &meas, const std::vector<PetscReal> &theta, const std::vector<Direction> &combined, const WindowEval &coarse, bool refineH, bool halveDt, std::vector<double> &defect)
 {
   OptionOverrides ov;
   PetscFunctionBeginUser;
   defect.assign(coarse.fit.size(), 0.0);
-  if (!o.defectH && !o.defectDt) PetscFunctionReturn(0);
-  if (o.defectH) {
+  if (!refineH && !halveDt) PetscFunctionReturn(0);
+  if (refineH) {
     PetscInt  refine = 0;
     PetscBool set;
     PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &refine, &set));
     PetscCall(ov.Set("-dm_refine", std::to_string(refine + 1)));
   }
-  if (o.defectDt) {
+  if (halveDt) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.17g", (double)(ph.dt / 2));
     PetscCall(ov.Set("-dt", buf));
@@ -227,6 +227,10 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       PetscCall(fs.Setup(fc));
       PetscCall(obs.Setup(fc.disc, meas));
       BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
+      // the coarse fit's instants only (at Δt/2 data sampled finer than Δt give more of them)
+      for (auto it = instants.begin(); it != instants.end();)
+        it = std::find(coarse.fitTimes.begin(), coarse.fitTimes.end(), meas.times[it->second.k]) == coarse.fitTimes.end() ? instants.erase(it) : std::next(it);
+      PetscCheck(!instants.empty(), comm, PETSC_ERR_PLIB, "refined model: none of the fitted instants");
       PetscCall(obs.CreateObservationVec(tmpl.out()));
       WindowProblem fine(fc, fs, obs.Bw(), meas, instants, combined); // the same pieces (effects, patches by position)
       PetscCall(fine.Setup(tmpl));
@@ -235,9 +239,11 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       PetscCall(fine.Evaluate(theta, instants.rbegin()->first, ev));
       PetscFunctionReturn(0);
     }();
-    if (!ierr) {
-      PetscCheck(ev.fit.size() == coarse.fit.size(), comm, PETSC_ERR_PLIB, "refined model: %d fitted values, expected %d", (int)ev.fit.size(), (int)coarse.fit.size());
-      for (size_t i = 0; i < defect.size(); ++i) defect[i] = ev.fit[i] - coarse.fit[i];
+    if (!ierr) { // (the fitted values live on rank 0: the size check is made collective)
+      int bad = ev.fit.size() != coarse.fit.size() || ev.fitTimes != coarse.fitTimes, anyBad = 0;
+      ierr    = MPI_Allreduce(&bad, &anyBad, 1, MPI_INT, MPI_MAX, comm) ? PETSC_ERR_MPI : 0;
+      if (!ierr && anyBad) ierr = PetscError(comm, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_PLIB, PETSC_ERROR_INITIAL, "refined model: %d fitted values at %d instants, expected %d at %d", (int)ev.fit.size(), (int)ev.fitTimes.size(), (int)coarse.fit.size(), (int)coarse.fitTimes.size());
+      for (size_t i = 0; !ierr && i < defect.size(); ++i) defect[i] = ev.fit[i] - coarse.fit[i];
     }
   }
   PetscCall(ov.Restore());
@@ -468,6 +474,35 @@ PetscErrorCode SensitivityTaylorTests(MPI_Comm comm, WindowProblem &prob, PetscI
   PetscFunctionReturn(0);
 }
 
+// The discretisation defect at the round's fit, then the fit again on the corrected data; the
+// estimate's move is the discretisation error bar. The mesh (h/2) and time (Δt/2) defects are
+// computed apart (two runs, cheaper than one on the refined mesh at Δt/2; their cross term is of
+// higher order) and, when both are on, each is also fitted alone: the h/2 and Δt/2 parts of the
+// change, as `ifsi estimate -error_check` reports them.
+PetscErrorCode CorrectForDefect(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Window &win, const Measurements &meas, const ParameterSpace &ps, const std::vector<bool> &fitted, const DiagnoseOptions &o, const std::string &label, RoundResult &rd)
+{
+  std::vector<double> dH, dT, defect;
+  PetscFunctionBeginUser;
+  PetscCall(DiscretisationDefect(comm, fc.ph, meas, rd.fit.theta, win.combined, rd.fit.ev, o.defectH, false, dH));
+  PetscCall(DiscretisationDefect(comm, fc.ph, meas, rd.fit.theta, win.combined, rd.fit.ev, false, o.defectDt, dT));
+  defect = dH;
+  for (size_t i = 0; i < defect.size(); ++i) defect[i] += dT[i];
+  PetscCall(DefectSize(comm, meas, rd.fit.ev, defect, &rd.defectRms));
+  PetscCall(PetscPrintf(comm, "%s: discretisation defect (%s) rms %.3g noise std; refitting on the corrected data\n", label.c_str(), o.defectH && o.defectDt ? "refined mesh + dt/2" : o.defectH ? "refined mesh" : "dt/2", rd.defectRms));
+  rd.thetaUncorrected = rd.fit.theta;
+  rd.defectH = o.defectH, rd.defectDt = o.defectDt;
+  if (o.defectH && o.defectDt)
+    for (const auto &[part, tag] : {std::make_pair(&dH, "h/2"), std::make_pair(&dT, "dt/2")}) {
+      FitResult alone;
+      PetscCall(win.Reset(fc, fs, CorrectedData(meas, rd.fit.ev, *part)));
+      PetscCall(FitWindow(comm, *win.prob, win.nEnd, ps, fitted, rd.thetaUncorrected, o.maxIt, label + " (" + tag + " defect alone)", alone));
+      (part == &dH ? rd.thetaH : rd.thetaDt) = alone.theta;
+    }
+  PetscCall(win.Reset(fc, fs, CorrectedData(meas, rd.fit.ev, defect)));
+  PetscCall(FitWindow(comm, *win.prob, win.nEnd, ps, fitted, rd.thetaUncorrected, o.maxIt, label + " (corrected)", rd.fit));
+  PetscFunctionReturn(0);
+}
+
 // a run of patches as one more parameter of the space (bounds and scale of its first patch),
 // fitted from `value`, and of the window problem (rebuilt on its current data)
 PetscErrorCode AddCombined(FsiCase &fc, FsiStepper &fs, Window &win, const std::string &name, const Direction &dir, PetscReal value, ParameterSpace &ps, std::vector<bool> &fitted, std::vector<PetscReal> &theta)
@@ -525,15 +560,7 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
     const std::string label = "round " + std::to_string(r + 1);
     PetscCall(FitWindow(comm, *win.prob, win.nEnd, ps, fitted, theta, o.maxIt, label, rd.fit));
     if (r == 0) PetscCall(CheckUnusedOptions(comm));
-    if (o.defectH || o.defectDt) { // the discretisation defect at this fit, then the fit again on the corrected data
-      std::vector<double> defect;
-      PetscCall(DiscretisationDefect(comm, fc.ph, meas, rd.fit.theta, win.combined, rd.fit.ev, o, defect));
-      PetscCall(DefectSize(comm, meas, rd.fit.ev, defect, &rd.defectRms));
-      PetscCall(PetscPrintf(comm, "%s: discretisation defect (refined %s) rms %.3g noise std; refitting on the corrected data\n", label.c_str(), o.defectH && o.defectDt ? "mesh and dt/2" : o.defectH ? "mesh" : "dt/2", rd.defectRms));
-      PetscCall(win.Reset(fc, fs, CorrectedData(meas, rd.fit.ev, defect)));
-      rd.thetaUncorrected = rd.fit.theta; // its change on the corrected data: the discretisation error bar
-      PetscCall(FitWindow(comm, *win.prob, win.nEnd, ps, fitted, rd.fit.theta, o.maxIt, label + " (corrected)", rd.fit));
-    }
+    if (o.defectH || o.defectDt) PetscCall(CorrectForDefect(comm, fc, fs, win, meas, ps, fitted, o, label, rd));
     if (!rd.fit.converged) PetscCall(PetscPrintf(comm, "ifsi diagnose: WARNING: round %d fit did not converge (%s): the best iterate is reported\n", (int)(r + 1), rd.fit.why.c_str()));
     theta = rd.fit.theta;
     for (int i = 0; i < m; ++i)

@@ -35,7 +35,11 @@ ErrorBar ErrorBarOf(const RoundResult &rd, int i)
   ErrorBar b;
   b.noise        = rd.fit.std[i];
   b.misfitScaled = b.noise * std::sqrt(std::max(1.0, rd.chi2));
-  if (!rd.thetaUncorrected.empty()) b.discretisation = std::abs(rd.fit.theta[i] - rd.thetaUncorrected[i]);
+  if (!rd.thetaUncorrected.empty()) {
+    b.discretisation   = std::abs(rd.fit.theta[i] - rd.thetaUncorrected[i]);
+    b.discretisationH  = !rd.thetaH.empty() ? std::abs(rd.thetaH[i] - rd.thetaUncorrected[i]) : rd.defectH && !rd.defectDt ? b.discretisation : NAN;
+    b.discretisationDt = !rd.thetaDt.empty() ? std::abs(rd.thetaDt[i] - rd.thetaUncorrected[i]) : rd.defectDt && !rd.defectH ? b.discretisation : NAN;
+  }
   b.dominant = "noise";
   double big = b.noise;
   if (b.misfitScaled > big) b.dominant = "misfit (chi2/dof above 1)", big = b.misfitScaled;
@@ -51,7 +55,8 @@ Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
   r["round"] = rd.round;
   for (int i : rd.fitted) {
     const ErrorBar b = ErrorBarOf(rd, i);
-    par.push_back({{"name", ps.names[i]}, {"value", Num(rd.fit.theta[i])}, {"std", Num(rd.fit.std[i])}, {"misfit_scaled_std", Num(b.misfitScaled)}, {"discretisation_change", Num(b.discretisation)}, {"dominant_error", b.dominant}});
+    par.push_back({{"name", ps.names[i]}, {"value", Num(rd.fit.theta[i])}, {"std", Num(rd.fit.std[i])}, {"misfit_scaled_std", Num(b.misfitScaled)}, {"discretisation_change", Num(b.discretisation)},
+                   {"discretisation_change_h", Num(b.discretisationH)}, {"discretisation_change_dt", Num(b.discretisationDt)}, {"dominant_error", b.dominant}});
   }
   r["parameters"] = par;
   r["fit"]        = {{"converged", rd.fit.converged}, {"why", rd.fit.why}, {"iterations", rd.fit.its}, {"evaluations", rd.fit.evaluations}};
@@ -134,7 +139,8 @@ PetscErrorCode PrintRound(MPI_Comm comm, const ParameterSpace &ps, const RoundRe
   PetscCall(PetscPrintf(comm, "round %d: chi2/dof = %.4f (p = %.3g), fit %s\n", rd.round, rd.chi2, rd.pMisfit, rd.fit.why.c_str()));
   for (int i : rd.fitted) {
     const ErrorBar b = ErrorBarOf(rd, i);
-    PetscCall(PetscPrintf(comm, "  %s = %.6e +- %.3e (noise std); misfit-scaled std %.3e; discretisation change %.3e: %s dominates\n", ps.names[i].c_str(), (double)rd.fit.theta[i], b.noise, b.misfitScaled, b.discretisation, b.dominant.c_str()));
+    PetscCall(PetscPrintf(comm, "  %s = %.6e +- %.3e (noise std); misfit-scaled std %.3e; discretisation change %.3e (h/2 %.3e, dt/2 %.3e): %s dominates\n", ps.names[i].c_str(), (double)rd.fit.theta[i], b.noise, b.misfitScaled, b.discretisation,
+                          b.discretisationH, b.discretisationDt, b.dominant.c_str()));
   }
   for (const CandidateResult &c : rd.candidates)
     PetscCall(PetscPrintf(comm, "  candidate %-22s T = %10.4g  p = %9.3g  adjusted %9.3g  share of the gap %8.3g  identifiable %.3f%s\n", c.name.c_str(), c.score.T, c.score.p, c.pAdjusted, c.gapShare, c.score.identifiable,

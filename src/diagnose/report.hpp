@@ -56,9 +56,11 @@ struct CandidateResult {
 // noise std (Laplace, W = 1/σ²), the same scaled by sqrt(χ²/dof) where the misfit is above the
 // noise (a model or discretisation error the noise std does not see), and the change of the
 // estimate when the data are corrected for the model's discretisation defect (the refined mesh
-// and/or Δt/2 of -diagnose_defect; NaN when that is off); `dominant` names the largest.
+// and/or Δt/2 of -diagnose_defect; NaN when that is off), with its h/2 and Δt/2 parts (each
+// defect fitted alone when both are on; the one that is on otherwise; NaN when off); `dominant`
+// names the largest.
 struct ErrorBar {
-  double      noise = 0, misfitScaled = 0, discretisation = NAN;
+  double      noise = 0, misfitScaled = 0, discretisation = NAN, discretisationH = NAN, discretisationDt = NAN;
   std::string dominant;
 };
 
@@ -66,6 +68,8 @@ struct RoundResult {
   int                          round = 0;
   FitResult                    fit;
   std::vector<PetscReal>       thetaUncorrected; // the fit before the defect correction (empty: none)
+  std::vector<PetscReal>       thetaH, thetaDt;  // the fits with the h/2 or the Δt/2 defect alone (when both are on)
+  bool                         defectH = false, defectDt = false;
   std::vector<int>             fitted;
   PetscInt                     nObs = 0;
   double                       chi2 = 0, pMisfit = 0, defectRms = 0; // defectRms: the discretisation defect in noise stds
