@@ -51,5 +51,6 @@ using FEHandle   = Handle<PetscFE, PetscFEDestroy>;
 using ViewerHandle = Handle<PetscViewer, PetscViewerDestroy>;
 using RandomHandle = Handle<PetscRandom, PetscRandomDestroy>;
 using VecScatterHandle = Handle<VecScatter, VecScatterDestroy>;
+using TaoHandle = Handle<Tao, TaoDestroy>;
 
 } // namespace ifsi

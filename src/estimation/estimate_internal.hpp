@@ -69,11 +69,12 @@ struct InstantStop {
   const EstimateOptions *eo = nullptr; // the optimiser's variable (θ from x) and the tolerances
   std::vector<PetscReal> thetaPrev, bestTheta;
   PetscReal              fPrev = 0, bestF = INFINITY;
+  PetscReal              bestGnorm = NAN; // TAO's gradient norm at the best point when it was an iterate (NaN: a line-search trial)
   std::string            why; // set when this rule (not TAO's own) stopped the solve
-  void                   Reset() { thetaPrev.clear(), bestTheta.clear(), bestF = INFINITY, why.clear(); } // before each TaoSolve
+  void                   Reset() { thetaPrev.clear(), bestTheta.clear(), bestF = INFINITY, bestGnorm = NAN, why.clear(); } // before each TaoSolve
   void                   Offer(PetscReal f, const std::vector<PetscReal> &theta)
   {
-    if (f < bestF) bestF = f, bestTheta = theta;
+    if (f < bestF) bestF = f, bestTheta = theta, bestGnorm = NAN;
   }
 };
 // TAO's convergence test for an InstantStop (ctx): TAO's default test first, then the rule above
@@ -84,6 +85,7 @@ struct InstantOutcome {
   bool                   converged;
   std::string            stop;
   std::vector<PetscReal> theta;
+  PetscReal              gnorm; // at theta: TAO's last, or the best iterate's (NaN when that was not an iterate)
 };
 PetscErrorCode InstantResult(Tao tao, const InstantStop &stop, const std::vector<PetscReal> &solution, InstantOutcome *out);
 

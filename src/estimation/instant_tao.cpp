@@ -44,6 +44,7 @@ PetscErrorCode InstantConvergenceTest(Tao tao, void *ctx)
   PetscFunctionBeginUser;
   PetscCall(TaoDefaultConvergenceTest(tao, NULL)); // gatol, NaN, iteration and evaluation limits
   PetscCall(TaoGetSolutionStatus(tao, &its, &f, &gnorm, &cnorm, &xdiff, &reason));
+  if (f == s->bestF) s->bestGnorm = gnorm; // the best point so far is this iterate
   if (reason != TAO_CONTINUE_ITERATING && reason != TAO_DIVERGED_MAXITS) PetscFunctionReturn(0);
   PetscCall(TaoGetSolution(tao, &X));
   PetscCall(VecGetSize(X, &n));
@@ -74,7 +75,8 @@ PetscErrorCode InstantResult(Tao tao, const InstantStop &stop, const std::vector
   out->converged = reason > 0;
   out->stop      = !stop.why.empty() && reason > 0 ? stop.why : TaoConvergedReasons[reason];
   out->theta     = solution;
-  if (!out->converged && !stop.bestTheta.empty()) out->theta = stop.bestTheta; // TAO may stop away from it (a failed line search)
+  PetscCall(TaoGetSolutionStatus(tao, NULL, NULL, &out->gnorm, NULL, NULL, NULL));
+  if (!out->converged && !stop.bestTheta.empty()) out->theta = stop.bestTheta, out->gnorm = stop.bestGnorm; // TAO may stop away from it (a failed line search)
   PetscFunctionReturn(0);
 }
 

@@ -323,6 +323,7 @@ struct PerInstantRun {
     PetscCall(InstantResult(tao, prob.stop, sol, &outcome));
     if (!outcome.converged) PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the fit at t = %g stopped without converging (%s): its best iterate is kept (estimate.json: converged false)\n", (double)t, outcome.stop.c_str()));
     theta = outcome.theta;
+    gnorm = outcome.gnorm; // the record's: at the accepted estimate
     if (prob.lastTheta != theta) PetscCall(prob.Misfit(theta, &J)); // state at the accepted estimate
     PetscFunctionReturn(0);
   }

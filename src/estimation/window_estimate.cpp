@@ -77,14 +77,14 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   const PetscInt m    = fs.sys.numParameters();
   WindowProblem  prob(fc, fs, Bw, meas, instants);
   SteppedInstant si;
-  Tao            tao;
+  TaoHandle      tao; // destroyed on every path
   VecHandle      x;
   PetscFunctionBeginUser;
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "-E_param cells in per-instant mode needs one time step per measurement instant (the one-step adjoint); here instants lie several steps apart");
   PetscCheck(eo.morozovTau <= 0 && eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-reg_morozov and -gradient_check need one time step per measurement instant in per-instant mode");
   PetscCall(prob.Setup(obsTemplate));
   si.prob = &prob, si.eo = &eo, si.reg = eo.Reg(), si.m = m;
-  PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, &tao, x.out()));
+  PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, tao.out(), x.out()));
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
   // job's dt/2 refit, warm-started at the fitted E, stopped on a bound at t = 1 ms without it)
@@ -140,17 +140,16 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (si.ev.theta != theta) PetscCall(prob.Evaluate(theta, n1, si.ev)); // the stepper ends at the accepted θ
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
-    records.push_back({meas.times[k], meas.times[k], ev.J, gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, outcome.converged, outcome.stop});
+    records.push_back({meas.times[k], meas.times[k], ev.J, outcome.gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, outcome.converged, outcome.stop});
     fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
     fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
-    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)gnorm, (int)its,
+    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)outcome.gnorm, (int)its,
                           (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1).c_str()));
     n0 = n1;
   }
-  PetscCall(TaoDestroy(&tao));
   PetscFunctionReturn(0);
 }
 

@@ -479,6 +479,7 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
       PetscCall(VecAXPY(rhs_, 1.0, rE_));
     }
     for (size_t i = 0; i < pieces_.size(); ++i) {
+      if (theta[i] == 0.0) continue; // (most stiffness patches, most of the time)
       PetscCall(MatAXPY(M_, MiScale(i) * theta[i], Mi_[i], SAME_NONZERO_PATTERN));
       PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
     }

@@ -33,8 +33,8 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   io::AtomicFile file(path, comm); // one name on every rank (the writer is collective)
   {
-    PetscViewer v;
-    PetscCall(PetscViewerHDF5Open(comm, file.tmp().c_str(), FILE_MODE_WRITE, &v));
+    ViewerHandle v; // closed on every path (an error mid-way leaves no open file behind)
+    PetscCall(PetscViewerHDF5Open(comm, file.tmp().c_str(), FILE_MODE_WRITE, v.out()));
     for (const auto &nv : vecs) {
       VecHandle p;
       PetscCall(PlainLike(nv.second, nv.first, p.out()));
@@ -48,7 +48,8 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "step", PETSC_INT, &h.step));
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "time", PETSC_REAL, &h.time));
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "ranks", PETSC_INT, &ranks));
-    PetscCall(PetscViewerDestroy(&v));
+    PetscViewer raw = v.release(); // closed (and its error seen) before the rename
+    PetscCall(PetscViewerDestroy(&raw));
   }
   PetscCall(file.Commit(comm));
   PetscFunctionReturn(0);
@@ -61,8 +62,8 @@ PetscErrorCode ReadCheckpoint(MPI_Comm comm, const std::string &path, Checkpoint
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_size(comm, &size));
   PetscCheck(stat(path.c_str(), &st) == 0, comm, PETSC_ERR_FILE_OPEN, "no checkpoint to restart from: %s", path.c_str());
-  PetscViewer v;
-  PetscCall(PetscViewerHDF5Open(comm, path.c_str(), FILE_MODE_READ, &v));
+  ViewerHandle v;
+  PetscCall(PetscViewerHDF5Open(comm, path.c_str(), FILE_MODE_READ, v.out()));
   PetscInt ranks = -1;
   PetscCall(PetscViewerHDF5ReadAttribute(v, "/", "step", PETSC_INT, NULL, &h->step));
   PetscCall(PetscViewerHDF5ReadAttribute(v, "/", "time", PETSC_REAL, NULL, &h->time));
@@ -78,7 +79,6 @@ PetscErrorCode ReadCheckpoint(MPI_Comm comm, const std::string &path, Checkpoint
     PetscCall(VecLoad(p, v));
     PetscCall(VecCopy(p, nv.second));
   }
-  PetscCall(PetscViewerDestroy(&v));
   PetscFunctionReturn(0);
 }
 
