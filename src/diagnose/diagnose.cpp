@@ -446,7 +446,7 @@ std::vector<std::string> AddedSoFar(const DiagnoseReport &rep)
 {
   std::vector<std::string> a;
   for (const RoundResult &rd : rep.rounds)
-    if (!rd.added.empty()) a.push_back(rd.added);
+    if (!rd.added.empty()) a.push_back(rd.added + (rd.addedWhere.empty() ? "" : " (" + rd.addedWhere + ")"));
   return a;
 }
 
@@ -586,6 +586,9 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
     rd.added                 = w.name;
     rd.decision              = "add " + w.name + (w.located ? " (" + w.loc.Describe() + ")" : "") + (rd.confounded.empty() ? std::string() : " (confounded with " + Join(rd.confounded) + ": the data explain the gap about as well with either)");
     if (w.located) { // its best run becomes one combined parameter; the patches stay candidates (another plaque)
+      char where[160];
+      std::snprintf(where, sizeof(where), "%s, %.4g < x < %.4g", w.loc.side == "all sides" ? "all sides of the wall" : ("the " + w.loc.side + " wall").c_str(), w.loc.x0, w.loc.x1);
+      rd.addedWhere = where;
       PetscCall(AddCombined(fc, fs, win, w.loc.parameter, w.loc.direction, (PetscReal)w.score.gamma[0], ps, fitted, theta));
       m = (int)ps.names.size();
     } else {

@@ -80,6 +80,7 @@ Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
   r["candidates"] = cands;
   r["confounded"] = rd.confounded;
   r["added"]      = rd.added.empty() ? Json(nullptr) : Json(rd.added);
+  r["added_where"] = rd.addedWhere.empty() ? Json(nullptr) : Json(rd.addedWhere);
   r["decision"]   = rd.decision;
   return r;
 }

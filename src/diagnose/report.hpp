@@ -78,6 +78,7 @@ struct RoundResult {
   std::vector<CandidateResult> candidates;
   std::vector<std::string>     confounded;
   std::string                  added, decision;
+  std::string                  addedWhere; // a located effect's place ("the top wall, 2 < x < 3.5")
 };
 
 struct DiagnoseReport {
