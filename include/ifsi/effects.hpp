@@ -41,7 +41,8 @@ struct EffectInfo {
   PetscReal   lower, upper; // bounds of each parameter (physical units)
   PetscReal   scale;        // a typical size: the optimiser's unit and the report's
   bool        nullAtBound;  // γ = 0 is the lower bound (k_s, c_s, E_v ≥ 0): one-sided score test
-  bool        located = false; // its parameters are patches of the wall (Effect::patches)
+  bool        located = false;    // its parameters are patches of the wall (Effect::patches)
+  bool        relativeToE = false; // a change of E (δE): bounded relative to E0 so that E + δE stays positive
 };
 
 // The patches of a located effect: parameter i acts on side side[i] for x0[i] < x_axis < x1[i].
@@ -50,6 +51,11 @@ struct PatchLayout {
   std::vector<std::string> sides; // names ("top", "bottom"; "sector1", ...)
   std::vector<int>         side;  // per parameter
   std::vector<double>      x0, x1;
+  static constexpr const char *allSides = "all sides"; // the lane of every side at once (diagnose's scan)
+  // "the top wall", "all sides of the wall"
+  static std::string Where(const std::string &lane) { return lane == allSides ? "all sides of the wall" : lane == "wall" ? "the wall" : "the " + lane + " wall"; }
+  // a parameter's name: `prefix`_<lane>[x0,x1] (lane "all sides": "all")
+  static std::string Name(const std::string &prefix, const std::string &lane, double x0, double x1);
 };
 
 struct Effect {

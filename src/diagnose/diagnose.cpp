@@ -102,7 +102,7 @@ ParameterSpace MakeSpace(const FsiStepper &fs, const DiagnoseOptions &o)
   for (size_t e = 0; e < fs.effects.size(); ++e) {
     const EffectInfo &in = fs.effects[e].info;
     for (const std::string &n : fs.effects[e].names) {
-      const bool relToE = in.name == "stiffness_segments" || in.located; // E + δE_j stays positive
+      const bool relToE = in.relativeToE; // E + δE_j stays positive
       ps.names.push_back(n), ps.scale.push_back(in.scale), ps.nullAtBound.push_back(in.nullAtBound), ps.group.push_back((int)e);
       ps.lo.push_back(relToE ? -0.9 * o.E0 : in.lower), ps.hi.push_back(relToE ? 10 * o.E0 : in.upper);
     }
@@ -239,10 +239,10 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       PetscCall(fine.Evaluate(theta, instants.rbegin()->first, ev));
       PetscFunctionReturn(0);
     }();
-    if (!ierr) { // (the fitted values live on rank 0: the size check is made collective)
-      int bad = ev.fit.size() != coarse.fit.size() || ev.fitTimes != coarse.fitTimes, anyBad = 0;
-      ierr    = MPI_Allreduce(&bad, &anyBad, 1, MPI_INT, MPI_MAX, comm) ? PETSC_ERR_MPI : 0;
-      if (!ierr && anyBad) ierr = PetscError(comm, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_PLIB, PETSC_ERROR_INITIAL, "refined model: %d fitted values at %d instants, expected %d at %d", (int)ev.fit.size(), (int)ev.fitTimes.size(), (int)coarse.fit.size(), (int)coarse.fitTimes.size());
+    { // every rank reaches this (an error on one rank, or fitted values that live on rank 0 only, must not leave the others waiting)
+      int bad = ierr != 0 || ev.fit.size() != coarse.fit.size() || ev.fitTimes != coarse.fitTimes, anyBad = 0;
+      if (MPI_Allreduce(&bad, &anyBad, 1, MPI_INT, MPI_MAX, comm)) ierr = ierr ? ierr : PETSC_ERR_MPI;
+      if (!ierr && anyBad) ierr = PetscError(comm, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_PLIB, PETSC_ERROR_INITIAL, "refined model: %d fitted values at %d instants, expected %d at %d (or it failed on another rank)", (int)ev.fit.size(), (int)ev.fitTimes.size(), (int)coarse.fit.size(), (int)coarse.fitTimes.size());
       for (size_t i = 0; !ierr && i < defect.size(); ++i) defect[i] = ev.fit[i] - coarse.fit[i];
     }
   }
@@ -268,7 +268,7 @@ Measurements CorrectedData(const Measurements &meas, const WindowEval &ev, const
 // identifiable run is the candidate, its p Bonferroni-corrected over the runs scanned, and the runs
 // within the χ²₂ quantile of its T (a likelihood-ratio set for the run's two ends) say how well
 // the data place it.
-CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const Projected &pr, const DiagnoseOptions &o)
+CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const Projected &pr, double chi2, const DiagnoseOptions &o)
 {
   const PatchLayout &lay = eff.patches;
   CandidateResult    c;
@@ -294,20 +294,19 @@ CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const 
     return c;
   }
   const RunScore &best = *std::max_element(runs.begin(), runs.end(), [](const RunScore &a, const RunScore &b) { return a.score.T < b.score.T; });
-  auto laneName = [&](int l) { return l < (int)S ? lay.sides[l] : std::string("all sides"); };
+  auto laneName = [&](int l) { return l < (int)S ? lay.sides[l] : std::string(PatchLayout::allSides); };
   auto lo = [&](const RunScore &r) { return xs[r.first]; };
   auto hi = [&](const RunScore &r) { return xs[r.last] + (lay.x1[0] - lay.x0[0]); }; // equal bins
   c.score   = best.score;
   c.score.p = std::min(1.0, best.score.p * (double)runs.size());
   c.loc.side = laneName(best.lane), c.loc.x0 = lo(best), c.loc.x1 = hi(best);
-  char name[128];
-  std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", c.loc.side == "all sides" ? "all" : c.loc.side.c_str(), c.loc.x0, c.loc.x1);
-  c.loc.parameter = name;
-  c.names         = {name};
+  c.loc.parameter = PatchLayout::Name("dE", c.loc.side, c.loc.x0, c.loc.x1);
+  c.names         = {c.loc.parameter};
   for (int b = best.first; b <= best.last; ++b)
     for (int j : lanes[best.lane][b]) c.idx.push_back(C[j]), c.loc.direction.push_back({C[j], 1.0});
-  // the plausible runs: T ≥ T_best − q, q the χ²₂ quantile −2 ln(1 − level)
-  const double q = -2.0 * std::log(1.0 - o.locationLevel);
+  // the plausible runs: T ≥ T_best − q·max(1, χ²/dof), q the χ²₂ quantile −2 ln(1 − level); above
+  // the noise level the statistics are inflated by the misfit, so their differences are scaled back
+  const double q = -2.0 * std::log(1.0 - o.locationLevel) * std::max(1.0, chi2);
   c.loc.startLo = c.loc.endLo = INFINITY, c.loc.startHi = c.loc.endHi = -INFINITY;
   for (const RunScore &r : runs) {
     if (r.score.T < best.score.T - q) continue;
@@ -333,6 +332,7 @@ PetscErrorCode ScoreCandidates(WindowProblem &prob, PetscInt nEnd, const Paramet
   prob.SetActive(std::vector<bool>(m, true));
   PetscCall(prob.Evaluate(theta, nEnd, ev));
   const double excess = ev.J - 0.5 * (double)(ev.nObs - (PetscInt)A.size()); // E[J] = (n − m)/2 at the noise level
+  const double chi2   = 2 * ev.J / std::max<PetscInt>(1, ev.nObs - (PetscInt)A.size());
   std::vector<double> H(ev.H.begin(), ev.H.end()), g(ev.g.begin(), ev.g.end());
   int                 nCand = 0;
   for (size_t e = 0; e < fs.effects.size(); ++e) nCand += !inModel[e];
@@ -341,7 +341,7 @@ PetscErrorCode ScoreCandidates(WindowProblem &prob, PetscInt nEnd, const Paramet
     if (inModel[e]) continue;
     const std::vector<int> C = IndicesOf(ps, (int)e);
     CandidateResult        c;
-    if (fs.effects[e].info.located) c = ScanLocated(fs.effects[e], C, ProjectOut(H, g, m, A, C), o);
+    if (fs.effects[e].info.located) c = ScanLocated(fs.effects[e], C, ProjectOut(H, g, m, A, C), chi2, o);
     else {
       c.idx   = C;
       c.names = fs.effects[e].names;
@@ -530,9 +530,7 @@ PetscErrorCode AddTaylorRuns(FsiCase &fc, FsiStepper &fs, Window &win, Parameter
     double                 x0 = INFINITY, x1 = -INFINITY;
     for (size_t j = 0; j < C.size(); ++j)
       if (lay.side[j] == 0) dir.push_back({C[j], 1.0}), x0 = std::min(x0, lay.x0[j]), x1 = std::max(x1, lay.x1[j]);
-    char name[128];
-    std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", lay.sides[0].c_str(), x0, x1);
-    if (!dir.empty()) PetscCall(AddCombined(fc, fs, win, name, dir, 0.0, ps, fitted, theta));
+    if (!dir.empty()) PetscCall(AddCombined(fc, fs, win, PatchLayout::Name("dE", lay.sides[0], x0, x1), dir, 0.0, ps, fitted, theta));
   }
   PetscFunctionReturn(0);
 }
@@ -586,9 +584,7 @@ PetscErrorCode RunDiagnoseRounds(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, Win
     rd.added                 = w.name;
     rd.decision              = "add " + w.name + (w.located ? " (" + w.loc.Describe() + ")" : "") + (rd.confounded.empty() ? std::string() : " (confounded with " + Join(rd.confounded) + ": the data explain the gap about as well with either)");
     if (w.located) { // its best run becomes one combined parameter; the patches stay candidates (another plaque)
-      char where[160];
-      std::snprintf(where, sizeof(where), "%s, %.4g < x < %.4g", w.loc.side == "all sides" ? "all sides of the wall" : ("the " + w.loc.side + " wall").c_str(), w.loc.x0, w.loc.x1);
-      rd.addedWhere = where;
+      rd.addedWhere = w.loc.Where();
       PetscCall(AddCombined(fc, fs, win, w.loc.parameter, w.loc.direction, (PetscReal)w.score.gamma[0], ps, fitted, theta));
       m = (int)ps.names.size();
     } else {

@@ -22,11 +22,17 @@ Json Nums(const std::vector<double> &v) { return io::NumberList(v); }
 
 } // namespace
 
+std::string Location::Where() const
+{
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), ", %.4g < x < %.4g", x0, x1);
+  return PatchLayout::Where(side) + buf;
+}
+
 std::string Location::Describe() const
 {
   char buf[512];
-  const std::string where = side == "all sides" ? "all sides of the wall" : "the " + side + " wall";
-  std::snprintf(buf, sizeof(buf), "E + dE on %s, %.4g < x < %.4g; %.0f %% set of %d of %d runs: start %.4g..%.4g, end %.4g..%.4g, sides %s", where.c_str(), x0, x1, 100 * level, inSet, runs, startLo, startHi, endLo, endHi, Join(sides).c_str());
+  std::snprintf(buf, sizeof(buf), "E + dE on %s; %.0f %% set of %d of %d runs: start %.4g..%.4g, end %.4g..%.4g, sides %s", Where().c_str(), 100 * level, inSet, runs, startLo, startHi, endLo, endHi, Join(sides).c_str());
   return buf;
 }
 

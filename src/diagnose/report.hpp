@@ -35,7 +35,8 @@ struct Location {
   int                      runs = 0, inSet = 0; // identifiable runs scanned, runs in the set
   double                   level = 0.95;
   lsq::Direction           direction;       // the run as a combined parameter (pieces, 1 each)
-  std::string              Describe() const;
+  std::string              Where() const;    // "the top wall, 2 < x < 3.5"
+  std::string              Describe() const; // with the set
 };
 
 struct CandidateResult {

@@ -125,10 +125,8 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     si.stop.Reset();
     PetscCall(TaoSolve(tao));
-    TaoConvergedReason reason;
-    PetscInt           its;
-    PetscReal          J, gnorm, cnorm, xdiff;
-    PetscCall(TaoGetSolutionStatus(tao, &its, &J, &gnorm, &cnorm, &xdiff, &reason));
+    PetscInt its;
+    PetscCall(TaoGetSolutionStatus(tao, &its, NULL, NULL, NULL, NULL, NULL));
     std::vector<PetscReal> xs, sol;
     PetscCall(GatherParameters(x, m, xs));
     for (PetscInt i = 0; i < m; ++i) sol.push_back(eo.Theta(xs[i]));

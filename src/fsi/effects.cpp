@@ -185,7 +185,8 @@ PetscErrorCode StiffnessSegmentsValues(MPI_Comm comm, const Effect &e, std::vect
 
 PetscErrorCode StiffnessSegments(EffectModule *m)
 {
-  m->info       = {"stiffness_segments", "dE", "dyn/cm^2", "axial stiffness heterogeneity: E + dE_j on segment j", -1e9, 1e9, 1e5, false};
+  m->info             = {"stiffness_segments", "dE", "dyn/cm^2", "axial stiffness heterogeneity: E + dE_j on segment j", -1e9, 1e9, 1e5, false};
+  m->info.relativeToE = true;
   m->pieces     = StiffnessSegmentsPieces;
   m->readValues = StiffnessSegmentsValues;
   return 0;
@@ -238,9 +239,7 @@ PetscErrorCode StiffnessPatchesPieces(Discretization &disc, Effect *e)
   for (PetscInt s = 0; s < g.S; ++s)
     for (PetscInt b = 0; b < g.K; ++b) {
       e->pieces.push_back(StiffnessPiece([g, s, b](Discretization &d) { return SetStiffnessMap(d, [g, s, b](PetscInt, const PetscReal *x) { return g.Side(x) == s && g.Bin(x) == b ? 1.0 : 0.0; }); }));
-      char name[96];
-      std::snprintf(name, sizeof(name), "dE_%s[%.4g,%.4g]", lay.sides[s].c_str(), (double)(g.lo[g.axis] + b * w), (double)(g.lo[g.axis] + (b + 1) * w));
-      e->names.push_back(name);
+      e->names.push_back(PatchLayout::Name("dE_patch", lay.sides[s], g.lo[g.axis] + b * w, g.lo[g.axis] + (b + 1) * w));
       lay.side.push_back((int)s), lay.x0.push_back(g.lo[g.axis] + b * w), lay.x1.push_back(g.lo[g.axis] + (b + 1) * w);
     }
   PetscFunctionReturn(0);
@@ -258,8 +257,9 @@ PetscErrorCode StiffnessPatchesValues(MPI_Comm comm, const Effect &e, std::vecto
 
 PetscErrorCode StiffnessPatches(EffectModule *m)
 {
-  m->info         = {"stiffness_patches", "dE", "dyn/cm^2", "located stiffness heterogeneity: E + dE on a run of wall patches (a plaque)", -1e9, 1e9, 1e5, false};
-  m->info.located = true;
+  m->info             = {"stiffness_patches", "dE", "dyn/cm^2", "located stiffness heterogeneity: E + dE on a run of wall patches (a plaque)", -1e9, 1e9, 1e5, false};
+  m->info.located     = true;
+  m->info.relativeToE = true;
   m->pieces       = StiffnessPatchesPieces;
   m->readValues   = StiffnessPatchesValues;
   return 0;
@@ -309,6 +309,13 @@ PetscErrorCode FindModule(MPI_Comm comm, const std::string &name, const char *wh
 }
 
 } // namespace
+
+std::string PatchLayout::Name(const std::string &prefix, const std::string &lane, double x0, double x1)
+{
+  char name[160];
+  std::snprintf(name, sizeof(name), "%s_%s[%.4g,%.4g]", prefix.c_str(), lane == allSides ? "all" : lane.c_str(), x0, x1);
+  return name;
+}
 
 PetscErrorCode EffectRegister(const std::string &name, EffectCreator create)
 {
