@@ -173,14 +173,20 @@ PetscErrorCode StiffnessSegmentsPieces(Discretization &disc, Effect *e)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StiffnessSegmentsValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
+// the forward values of a multi-parameter effect: `option` with exactly one value per parameter
+PetscErrorCode ReadValueList(MPI_Comm comm, const Effect &e, const char *option, const char *what, std::vector<PetscReal> *values)
 {
   PetscBool set = PETSC_FALSE;
   PetscInt  n   = (PetscInt)values->size();
   PetscFunctionBeginUser;
-  PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-stiffness_segments_values", values->data(), &n, &set));
-  PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect %s: -stiffness_segments_values needs %d values (dE of segments 2..K)", e.info.name.c_str(), (int)values->size());
+  PetscCall(PetscOptionsGetRealArray(NULL, NULL, option, values->data(), &n, &set));
+  PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect %s: %s needs %d values (%s)", e.info.name.c_str(), option, (int)values->size(), what);
   PetscFunctionReturn(0);
+}
+
+PetscErrorCode StiffnessSegmentsValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
+{
+  return ReadValueList(comm, e, "-stiffness_segments_values", "dE of segments 2..K", values);
 }
 
 PetscErrorCode StiffnessSegments(EffectModule *m)
@@ -247,12 +253,7 @@ PetscErrorCode StiffnessPatchesPieces(Discretization &disc, Effect *e)
 
 PetscErrorCode StiffnessPatchesValues(MPI_Comm comm, const Effect &e, std::vector<PetscReal> *values)
 {
-  PetscBool set = PETSC_FALSE;
-  PetscInt  n   = (PetscInt)values->size();
-  PetscFunctionBeginUser;
-  PetscCall(PetscOptionsGetRealArray(NULL, NULL, "-stiffness_patches_values", values->data(), &n, &set));
-  PetscCheck(set && n == (PetscInt)values->size(), comm, PETSC_ERR_USER_INPUT, "effect %s: -stiffness_patches_values needs %d values (dE per patch, side by side, bins along the axis)", e.info.name.c_str(), (int)values->size());
-  PetscFunctionReturn(0);
+  return ReadValueList(comm, e, "-stiffness_patches_values", "dE per patch, side by side, bins along the axis", values);
 }
 
 PetscErrorCode StiffnessPatches(EffectModule *m)
