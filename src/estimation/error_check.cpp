@@ -39,6 +39,8 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
   PetscCall(ov.Set("-E0", Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, E)))));
   PetscCall(ov.Set("-error_check", "0"));
   PetscCall(ov.Set("-taylor_test", "0"));
+  // a resumed run resumes its refits too, where they left something (else they start afresh)
+  PetscCall(ov.Set("-restart", o.eo.restart && (FileExists(comm, dir + "/estimate.partial.json") || FileExists(comm, dir + "/estimate.json")) ? "1" : "0"));
   const PetscErrorCode ierr = RunEstimateCase(comm, f.r);
   PetscCall(ov.Restore());
   PetscCall(ierr);

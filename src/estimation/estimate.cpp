@@ -14,6 +14,16 @@
 
 namespace ifsi {
 
+bool FileExists(MPI_Comm comm, const std::string &path)
+{
+  PetscMPIInt rank;
+  int         ok = 0;
+  MPI_Comm_rank(comm, &rank);
+  if (!rank) ok = access(path.c_str(), R_OK) == 0;
+  MPI_Bcast(&ok, 1, MPI_INT, 0, comm);
+  return ok != 0;
+}
+
 namespace {
 
 // The fit in the mode the options and the instants ask for: records, fit and history into out.
@@ -35,15 +45,26 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &out.refine, &set));
     if (!set) out.refine = 0;
   }
+  // -restart: the estimates of the interrupted run, replayed by the mode's loop; -checkpoint_every:
+  // the records so far rewritten every k estimates
+  const std::string partial = eo.dir + "/estimate.partial.json";
+  Resume            rs;
+  rs.every = eo.checkpointEvery;
+  rs.save  = [&]() { return WriteSummary(comm, partial, out); };
+  if (eo.restart) { // (a run killed after its fit, in the -error_check refits, has only estimate.json: all replayed)
+    const std::string from = FileExists(comm, partial) || !FileExists(comm, eo.dir + "/estimate.json") ? partial : eo.dir + "/estimate.json";
+    PetscCall(ReadPartialSummary(comm, from, out));
+    rs.done = out.results.size();
+    PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
+  }
   PetscErrorCode ierr;
   if (eo.mode == "window" || !oneStepInstants) {
     VecHandle obsTemplate;
     PetscCall(obs.CreateObservationVec(obsTemplate.out()));
-    if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, out.results, out.fit, out.fitTimes, out.history);
-    else ierr = RunPerInstantStepped(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, out.results, out.fit, out.fitTimes, out.history);
-  } else ierr = RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, out.results, out.fit, out.fitTimes, out.history);
+    if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
+    else ierr = RunPerInstantStepped(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
+  } else ierr = RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
   if (ierr && !out.results.empty()) { // what was fitted before the failure stays on disk
-    const std::string partial = eo.dir + "/estimate.partial.json";
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
     const PetscErrorCode werr = WriteSummary(comm, partial, out);
     PetscCall(PetscPopErrorHandler());

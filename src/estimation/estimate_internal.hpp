@@ -49,6 +49,8 @@ struct EstimateOptions {
   PetscReal   morozovTau = 0;               // > 0: per-instant weights scaled so that 2J = τ·n_obs (Morozov)
   PetscBool   errorCheck  = PETSC_FALSE;    // refit at Δt/2 (and h/2) and report the change of E
   PetscBool   errorCheckH = PETSC_TRUE;     // ... including h/2 (-dm_refine + 1)
+  PetscBool   restart = PETSC_FALSE;        // resume from <dir>/estimate.partial.json (Resume)
+  PetscInt    checkpointEvery = 10;         // write it every k estimates (0: only on a failure)
   Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes}; }
 
   PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }
@@ -115,27 +117,45 @@ struct EstimateRecord {
   std::string            stop;             // why the fit stopped
 };
 
+// Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records
+// so far go to <output_dir>/estimate.partial.json (atomically; as on a failure). A resumed run
+// reads them back and replays their θ through the state — one state solve per step (with the
+// window's sensitivities in the stepped and window paths), no fitting — to where the run
+// stopped, then fits on. The replayed state is the interrupted run's up to the direct solver's
+// round-off (a fresh factorisation), so the resumed estimates agree to that level.
+struct Resume {
+  size_t                          done = 0; // estimates restored: replayed, not refitted
+  PetscInt                        every = 0;
+  std::function<PetscErrorCode()> save; // writes the partial summary
+  // after an estimate has been recorded (count: the records now)
+  PetscErrorCode Recorded(size_t count) const { return every > 0 && count % (size_t)every == 0 && save ? save() : 0; }
+};
+// whether rank 0 can read the file (the answer on every rank: a collective decision)
+bool FileExists(MPI_Comm comm, const std::string &path);
+// a restored record belongs to the instant (or window ending) at t: else the data or -dt differ
+PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t);
+
 // Window mode: march the measurement instants in windows of eo.windowInstants; in each, fit
 // one θ by projected Gauss–Newton. Fills the records (one per window), the model's B η at
 // every instant (fit, fitTimes) and θ per iteration of the first window.
-PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records, std::vector<double> &fit,
-                             std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs, std::vector<EstimateRecord> &records,
+                             std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
 
 // Per-instant mode when some instant lies more than one step after the previous one (or the
 // first instant after step 1): every step since the previous instant belongs to the instant's
 // problem J_k(θ) and uses its θ, so the gradient runs through several steps — the forward
 // sensitivities of the window problem holding that one instant — and TAO fits it as in the
 // one-step case. Same outputs as RunWindowMode, one record per instant.
-PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records,
-                                    std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs,
+                                    std::vector<EstimateRecord> &records, std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
 
 // The options of `ifsi estimate` from the database, checked (src/estimation/estimate_options.cpp).
 PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo);
 
 // Per-instant mode with one step per instant (src/estimation/per_instant.cpp): TAO at each
 // instant on its own step (one-step adjoint), warm start; same outputs as RunWindowMode.
-PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, std::vector<EstimateRecord> &results, std::vector<double> &fit,
-                                 std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
+PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, const Resume &rs,
+                                 std::vector<EstimateRecord> &results, std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history);
 
 // Morozov's discrepancy principle (src/estimation/morozov.cpp): the largest weight s of the
 // regularisation whose fit still explains the data to the noise level, 2J(s) <= target (2J grows
@@ -170,6 +190,9 @@ struct EstimateOutcome {
 // estimate.json / estimate.h5 (src/estimation/summary.cpp)
 io::Json       SummaryJson(const EstimateOutcome &o);
 PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o);
+// the records and first history of a summary written by WriteSummary (a partial one, for
+// -restart) into o, on every rank; errors if it is not this run's (mode, parameters, data, E0)
+PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o);
 PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res);
 
 // One estimation from the options database (src/estimation/estimate.cpp): fit, then fit.h5,

@@ -63,6 +63,8 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
       PetscCheck(!has, comm, PETSC_ERR_USER_INPUT, "%s applies to -estimate_mode window only", w);
     }
   PetscCheck(eo.windowInstants >= 0 && eo.gnMaxIt >= 1 && eo.gnXtol > 0, comm, PETSC_ERR_USER_INPUT, "-window_instants must be >= 0, -window_max_it >= 1 and -window_xtol > 0");
+  PetscCheck(eo.checkpointEvery >= 0, comm, PETSC_ERR_USER_INPUT, "-checkpoint_every must be >= 0");
+  PetscCheck(!eo.restart || eo.gradientCheck == 0, comm, PETSC_ERR_USER_INPUT, "-restart resumes an estimation: -gradient_check makes none");
   PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", eo.variable.c_str());
   PetscFunctionReturn(0);
 }
@@ -113,6 +115,8 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
   PetscCall(PetscOptionsBool("-error_check", "refit with dt/2 (and h/2, see -error_check_h) from the estimate and report the change of E beside the noise std: the discretisation error bar", "", eo.errorCheck, &eo.errorCheck, NULL));
   PetscCall(PetscOptionsBool("-error_check_h", "with -error_check: also refit on the mesh refined once (-dm_refine + 1; 4x the unknowns in 2D, 8x in 3D) and, when the mesh is itself refined (-dm_refine >= 1), on the coarser level: an observed order in h and a Richardson estimate", "", eo.errorCheckH, &eo.errorCheckH, NULL));
+  PetscCall(PetscOptionsBool("-restart", "resume an interrupted estimation from <output_dir>/estimate.partial.json (its estimates are replayed, not refitted)", "", eo.restart, &eo.restart, NULL));
+  PetscCall(PetscOptionsInt("-checkpoint_every", "write <output_dir>/estimate.partial.json every k estimates, for -restart (0: only on a failure)", "", eo.checkpointEvery, &eo.checkpointEvery, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
   PetscOptionsEnd();
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");

@@ -394,8 +394,8 @@ struct PerInstantRun {
 
 } // namespace
 
-PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, std::vector<EstimateRecord> &results, std::vector<double> &fit,
-                                 std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
+PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, const EstimateOptions &eo, const Resume &rs,
+                                 std::vector<EstimateRecord> &results, std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
   const Physics &ph = fc.ph;
   const PetscInt N  = instantOfStep.rbegin()->first;
@@ -404,6 +404,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   PetscCall(run.Setup(fs, ph));
   std::vector<PetscReal> theta(fs.par.size(), eo.E0);
   Progress               progress(N);
+  PetscInt               nFit0 = 0; // the step where fitting starts (after a replay)
   for (PetscInt n = 0; n < N; ++n) {
     PetscCall(fs.st.LoadAux(fc.disc, n));
     PetscCall(fs.sys.Assemble((n + 1) * ph.dt));
@@ -411,16 +412,28 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
     PetscCheck(it != instantOfStep.end(), run.comm, PETSC_ERR_PLIB, "step %d has no instant: the stepped per-instant mode handles such data", (int)(n + 1));
     const PetscReal t = meas.times[it->second.k];
     PetscCall(run.LoadInstant(it->second, n));
-    if (eo.taylor && results.empty()) PetscCall(run.TaylorTest(theta));
+    if ((size_t)n < rs.done) { // an estimate of the interrupted run: its θ through the step
+      PetscReal J;
+      PetscCall(CheckReplayed(run.comm, results[n], t));
+      theta = results[n].theta;
+      PetscCall(run.prob.Misfit(theta, &J));
+      if (n == 0) PetscCall(CheckUnusedOptions(run.comm));
+      PetscCall(run.Advance(fs.st.w, n, t, fit, fitTimes));
+      PetscCall(fs.st.Commit(fc.disc, fs.sys, fs.ale, ph, n));
+      progress.Reset(N - n - 1), nFit0 = n + 1; // the time left from the fitted steps only
+      continue;
+    }
+    if (eo.taylor && n == 0) PetscCall(run.TaylorTest(theta));
     if (eo.gradientCheck > 0) {
       PetscCall(run.GradientCheck(theta, fs.par.names));
       PetscFunctionReturn(0); // a diagnostic: no estimate
     }
-    run.hist.active = results.empty();
+    run.hist.active = n == 0;
     run.prob.stateSolves = run.prob.adjointSolves = 0; // the fit's own (not the Taylor test's)
     PetscReal scale;
     PetscCall(run.FitInstant(t, theta, &scale));
-    PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1), results));
+    PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1 - nFit0), results));
+    PetscCall(rs.Recorded(results.size()));
     if (n == 0) {
       PetscCall(CheckUnusedOptions(run.comm));
       PetscCall(MakeOutputDirectory(run.comm, eo.dir));
@@ -428,7 +441,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
     PetscCall(run.Advance(fs.st.w, n, t, fit, fitTimes));
     PetscCall(fs.st.Commit(fc.disc, fs.sys, fs.ale, ph, n));
   }
-  history = run.hist.theta;
+  if (rs.done == 0) history = run.hist.theta; // (else the interrupted run's, restored)
   PetscFunctionReturn(0);
 }
 

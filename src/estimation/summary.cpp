@@ -8,6 +8,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <iterator>
+#include <stdexcept>
 
 namespace ifsi {
 
@@ -67,6 +70,70 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   if (!rank) PetscCall(io::WriteTextFile(path, SummaryJson(o).dump(2) + "\n"));
+  PetscFunctionReturn(0);
+}
+
+namespace {
+PetscReal Real(const io::Json &v) { return v.is_null() ? NAN : v.get<double>(); } // null: not available
+std::vector<PetscReal> Reals(const io::Json &a)
+{
+  std::vector<PetscReal> v;
+  for (const auto &x : a) v.push_back(Real(x));
+  return v;
+}
+} // namespace
+
+PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o)
+{
+  const EstimateOptions &eo     = o.eo;
+  const bool             window = eo.mode == "window";
+  std::string            text;
+  PetscMPIInt            rank;
+  long long              len = -1;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) {
+    std::ifstream f(path, std::ios::binary);
+    if (f) text.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()), len = (long long)text.size();
+  }
+  PetscCallMPI(MPI_Bcast(&len, 1, MPI_LONG_LONG, 0, comm));
+  PetscCheck(len >= 0, comm, PETSC_ERR_FILE_OPEN, "-restart: cannot read %s (no interrupted estimation in this -output_dir)", path.c_str());
+  text.resize((size_t)len);
+  PetscCallMPI(MPI_Bcast(text.data(), (int)len, MPI_CHAR, 0, comm));
+  const io::Json j = io::Json::parse(text, nullptr, false);
+  PetscCheck(!j.is_discarded() && j.is_object(), comm, PETSC_ERR_FILE_UNEXPECTED, "-restart: %s is not an estimate summary", path.c_str());
+  const std::string over = window ? "windows" : "instants";
+  auto              same = [&](const char *key, const io::Json &v) { return j.contains(key) && j[key] == v; };
+  PetscCheck(same("mode", eo.mode) && same("data", eo.data) && same("parameters", o.names) && same("E0", eo.E0) && j.contains(over), comm, PETSC_ERR_USER_INPUT,
+             "-restart: %s was written by another estimation (its mode, data file, parameters or E0 differ)", path.c_str());
+  o.results.clear(), o.history.clear();
+  std::string bad; // a malformed record (nlohmann throws on a missing key or a wrong type)
+  try {
+    for (const auto &e : j.at(over)) {
+      EstimateRecord r{};
+      r.t = Real(e.at("t")), r.tFirst = window ? Real(e.at("t_first")) : r.t;
+      r.J = Real(e.at("J")), r.gnorm = Real(e.at("gradient_norm"));
+      r.theta = Reals(e.at("theta")), r.std = Reals(e.at("theta_std"));
+      r.its = e.at("iterations"), r.stateSolves = e.at("state_solves"), r.adjointSolves = e.at("adjoint_solves"), r.sensitivitySolves = e.at("sensitivity_solves");
+      r.nInstants = window ? e.at("n_instants").get<PetscInt>() : 1;
+      r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
+      if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
+      o.results.push_back(r);
+    }
+    const std::string hkey = std::string("first_") + (window ? "window" : "instant") + "_history";
+    if (j.contains(hkey))
+      for (const auto &h : j.at(hkey)) o.history.push_back(h.is_array() ? Reals(h) : std::vector<PetscReal>{Real(h)});
+  } catch (const std::exception &ex) {
+    bad = ex.what();
+  }
+  PetscCheck(bad.empty(), comm, PETSC_ERR_FILE_UNEXPECTED, "-restart: %s: %s", path.c_str(), bad.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(std::abs(r.t - t) <= 1e-12 * PetscMax(1.0, std::abs(t)), comm, PETSC_ERR_USER_INPUT, "-restart: an interrupted estimate is at t = %.10g, this run's instant at %.10g (other data, sampling or -dt)", (double)r.t, (double)t);
   PetscFunctionReturn(0);
 }
 

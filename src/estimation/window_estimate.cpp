@@ -70,8 +70,8 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
 
 } // namespace
 
-PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records,
-                                    std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
+PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs,
+                                    std::vector<EstimateRecord> &records, std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
   MPI_Comm       comm = PetscObjectComm((PetscObject)Bw);
   const PetscInt m    = fs.sys.numParameters();
@@ -96,18 +96,33 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
   std::vector<PetscReal> theta(m, eo.E0);
   PetscInt               n0 = 0;
-  Progress               progress(instants.empty() ? 0 : instants.rbegin()->first); // in steps
+  const PetscInt         total = instants.empty() ? 0 : instants.rbegin()->first;
+  Progress               progress(total); // in steps
+  PetscInt               nFit0 = 0;       // the step where fitting starts (after a replay)
+  size_t index = 0; // of the instant
   for (const auto &kv : instants) {
     const PetscInt  n1 = kv.first, k = kv.second.k;
-    const bool      first = records.empty();
+    const bool      first = index == 0, replay = index < rs.done;
     PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
-    si.nEnd = n1, si.history = first ? &history : nullptr;
+    si.nEnd = n1, si.history = first && !replay ? &history : nullptr;
+    if (replay) { // an estimate of the interrupted run: its θ through the instant's steps
+      PetscCall(CheckReplayed(comm, records[index], meas.times[k]));
+      theta = records[index].theta;
+    }
     if (first) {
       PetscCall(prob.Evaluate(theta, n1, si.ev)); // every option is queried by now
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0));
+    }
+    if (replay) {
+      if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev));
+      fit.insert(fit.end(), si.ev.fit.begin(), si.ev.fit.end());
+      fitTimes.insert(fitTimes.end(), si.ev.fitTimes.begin(), si.ev.fitTimes.end());
+      n0 = n1, ++index;
+      progress.Reset(total - n1), nFit0 = n1; // the time left from the fitted steps only
+      continue;
     }
     const PetscReal dataNorm = lsq::DataNorm(meas, k); // J's natural scale for the stopping test
     if (!userGatol) {
@@ -145,14 +160,15 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
     PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)outcome.gnorm, (int)its,
-                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1).c_str()));
-    n0 = n1;
+                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1 - nFit0).c_str()));
+    PetscCall(rs.Recorded(records.size()));
+    n0 = n1, ++index;
   }
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, std::vector<EstimateRecord> &records, std::vector<double> &fit,
-                             std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
+PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs, std::vector<EstimateRecord> &records,
+                             std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
   MPI_Comm       comm = PetscObjectComm((PetscObject)Bw);
   const PetscInt m    = fs.sys.numParameters();
@@ -174,6 +190,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     const std::vector<PetscInt> &win = windows[wi];
     const PetscInt               n1  = win.back();
     const bool                   first = wi == 0;
+    const bool                   replay = wi < rs.done;
     PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
     if (first) { // unused options are known after the first factorisation
@@ -181,7 +198,17 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       PetscCall(prob.Evaluate(theta, win.front(), ev));
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0));
+    }
+    if (replay) { // a window of the interrupted run: its θ through the window's steps
+      WindowEval ev;
+      PetscCall(CheckReplayed(comm, records[wi], meas.times[instants.at(n1).k]));
+      theta = records[wi].theta;
+      PetscCall(prob.Evaluate(theta, n1, ev));
+      fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
+      fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+      n0 = n1;
+      continue;
     }
     // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
     // window is not convex far from the optimum (a soft initial wall swings out of phase with
@@ -222,6 +249,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
     PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
                           (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), gn.why.c_str()));
+    PetscCall(rs.Recorded(records.size()));
     n0 = n1;
   }
   PetscFunctionReturn(0);
