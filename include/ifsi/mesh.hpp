@@ -2,6 +2,7 @@
 // Mesh input: gmsh file (or .geo generated on first use), physical groups as labels,
 // METIS (default) or any PetscPartitioner for distribution, refinement by options.
 #include <petscdmplex.h>
+#include <functional>
 #include <string>
 
 namespace ifsi {
@@ -29,5 +30,7 @@ PetscErrorCode GetRequiredLabel(DM dm, const std::string &name, const std::strin
 // The faces (height-1 points) of a face group. After refinement a face label also holds the
 // new vertices (and in 3D edges) inside the labelled faces: they must not be taken for faces.
 PetscErrorCode GetLabelFaces(DM dm, const LabelRef &ref, IS *faces);
+// fn(face) for every local face of a face group (those of GetLabelFaces), in order
+PetscErrorCode ForEachLabelFace(DM dm, const LabelRef &ref, const std::function<PetscErrorCode(PetscInt)> &fn);
 
 } // namespace ifsi

@@ -640,9 +640,7 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
   MPI_Comm          comm = PetscObjectComm((PetscObject)disc_->dm.get());
   const PressureBC *pb   = nullptr;
   PetscSection      sec, gsec;
-  ISHandle          faces;
-  PetscInt          nf, rStart, rEnd;
-  const PetscInt   *f;
+  PetscInt          rStart, rEnd;
   PetscFunctionBeginUser;
   for (const PressureBC &p : disc_->bcs.pressure)
     if (p.slot == slot) pb = &p;
@@ -650,18 +648,15 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
   // the boundary's velocity dofs (field 0 of each face closure; constrained dofs are negative)
   PetscCall(DMGetLocalSection(disc_->dm, &sec));
   PetscCall(DMGetGlobalSection(disc_->dm, &gsec));
-  PetscCall(GetLabelFaces(disc_->dm, pb->label, faces.out()));
-  PetscCall(ISGetLocalSize(faces, &nf));
-  PetscCall(ISGetIndices(faces, &f));
   std::vector<PetscInt> mine;
-  for (PetscInt k = 0; k < nf; ++k) {
-    PetscInt  nIdx, off[8] = {0}, *idx = NULL;
-    PetscCall(DMPlexGetClosureIndices(disc_->dm, sec, gsec, f[k], PETSC_TRUE, &nIdx, &idx, off, NULL));
+  PetscCall(ForEachLabelFace(disc_->dm, pb->label, [&](PetscInt f) -> PetscErrorCode {
+    PetscInt nIdx, off[8] = {0}, *idx = NULL;
+    PetscCall(DMPlexGetClosureIndices(disc_->dm, sec, gsec, f, PETSC_TRUE, &nIdx, &idx, off, NULL));
     for (PetscInt j = off[0]; j < off[1]; ++j)
       if (idx[j] >= 0) mine.push_back(idx[j]);
-    PetscCall(DMPlexRestoreClosureIndices(disc_->dm, sec, gsec, f[k], PETSC_TRUE, &nIdx, &idx, off, NULL));
-  }
-  PetscCall(ISRestoreIndices(faces, &f));
+    PetscCall(DMPlexRestoreClosureIndices(disc_->dm, sec, gsec, f, PETSC_TRUE, &nIdx, &idx, off, NULL));
+    return 0;
+  }));
   {
     int              nm = (int)mine.size(), size;
     std::vector<int> counts, displs;
@@ -706,22 +701,14 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
 PetscErrorCode StepSystem::SetupAbsorbing(const PressureBC &pb)
 {
   MPI_Comm  comm = PetscObjectComm((PetscObject)disc_->dm.get());
-  ISHandle  faces;
   PetscReal A = 0, Ag;
   PetscFunctionBeginUser;
-  PetscCall(GetLabelFaces(disc_->dm, pb.label, faces.out()));
-  if (faces) {
-    const PetscInt *f;
-    PetscInt        nf;
-    PetscCall(ISGetLocalSize(faces, &nf));
-    PetscCall(ISGetIndices(faces, &f));
-    for (PetscInt k = 0; k < nf; ++k) {
-      PetscReal area, c[3] = {0, 0, 0};
-      PetscCall(DMPlexComputeCellGeometryFVM(disc_->dm, f[k], &area, c, NULL));
-      A += ph_.axisymmetric ? area * c[1] : area; // ∫ r dr: exact on a straight face
-    }
-    PetscCall(ISRestoreIndices(faces, &f));
-  }
+  PetscCall(ForEachLabelFace(disc_->dm, pb.label, [&](PetscInt f) -> PetscErrorCode {
+    PetscReal area, c[3] = {0, 0, 0};
+    PetscCall(DMPlexComputeCellGeometryFVM(disc_->dm, f, &area, c, NULL));
+    A += ph_.axisymmetric ? area * c[1] : area; // ∫ r dr: exact on a straight face
+    return 0;
+  }));
   PetscCall(MPIU_Allreduce(&A, &Ag, 1, MPIU_REAL, MPIU_SUM, comm));
   PetscCheck(Ag > 0, comm, PETSC_ERR_USER_INPUT, "absorbing boundary '%s' has no area", pb.name.c_str());
   const PetscReal R = ph_.axisymmetric ? std::sqrt(2 * Ag) : disc_->dim == 3 ? std::sqrt(Ag / PETSC_PI) : 0.5 * Ag;

@@ -40,45 +40,36 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
   // accumulate fluid→wall unit normals of interface faces on their closure points
   std::vector<PetscReal> nrm((pEnd - pStart) * dim_, 0.0), nrmRoot;
   std::vector<char>      onIface(pEnd - pStart, 0);
-  IS                     faces;
-  PetscCall(GetLabelFaces(dm, disc.interface, &faces));
-  if (faces) {
-    const PetscInt *f;
-    PetscInt        nf;
-    PetscCall(ISGetLocalSize(faces, &nf));
-    PetscCall(ISGetIndices(faces, &f));
-    for (PetscInt i = 0; i < nf; ++i) {
-      PetscReal       area, fc[3], n[3], cc[3], cvol;
-      const PetscInt *supp;
-      PetscInt        ns, fluidCell = -1;
-      PetscCall(DMPlexComputeCellGeometryFVM(dm, f[i], &area, fc, n));
-      PetscCall(DMPlexGetSupportSize(dm, f[i], &ns));
-      PetscCall(DMPlexGetSupport(dm, f[i], &supp));
-      for (PetscInt k = 0; k < ns; ++k) {
-        PetscInt v;
-        PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
-        if (v == disc.fluid.value) fluidCell = supp[k];
-      }
-      // each face counts once, on the rank holding its fluid cell (overlap 0), oriented away from it
-      if (fluidCell < 0) continue;
-      PetscReal nn = 0, dot = 0;
-      for (PetscInt d = 0; d < dim_; ++d) nn += n[d] * n[d];
-      nn = std::sqrt(nn);
-      PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
-      for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
-      const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
-      PetscInt *cl = NULL, ncl;
-      PetscCall(DMPlexGetTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
-      for (PetscInt j = 0; j < ncl; ++j) {
-        const PetscInt p = cl[2 * j] - pStart;
-        onIface[p]       = 1;
-        for (PetscInt d = 0; d < dim_; ++d) nrm[p * dim_ + d] += sgn * n[d] / nn;
-      }
-      PetscCall(DMPlexRestoreTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
+  PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
+    PetscReal       area, fc[3], n[3], cc[3], cvol;
+    const PetscInt *supp;
+    PetscInt        ns, fluidCell = -1;
+    PetscCall(DMPlexComputeCellGeometryFVM(dm, f, &area, fc, n));
+    PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+    PetscCall(DMPlexGetSupport(dm, f, &supp));
+    for (PetscInt k = 0; k < ns; ++k) {
+      PetscInt v;
+      PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
+      if (v == disc.fluid.value) fluidCell = supp[k];
     }
-    PetscCall(ISRestoreIndices(faces, &f));
-    PetscCall(ISDestroy(&faces));
-  }
+    // each face counts once, on the rank holding its fluid cell (overlap 0), oriented away from it
+    if (fluidCell < 0) return 0;
+    PetscReal nn = 0, dot = 0;
+    for (PetscInt d = 0; d < dim_; ++d) nn += n[d] * n[d];
+    nn = std::sqrt(nn);
+    PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
+    for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
+    const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
+    PetscInt *cl = NULL, ncl;
+    PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt j = 0; j < ncl; ++j) {
+      const PetscInt p = cl[2 * j] - pStart;
+      onIface[p]       = 1;
+      for (PetscInt d = 0; d < dim_; ++d) nrm[p * dim_ + d] += sgn * n[d] / nn;
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    return 0;
+  }));
   // sum over copies of each point
   {
     MPI_Datatype vt;

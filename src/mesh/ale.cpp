@@ -175,15 +175,9 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
       PetscCall(PetscOptionsGetBool(NULL, NULL, ("-ale_bc_" + name + "_follow").c_str(), &follow, NULL));
       PetscCheck(!follow || nc == 1, PetscObjectComm((PetscObject)dm), PETSC_ERR_USER_INPUT, "-ale_bc_%s_follow needs one held component (-ale_bc_%s_components: the section's normal), got %d", name.c_str(), name.c_str(), (int)nc);
       std::map<PetscInt, std::array<PetscReal, 3>> rowsX, rimX; // local offset -> location
-      IS              faces;
-      const PetscInt *f;
-      PetscInt        nf;
-      PetscCall(GetLabelFaces(dm, lab, &faces));
-      PetscCall(ISGetLocalSize(faces, &nf));
-      PetscCall(ISGetIndices(faces, &f));
-      for (PetscInt i = 0; i < nf; ++i) {
+      PetscCall(ForEachLabelFace(dm, lab, [&](PetscInt f) -> PetscErrorCode {
         PetscInt *cl = NULL, ncl;
-        PetscCall(DMPlexGetTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
+        PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
         for (PetscInt j = 0; j < ncl; ++j) {
           PetscInt dof, off;
           PetscCall(PetscSectionGetDof(s, cl[2 * j], &dof));
@@ -197,10 +191,9 @@ PetscErrorCode AleExtension::Setup(Discretization &disc)
             (PetscRealPart(wallMask[o]) > 0.5 ? rimX : rowsX)[o] = X;
           }
         }
-        PetscCall(DMPlexRestoreTransitiveClosure(dm, f[i], PETSC_TRUE, &ncl, &cl));
-      }
-      PetscCall(ISRestoreIndices(faces, &f));
-      PetscCall(ISDestroy(&faces));
+        PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+        return 0;
+      }));
       if (follow) {
         FollowingSection fs;
         fs.comp = comps[0];
@@ -398,25 +391,19 @@ PetscErrorCode GeometryMonitor::InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal 
     return PetscRealPart(arr[off + c]);
   };
   {
-    IS              faces;
-    const PetscInt *f;
-    PetscInt        nf;
-    PetscCall(GetLabelFaces(dm, disc_->interface, &faces));
-    PetscCall(ISGetLocalSize(faces, &nf));
-    PetscCall(ISGetIndices(faces, &f));
-    for (PetscInt i = 0; i < nf; ++i) {
+    PetscCall(ForEachLabelFace(dm, disc_->interface, [&](PetscInt f) -> PetscErrorCode {
       FaceP2 fp;
-      PetscCall(GetFaceP2(dm, f[i], dim, fp));
+      PetscCall(GetFaceP2(dm, f, dim, fp));
       PetscReal       X[3][3], cell[3] = {0, 0, 0}, fc[3] = {0, 0, 0};
       const PetscInt *supp;
       PetscInt        ns, fc0 = -1, cv;
-      PetscCall(DMPlexGetSupportSize(dm, f[i], &ns));
-      PetscCall(DMPlexGetSupport(dm, f[i], &supp));
+      PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+      PetscCall(DMPlexGetSupport(dm, f, &supp));
       for (PetscInt k = 0; k < ns; ++k) {
         PetscCall(DMLabelGetValue(disc_->fluid.label, supp[k], &cv));
         if (cv == disc_->fluid.value) fc0 = supp[k];
       }
-      if (fc0 < 0) continue; // counted once: on the rank that holds the fluid cell
+      if (fc0 < 0) return 0; // counted once: on the rank that holds the fluid cell
       for (PetscInt v = 0; v < fp.nv; ++v)
         for (PetscInt c = 0; c < dim; ++c) X[v][c] = value(ca, cs, -1, fp.vert[v], c);
       { // orientation: away from the fluid cell
@@ -475,9 +462,8 @@ PetscErrorCode GeometryMonitor::InterfaceFlux(Vec wLoc, PetscReal dt, PetscReal 
         sum += qw[q] * (dim == 3 ? 0.5 : 1.0) * wn; // reference triangle area 1/2
       }
       local += sgn * sum;
-    }
-    PetscCall(ISRestoreIndices(faces, &f));
-    PetscCall(ISDestroy(&faces));
+      return 0;
+    }));
   }
   PetscCall(VecRestoreArrayRead(coords, &ca));
   PetscCall(VecRestoreArrayRead(dLoc_, &da));

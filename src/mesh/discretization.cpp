@@ -144,21 +144,7 @@ PetscErrorCode MaskFromMarks(DM dmVec, const std::vector<PetscInt> &mark, Vec *m
 }
 
 // fn(face) for every local face of the interface group
-static PetscErrorCode ForEachInterfaceFace(const Discretization &disc, const std::function<PetscErrorCode(PetscInt)> &fn)
-{
-  IS faces;
-  PetscFunctionBeginUser;
-  PetscCall(GetLabelFaces(disc.dm, disc.interface, &faces));
-  if (!faces) PetscFunctionReturn(0);
-  const PetscInt *f;
-  PetscInt        nf;
-  PetscCall(ISGetLocalSize(faces, &nf));
-  PetscCall(ISGetIndices(faces, &f));
-  for (PetscInt i = 0; i < nf; ++i) PetscCall(fn(f[i]));
-  PetscCall(ISRestoreIndices(faces, &f));
-  PetscCall(ISDestroy(&faces));
-  PetscFunctionReturn(0);
-}
+static PetscErrorCode ForEachInterfaceFace(const Discretization &disc, const std::function<PetscErrorCode(PetscInt)> &fn) { return ForEachLabelFace(disc.dm, disc.interface, fn); }
 
 // The points whose velocity dofs are the wall's (η is updated there, the ALE extension takes d = η
 // there): the closure of the wall cells, or of the interface faces for the membrane
@@ -259,23 +245,15 @@ PetscErrorCode MarkNaturalBoundaryCells(Discretization &disc)
     PetscInt                nv;
     PetscCall(PetscDSGetBoundary(ds, b, NULL, &type, NULL, &label, &nv, &values, NULL, NULL, NULL, NULL, NULL, NULL));
     if (type & DM_BC_ESSENTIAL) continue;
-    for (PetscInt v = 0; v < nv; ++v) {
-      IS              faces;
-      const PetscInt *f;
-      PetscInt        n;
-      PetscCall(GetLabelFaces(disc.dm, LabelRef{label, values[v]}, &faces));
-      PetscCall(ISGetLocalSize(faces, &n));
-      PetscCall(ISGetIndices(faces, &f));
-      for (PetscInt i = 0; i < n; ++i) {
+    for (PetscInt v = 0; v < nv; ++v)
+      PetscCall(ForEachLabelFace(disc.dm, LabelRef{label, values[v]}, [&](PetscInt f) -> PetscErrorCode {
         PetscInt        ns;
         const PetscInt *supp;
-        PetscCall(DMPlexGetSupportSize(disc.dm, f[i], &ns));
-        PetscCall(DMPlexGetSupport(disc.dm, f[i], &supp));
+        PetscCall(DMPlexGetSupportSize(disc.dm, f, &ns));
+        PetscCall(DMPlexGetSupport(disc.dm, f, &supp));
         for (PetscInt k = 0; k < ns; ++k) PetscCall(DMLabelSetValue(cells, supp[k], 1));
-      }
-      PetscCall(ISRestoreIndices(faces, &f));
-      PetscCall(ISDestroy(&faces));
-    }
+        return 0;
+      }));
   }
   PetscFunctionReturn(0);
 }

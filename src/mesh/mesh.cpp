@@ -232,4 +232,19 @@ PetscErrorCode GetLabelFaces(DM dm, const LabelRef &ref, IS *faces)
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode ForEachLabelFace(DM dm, const LabelRef &ref, const std::function<PetscErrorCode(PetscInt)> &fn)
+{
+  IS              faces;
+  const PetscInt *f;
+  PetscInt        nf;
+  PetscFunctionBeginUser;
+  PetscCall(GetLabelFaces(dm, ref, &faces));
+  PetscCall(ISGetLocalSize(faces, &nf));
+  PetscCall(ISGetIndices(faces, &f));
+  for (PetscInt i = 0; i < nf; ++i) PetscCall(fn(f[i]));
+  PetscCall(ISRestoreIndices(faces, &f));
+  PetscCall(ISDestroy(&faces));
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi
