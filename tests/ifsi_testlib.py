@@ -69,6 +69,29 @@ def read_fields(path, step=-1):
         return out
 
 
+def read_report(d, significant=False):
+    """report.json of an `ifsi diagnose` run in d, one line per round printed (parameters, chi2/dof,
+    p, decision; with significant, the names of the significant candidates)"""
+    import json
+    with open(f"{d}/report.json") as f:
+        rep = json.load(f)
+    for rd in rep["rounds"]:
+        pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
+        sig = f"significant: {[c['name'] for c in rd['candidates'] if c['significant']]}; " if significant else ""
+        print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); {sig}{rd['decision']}")
+    return rep
+
+
+def peak(t, s, where=""):
+    """time and value of the maximum of a sampled signal s(t): the parabola through the largest
+    sample and its two neighbours (the peak must lie inside the record)"""
+    import numpy as np
+    j = int(np.argmax(s))
+    assert 0 < j < len(t) - 1, f"peak {where} not inside the run"
+    a, b, _ = np.polyfit(t[j - 1:j + 2], s[j - 1:j + 2], 2)
+    return -b / (2 * a), s[j]
+
+
 def check(cond, what):
     print(("PASS " if cond else "FAIL ") + what)
     if not cond:

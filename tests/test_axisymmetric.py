@@ -32,7 +32,7 @@ solutions, on 2 ranks, on meshes/tube2d-axisymmetric.geo (lumen r < R = 0.5, wal
 import re
 
 import numpy as np
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, rate, read_fields, read_interface, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, peak, rate, read_fields, read_interface, run
 
 mu, rho, G, R, L = 1.0, 1.0, 8.0, 0.5, 1.0
 AXI = ["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_geo_set", f"L={L}",
@@ -163,12 +163,7 @@ Pts, t, D = dd["points"], dd["times"], dd["displacement"]
 
 
 def arrival(z0):
-    i = int(np.argmin(np.abs(Pts[:, 0] - z0)))
-    s = D[:, i, 1]
-    j = int(np.argmax(s))
-    assert 0 < j < len(t) - 1, f"peak at z={z0} not inside the run"
-    a2, b2, _ = np.polyfit(t[j - 1:j + 2], s[j - 1:j + 2], 2)
-    return -b2 / (2 * a2), s[j]
+    return peak(t, D[:, int(np.argmin(np.abs(Pts[:, 0] - z0))), 1], f"at z={z0}")
 
 
 (t1, a1), (t2, a2) = arrival(5.0), arrival(15.0)

@@ -18,7 +18,7 @@
 import json
 import os
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_report, run
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", "0.2", "-T", "6e-3"]
@@ -33,13 +33,7 @@ def data(name, extra):
 def diagnose(path, extra=()):
     d = outdir("diag")
     _, so, _ = run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", *extra], ranks=2, command="diagnose")
-    with open(f"{d}/report.json") as f:
-        rep = json.load(f)
-    for rd in rep["rounds"]:
-        pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
-        sig = [c["name"] for c in rd["candidates"] if c["significant"]]
-        print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); significant: {sig}; {rd['decision']}")
-    return rep, d, so
+    return read_report(d, significant=True), d, so
 
 
 def E_of(rd):

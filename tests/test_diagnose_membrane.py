@@ -7,9 +7,8 @@ without the tissue effects, which are the wall's own Robin terms there: docs/dia
 - a hidden wall viscosity E_v = 100 (Kelvin–Voigt: E_v β ∂_tη̂): named, E_v within three error
   bars (noise and h/2 discretisation) of 100, the misfit at the noise level after it, and E closer
   to the truth than before."""
-import json
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_report, run
 
 E_true, Ev_true = 1.3e6, 100.0
 base = ["-options_file", f"{OPTIONS}/tube2d-axisymmetric-membrane.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_h", "0.2", "-T", "6e-3"]
@@ -24,12 +23,7 @@ def data(name, extra):
 def diagnose(path):
     d = outdir("diag")
     run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", "-diagnose_plots", 0], ranks=2, command="diagnose")
-    with open(f"{d}/report.json") as f:
-        rep = json.load(f)
-    for rd in rep["rounds"]:
-        pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
-        print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); {rd['decision']}")
-    return rep
+    return read_report(d)
 
 
 def par(rd, name):

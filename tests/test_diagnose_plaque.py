@@ -12,10 +12,9 @@ axial bins of 0.5 cm per side) is scanned over the runs of patches along each si
 - in both, the final E within three error bars of the truth (noise std misfit-scaled, and the
   discretisation change);
 - bad input: a profile that is not positive on the wall."""
-import json
 import math
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_report, run
 
 E_true = 1.3e6
 BIN = 0.5  # 6 cm / 12 bins
@@ -32,12 +31,7 @@ def data(name, profile, seed):
 def diagnose(path):
     d = outdir("diag-plaque")
     run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", "-diagnose_plots", 0], ranks=2, command="diagnose")
-    with open(f"{d}/report.json") as f:
-        rep = json.load(f)
-    for rd in rep["rounds"]:
-        pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
-        print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); {rd['decision']}")
-    return rep
+    return read_report(d)
 
 
 def located(rd):

@@ -9,9 +9,8 @@ outlet after ≈ 15 ms, and before that R has nothing to act on.
    library, final misfit at the noise level, R recovered, and the E error much smaller than the
    E-only fit's (the factor is printed and must exceed 5).
 """
-import json
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_report, run
 
 E_true, R_true = 1.3e6, 30.0
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", "0.2", "-T", "2e-2"]
@@ -38,11 +37,7 @@ for name in ("E", "R"):
 # --- 2. hidden resistance
 out = outdir("res-diag")
 _, so, _ = run(base + ["-data", f"{d}/m.h5", "-diagnose_defect", "h", "-output_dir", out], ranks=2, command="diagnose")
-with open(f"{out}/report.json") as f:
-    rep = json.load(f)
-for rd in rep["rounds"]:
-    pars = ", ".join(f"{q['name']} = {q['value']:.5g} +- {q['std']:.2g}" for q in rd["parameters"])
-    print(f"  round {rd['round']}: {pars}; chi2/dof {rd['misfit']['chi2_per_dof']:.4f} (p {rd['misfit']['p_value']:.3g}); {rd['decision']}")
+rep = read_report(out)
 first, last = rep["rounds"][0], rep["rounds"][-1]
 value = lambda rd, n: next(q["value"] for q in rd["parameters"] if q["name"] == n)
 check(rep["effects_added"][:1] == ["outlet_resistance"], f"hidden outlet resistance named first (added {rep['effects_added']})")

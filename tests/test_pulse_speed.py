@@ -9,7 +9,7 @@ maximum). Tolerance 3 %: the strip's own compliance across its thickness lowers 
 measured deviation is reported in docs/verification.md.
 """
 import numpy as np
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, peak, read_interface, run
 
 E, nu, hs, R, rho = 1.3e6, 0.3, 0.1, 0.5, 1.0
 c0 = np.sqrt(E * hs / ((1 - nu**2) * R**2) * R / rho)
@@ -25,11 +25,7 @@ upper = np.where(Nrm[:, 1] > 0.5)[0]
 
 def arrival(x0):
     i = upper[np.argmin(np.abs(P[upper, 0] - x0))]
-    s = D[:, i, :] @ Nrm[i]
-    j = int(np.argmax(s))
-    assert 0 < j < len(t) - 1, f"peak at x={x0} not inside the run"
-    a, b, _ = np.polyfit(t[j - 1:j + 2], s[j - 1:j + 2], 2)
-    return -b / (2 * a), s[j]
+    return peak(t, D[:, i, :] @ Nrm[i], f"at x={x0}")
 
 
 (t1, a1), (t2, a2) = arrival(5.0), arrival(15.0)

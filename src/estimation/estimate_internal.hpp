@@ -36,6 +36,7 @@ struct EstimateOptions {
   PetscInt    gnMaxIt = 20;         // window mode: Gauss–Newton iterations per window
   PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
   PetscBool   continuation = PETSC_TRUE; // window mode: grow the fitted window 1, 2, 4, ... instants
+  PetscBool   coldStart = PETSC_FALSE;   // every instant (window) fitted from E0, not from the previous estimate
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
   std::string method   = "blmvm";

@@ -93,6 +93,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsBool("-window_continuation", "window mode: fit the first 1, 2, 4, ... instants of a window before all (robust far from the optimum)", "", eo.continuation, &eo.continuation, NULL));
   PetscCall(PetscOptionsReal("-window_xtol", "window mode: stop when the relative Gauss-Newton step is below this", "", eo.gnXtol, &eo.gnXtol, NULL));
   PetscCall(PetscOptionsReal("-E0", "initial guess of E at the first instant", "", eo.E0, &eo.E0, NULL));
+  PetscCall(PetscOptionsBool("-estimate_cold_start", "fit every instant (window) from -E0 instead of the previous estimate (the paper's Table 6.1 counts); the state still advances with the estimates", "", eo.coldStart, &eo.coldStart, NULL));
   {
     // a case file's -E_values are its forward run's parameter values (the data's truth): estimate
     // starts from -E0 and does not read them, but they are not a mistake in the case file

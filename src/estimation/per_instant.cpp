@@ -431,6 +431,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
     run.hist.active = n == 0;
     run.prob.stateSolves = run.prob.adjointSolves = 0; // the fit's own (not the Taylor test's)
     PetscReal scale;
+    if (eo.coldStart) theta.assign(theta.size(), eo.E0);
     PetscCall(run.FitInstant(t, theta, &scale));
     PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1 - nFit0), results));
     PetscCall(rs.Recorded(results.size()));

@@ -33,6 +33,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
   j["data"] = eo.data, j["mode"] = eo.mode, j["parameterization"] = o.kind, j["parameters"] = o.names;
   j["time_scheme"] = o.timeScheme, j["dt"] = o.dt, j["dm_refine"] = o.refine;
   j["E0"] = eo.E0, j["E_min"] = eo.Emin, j["E_max"] = eo.Emax, j["variable"] = eo.variable;
+  j["cold_start"] = (bool)eo.coldStart;
   j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
   if (window) j["window_instants"] = eo.windowInstants;
   j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);

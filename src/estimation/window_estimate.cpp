@@ -124,6 +124,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       progress.Reset(total - n1), nFit0 = n1; // the time left from the fitted steps only
       continue;
     }
+    if (eo.coldStart && !first) theta.assign(m, eo.E0);
     const PetscReal dataNorm = lsq::DataNorm(meas, k); // J's natural scale for the stopping test
     if (!userGatol) {
       PetscReal ga, gr, gt;
@@ -210,6 +211,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       n0 = n1;
       continue;
     }
+    if (eo.coldStart) theta.assign(m, eo.E0);
     // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
     // window is not convex far from the optimum (a soft initial wall swings out of phase with
     // the data), that of its first instant is; each stage starts from the previous optimum
