@@ -71,6 +71,8 @@ finished = p.poll() is not None
 if not finished:
     os.killpg(p.pid, signal.SIGKILL)
 p.wait()
+if os.path.exists(f"{part}/estimate.partial.json"):  # (a checkpoint may have landed before the kill did)
+    done = len(records(part, "estimate.partial.json")[1])
 check(not finished and not os.path.exists(f"{part}/estimate.json"), "stepped per-instant estimation killed by SIGKILL after its second checkpoint, before its end")
 _, so, _ = run(opts + ["-output_dir", part, "-restart"], ranks=2, command="estimate")
 resumed = [l for l in so.splitlines() if "resuming after" in l]

@@ -55,6 +55,9 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     const std::string from = FileExists(comm, partial) || !FileExists(comm, eo.dir + "/estimate.json") ? partial : eo.dir + "/estimate.json";
     PetscCall(ReadPartialSummary(comm, from, out));
     rs.done = out.results.size();
+    const size_t ni = instantOfStep.size(), K = eo.windowInstants;
+    const size_t nEst = eo.mode == "window" ? (K > 0 ? (ni + K - 1) / K : 1) : ni;
+    PetscCheck(rs.done <= nEst, comm, PETSC_ERR_USER_INPUT, "-restart: %s holds %d estimates, this run makes %d (another -T or sampling?)", from.c_str(), (int)rs.done, (int)nEst);
     PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
   }
   PetscErrorCode ierr;
@@ -66,7 +69,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
   } else ierr = RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
   if (ierr && !out.results.empty()) { // what was fitted before the failure stays on disk
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-    const PetscErrorCode werr = WriteSummary(comm, partial, out);
+    const PetscErrorCode werr = WriteSummary(comm, partial, out, false);
     PetscCall(PetscPopErrorHandler());
     if (!werr) PetscCall(PetscPrintf(comm, "ifsi estimate: the %d estimate(s) made before the failure are in %s\n", (int)out.results.size(), partial.c_str()));
   }
@@ -85,7 +88,7 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // reported once, below
   if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}) != 0;
-  if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out) != 0);
+  if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out, false) != 0);
   if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // a failed earlier run's partial results
   if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results) != 0);
   PetscCall(PetscPopErrorHandler());

@@ -190,7 +190,7 @@ struct EstimateOutcome {
 
 // estimate.json / estimate.h5 (src/estimation/summary.cpp)
 io::Json       SummaryJson(const EstimateOutcome &o);
-PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o);
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o, bool collective = true);
 // the records and first history of a summary written by WriteSummary (a partial one, for
 // -restart) into o, on every rank; errors if it is not this run's (mode, parameters, data, E0)
 PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o);

@@ -417,7 +417,6 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
       PetscCall(CheckReplayed(run.comm, results[n], t));
       theta = results[n].theta;
       PetscCall(run.prob.Misfit(theta, &J));
-      if (n == 0) PetscCall(CheckUnusedOptions(run.comm));
       PetscCall(run.Advance(fs.st.w, n, t, fit, fitTimes));
       PetscCall(fs.st.Commit(fc.disc, fs.sys, fs.ale, ph, n));
       progress.Reset(N - n - 1), nFit0 = n + 1; // the time left from the fitted steps only
@@ -433,16 +432,17 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
     PetscReal scale;
     if (eo.coldStart) theta.assign(theta.size(), eo.E0);
     PetscCall(run.FitInstant(t, theta, &scale));
+    if (n == 0) history = run.hist.theta; // (before the first checkpoint; after a restart, the restored one)
     PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1 - nFit0), results));
-    PetscCall(rs.Recorded(results.size()));
-    if (n == 0) {
+    if (n == (PetscInt)rs.done) { // every option has been queried by the first fit (TAO's at its solve)
       PetscCall(CheckUnusedOptions(run.comm));
       PetscCall(MakeOutputDirectory(run.comm, eo.dir));
     }
+    PetscCall(rs.Recorded(results.size()));
     PetscCall(run.Advance(fs.st.w, n, t, fit, fitTimes));
     PetscCall(fs.st.Commit(fc.disc, fs.sys, fs.ale, ph, n));
   }
-  if (rs.done == 0) history = run.hist.theta; // (else the interrupted run's, restored)
+  if (rs.done >= (size_t)N) PetscCall(CheckUnusedOptions(run.comm)); // (all replayed: no fit queried TAO's)
   PetscFunctionReturn(0);
 }
 

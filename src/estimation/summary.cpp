@@ -64,13 +64,22 @@ io::Json SummaryJson(const EstimateOutcome &o)
   return j;
 }
 
-// rank 0 writes, atomically (an earlier result survives a failed write)
-PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o)
+// rank 0 writes, atomically (an earlier result survives a failed write); collective: every rank
+// learns the outcome (a checkpoint is written mid-run: an error on rank 0 alone would leave the
+// others waiting); not collective on a failure path, where the ranks may not all be here
+PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o, bool collective)
 {
   PetscMPIInt rank;
+  int         failed = 0;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  if (!rank) PetscCall(io::WriteTextFile(path, SummaryJson(o).dump(2) + "\n"));
+  if (!rank) {
+    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+    failed = io::WriteTextFile(path, SummaryJson(o).dump(2) + "\n") != 0;
+    PetscCall(PetscPopErrorHandler());
+  }
+  if (collective) PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+  PetscCheck(!failed, collective ? comm : PETSC_COMM_SELF, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
   PetscFunctionReturn(0);
 }
 
@@ -105,8 +114,16 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
   PetscCheck(!j.is_discarded() && j.is_object(), comm, PETSC_ERR_FILE_UNEXPECTED, "-restart: %s is not an estimate summary", path.c_str());
   const std::string over = window ? "windows" : "instants";
   auto              same = [&](const char *key, const io::Json &v) { return j.contains(key) && j[key] == v; };
-  PetscCheck(same("mode", eo.mode) && same("data", eo.data) && same("parameters", o.names) && same("E0", eo.E0) && j.contains(over), comm, PETSC_ERR_USER_INPUT,
-             "-restart: %s was written by another estimation (its mode, data file, parameters or E0 differ)", path.c_str());
+  std::string       differ; // the first setting that differs
+  const std::vector<std::pair<const char *, io::Json>> settings = {
+    {"mode", eo.mode}, {"data", eo.data}, {"parameters", o.names}, {"E0", eo.E0}, {"E_min", eo.Emin}, {"E_max", eo.Emax}, {"variable", eo.variable}, {"dt", o.dt}, {"dm_refine", o.refine}, {"time_scheme", o.timeScheme},
+    {"reg_tikhonov", eo.xi}, {"reg_log", eo.xiLog}, {"reg_log_w1inf", eo.xiW}, {"reg_E_ref", eo.Ereg}, {"reg_morozov", eo.morozovTau}};
+  for (const auto &kv : settings)
+    if (differ.empty() && !same(kv.first, kv.second)) differ = kv.first;
+  if (differ.empty() && j.value("cold_start", false) != (bool)eo.coldStart) differ = "cold_start"; // (absent before it existed: false)
+  if (differ.empty() && window && !same("window_instants", eo.windowInstants)) differ = "window_instants";
+  if (differ.empty() && !j.contains(over)) differ = over;
+  PetscCheck(differ.empty(), comm, PETSC_ERR_USER_INPUT, "-restart: %s was written by another estimation (its %s differs from this run's)", path.c_str(), differ.c_str());
   o.results.clear(), o.history.clear();
   std::string bad; // a malformed record (nlohmann throws on a missing key or a wrong type)
   try {
@@ -119,6 +136,8 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       r.nInstants = window ? e.at("n_instants").get<PetscInt>() : 1;
       r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
+      for (PetscReal th : r.theta)
+        if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's parameter " + std::to_string(th) + " is not within [E_min, E_max]");
       o.results.push_back(r);
     }
     const std::string hkey = std::string("first_") + (window ? "window" : "instant") + "_history";
