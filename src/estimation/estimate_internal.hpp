@@ -192,7 +192,8 @@ struct EstimateOutcome {
 io::Json       SummaryJson(const EstimateOutcome &o);
 PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const EstimateOutcome &o, bool collective = true);
 // the records and first history of a summary written by WriteSummary (a partial one, for
-// -restart) into o, on every rank; errors if it is not this run's (mode, parameters, data, E0)
+// -restart) into o, on every rank; errors if it is not this run's (a setting of the fit differs:
+// mode, data, parameters, E0, bounds, variable, Δt, h, scheme, regularisation, cold start, window)
 PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o);
 PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res);
 

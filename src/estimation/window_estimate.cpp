@@ -50,6 +50,13 @@ struct SteppedInstant {
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ per evaluation (first instant)
 };
 
+// the model's B η at the evaluation's instants, after the run's so far (fit.h5)
+void AppendFit(const WindowEval &ev, std::vector<double> &fit, std::vector<double> &fitTimes)
+{
+  fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
+  fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+}
+
 PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *ctx)
 {
   auto                  *P = static_cast<SteppedInstant *>(ctx);
@@ -118,8 +125,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     if (replay) {
       if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev));
-      fit.insert(fit.end(), si.ev.fit.begin(), si.ev.fit.end());
-      fitTimes.insert(fitTimes.end(), si.ev.fitTimes.begin(), si.ev.fitTimes.end());
+      AppendFit(si.ev, fit, fitTimes);
       n0 = n1, ++index;
       progress.Reset(total - n1), nFit0 = n1; // the time left from the fitted steps only
       continue;
@@ -155,8 +161,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     records.push_back({meas.times[k], meas.times[k], ev.J, outcome.gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, outcome.converged, outcome.stop});
-    fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
-    fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+    AppendFit(ev, fit, fitTimes);
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
@@ -206,8 +211,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       PetscCall(CheckReplayed(comm, records[wi], meas.times[instants.at(n1).k]));
       theta = records[wi].theta;
       PetscCall(prob.Evaluate(theta, n1, ev));
-      fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
-      fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+      AppendFit(ev, fit, fitTimes);
       n0 = n1;
       continue;
     }
@@ -244,8 +248,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
     records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size(), 1.0, ev.nObs, gn.converged, gn.why});
-    fit.insert(fit.end(), ev.fit.begin(), ev.fit.end());
-    fitTimes.insert(fitTimes.end(), ev.fitTimes.begin(), ev.fitTimes.end());
+    AppendFit(ev, fit, fitTimes);
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
