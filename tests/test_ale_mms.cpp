@@ -592,6 +592,52 @@ void Check(bool ok, const std::string &what)
 
 const char *MotionName(Motion m) { return m == MOTION_NONE ? "none" : m == MOTION_BOUNDARY ? "boundary" : "interior"; }
 
+// space study: the steady solution on the frozen deformed mesh (s = 1), one step of Δt = 1e8, h =
+// 1/8, 1/16, 1/32; asserts the L2 rates between the two finest
+PetscErrorCode SpaceStudy(Problem pb, const char *label)
+{
+  std::vector<PetscReal> eu, ep;
+  char                   buf[256];
+  PetscFunctionBeginUser;
+  pb.steady = true;
+  PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s, deformed mesh (s = 1), one step of dt = 1e8:\n  %6s %12s %6s %12s %6s\n", label, "h", "|u-u_h|", "rate", "|p-p_h|", "rate"));
+  for (PetscInt n : {8, 16, 32}) {
+    Errors e;
+    PetscCall(Run(pb, n, 1e8, 1, &e));
+    eu.push_back(e.u), ep.push_back(e.p);
+    const size_t i = eu.size() - 1;
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  1/%-4d %12.4e %6.2f %12.4e %6.2f\n", (int)n, e.u, i ? std::log(eu[i - 1] / eu[i]) / std::log(2.0) : 0.0, e.p, i ? std::log(ep[i - 1] / ep[i]) / std::log(2.0) : 0.0));
+  }
+  const double ru = std::log(eu[1] / eu[2]) / std::log(2.0), rp = std::log(ep[1] / ep[2]) / std::log(2.0);
+  std::snprintf(buf, sizeof buf, "%s: velocity L2 rate %.2f > 2.7", label, ru);
+  Check(ru > 2.7, buf);
+  std::snprintf(buf, sizeof buf, "%s: pressure L2 rate %.2f > 1.7", label, rp);
+  Check(rp > 1.7, buf);
+  PetscFunctionReturn(0);
+}
+
+// time study: g = 1 + sin 2πt, s = sin 2πt on t ∈ [0, 0.2] with 10, 20, 40 steps at h = 1/n;
+// asserts first order between the two finest
+PetscErrorCode TimeStudy(const Problem &pb, PetscInt n, const char *label)
+{
+  const PetscReal        T = 0.2;
+  std::vector<PetscReal> eu;
+  char                   buf[256];
+  PetscFunctionBeginUser;
+  PetscCall(PetscPrintf(PETSC_COMM_WORLD, "%s, motion %s, h = 1/%d, t = %g:\n  %8s %12s %6s %12s\n", label, MotionName(pb.motion), (int)n, (double)T, "dt", "|u-u_h|", "rate", "|p-p_h|"));
+  for (PetscInt steps : {10, 20, 40}) {
+    Errors e;
+    PetscCall(Run(pb, n, T / steps, steps, &e));
+    eu.push_back(e.u);
+    const size_t i = eu.size() - 1;
+    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  %8.5f %12.4e %6.2f %12.4e\n", (double)(T / steps), e.u, i ? std::log(eu[i - 1] / eu[i]) / std::log(2.0) : 0.0, e.p));
+  }
+  const double rt = std::log(eu[1] / eu[2]) / std::log(2.0);
+  std::snprintf(buf, sizeof buf, "%s, motion %s: velocity rate in dt %.2f in (0.85, 1.2)", label, MotionName(pb.motion), rt);
+  Check(rt > 0.85 && rt < 1.2, buf);
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 int main(int argc, char **argv)
@@ -600,91 +646,40 @@ int main(int argc, char **argv)
   PetscCall(PetscInitialize(&argc, &argv, NULL, "ALE manufactured-solution test\n"));
   char      only[64] = "";
   PetscInt  nTime = 12;
-  PetscCall(PetscOptionsGetString(NULL, NULL, "-mms_only", only, sizeof(only), NULL)); // space|time|fixed
+  PetscCall(PetscOptionsGetString(NULL, NULL, "-mms_only", only, sizeof(only), NULL)); // space|time|fixed|axisymmetric
   PetscCall(PetscOptionsGetInt(NULL, NULL, "-mms_time_n", &nTime, NULL));
   PetscInt spaceMotion = MOTION_BOUNDARY; // (other motions for diagnosis)
   PetscCall(PetscOptionsGetInt(NULL, NULL, "-mms_space_motion", &spaceMotion, NULL));
   const bool all = only[0] == 0;
-  char       buf[256];
+  char       label[64];
 
   for (PetscReal conv : {0.0, 1.0}) {
     const char *model = conv > 0 ? "Navier-Stokes" : "Stokes";
+    Problem     pb;
+    pb.convection = conv;
     // --- space: steady solution on the frozen deformed mesh
     if (all || !std::strcmp(only, "space")) {
-      Problem pb;
-      pb.steady = true, pb.convection = conv, pb.motion = (Motion)spaceMotion;
-      std::vector<PetscReal> hs, eu, ep;
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "space, %s, deformed mesh (s = 1), one step of dt = 1e8:\n  %6s %12s %6s %12s %6s\n", model, "h", "|u-u_h|", "rate", "|p-p_h|", "rate"));
-      for (PetscInt n : {8, 16, 32}) {
-        Errors e;
-        PetscCall(Run(pb, n, 1e8, 1, &e));
-        hs.push_back(1.0 / n), eu.push_back(e.u), ep.push_back(e.p);
-        const size_t i = hs.size() - 1;
-        const double ru = i ? std::log(eu[i - 1] / eu[i]) / std::log(2.0) : 0, rp = i ? std::log(ep[i - 1] / ep[i]) / std::log(2.0) : 0;
-        PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  1/%-4d %12.4e %6.2f %12.4e %6.2f\n", (int)n, e.u, ru, e.p, rp));
-      }
-      const double ru = std::log(eu[1] / eu[2]) / std::log(2.0), rp = std::log(ep[1] / ep[2]) / std::log(2.0);
-      std::snprintf(buf, sizeof buf, "%s space: velocity L2 rate %.2f > 2.7", model, ru);
-      Check(ru > 2.7, buf);
-      std::snprintf(buf, sizeof buf, "%s space: pressure L2 rate %.2f > 1.7", model, rp);
-      Check(rp > 1.7, buf);
+      pb.motion = (Motion)spaceMotion;
+      std::snprintf(label, sizeof label, "%s space", model);
+      PetscCall(SpaceStudy(pb, label));
     }
     // --- time: moving boundary, then moving mesh on a fixed domain
-    const PetscReal T = 0.2;
-    std::vector<PetscReal> finestNone;
     for (Motion m : {MOTION_BOUNDARY, MOTION_INTERIOR}) {
       if (!(all || !std::strcmp(only, "time") || (!std::strcmp(only, "fixed") && m == MOTION_INTERIOR))) continue;
-      Problem pb;
-      pb.convection = conv, pb.motion = m;
-      std::vector<PetscReal> eu;
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "time, %s, motion %s, h = 1/%d, t = %g:\n  %8s %12s %6s %12s\n", model, MotionName(m), (int)nTime, (double)T, "dt", "|u-u_h|", "rate", "|p-p_h|"));
-      for (PetscInt steps : {10, 20, 40}) {
-        Errors e;
-        PetscCall(Run(pb, nTime, T / steps, steps, &e));
-        eu.push_back(e.u);
-        const size_t i = eu.size() - 1;
-        PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  %8.5f %12.4e %6.2f %12.4e\n", (double)(T / steps), e.u, i ? std::log(eu[i - 1] / eu[i]) / std::log(2.0) : 0.0, e.p));
-      }
-      const double rt = std::log(eu[1] / eu[2]) / std::log(2.0);
-      std::snprintf(buf, sizeof buf, "%s time, motion %s: velocity rate in dt %.2f in (0.85, 1.2)", model, MotionName(m), rt);
-      Check(rt > 0.85 && rt < 1.2, buf);
+      pb.motion = m;
+      std::snprintf(label, sizeof label, "%s time", model);
+      PetscCall(TimeStudy(pb, nTime, label));
     }
   }
   // --- axisymmetric (z, r) forms (C_AXI = 1) on (0,1) × (0.5, 1.5), Navier–Stokes: the r weights
   // on the moving geometry (r = X_r + d_r), the hoop terms u_r/r, 2μu_r/r², p/r and their couplings
   if (all || !std::strcmp(only, "axisymmetric")) {
     Problem pb;
-    pb.axi = true, pb.steady = true, pb.motion = (Motion)spaceMotion;
-    std::vector<PetscReal> eu, ep;
-    PetscCall(PetscPrintf(PETSC_COMM_WORLD, "axisymmetric space, Navier-Stokes, deformed mesh (s = 1), one step of dt = 1e8:\n  %6s %12s %6s %12s %6s\n", "h", "|u-u_h|", "rate", "|p-p_h|", "rate"));
-    for (PetscInt n : {8, 16, 32}) {
-      Errors e;
-      PetscCall(Run(pb, n, 1e8, 1, &e));
-      eu.push_back(e.u), ep.push_back(e.p);
-      const size_t i = eu.size() - 1;
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  1/%-4d %12.4e %6.2f %12.4e %6.2f\n", (int)n, e.u, i ? std::log(eu[i - 1] / eu[i]) / std::log(2.0) : 0.0, e.p, i ? std::log(ep[i - 1] / ep[i]) / std::log(2.0) : 0.0));
-    }
-    const double ru = std::log(eu[1] / eu[2]) / std::log(2.0), rp = std::log(ep[1] / ep[2]) / std::log(2.0);
-    std::snprintf(buf, sizeof buf, "axisymmetric space: velocity L2 rate %.2f > 2.7", ru);
-    Check(ru > 2.7, buf);
-    std::snprintf(buf, sizeof buf, "axisymmetric space: pressure L2 rate %.2f > 1.7", rp);
-    Check(rp > 1.7, buf);
-    const PetscReal T = 0.2;
+    pb.axi = true, pb.motion = (Motion)spaceMotion;
+    PetscCall(SpaceStudy(pb, "axisymmetric space, Navier-Stokes"));
     for (Motion m : {MOTION_BOUNDARY, MOTION_INTERIOR}) {
-      Problem pt;
-      pt.axi = true, pt.motion = m;
-      std::vector<PetscReal> et;
-      PetscCall(PetscPrintf(PETSC_COMM_WORLD, "axisymmetric time, Navier-Stokes, motion %s, h = 1/%d, t = %g:\n  %8s %12s %6s %12s\n", MotionName(m), (int)nTime, (double)T, "dt", "|u-u_h|", "rate", "|p-p_h|"));
-      for (PetscInt steps : {10, 20, 40}) {
-        Errors e;
-        PetscCall(Run(pt, nTime, T / steps, steps, &e));
-        et.push_back(e.u);
-        const size_t i = et.size() - 1;
-        PetscCall(PetscPrintf(PETSC_COMM_WORLD, "  %8.5f %12.4e %6.2f %12.4e\n", (double)(T / steps), e.u, i ? std::log(et[i - 1] / et[i]) / std::log(2.0) : 0.0, e.p));
-      }
-      const double rt = std::log(et[1] / et[2]) / std::log(2.0);
-      std::snprintf(buf, sizeof buf, "axisymmetric time, motion %s: velocity rate in dt %.2f in (0.85, 1.2)", MotionName(m), rt);
-      Check(rt > 0.85 && rt < 1.2, buf);
+      pb.motion = m;
+      PetscCall(TimeStudy(pb, nTime, "axisymmetric time, Navier-Stokes"));
     }
   }
   PetscCall(PetscPrintf(PETSC_COMM_WORLD, failures ? "%d failed\n" : "all checks passed\n", failures));
