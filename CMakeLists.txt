@@ -40,6 +40,7 @@ add_library(ifsi_core
   src/core/log.cpp
   src/mesh/mesh.cpp
   src/mesh/discretization.cpp
+  src/mesh/surface_curvature.cpp
   src/mesh/boundary.cpp
   src/mesh/cell_assembler.cpp
   src/mesh/ale.cpp

@@ -10,6 +10,8 @@
 //   structured = 0: OpenCASCADE Cylinder + BooleanFragments, fully
 //     unstructured; mesh size h in the lumen and hwall in the wall (a
 //     Distance/Threshold field). hwall = hs/2 gives ~2 layers but many tets.
+// wall = 0: the lumen alone (the membrane wall model: Σ is the lumen's lateral surface, no wall
+//   groups).
 // Override e.g.: gmsh -3 -setnumber h 0.1 -setnumber L 4 tube3d.geo
 DefineConstant[
   L     = {2.0,  Name "Parameters/L (tube length)"},
@@ -19,7 +21,8 @@ DefineConstant[
   nwmin = {2,    Name "Parameters/nwmin (min element layers across wall, structured)"},
   structured = {1, Choices{0, 1}, Name "Parameters/structured (1: extruded, 0: OCC unstructured)"},
   hwall = {0,    Name "Parameters/hwall (wall mesh size, structured = 0 only; 0 = use h)"},
-  mshver = {4.1, Name "Parameters/mshver (msh file version: 4.1 or 2.2)"}
+  mshver = {4.1, Name "Parameters/mshver (msh file version: 4.1 or 2.2)"},
+  wall  = {1,    Choices{0, 1}, Name "Parameters/wall (0: the lumen alone)"}
 ];
 
 Ro = R + hs;
@@ -60,25 +63,31 @@ If (structured)
   Transfinite Curve {1:8} = nq + 1;
   Transfinite Curve {9:12} = nw + 1;
 
-  ex[] = Extrude {L, 0, 0} { Surface{1:5}; Layers{nx}; };
+  If (wall)
+    ex[] = Extrude {L, 0, 0} { Surface{1:5}; Layers{nx}; };
+  Else
+    Delete { Surface{2:5}; }
+    ex[] = Extrude {L, 0, 0} { Surface{1}; Layers{nx}; };
+  EndIf
   // ex[] = for each input surface: top surface, volume, lateral surfaces
   //   surface 1 (4 curves) -> 6 entries, surfaces 2..5 (4 curves each) -> 6 entries
   fluidTop = ex[0];  fluidVol = ex[1];
   iface[] = ex[{2:5}];
-  wallTop[] = {}; wallVol[] = {}; wallOuter[] = {};
-  For k In {0:3}
-    b = 6 + 6*k;
-    // lateral order follows the curve loop {radial, outer, -radial, -inner}
-    wallTop[] += ex[b];  wallVol[] += ex[b + 1];  wallOuter[] += ex[b + 3];
-  EndFor
-
   Physical Volume("fluid", 1) = {fluidVol};
-  Physical Volume("wall", 2)  = {wallVol[]};
   Physical Surface("interface", 11)  = {iface[]};
   Physical Surface("inlet", 12)      = {1};
   Physical Surface("outlet", 13)     = {fluidTop};
-  Physical Surface("wall_outer", 14) = {wallOuter[]};
-  Physical Surface("wall_ends", 15)  = {2:5, wallTop[]};
+  If (wall)
+    wallTop[] = {}; wallVol[] = {}; wallOuter[] = {};
+    For k In {0:3}
+      b = 6 + 6*k;
+      // lateral order follows the curve loop {radial, outer, -radial, -inner}
+      wallTop[] += ex[b];  wallVol[] += ex[b + 1];  wallOuter[] += ex[b + 3];
+    EndFor
+    Physical Volume("wall", 2)  = {wallVol[]};
+    Physical Surface("wall_outer", 14) = {wallOuter[]};
+    Physical Surface("wall_ends", 15)  = {2:5, wallTop[]};
+  EndIf
 Else
   SetFactory("OpenCASCADE");
   Cylinder(1) = {0, 0, 0, L, 0, 0, R};

@@ -1,6 +1,8 @@
 // Unit test of the regularisation terms (src/estimation/estimate_internal.hpp): the gradient of each term
 // (Tikhonov 2.10, log-L∞ of Prop. 6, log-W^{1,∞} of Prop. 5) against central differences at
-// points away from the kinks of the max, and the values against direct formulas.
+// points away from the kinks of the max, and the values against direct formulas; Prop. 6's smooth
+// p-norm form (-reg_log_p): value, its bounds by the max, gradient and Hessian (in log θ) against
+// central differences, also where two |log θ_i/E_reg| tie (the max's kink).
 #include "../src/estimation/estimate_internal.hpp"
 
 #include <cmath>
@@ -64,6 +66,46 @@ int main()
   std::vector<PetscReal> g1(4, 0.0), g2(4, 0.0);
   Regularization         unscaled{2.0, 3.0, Er, 1.0, 5.0, nodes};
   Check(std::abs(all.Add(th, g1) - 0.25 * unscaled.Add(th, g2)) < 1e-12, "the Morozov scale multiplies every term");
+  // Prop. 6 with the p-norm: R = ξ/2 (Σ|l_i|^p)^{2/p}, l = log(θ/E_reg)
+  for (double p : {2.0, 8.0, 64.0}) {
+    Regularization lp{0, 3.0, Er, 1.0, 0, {}};
+    lp.pL       = p;
+    double S    = 0;
+    for (PetscReal t : th) S += std::pow(std::abs(std::log(t / Er)), p);
+    const double R = lp.Add(th, g), Rmax = 0.5 * 3.0 * lmax * lmax;
+    char         what[160];
+    std::snprintf(what, sizeof what, "log-Lp, p = %g: value, and max <= it <= m^(2/p) max", p);
+    Check(std::abs(R - 0.5 * 3.0 * std::pow(S, 2 / p)) < 1e-12 * R && R >= Rmax * (1 - 1e-14) && R <= Rmax * std::pow(4.0, 2 / p) * (1 + 1e-14), what);
+    std::snprintf(what, sizeof what, "log-Lp, p = %g: gradient vs central differences", p);
+    Check(GradientError(lp, th) < 1e-7, what);
+    // Hessian in x = log θ (what the Gauss–Newton fit sees: θ_i θ_j H_ij) against differences of x-gradients θ_i g_i
+    const std::vector<PetscReal> tie = {1.1e6, 2.3e6, 1e6 / 2.3, 1.9e6}; // |l_2| = |l_3|: the max's kink
+    for (const auto *pt : {&th, &tie}) {
+      const auto            &x0 = *pt;
+      std::vector<PetscReal> g0(4, 0.0), H(16, 0.0);
+      lp.Add(x0, g0, &H);
+      double worst = 0, hmax = 0;
+      for (size_t i = 0; i < 4; ++i)
+        for (size_t j = 0; j < 4; ++j) hmax = std::max(hmax, std::abs(x0[i] * x0[j] * H[i * 4 + j]));
+      for (size_t j = 0; j < 4; ++j) {
+        std::vector<PetscReal> tp(x0), tm(x0), gp(4, 0.0), gm(4, 0.0);
+        tp[j] *= std::exp(1e-5), tm[j] *= std::exp(-1e-5);
+        lp.Add(tp, gp), lp.Add(tm, gm);
+        for (size_t i = 0; i < 4; ++i) worst = std::max(worst, std::abs((tp[i] * gp[i] - tm[i] * gm[i]) / 2e-5 - x0[i] * x0[j] * H[i * 4 + j]) / hmax);
+      }
+      std::snprintf(what, sizeof what, "log-Lp, p = %g: Hessian in log θ vs central differences%s", p, pt == &tie ? " (at a tie of the max)" : "");
+      Check(worst < 1e-6, what);
+      if (pt == &tie) {
+        std::snprintf(what, sizeof what, "log-Lp, p = %g: gradient at a tie of the max vs central differences", p);
+        Check(GradientError(lp, tie) < 1e-7, what);
+      }
+    }
+  }
+  {
+    Regularization lmaxTerm{0, 3.0, Er, 1.0, 0, {}}; // the max itself has a kink there: the check above can fail
+    const std::vector<PetscReal> tie = {1.1e6, 2.3e6, 1e6 / 2.3, 1.9e6};
+    Check(GradientError(lmaxTerm, tie) > 0.1, "log-Linf (the max) at a tie: its one-sided gradient differs from central differences (the check can fail)");
+  }
   std::printf("%s\n", failures ? "FAILED" : "all checks passed");
   return failures ? 1 : 0;
 }

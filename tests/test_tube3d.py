@@ -6,7 +6,11 @@ fluid volume change matches the interface flux up to the O(|Δd|³) term of the 
 Against the axisymmetric model of the same tube (-axisymmetric, h = 0.1, the same boundary
 conditions and steps): the radial interface displacement at z = 1 agrees within 10 % at t = 2, 3 ms
 (measured 7.8 %, 5.4 % at the 3D h = 0.3; 1.2–0.8 % at h = 0.15 and 0.3–0.1 % at h = 0.1:
-docs/verification.md §13)."""
+docs/verification.md §13).
+The membrane wall on the 3D tube (options/tube3d-membrane.opts: the lumen alone, β from the
+discrete curvatures of the triangulated Σ) gives the cylinder's β = h_s/((1−ν²)R²) on every face
+and its radial displacement at z = 1 is within 6 % of the axisymmetric membrane's at t = 1, 2, 3 ms
+(measured −3.8, −4.8, −4.1 % at the 3D h = 0.3; −1.8, −1.4, −1.1 % at h = 0.15)."""
 import re
 
 import numpy as np
@@ -57,4 +61,26 @@ ura = np.mean(a["displacement"][:, sela, 1], axis=1)
 rel = [ur3[k] / ura[k] - 1 for k in range(len(t)) if t[k] > 1.5e-3]
 print("3D vs axisymmetric, radial displacement at z = 1, t = 2, 3 ms: " + ", ".join(f"{x:+.2%}" for x in rel))
 check(len(rel) == 2 and max(abs(x) for x in rel) < 0.10, "3D tube within 10 % of its axisymmetric model at z = 1 (t >= 2 ms)")
+
+# the membrane wall on the 3D tube against the axisymmetric membrane of the same tube (L = 2, backward Euler)
+m3 = outdir("tube-membrane")
+_, so, _ = run(["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{MESHES}/tube3d.geo", "-T", 0.003,
+                "-output_fields", 0, "-output_dir", m3], ranks=2)
+b = [float(x) for x in re.search(r"beta in \[([-+0-9.eE]+), ([-+0-9.eE]+)\]", so).groups()]
+b0 = 0.1 / ((1 - 0.3 ** 2) * 0.5 ** 2)
+check(max(abs(x / b0 - 1) for x in b) < 1e-4, f"3D membrane: beta in [{b[0]:.6g}, {b[1]:.6g}] on the cylinder, h/((1-nu^2) R^2) = {b0:.6g}")
+ma = outdir("tube-membrane-axi")
+run(["-options_file", f"{OPTIONS}/tube2d-axisymmetric-membrane.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_geo_set", "wall=0,L=2",
+     "-time_scheme", "be", "-dt", 1e-3, "-T", 0.003, "-bc_inlet_value", "2e4*(t<=0.005)", "-bc_inlet_backflow", "velocity",
+     "-bc_inlet_backflow_normal_beta", 0, "-output_fields", 0, "-output_dir", ma], ranks=2)
+d3, da = read_interface(f"{m3}/interface.h5"), read_interface(f"{ma}/interface.h5")
+P3 = d3["points"]
+r3 = np.linalg.norm(P3[:, 1:], axis=1)
+s3 = np.abs(P3[:, 0] - 1.0) < 0.02
+u3 = np.mean(np.sum(d3["displacement"][:, s3, 1:] * P3[None, s3, 1:], axis=2) / r3[None, s3], axis=1)
+sa = np.abs(da["points"][:, 0] - 1.0) < 1e-6
+ua = np.mean(da["displacement"][:, sa, 1], axis=1)
+rel = [u3[k] / ua[k] - 1 for k in range(len(ua))]
+print("3D vs axisymmetric membrane, radial displacement at z = 1, t = 1, 2, 3 ms: " + ", ".join(f"{x:+.2%}" for x in rel))
+check(len(rel) == 3 and max(abs(x) for x in rel) < 0.06, "3D membrane tube within 6 % of the axisymmetric membrane at z = 1")
 finish()

@@ -46,13 +46,14 @@ struct EstimateOptions {
   PetscReal   xtol     = 1e-10; // per-instant: stop when the step in log θ is below this ...
   PetscReal   ftol     = 1e-12; // ... or the relative decrease of J is (both scale-free, unlike gatol)
   PetscReal   xi = 0, xiLog = 0, xiW = 0, Ereg = -1; // Tikhonov, log-L∞, log-W^{1,∞} weights, reference E_reg
+  PetscReal   pLog = 0;                          // log-L∞ term: 0 the max (Prop. 6), >= 2 its smooth p-norm
   std::vector<double> hatNodes;                      // for the W^{1,∞} term (set from the parameterisation)
   PetscReal   morozovTau = 0;               // > 0: per-instant weights scaled so that 2J = τ·n_obs (Morozov)
   PetscBool   errorCheck  = PETSC_FALSE;    // refit at Δt/2 (and h/2) and report the change of E
   PetscBool   errorCheckH = PETSC_TRUE;     // ... including h/2 (-dm_refine + 1)
   PetscBool   restart = PETSC_FALSE;        // resume from <dir>/estimate.partial.json (Resume)
   PetscInt    checkpointEvery = 10;         // write it every k estimates (0: only on a failure)
-  Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes}; }
+  Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes, pLog}; }
 
   PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }
   PetscReal Theta(PetscReal x) const { return variable == "log" ? Eref * std::exp(x) : Eref * x; }

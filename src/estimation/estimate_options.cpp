@@ -49,6 +49,7 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.xi) && eo.xi >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_tikhonov must be >= 0");
   PetscCheck(std::isfinite(eo.xiLog) && eo.xiLog >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log must be >= 0");
   PetscCheck(std::isfinite(eo.xiW) && eo.xiW >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_log_w1inf must be >= 0");
+  PetscCheck(eo.pLog == 0 || (std::isfinite(eo.pLog) && eo.pLog >= 2), comm, PETSC_ERR_USER_INPUT, "-reg_log_p must be 0 (the max) or >= 2 (got %g)", (double)eo.pLog);
   PetscCheck(std::isfinite(eo.morozovTau) && eo.morozovTau >= 0, comm, PETSC_ERR_USER_INPUT, "-reg_morozov must be >= 0");
   if (eo.morozovTau > 0 && eo.xi == 0 && eo.xiLog == 0 && eo.xiW == 0) eo.xi = 1; // Morozov scales Tikhonov unless a weight is given
   PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
@@ -110,6 +111,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
   PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
+  PetscCall(PetscOptionsReal("-reg_log_p", "p >= 2: -reg_log's max_i |log(E_i/E_reg)| replaced by the p-norm (sum_i |log(E_i/E_reg)|^p)^(1/p), smooth where the max switches (0: the max)", "", eo.pLog, &eo.pLog, NULL));
   PetscCall(PetscOptionsReal("-reg_log_w1inf", "log-W^{1,inf} weight xi_W (paper Prop. 5; -E_param hat): J + xi_W/2 (max u_i + max |u_{i+1} - u_i|/dx), u = log^2(E/E_reg) at the nodes", "", eo.xiW, &eo.xiW, NULL));
   PetscCall(PetscOptionsReal("-reg_E_ref", "reference modulus E_reg of the regularisation (default E0)", "", eo.Ereg, &eo.Ereg, NULL));
   PetscCall(PetscOptionsReal("-reg_morozov", "tau > 0: scale the regularisation weights at each instant so that 2J = tau n_obs (Morozov's discrepancy principle; data with sigma)", "", eo.morozovTau, &eo.morozovTau, NULL));

@@ -34,7 +34,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
   j["time_scheme"] = o.timeScheme, j["dt"] = o.dt, j["dm_refine"] = o.refine;
   j["E0"] = eo.E0, j["E_min"] = eo.Emin, j["E_max"] = eo.Emax, j["variable"] = eo.variable;
   j["cold_start"] = (bool)eo.coldStart;
-  j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
+  j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_p"] = eo.pLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
   if (window) j["window_instants"] = eo.windowInstants;
   j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);
   j["theta_mean"] = io::NumberList(mean), j["theta_std_over_" + over] = io::NumberList(var);
@@ -121,6 +121,7 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
   for (const auto &kv : settings)
     if (differ.empty() && !same(kv.first, kv.second)) differ = kv.first;
   if (differ.empty() && j.value("cold_start", false) != (bool)eo.coldStart) differ = "cold_start"; // (absent before it existed: false)
+  if (differ.empty() && j.value("reg_log_p", 0.0) != eo.pLog) differ = "reg_log_p";
   if (differ.empty() && window && !same("window_instants", eo.windowInstants)) differ = "window_instants";
   if (differ.empty() && !j.contains(over)) differ = over;
   PetscCheck(differ.empty(), comm, PETSC_ERR_USER_INPUT, "-restart: %s was written by another estimation (its %s differs from this run's)", path.c_str(), differ.c_str());

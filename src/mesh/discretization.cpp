@@ -1,11 +1,14 @@
 #include "ifsi/discretization.hpp"
 
 #include "ifsi/kernels/fsi.hpp"
+#include "ifsi/surface_curvature.hpp"
 
 #include <petscsf.h>
 #include <algorithm>
 #include <cmath>
+#include <array>
 #include <map>
+#include <set>
 #include <tuple>
 #include <vector>
 
@@ -389,13 +392,111 @@ static PetscErrorCode SetMembraneNormals(Discretization &disc)
   PetscFunctionReturn(0);
 }
 
+// β on a 3D interface: the triangles of Σ from every rank (their vertices matched by their
+// coordinates, which the distribution copies exactly), the discrete mean and Gaussian curvatures
+// at the vertices (surface_curvature.hpp: cotangent formula and angle defect, the rim from its
+// neighbours), and on each face the mean of its vertices' β
+static PetscErrorCode SetMembraneCurvature3D(Discretization &disc, double c0, double nu)
+{
+  MPI_Comm     comm = PetscObjectComm((PetscObject)disc.dm.get());
+  Vec          coords;
+  PetscSection cs;
+  PetscInt     vStart, vEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetCoordinatesLocal(disc.dm, &coords));
+  PetscCall(DMGetCoordinateSection(disc.dm, &cs));
+  PetscCall(DMPlexGetDepthStratum(disc.dm, 0, &vStart, &vEnd));
+  const PetscScalar *xc;
+  PetscCall(VecGetArrayRead(coords, &xc));
+  // the three vertices' coordinates of a face of Σ
+  auto corners = [&](PetscInt f, std::array<double, 9> &c) -> PetscErrorCode {
+    PetscInt *cl = NULL, ncl, k = 0;
+    PetscFunctionBeginUser;
+    PetscCall(DMPlexGetTransitiveClosure(disc.dm, f, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt i = 0; i < ncl; ++i) {
+      const PetscInt p = cl[2 * i];
+      if (p < vStart || p >= vEnd) continue;
+      PetscCheck(k < 3, PETSC_COMM_SELF, PETSC_ERR_SUP, "-wall_model membrane in 3D: the interface faces must be triangles");
+      PetscInt off;
+      PetscCall(PetscSectionGetOffset(cs, p, &off));
+      for (int d = 0; d < 3; ++d) c[3 * k + d] = PetscRealPart(xc[off + d]);
+      ++k;
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(disc.dm, f, PETSC_TRUE, &ncl, &cl));
+    PetscCheck(k == 3, PETSC_COMM_SELF, PETSC_ERR_SUP, "-wall_model membrane in 3D: the interface faces must be triangles");
+    PetscFunctionReturn(0);
+  };
+  std::vector<double> mine, all;
+  PetscCall(ForEachInterfaceFace(disc, [&](PetscInt f) -> PetscErrorCode {
+    std::array<double, 9> c;
+    PetscCall(corners(f, c));
+    mine.insert(mine.end(), c.begin(), c.end());
+    return PetscErrorCode(0);
+  }));
+  {
+    PetscMPIInt size, n = (PetscMPIInt)mine.size(), total = 0;
+    PetscCallMPI(MPI_Comm_size(comm, &size));
+    std::vector<PetscMPIInt> counts(size), displs(size);
+    PetscCallMPI(MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
+    for (PetscMPIInt r = 0; r < size; ++r) displs[r] = total, total += counts[r];
+    all.resize(total);
+    PetscCallMPI(MPI_Allgatherv(mine.data(), n, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
+  }
+  std::map<std::array<double, 3>, int> id; // vertex by its coordinates
+  std::vector<double>                  xyz;
+  auto                                 vertex = [&](const double *x) {
+    const std::array<double, 3> key = {x[0], x[1], x[2]};
+    auto                        it  = id.find(key);
+    if (it != id.end()) return it->second;
+    xyz.insert(xyz.end(), x, x + 3);
+    return id[key] = (int)id.size();
+  };
+  std::set<std::array<int, 3>>    seen; // a face held by two ranks (overlap) counts once
+  std::vector<std::array<int, 3>> tri;
+  for (size_t i = 0; i + 9 <= all.size(); i += 9) {
+    std::array<int, 3> t = {vertex(&all[i]), vertex(&all[i + 3]), vertex(&all[i + 6])}, key = t;
+    std::sort(key.begin(), key.end());
+    if (seen.insert(key).second) tri.push_back(t);
+  }
+  PetscCheck(!tri.empty(), comm, PETSC_ERR_USER_INPUT, "-wall_model membrane: the interface has no faces");
+  const SurfaceCurvature sc = ComputeSurfaceCurvature(xyz, tri);
+  auto beta = [&](int v) { return c0 * (4 * sc.mean[v] * sc.mean[v] - 2 * (1 - nu) * sc.gauss[v]); };
+  PetscSection s;
+  PetscScalar *a;
+  double       bmin = 1e300, bmax = -1e300, gmin, gmax;
+  PetscCall(DMGetLocalSection(disc.dmAux, &s));
+  PetscCall(VecGetArray(disc.auxLoc, &a));
+  PetscCall(ForEachInterfaceFace(disc, [&](PetscInt f) -> PetscErrorCode {
+    std::array<double, 9> c;
+    const PetscInt       *supp;
+    PetscInt              off;
+    PetscCall(corners(f, c));
+    const double b = (beta(id.at({c[0], c[1], c[2]})) + beta(id.at({c[3], c[4], c[5]})) + beta(id.at({c[6], c[7], c[8]}))) / 3;
+    PetscCall(DMPlexGetSupport(disc.dm, f, &supp));
+    PetscCall(PetscSectionGetFieldOffset(s, supp[0], kernels::AUX_BETA, &off));
+    a[off] = b;
+    bmin = std::min(bmin, b), bmax = std::max(bmax, b);
+    return PetscErrorCode(0);
+  }));
+  PetscCall(VecRestoreArray(disc.auxLoc, &a));
+  PetscCall(VecRestoreArrayRead(coords, &xc));
+  PetscCall(SetMembraneNormals(disc));
+  PetscCallMPI(MPI_Allreduce(&bmin, &gmin, 1, MPI_DOUBLE, MPI_MIN, comm));
+  PetscCallMPI(MPI_Allreduce(&bmax, &gmax, 1, MPI_DOUBLE, MPI_MAX, comm));
+  PetscCall(PetscPrintf(comm, "ifsi: membrane wall (3D), h_s/(1 - nu^2) = %g, beta in [%g, %g] over %d interface triangles, %d vertices\n", c0, gmin, gmax, (int)tri.size(), (int)id.size()));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode SetMembraneCurvature(Discretization &disc, const Physics &ph)
 {
   MPI_Comm       comm = PetscObjectComm((PetscObject)disc.dm.get());
   const PetscInt dim  = disc.dim;
   const double   hs = ph.membrane_thickness, nu = ph.nu, c0 = hs / (1.0 - nu * nu);
   PetscFunctionBeginUser;
-  PetscCheck(dim == 2, comm, PETSC_ERR_SUP, "-wall_model membrane: the curvature of a 3D interface is not implemented (2D plane with -ring_radius, or -axisymmetric)");
+  if (dim == 3) {
+    PetscCall(SetMembraneCurvature3D(disc, c0, nu));
+    PetscFunctionReturn(0);
+  }
   PetscCheck(ph.axisymmetric || ph.ring_radius > 0, comm, PETSC_ERR_USER_INPUT, "-wall_model membrane in plane 2D needs the ring radius R of beta = h_s/((1 - nu^2) R^2): set -ring_radius (or -axisymmetric)");
   // the meridian: every interface vertex (z, r) on every rank, sorted by z, duplicates removed
   std::vector<double> mine, all;

@@ -3,6 +3,7 @@
 // -reg_*; paper (2.10), Props. 5 and 6).
 #include <petscsys.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -12,6 +13,9 @@ namespace ifsi::lsq {
 //   Tikhonov (paper 2.10)   ξ_T/2 Σ_i ((θ_i − E_reg)/E_reg)²
 //   log-L∞ (paper Prop. 6)  ξ_L/2 max_i log²(θ_i/E_reg)   (nonsmooth where the maximiser switches;
 //                           its gradient is taken at the first maximiser)
+//                           or, with pL ≥ 2, ξ_L/2 ‖l‖_p² with l_i = log(θ_i/E_reg) and
+//                           ‖l‖_p = (Σ_i |l_i|^p)^{1/p}: smooth (C¹, convex in l), ≥ max_i l_i² and
+//                           within the factor m^{2/p} of it; its exact Hessian in l is given
 //   log-W^{1,∞} (paper Prop. 5), hat functions only: with u_i = log²(θ_i/E_reg) at the nodes x_i,
 //                           ξ_W/2 (max_i u_i + max_i |u_{i+1} − u_i|/(x_{i+1} − x_i))
 //                           (the norm of the nodal interpolant of log²(E/E_reg); gradient at the
@@ -19,7 +23,8 @@ namespace ifsi::lsq {
 // `scale` multiplies all: 1, or the factor chosen by Morozov's discrepancy principle.
 struct Regularization {
   PetscReal           xiT = 0, xiL = 0, Ereg = 1, scale = 1, xiW = 0;
-  std::vector<double> nodes; // hat nodes (Prop. 5)
+  std::vector<double> nodes;  // hat nodes (Prop. 5)
+  PetscReal           pL = 0; // 0: Prop. 6's max; >= 2: its smooth p-norm form
   PetscReal           weight() const { return scale * (xiT + xiL + xiW); }
   // R(θ); adds dR/dθ to g and (if given) a Gauss–Newton Hessian to the m×m matrix H
   PetscReal Add(const std::vector<PetscReal> &th, std::vector<PetscReal> &g, std::vector<PetscReal> *H = nullptr) const
@@ -33,7 +38,29 @@ struct Regularization {
         g[i] += scale * xiT * r / Ereg;
         if (H) (*H)[i * m + i] += scale * xiT / (Ereg * Ereg);
       }
-    if (xiL > 0 && m) {
+    if (xiL > 0 && m && pL > 0) {
+      // with t = l/max|l| (no overflow at large p): ‖l‖_p² = max|l|² S^{2/p}, S = Σ|t_i|^p
+      std::vector<PetscReal> l(m), t(m);
+      PetscReal              lmax = 0, S = 0;
+      for (size_t i = 0; i < m; ++i) l[i] = std::log(th[i] / Ereg), lmax = std::max(lmax, std::abs(l[i]));
+      const PetscReal c = 0.5 * scale * xiL;
+      if (lmax > 0) {
+        for (size_t i = 0; i < m; ++i) t[i] = l[i] / lmax, S += std::pow(std::abs(t[i]), pL);
+        R += c * lmax * lmax * std::pow(S, 2 / pL);
+        for (size_t i = 0; i < m; ++i) {
+          const PetscReal ti = std::pow(std::abs(t[i]), pL - 2) * t[i]; // |t_i|^{p−2} t_i
+          g[i] += c * 2 * lmax * std::pow(S, 2 / pL - 1) * ti / th[i];
+          if (H)
+            for (size_t j = 0; j < m; ++j) { // d²‖l‖_p²/dl_i dl_j, put in θ so that the log variable sees it exactly
+              const PetscReal tj  = std::pow(std::abs(t[j]), pL - 2) * t[j];
+              PetscReal       hij = 2 * (2 - pL) * std::pow(S, 2 / pL - 2) * ti * tj;
+              if (i == j) hij += 2 * (pL - 1) * std::pow(S, 2 / pL - 1) * std::pow(std::abs(t[i]), pL - 2);
+              (*H)[i * m + j] += c * hij / (th[i] * th[j]);
+            }
+        }
+      } else if (H && pL == 2)
+        for (size_t i = 0; i < m; ++i) (*H)[i * m + i] += c * 2 / (th[i] * th[i]);
+    } else if (xiL > 0 && m) {
       size_t    imax = 0;
       PetscReal lmax = -1;
       for (size_t i = 0; i < m; ++i)
