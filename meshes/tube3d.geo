@@ -11,7 +11,7 @@
 //     unstructured; mesh size h in the lumen and hwall in the wall (a
 //     Distance/Threshold field). hwall = hs/2 gives ~2 layers but many tets.
 // wall = 0: the lumen alone (the membrane wall model: Σ is the lumen's lateral surface, no wall
-//   groups).
+//   groups), in either mode (structured = 0: an unstructured surface mesh of Σ, size h).
 // Override e.g.: gmsh -3 -setnumber h 0.1 -setnumber L 4 tube3d.geo
 DefineConstant[
   L     = {2.0,  Name "Parameters/L (tube length)"},
@@ -88,6 +88,20 @@ If (structured)
     Physical Surface("wall_outer", 14) = {wallOuter[]};
     Physical Surface("wall_ends", 15)  = {2:5, wallTop[]};
   EndIf
+ElseIf (!wall)
+  SetFactory("OpenCASCADE");
+  Cylinder(1) = {0, 0, 0, L, 0, 0, R};
+  sInF[]  = Surface In BoundingBox {-eps, -R-eps, -R-eps, eps, R+eps, R+eps};
+  sOutF[] = Surface In BoundingBox {L-eps, -R-eps, -R-eps, L+eps, R+eps, R+eps};
+  sAll[] = Surface "*";
+  sIface[] = sAll[];
+  sIface[] -= sInF[];
+  sIface[] -= sOutF[];
+  Physical Volume("fluid", 1) = {1};
+  Physical Surface("interface", 11)  = {sIface[]};
+  Physical Surface("inlet", 12)      = {sInF[]};
+  Physical Surface("outlet", 13)     = {sOutF[]};
+  Mesh.MeshSizeMax = h;
 Else
   SetFactory("OpenCASCADE");
   Cylinder(1) = {0, 0, 0, L, 0, 0, R};

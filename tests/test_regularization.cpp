@@ -102,6 +102,20 @@ int main()
     }
   }
   {
+    // at θ = E_reg (the usual start) R = 0, no gradient, and the curvature of the lower bound m^{2/p−1}‖l‖₂²
+    Regularization lp{0, 3.0, Er, 1.0, 0, {}};
+    lp.pL = 8;
+    const std::vector<PetscReal> at(4, Er);
+    std::vector<PetscReal>       g0(4, 0.0), H(16, 0.0);
+    const double                 R = lp.Add(at, g0, &H), want = 0.5 * 3.0 * 2 * std::pow(4.0, 2 / 8.0 - 1) / (Er * Er);
+    bool                         ok = R == 0;
+    for (size_t i = 0; i < 4; ++i) {
+      ok = ok && g0[i] == 0;
+      for (size_t j = 0; j < 4; ++j) ok = ok && std::abs(H[i * 4 + j] - (i == j ? want : 0.0)) < 1e-12 * want;
+    }
+    Check(ok, "log-Lp, p = 8, at theta = E_reg: R = 0, g = 0, H = the lower bound's curvature (positive definite)");
+  }
+  {
     Regularization lmaxTerm{0, 3.0, Er, 1.0, 0, {}}; // the max itself has a kink there: the check above can fail
     const std::vector<PetscReal> tie = {1.1e6, 2.3e6, 1e6 / 2.3, 1.9e6};
     Check(GradientError(lmaxTerm, tie) > 0.1, "log-Linf (the max) at a tie: its one-sided gradient differs from central differences (the check can fail)");

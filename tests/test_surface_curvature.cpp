@@ -1,10 +1,9 @@
 // Unit test of the discrete curvatures of a triangulated surface (src/mesh/surface_curvature.cpp,
 // the membrane's β on a 3D interface) against the analytical mean and Gaussian curvatures:
-// a torus (ρ₂ of both signs, ρ₁ varying), a sphere (icosahedron subdivided, projected) and an
-// open cylinder (the vessel: its rim vertices take their neighbours' values, β = h/((1 − ν²)R²));
-// on the torus, second-order convergence where every vertex has valence 6 (the diagonals all one
-// way) and first order where the diagonals alternate (valence 4 and 8: the cotangent formula's
-// known loss of pointwise consistency on irregular meshes).
+// a torus (ρ₂ of both signs, ρ₁ varying; valence 6, and valence 4 and 8 where the diagonals
+// alternate), a sphere (icosahedron subdivided, projected; also with its vertices jittered along
+// it: an irregular mesh) and an open cylinder (the vessel: its rim vertices take their
+// neighbours' values, β = h/((1 − ν²)R²)); second-order convergence under refinement.
 #include "ifsi/surface_curvature.hpp"
 
 #include <cmath>
@@ -99,41 +98,68 @@ int main()
       }
       std::printf("torus %3d x %3d (%s diagonals): max |error| of the mean curvature %.3e, of the Gaussian %.3e\n", n, 2 * n, alternate ? "alternating" : "parallel", eH[l], eK[l]);
     }
-    const double rH = std::log2(eH[1] / eH[2]), rK = std::log2(eK[1] / eK[2]), want = alternate ? 0.9 : 1.8;
+    const double rH = std::log2(eH[1] / eH[2]), rK = std::log2(eK[1] / eK[2]), want = 1.8;
     char         what[200];
     std::snprintf(what, sizeof what, "torus, %s diagonals: mean curvature converges at rate %.2f, Gaussian at %.2f (>= %.1f)", alternate ? "alternating" : "parallel", rH, rK, want);
     Check(rH >= want && rK >= want, what);
     std::snprintf(what, sizeof what, "torus, %s diagonals: finest errors %.1e, %.1e below 1 %% of the largest curvature (%.2f)", alternate ? "alternating" : "parallel", eH[2], eK[2], 1 / (r * (R - r)));
     Check(eH[2] < 0.01 / (r * (R - r)) && eK[2] < 0.01 / (r * (R - r)), what);
   }
-  // sphere R = 1.5: ρ₁ = 1/R, ρ₂ = 1/R² (no structured grid: the icosahedron's valence-5 vertices)
-  {
+  // sphere R = 1.5: ρ₁ = 1/R, ρ₂ = 1/R²; the subdivided icosahedron, and the same with every vertex
+  // moved along the sphere by up to 0.3 of the edge length (an irregular mesh, as gmsh makes)
+  for (double jitter : {0.0, 0.3}) {
     const double R = 1.5;
-    Surf         s = Icosphere(4, R);
-    const auto   sc = ComputeSurfaceCurvature(s.xyz, s.tri);
-    double       eH = 0, eK = 0;
-    for (size_t v = 0; v < sc.mean.size(); ++v) eH = std::max(eH, std::abs(sc.mean[v] * R - 1)), eK = std::max(eK, std::abs(sc.gauss[v] * R * R - 1));
-    char what[160];
-    std::snprintf(what, sizeof what, "sphere (icosahedron, 4 subdivisions, %zu vertices): relative error of rho_1 %.2e, of rho_2 %.2e (< 2 %%)", sc.mean.size(), eH, eK);
-    Check(eH < 0.02 && eK < 0.02, what);
+    double       eH[3], eK[3];
+    unsigned     seed = 12345;
+    auto         rnd  = [&]() { return (seed = seed * 1103515245u + 12345u, (seed >> 8) / double(1u << 24)) - 0.5; };
+    for (int l = 0; l < 3; ++l) {
+      Surf         s = Icosphere(3 + l, R);
+      const double h = R * 1.05 / (1 << (3 + l)); // ≈ the edge length
+      for (size_t v = 0; v < s.xyz.size() / 3; ++v) {
+        double *x = &s.xyz[3 * v], nn = 0;
+        for (int d = 0; d < 3; ++d) x[d] += 2 * jitter * h * rnd();
+        for (int d = 0; d < 3; ++d) nn += x[d] * x[d];
+        for (int d = 0; d < 3; ++d) x[d] *= R / std::sqrt(nn);
+      }
+      const auto sc = ComputeSurfaceCurvature(s.xyz, s.tri);
+      eH[l] = eK[l] = 0;
+      for (size_t v = 0; v < sc.mean.size(); ++v) eH[l] = std::max(eH[l], std::abs(sc.mean[v] * R - 1)), eK[l] = std::max(eK[l], std::abs(sc.gauss[v] * R * R - 1));
+      std::printf("sphere, %d subdivisions, jitter %.1f h (%zu vertices): max relative error of rho_1 %.2e, of rho_2 %.2e\n", 3 + l, jitter, sc.mean.size(), eH[l], eK[l]);
+    }
+    const double rH = std::log2(eH[1] / eH[2]), rK = std::log2(eK[1] / eK[2]);
+    char         what[200];
+    // regular: the fit is exact on the sphere up to the vertex normal's error
+    const double want = jitter > 0 ? 1.5 : 1.0, tol = jitter > 0 ? 1e-3 : 1e-5;
+    std::snprintf(what, sizeof what, "sphere, jitter %.1f h: rho_1 converges at rate %.2f, rho_2 at %.2f (>= %.1f); finest errors %.1e, %.1e (< %.0e)", jitter, rH, rK, want, eH[2], eK[2], tol);
+    Check(rH >= want && rK >= want && eH[2] < tol && eK[2] < tol, what);
   }
   // open cylinder (the vessel), radius a = 0.5, length 2: ρ₁ = 1/(2a), ρ₂ = 0, rims at both ends;
-  // on rings of vertices at r = a the discrete operators are exact
+  // 12 and 24 vertices around (h/a = 0.52, 0.26: the 3D tube's h = 0.3 is the first)
   for (bool alternate : {false, true}) {
-    const double a = 0.5, nu = 0.3, hs = 0.1;
-    const int    n = 24;
-    Surf         s = Grid(n, n, true, false, alternate, [&](double u, double v) { return std::array<double, 3>{2 * v, a * std::cos(2 * pi * u), a * std::sin(2 * pi * u)}; });
-    const auto   sc = ComputeSurfaceCurvature(s.xyz, s.tri);
-    int          nrim = 0;
-    double       eb   = 0;
-    for (size_t v = 0; v < sc.mean.size(); ++v) {
-      nrim += sc.rim[v];
-      const double beta = hs / (1 - nu * nu) * (4 * sc.mean[v] * sc.mean[v] - 2 * (1 - nu) * sc.gauss[v]);
-      eb                = std::max(eb, std::abs(beta / (hs / ((1 - nu * nu) * a * a)) - 1));
+    double eb[2];
+    for (int l = 0; l < 2; ++l) {
+      const int    n = 12 << l;
+      const double a = 0.5, nu = 0.3, hs = 0.1;
+      Surf         s = Grid(n, n, true, false, alternate, [&](double u, double v) { return std::array<double, 3>{2 * v, a * std::cos(2 * pi * u), a * std::sin(2 * pi * u)}; });
+      const auto   sc = ComputeSurfaceCurvature(s.xyz, s.tri);
+      int          nrim = 0;
+      double       bmin = 1e300;
+      eb[l]           = 0;
+      for (size_t v = 0; v < sc.mean.size(); ++v) {
+        nrim += sc.rim[v];
+        const double beta = hs / (1 - nu * nu) * (4 * sc.mean[v] * sc.mean[v] - 2 * (1 - nu) * sc.gauss[v]);
+        eb[l] = std::max(eb[l], std::abs(beta / (hs / ((1 - nu * nu) * a * a)) - 1)), bmin = std::min(bmin, beta);
+      }
+      // parallel diagonals: valence 6, the 1-ring on the rings and axial lines, fitted almost exactly;
+      // alternating: the valence-4 vertices take their 2-ring
+      const double tol = alternate ? 0.1 / (1 << 2 * l) : 1e-3 / (1 << 3 * l);
+      char         what[200];
+      std::snprintf(what, sizeof what, "cylinder %d x %d (%s diagonals): %d rim vertices (expected %d); beta / (h/((1-nu^2) a^2)) - 1 at most %.1e (< %.1e), beta > 0", n, n, alternate ? "alternating" : "parallel", nrim, 2 * n, eb[l], tol);
+      Check(nrim == 2 * n && eb[l] < tol && bmin > 0, what);
     }
     char what[200];
-    std::snprintf(what, sizeof what, "cylinder %d x %d (%s diagonals): %d rim vertices (expected %d); beta / (h/((1-nu^2) a^2)) - 1 at most %.1e", n, n, alternate ? "alternating" : "parallel", nrim, 2 * n, eb);
-    Check(nrim == 2 * n && eb < 1e-10, what);
+    std::snprintf(what, sizeof what, "cylinder (%s diagonals): beta's error converges at rate %.2f (>= 1.8)", alternate ? "alternating" : "parallel", std::log2(eb[0] / eb[1]));
+    Check(std::log2(eb[0] / eb[1]) >= 1.8, what);
   }
   std::printf("%s\n", failures ? "FAILED" : "all checks passed");
   return failures ? 1 : 0;

@@ -8,8 +8,8 @@ conditions and steps): the radial interface displacement at z = 1 agrees within 
 (measured 7.8 %, 5.4 % at the 3D h = 0.3; 1.2–0.8 % at h = 0.15 and 0.3–0.1 % at h = 0.1:
 docs/verification.md §13).
 The membrane wall on the 3D tube (options/tube3d-membrane.opts: the lumen alone, β from the
-discrete curvatures of the triangulated Σ) gives the cylinder's β = h_s/((1−ν²)R²) on every face
-and its radial displacement at z = 1 is within 6 % of the axisymmetric membrane's at t = 1, 2, 3 ms
+curvatures of the triangulated Σ) gives the cylinder's β = h_s/((1−ν²)R²) on every face to 1e-3
+(measured 4.2e-4; +0.07 … +1.2 % on an unstructured Σ at h = 0.15, checked to 3 %) and its radial displacement at z = 1 is within 6 % of the axisymmetric membrane's at t = 1, 2, 3 ms
 (measured −3.8, −4.8, −4.1 % at the 3D h = 0.3; −1.8, −1.4, −1.1 % at h = 0.15)."""
 import re
 
@@ -68,7 +68,12 @@ _, so, _ = run(["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{
                 "-output_fields", 0, "-output_dir", m3], ranks=2)
 b = [float(x) for x in re.search(r"beta in \[([-+0-9.eE]+), ([-+0-9.eE]+)\]", so).groups()]
 b0 = 0.1 / ((1 - 0.3 ** 2) * 0.5 ** 2)
-check(max(abs(x / b0 - 1) for x in b) < 1e-4, f"3D membrane: beta in [{b[0]:.6g}, {b[1]:.6g}] on the cylinder, h/((1-nu^2) R^2) = {b0:.6g}")
+check(max(abs(x / b0 - 1) for x in b) < 1e-3, f"3D membrane: beta in [{b[0]:.6g}, {b[1]:.6g}] on the cylinder, h/((1-nu^2) R^2) = {b0:.6g} (to 1e-3)")
+# the same tube's Σ meshed unstructured (gmsh's OCC cylinder, h = 0.15): the curvature fit on an irregular mesh
+_, so, _ = run(["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_geo_set", "wall=0,structured=0",
+                "-mesh_h", 0.15, "-T", 0.001, "-output_fields", 0, "-output_dir", outdir("tube-membrane-unstructured")], ranks=2)
+b = [float(x) for x in re.search(r"beta in \[([-+0-9.eE]+), ([-+0-9.eE]+)\]", so).groups()]
+check(max(abs(x / b0 - 1) for x in b) < 0.03, f"3D membrane, unstructured Sigma: beta in [{b[0]:.6g}, {b[1]:.6g}], within 3 % of {b0:.6g}")
 ma = outdir("tube-membrane-axi")
 run(["-options_file", f"{OPTIONS}/tube2d-axisymmetric-membrane.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_geo_set", "wall=0,L=2",
      "-time_scheme", "be", "-dt", 1e-3, "-T", 0.003, "-bc_inlet_value", "2e4*(t<=0.005)", "-bc_inlet_backflow", "velocity",

@@ -393,9 +393,9 @@ static PetscErrorCode SetMembraneNormals(Discretization &disc)
 }
 
 // β on a 3D interface: the triangles of Σ from every rank (their vertices matched by their
-// coordinates, which the distribution copies exactly), the discrete mean and Gaussian curvatures
-// at the vertices (surface_curvature.hpp: cotangent formula and angle defect, the rim from its
-// neighbours), and on each face the mean of its vertices' β
+// coordinates, which the distribution copies exactly), the mean and Gaussian curvatures at the
+// vertices (surface_curvature.hpp: a local fit over the 1-ring, the rim from its neighbours), and
+// on each face the mean of its vertices' β (a fluid cell with two faces on Σ keeps the last)
 static PetscErrorCode SetMembraneCurvature3D(Discretization &disc, double c0, double nu)
 {
   MPI_Comm     comm = PetscObjectComm((PetscObject)disc.dm.get());
@@ -460,6 +460,7 @@ static PetscErrorCode SetMembraneCurvature3D(Discretization &disc, double c0, do
   }
   PetscCheck(!tri.empty(), comm, PETSC_ERR_USER_INPUT, "-wall_model membrane: the interface has no faces");
   const SurfaceCurvature sc = ComputeSurfaceCurvature(xyz, tri);
+  PetscCheck(sc.unset == 0, comm, PETSC_ERR_USER_INPUT, "-wall_model membrane: the curvature of the interface could not be fitted at %d of its %d vertices (too few interior vertices: refine the mesh)", sc.unset, (int)id.size());
   auto beta = [&](int v) { return c0 * (4 * sc.mean[v] * sc.mean[v] - 2 * (1 - nu) * sc.gauss[v]); };
   PetscSection s;
   PetscScalar *a;

@@ -58,8 +58,9 @@ struct Regularization {
               (*H)[i * m + j] += c * hij / (th[i] * th[j]);
             }
         }
-      } else if (H && pL == 2)
-        for (size_t i = 0; i < m; ++i) (*H)[i * m + i] += c * 2 / (th[i] * th[i]);
+      } else if (H) // θ = E_reg (the usual start): ‖l‖_p² is not twice differentiable at 0 for p ≠ 2;
+                    // the curvature of its lower bound m^{2/p−1} ‖l‖₂² (exact for p = 2)
+        for (size_t i = 0; i < m; ++i) (*H)[i * m + i] += c * 2 * std::pow((double)m, 2 / pL - 1) / (th[i] * th[i]);
     } else if (xiL > 0 && m) {
       size_t    imax = 0;
       PetscReal lmax = -1;
