@@ -55,8 +55,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     const std::string from = FileExists(comm, partial) || !FileExists(comm, eo.dir + "/estimate.json") ? partial : eo.dir + "/estimate.json";
     PetscCall(ReadPartialSummary(comm, from, out));
     rs.done = out.results.size();
-    const size_t ni = instantOfStep.size(), K = eo.windowInstants;
-    const size_t nEst = eo.mode == "window" ? (K > 0 ? (ni + K - 1) / K : 1) : ni;
+    const size_t nEst = eo.mode == "window" ? GroupWindows(instantOfStep, eo.windowInstants).size() : instantOfStep.size();
     PetscCheck(rs.done <= nEst, comm, PETSC_ERR_USER_INPUT, "-restart: %s holds %d estimates, this run makes %d (another -T or sampling?)", from.c_str(), (int)rs.done, (int)nEst);
     PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
   }

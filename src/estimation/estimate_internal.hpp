@@ -137,6 +137,10 @@ bool FileExists(MPI_Comm comm, const std::string &path);
 // a restored record belongs to the instant (or window ending) at t: else the data or -dt differ
 PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t);
 
+// Window mode's windows: consecutive groups of K instants (K = 0: all in one), as the steps
+// n + 1 of their instants
+std::vector<std::vector<PetscInt>> GroupWindows(const InstantMap &instants, PetscInt K);
+
 // Window mode: march the measurement instants in windows of eo.windowInstants; in each, fit
 // one θ by projected Gauss–Newton. Fills the records (one per window), the model's B η at
 // every instant (fit, fitTimes) and θ per iteration of the first window.

@@ -173,6 +173,16 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscFunctionReturn(0);
 }
 
+std::vector<std::vector<PetscInt>> GroupWindows(const InstantMap &instants, PetscInt K)
+{
+  std::vector<std::vector<PetscInt>> windows;
+  for (const auto &kv : instants) {
+    if (windows.empty() || (K > 0 && (PetscInt)windows.back().size() >= K)) windows.emplace_back();
+    windows.back().push_back(kv.first);
+  }
+  return windows;
+}
+
 PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs, std::vector<EstimateRecord> &records,
                              std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
 {
@@ -184,12 +194,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-gradient_check is for per-instant mode (window mode has -taylor_test)");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
-  // windows: consecutive groups of eo.windowInstants instants (0: all)
-  std::vector<std::vector<PetscInt>> windows; // the steps n+1 of their instants
-  for (const auto &kv : instants) {
-    if (windows.empty() || (eo.windowInstants > 0 && (PetscInt)windows.back().size() >= eo.windowInstants)) windows.emplace_back();
-    windows.back().push_back(kv.first);
-  }
+  const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   std::vector<PetscReal> theta(m, eo.E0);
   PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
