@@ -1,6 +1,7 @@
 #include "ifsi/parameterization.hpp"
 
 #include "ifsi/expression.hpp"
+#include "ifsi/gather.hpp"
 #include "ifsi/options.hpp"
 
 #include <algorithm>
@@ -18,11 +19,8 @@ PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization
 {
   MPI_Comm    comm = PetscObjectComm((PetscObject)disc.dm.get());
   PetscInt    cStart, cEnd;
-  PetscMPIInt size, rank;
   const int   dim = (int)disc.dim;
   PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_size(comm, &size));
-  PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
   std::vector<double>   mine;
   std::vector<PetscInt> local;
@@ -34,16 +32,12 @@ PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization
     local.push_back(c);
   }
   // cells are not shared between ranks (no overlap): gather all centroids, sort, number
-  std::vector<int> counts(size), displs(size);
-  const int        nmine = (int)mine.size();
-  PetscCallMPI(MPI_Allgather(&nmine, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
-  int total = 0;
-  for (int r = 0; r < size; ++r) displs[r] = total, total += counts[r];
-  std::vector<double> all(total);
-  PetscCallMPI(MPI_Allgatherv(mine.data(), nmine, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
-  const PetscInt        n = total / dim;
+  std::vector<double> all;
+  size_t              first; // where this rank's centroids start in all
+  PetscCall(AllGatherConcat(comm, mine, all, &first));
+  const PetscInt        n = all.size() / dim;
   PetscCheck(n > 0, comm, PETSC_ERR_USER_INPUT, "-E_param cells: the wall has no cells");
-  std::vector<PetscInt> order(n), rankOf(n);
+  std::vector<PetscInt> order(n);
   for (PetscInt i = 0; i < n; ++i) order[i] = i;
   std::sort(order.begin(), order.end(), [&](PetscInt a, PetscInt b) {
     for (int d = 0; d < dim; ++d)
@@ -54,8 +48,8 @@ PetscErrorCode CreateCellParameterization(Discretization &disc, Parameterization
   for (PetscInt i = 0; i < n; ++i) idOfGathered[order[i]] = i;
   par->nCells = n;
   par->cellIndex.assign(cEnd - cStart, -1);
-  for (size_t j = 0; j < local.size(); ++j) par->cellIndex[local[j] - cStart] = idOfGathered[displs[rank] / dim + j];
-  par->centroids.resize(total);
+  for (size_t j = 0; j < local.size(); ++j) par->cellIndex[local[j] - cStart] = idOfGathered[first / dim + j];
+  par->centroids.resize(all.size());
   for (PetscInt i = 0; i < n; ++i)
     for (int d = 0; d < dim; ++d) par->centroids[idOfGathered[i] * dim + d] = all[i * dim + d];
   for (PetscInt i = 0; i < n; ++i) par->names.push_back("E_cell" + std::to_string(i));

@@ -1,5 +1,6 @@
 #include "ifsi/step_system.hpp"
 
+#include "ifsi/gather.hpp"
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/log.hpp"
 #include "ifsi/physics_modules.hpp"
@@ -658,14 +659,7 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
     return 0;
   }));
   {
-    int              nm = (int)mine.size(), size;
-    std::vector<int> counts, displs;
-    PetscCallMPI(MPI_Comm_size(comm, &size));
-    counts.resize(size), displs.assign(size, 0);
-    PetscCallMPI(MPI_Allgather(&nm, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
-    for (int r = 1; r < size; ++r) displs[r] = displs[r - 1] + counts[r - 1];
-    fx.dofs.resize(displs[size - 1] + counts[size - 1]);
-    PetscCallMPI(MPI_Allgatherv(mine.data(), nm, MPIU_INT, fx.dofs.data(), counts.data(), displs.data(), MPIU_INT, comm));
+    PetscCall(AllGatherConcat(comm, mine, fx.dofs));
     std::sort(fx.dofs.begin(), fx.dofs.end());
     fx.dofs.erase(std::unique(fx.dofs.begin(), fx.dofs.end()), fx.dofs.end());
   }

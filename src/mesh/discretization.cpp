@@ -1,5 +1,6 @@
 #include "ifsi/discretization.hpp"
 
+#include "ifsi/gather.hpp"
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/surface_curvature.hpp"
 
@@ -433,15 +434,7 @@ static PetscErrorCode SetMembraneCurvature3D(Discretization &disc, double c0, do
     mine.insert(mine.end(), c.begin(), c.end());
     return PetscErrorCode(0);
   }));
-  {
-    PetscMPIInt size, n = (PetscMPIInt)mine.size(), total = 0;
-    PetscCallMPI(MPI_Comm_size(comm, &size));
-    std::vector<PetscMPIInt> counts(size), displs(size);
-    PetscCallMPI(MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
-    for (PetscMPIInt r = 0; r < size; ++r) displs[r] = total, total += counts[r];
-    all.resize(total);
-    PetscCallMPI(MPI_Allgatherv(mine.data(), n, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
-  }
+  PetscCall(AllGatherConcat(comm, mine, all));
   std::map<std::array<double, 3>, int> id; // vertex by its coordinates
   std::vector<double>                  xyz;
   auto                                 vertex = [&](const double *x) {
@@ -519,14 +512,7 @@ PetscErrorCode SetMembraneCurvature(Discretization &disc, const Physics &ph)
       return PetscErrorCode(0);
     }));
     PetscCall(VecRestoreArrayRead(coords, &xc));
-    PetscMPIInt size, n = (PetscMPIInt)mine.size();
-    PetscCallMPI(MPI_Comm_size(comm, &size));
-    std::vector<PetscMPIInt> counts(size), displs(size);
-    PetscCallMPI(MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
-    PetscMPIInt total = 0;
-    for (PetscMPIInt r = 0; r < size; ++r) displs[r] = total, total += counts[r];
-    all.resize(total);
-    PetscCallMPI(MPI_Allgatherv(mine.data(), n, MPI_DOUBLE, all.data(), counts.data(), displs.data(), MPI_DOUBLE, comm));
+    PetscCall(AllGatherConcat(comm, mine, all));
   }
   std::vector<std::pair<double, double>> zr;
   for (size_t i = 0; i + 1 < all.size(); i += 2) zr.push_back({all[i], all[i + 1]});
