@@ -35,7 +35,6 @@ cases = [
     ("effect without its value", ["-effects", "wall_viscosity"], "give its value with -wall_viscosity"),
     ("negative effect value", ["-effects", "tissue_stiffness", "-tissue_stiffness", -1e4], "effect tissue_stiffness: value -10000. outside its bounds"),
     ("effect group not in mesh", ["-effects", "tissue_damping", "-tissue_damping", 10, "-tissue_boundary", "adventitia"], "no physical group 'adventitia'"),
-    ("inverted mesh cells", ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo"], "inverted (clockwise) cells"),
     ("missing options file", ["-options_file", "/nonexistent/case.opts"], "cannot open options file '/nonexistent/case.opts'"),
     ("options file naming a missing one", ["-options_file", nested], "cannot open options file 'options/no-such-case.opts' (named in"),
 ]

@@ -49,8 +49,9 @@ PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *m
   if (!rank && (!FileExists(*msh) || stale)) {
     std::string   tmp = *msh + ".tmp" + std::to_string(getpid());
     std::ostringstream cmd;
-    int dim = (base.find("3d") != std::string::npos) ? 3 : 2;
-    cmd << "mkdir -p '" << dir << "' && '" << IFSI_GMSH << "' -" << dim << " -v 1 -format msh41";
+    // "-3" meshes up to the geometry's own dimension: a 2D .geo gives the same mesh as with -2
+    // (checked on every shipped 2D .geo), so the dimension never comes from the file's name
+    cmd << "mkdir -p '" << dir << "' && '" << IFSI_GMSH << "' -3 -v 1 -format msh41";
     if (opt.h > 0) cmd << " -setnumber h " << opt.h;
     if (!opt.geoArgs.empty()) cmd << " " << opt.geoArgs;
     cmd << " '" << opt.file << "' -o '" << tmp << "' > '" << tmp << ".log' 2>&1 && mv '" << tmp << "' '" << *msh << "' && rm -f '" << tmp << ".log'";
@@ -101,6 +102,49 @@ PetscErrorCode SetMetisPartition(DM dm)
   PetscFunctionReturn(0);
 }
 
+// PETSc integrates with the signed Jacobian determinant, so a negatively oriented cell would enter
+// the system with the wrong sign. gmsh writes such cells (a .geo whose surfaces run clockwise, an
+// extrusion along an inward normal): reflect them (DMPlexOrientPoint with the reflection -1
+// reverses the cell's vertex order and updates the orientation of its faces in its cone).
+PetscErrorCode ReorientCells(DM dm, const std::string &msh)
+{
+  PetscInt cStart, cEnd, flipped = 0, gflipped;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscReal v0[3], J[9], invJ[9], detJ;
+    PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, c, v0, J, invJ, &detJ));
+    if (detJ < 0) {
+      PetscCall(DMPlexOrientPoint(dm, c, -1));
+      ++flipped;
+    }
+  }
+  PetscCall(MPIU_Allreduce(&flipped, &gflipped, 1, MPIU_INT, MPI_SUM, PetscObjectComm((PetscObject)dm)));
+  if (gflipped) PetscCall(PetscInfo(dm, "%s: reoriented %d negatively oriented cells\n", msh.c_str(), (int)gflipped));
+  if (gflipped) PetscCall(PetscPrintf(PetscObjectComm((PetscObject)dm), "ifsi: %s: %d negatively oriented cells reoriented\n", msh.c_str(), (int)gflipped));
+  PetscFunctionReturn(0);
+}
+
+// After ReorientCells every cell has detJ > 0 unless it is degenerate (flat): refuse those.
+PetscErrorCode CheckCellOrientation(DM dm, const std::string &msh)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)dm);
+  PetscInt cStart, cEnd, bad = 0, gbad, first = -1;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    PetscReal v0[3], J[9], invJ[9], detJ;
+    PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, c, v0, J, invJ, &detJ));
+    if (detJ <= 0) {
+      if (!bad) first = c;
+      ++bad;
+    }
+  }
+  PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "mesh %s has %d degenerate (zero-volume) or inverted cells, e.g. cell %d", msh.c_str(), (int)gbad, (int)first);
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
@@ -144,6 +188,7 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
   PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_gmsh_use_regions", "true"));
   PetscCall(DMPlexCreateFromFile(comm, msh.c_str(), "ifsi", PETSC_TRUE, dm));
   PetscCall(PetscObjectSetName((PetscObject)*dm, "mesh"));
+  PetscCall(ReorientCells(*dm, msh)); // before distribution: the serial mesh is whole on rank 0
   // Distribution is ours (METIS shell partition by default); refinement comes from options.
   PetscCall(DMPlexDistributeSetDefault(*dm, PETSC_FALSE));
   if (opt.partitioner == "metis") PetscCall(SetMetisPartition(*dm));
@@ -167,21 +212,7 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
     PetscCall(DMPlexGetOverlap(*dm, &overlap));
     PetscCheck(overlap == 0, comm, PETSC_ERR_SUP, "overlapping distributions are not supported (got overlap %d)", (int)overlap);
   }
-  { // PETSc integrates with the signed Jacobian determinant: an inverted cell would enter the
-    // system with the wrong sign (seen with a .geo whose surfaces came out clockwise)
-    PetscInt cStart, cEnd, bad = 0, gbad, first = -1;
-    PetscCall(DMPlexGetHeightStratum(*dm, 0, &cStart, &cEnd));
-    for (PetscInt c = cStart; c < cEnd; ++c) {
-      PetscReal v0[3], J[9], invJ[9], detJ;
-      PetscCall(DMPlexComputeCellGeometryAffineFEM(*dm, c, v0, J, invJ, &detJ));
-      if (detJ <= 0) {
-        if (!bad) first = c;
-        ++bad;
-      }
-    }
-    PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
-    PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "mesh %s has %d inverted (clockwise) cells, e.g. cell %d: reorient them in gmsh (ReverseMesh)", msh.c_str(), (int)gbad, (int)first);
-  }
+  PetscCall(CheckCellOrientation(*dm, msh));
   PetscCall(DMViewFromOptions(*dm, NULL, "-dm_view"));
   PetscFunctionReturn(0);
 }

@@ -1,3 +1,3 @@
-// The paper's pipe with every cell oriented clockwise: ifsi must refuse it with a clear error.
+// The paper's pipe with every cell oriented clockwise: ifsi reorients the cells on read (mesh_vessel test).
 Include "../../meshes/pipe2d.geo";
 ReverseMesh Surface{:};
