@@ -1,5 +1,5 @@
 #pragma once
-// Mesh input: gmsh file (or .geo generated on first use), physical groups as labels,
+// Mesh input: gmsh file (or a .geo, or a lumen surface through scripts/mesh-vessel, meshed on first use), physical groups as labels,
 // METIS (default) or any PetscPartitioner for distribution, refinement by options.
 #include <petscdmplex.h>
 #include <functional>
@@ -11,6 +11,7 @@ struct MeshOptions {
   std::string file;            // -mesh
   double      h = -1.0;        // -mesh_h: size passed to gmsh when file is a .geo (<=0: .geo default)
   std::string geoArgs;         // from -mesh_geo_set NAME=VALUE,...: "-setnumber NAME VALUE ..." for gmsh
+  std::string vesselArgs;      // -mesh_vessel_set/-mesh_vessel_names: scripts/mesh-vessel options for a lumen surface
   std::string partitioner = "metis"; // -mesh_partitioner metis|petsc (petsc: -petscpartitioner_type ...)
 };
 

@@ -4,7 +4,9 @@
 #include <petscsf.h>
 
 #include <cctype>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <functional>
 #include <sstream>
 #include <sys/stat.h>
@@ -26,27 +28,65 @@ bool EndsWith(const std::string &s, const std::string &suffix)
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-// Generate <dir>/<stem>[_h<h>].msh from a .geo with gmsh on rank 0 (cached; written to a
-// temporary name and renamed so a crash never leaves a partial mesh behind).
+bool IsSurface(const std::string &f)
+{
+  for (const char *ext : {".stl", ".STL", ".vtp", ".vtu", ".ply", ".obj"})
+    if (EndsWith(f, ext)) return true;
+  return false;
+}
+
+// The first line of a log that starts with prefix (the generator's one-line error), or "".
+std::string FirstLineWith(const std::string &path, const std::string &prefix)
+{
+  FILE *f = std::fopen(path.c_str(), "r");
+  if (!f) return "";
+  char        buf[2048];
+  std::string found;
+  while (std::fgets(buf, sizeof(buf), f)) {
+    std::string l(buf);
+    if (l.compare(0, prefix.size(), prefix) == 0) {
+      found = l.substr(0, l.find_last_not_of("\r\n") + 1);
+      break;
+    }
+  }
+  std::fclose(f);
+  return found;
+}
+
+// Generate <dir>/<stem>[_h<h>][_<hash>].msh on rank 0 (cached): from a .geo with gmsh, or from a
+// lumen surface with scripts/mesh-vessel. Written to a temporary name and renamed, so a crash
+// never leaves a partial mesh behind.
 PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *msh)
 {
   PetscMPIInt rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  std::string stem = opt.file.substr(0, opt.file.size() - 4);
-  std::string base = stem.substr(stem.find_last_of('/') + 1);
+  const bool  surface = IsSurface(opt.file);
+  std::string stem    = opt.file.substr(0, opt.file.find_last_of('.'));
+  std::string base    = stem.substr(stem.find_last_of('/') + 1);
   std::ostringstream tag, key;
   key.precision(17);
-  key << opt.h << "|" << opt.geoArgs;
+  key << opt.h << "|" << opt.geoArgs << "|" << opt.vesselArgs;
   if (opt.h > 0) tag << "_h" << opt.h;
-  if (!opt.geoArgs.empty()) tag << "_" << std::hex << std::hash<std::string>{}(key.str()); // exact parameters, no collisions by rounding
+  if (!opt.geoArgs.empty() || !opt.vesselArgs.empty()) tag << "_" << std::hex << std::hash<std::string>{}(key.str()); // exact parameters, no collisions by rounding
   const char *cache = std::getenv("IFSI_MESH_CACHE");
   std::string dir   = cache ? cache : "ifsi-meshes";
   *msh              = dir + "/" + base + tag.str() + ".msh";
   int failed        = 0;
   struct stat sg, sm;
   const bool  stale = stat(opt.file.c_str(), &sg) == 0 && stat(msh->c_str(), &sm) == 0 && sg.st_mtime > sm.st_mtime;
-  if (!rank && (!FileExists(*msh) || stale)) {
+  std::string log = *msh + ".log";
+  if (!rank && surface && (!FileExists(*msh) || stale)) {
+    std::ostringstream cmd, hs;
+    hs.precision(17);
+    hs << opt.h;
+    cmd << "mkdir -p '" << dir << "' && /usr/bin/python3 '" << IFSI_SCRIPTS_DIR << "/mesh-vessel' '" << opt.file << "' -o '" << *msh << "'";
+    if (opt.h > 0) cmd << " --h " << hs.str();
+    if (!opt.vesselArgs.empty()) cmd << " " << opt.vesselArgs;
+    cmd << " > '" << log << "' 2>&1 && rm -f '" << log << "'";
+    failed = std::system(cmd.str().c_str()) != 0;
+  }
+  if (!rank && !surface && (!FileExists(*msh) || stale)) {
     std::string   tmp = *msh + ".tmp" + std::to_string(getpid());
     std::ostringstream cmd;
     // "-3" meshes up to the geometry's own dimension: a 2D .geo gives the same mesh as with -2
@@ -58,6 +98,10 @@ PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *m
     failed = std::system(cmd.str().c_str()) != 0;
   }
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+  if (surface) { // mesh-vessel's own one-line reason, on rank 0 (where the log is)
+    std::string why = failed && !rank ? FirstLineWith(log, "mesh-vessel: error: ") : "";
+    PetscCheck(!failed, comm, PETSC_ERR_USER_INPUT, "cannot mesh the surface %s: %s (log %s)", opt.file.c_str(), why.empty() ? "see the log" : why.substr(20).c_str(), log.c_str());
+  }
   PetscCheck(!failed, comm, PETSC_ERR_FILE_UNEXPECTED, "gmsh failed to mesh %s (see %s.tmp*.log)", opt.file.c_str(), msh->c_str());
   PetscFunctionReturn(0);
 }
@@ -149,11 +193,13 @@ PetscErrorCode CheckCellOrientation(DM dm, const std::string &msh)
 
 PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
 {
-  char      file[PETSC_MAX_PATH_LEN] = "", args[PETSC_MAX_PATH_LEN] = "", part[64] = "metis";
+  char      file[PETSC_MAX_PATH_LEN] = "", args[PETSC_MAX_PATH_LEN] = "", vset[PETSC_MAX_PATH_LEN] = "", vnames[PETSC_MAX_PATH_LEN] = "", part[64] = "metis";
   PetscBool set;
   PetscFunctionBeginUser;
   PetscOptionsBegin(comm, "", "Mesh options", "ifsi");
-  PetscCall(PetscOptionsString("-mesh", "gmsh mesh (.msh) or geometry (.geo, meshed on first use)", "", file, file, sizeof(file), &set));
+  PetscCall(PetscOptionsString("-mesh", "gmsh mesh (.msh), geometry (.geo) or lumen surface (.stl, .vtp, .vtu, .ply, .obj; scripts/mesh-vessel), meshed on first use", "", file, file, sizeof(file), &set));
+  PetscCall(PetscOptionsString("-mesh_vessel_set", "scripts/mesh-vessel options for a lumen surface, NAME=VALUE[,NAME=VALUE] (e.g. bl-layers=3,wall-thickness=0.06; -mesh_h gives h)", "", vset, vset, sizeof(vset), NULL));
+  PetscCall(PetscOptionsString("-mesh_vessel_names", "names of a lumen surface's open ends in decreasing order of area (mesh-vessel --names)", "", vnames, vnames, sizeof(vnames), NULL));
   PetscCall(PetscOptionsReal("-mesh_h", "mesh size passed to gmsh for a .geo", "", opt.h, &opt.h, NULL));
   PetscCall(PetscOptionsString("-mesh_geo_set", "gmsh parameters for a .geo, NAME=VALUE[,NAME=VALUE] (e.g. L=30)", "", args, args, sizeof(args), NULL));
   PetscCall(PetscOptionsString("-mesh_partitioner", "metis (libmetis on the cell graph) or petsc (-petscpartitioner_type)", "", part, part, sizeof(part), NULL));
@@ -174,6 +220,20 @@ PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
       opt.geoArgs += " -setnumber " + name + " " + value;
     }
   }
+  { // NAME=VALUE,... → --NAME VALUE ...; names → --names a,b,c
+    std::stringstream ss(vset);
+    std::string       item;
+    opt.vesselArgs.clear();
+    while (std::getline(ss, item, ',')) {
+      if (item.empty()) continue;
+      const size_t eq = item.find('=');
+      PetscCheck(eq != std::string::npos && eq > 0, comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_set expects NAME=VALUE, got '%s'", item.c_str());
+      for (char c : item) PetscCheck(std::isalnum((unsigned char)c) || std::strchr("_.-+=", c), comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_set: bad character in '%s'", item.c_str());
+      opt.vesselArgs += " --" + item.substr(0, eq) + " " + item.substr(eq + 1);
+    }
+    for (const char *c = vnames; *c; ++c) PetscCheck(std::isalnum((unsigned char)*c) || std::strchr("_,", *c), comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_names: bad character '%c' in '%s'", *c, vnames);
+    if (vnames[0]) opt.vesselArgs += std::string(" --names ") + vnames;
+  }
   opt.partitioner = part;
   PetscCheck(opt.partitioner == "metis" || opt.partitioner == "petsc", comm, PETSC_ERR_USER_INPUT, "unknown -mesh_partitioner '%s' (metis or petsc)", part);
   PetscFunctionReturn(0);
@@ -184,7 +244,7 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
   std::string msh = opt.file;
   PetscFunctionBeginUser;
   PetscCheck(FileExists(opt.file), comm, PETSC_ERR_FILE_OPEN, "mesh file not found: %s", opt.file.c_str());
-  if (EndsWith(opt.file, ".geo")) PetscCall(MeshFromGeo(comm, opt, &msh));
+  if (EndsWith(opt.file, ".geo") || IsSurface(opt.file)) PetscCall(MeshFromGeo(comm, opt, &msh));
   PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_gmsh_use_regions", "true"));
   PetscCall(DMPlexCreateFromFile(comm, msh.c_str(), "ifsi", PETSC_TRUE, dm));
   PetscCall(PetscObjectSetName((PetscObject)*dm, "mesh"));

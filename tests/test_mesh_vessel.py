@@ -1,0 +1,157 @@
+#!/usr/bin/python3
+"""A vessel from a surface (issue 28, item 1): scripts/mesh-vessel on lumen surfaces made with
+numpy (a straight tube, open or capped, either orientation, binary or ASCII STL) and on the
+shipped carotid (scripts/make-carotid), checked against the exact geometry; and the mesh reader:
+a 3D .geo whose name lacks "3d" is meshed in 3D, negatively oriented cells are reoriented on
+read (the same solution as the positively oriented mesh, 2D and 3D)."""
+import math
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+
+from ifsi_testlib import ENV, MESHES, OPTIONS, ROOT, check, finish, outdir, read_interface, run
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vessel_surfaces as vs  # noqa: E402
+
+PY = "/usr/bin/python3"
+MV = os.path.join(ROOT, "scripts", "mesh-vessel")
+work = outdir("mesh-vessel")
+
+
+def mesh_vessel(args):
+    p = subprocess.run([PY, MV] + [str(a) for a in args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if p.returncode != 0:
+        sys.stderr.write(p.stdout + p.stderr)
+    return p
+
+
+def groups_of(msh):
+    """Per physical group: (dim, measure, node coordinates)."""
+    import gmsh
+    gmsh.initialize(["t", "-nopopup"], readConfigFiles=False)
+    gmsh.option.setNumber("General.Terminal", 0)
+    out = {}
+    try:
+        gmsh.open(msh)
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        idx = np.zeros(int(tags.max()) + 1, np.int64)
+        idx[tags] = np.arange(len(tags))
+        xyz = xyz.reshape(-1, 3)
+        for dim, tag in gmsh.model.getPhysicalGroups():
+            name = gmsh.model.getPhysicalName(dim, tag)
+            meas, nodes = 0.0, []
+            for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+                types, _, conn = gmsh.model.mesh.getElements(dim, ent)
+                for t, c in zip(types, conn):
+                    k = {2: 3, 4: 4}[int(t)]
+                    P = xyz[idx[np.asarray(c, np.int64)].reshape(-1, k)]
+                    if k == 3:
+                        meas += 0.5 * np.linalg.norm(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), axis=1).sum()
+                    else:
+                        meas += abs(np.einsum("ij,ij->i", P[:, 1] - P[:, 0], np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 0]))).sum() / 6
+                    nodes.append(P.reshape(-1, 3))
+            out[name] = (dim, meas, np.unique(np.vstack(nodes), axis=0))
+    finally:
+        gmsh.finalize()
+    return out
+
+
+def max_eta(d):
+    """Largest interface displacement of each step of a forward run in d."""
+    f = read_interface(os.path.join(d, "interface.h5"))
+    return np.linalg.norm(f["displacement"], axis=2).max(axis=1)
+
+
+# ---------------------------------------------------------------- the reader
+print("--- the mesh reader")
+base3d = ["-options_file", f"{OPTIONS}/tube3d.opts", "-T", 2e-3]
+d_ref, d_name = outdir("tube-ref"), outdir("tube-name")
+run(base3d + ["-output_dir", d_ref], ranks=2)
+rc, so, _ = run(base3d + ["-mesh", f"{ROOT}/tests/data/straight_tube.geo", "-output_dir", d_name], ranks=2)
+check("3-D" in so and np.allclose(max_eta(d_name), max_eta(d_ref), rtol=1e-10, atol=0),
+      f"a 3D .geo named without '3d' is meshed in 3D (max|eta| {max_eta(d_name)[-1]:.6e} against {max_eta(d_ref)[-1]:.6e})")
+
+# 3D: the tube3d mesh with every tetrahedron reversed
+msh = os.path.join(work, "tube.msh")
+subprocess.run(["gmsh", "-3", "-v", "0", "-format", "msh41", "-setnumber", "h", "0.3", f"{MESHES}/tube3d.geo", "-o", msh], check=True)
+vs.reverse_tets(msh, os.path.join(work, "tube_reversed.msh"))
+d_pos, d_neg = outdir("tube-pos"), outdir("tube-neg")
+run(base3d + ["-mesh", msh, "-output_dir", d_pos], ranks=2)
+rc, so, _ = run(base3d + ["-mesh", os.path.join(work, "tube_reversed.msh"), "-output_dir", d_neg], ranks=2)
+check("negatively oriented cells reoriented" in so and np.allclose(max_eta(d_neg), max_eta(d_pos), rtol=1e-10, atol=0),
+      f"3D: reversed tetrahedra are reoriented, same solution (max|eta| {max_eta(d_neg)[-1]:.6e} against {max_eta(d_pos)[-1]:.6e})")
+# 2D: the paper's pipe with clockwise triangles
+base2d = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-T", 2e-3]
+d_pos2, d_neg2 = outdir("pipe-pos"), outdir("pipe-neg")
+run(base2d + ["-output_dir", d_pos2], ranks=2)
+rc, so, _ = run(base2d + ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo", "-output_dir", d_neg2], ranks=2)
+check("negatively oriented cells reoriented" in so and np.allclose(max_eta(d_neg2), max_eta(d_pos2), rtol=1e-10, atol=0),
+      f"2D: clockwise triangles are reoriented, same solution (max|eta| {max_eta(d_neg2)[-1]:.6e} against {max_eta(d_pos2)[-1]:.6e})")
+
+# ---------------------------------------------------------------- a tube from its surface
+print("--- mesh-vessel on a straight tube")
+R, L, T, nth = 0.3, 2.0, 0.06, 48
+bl = [0.01, 0.016, 0.0256]
+opts = ["--h", 0.15, "--bl-first", bl[0], "--bl-layers", 3, "--bl-growth", 1.6, "--wall-thickness", T, "--wall-layers", 2]
+stl_in = os.path.join(work, "tube_inward.stl")
+vs.write_stl(stl_in, vs.tube(R, L, nth, 16)[:, [0, 2, 1]])  # inward normals: the script must flip them
+out = os.path.join(work, "tube_mv.msh")
+p = mesh_vessel([stl_in, "-o", out] + opts)
+check(p.returncode == 0 and os.path.isfile(out), "mesh-vessel meshes a tube given with inward normals")
+chk = subprocess.run([PY, f"{ROOT}/scripts/check_mesh.py", out, "--require", "fluid,wall,interface,inlet,outlet,wall_outer,wall_ends"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+check(chk.returncode == 0, "check_mesh: conforming interface, every boundary facet in one group, tetrahedra only" + ("" if chk.returncode == 0 else "\n" + chk.stdout[-1500:]))
+g = groups_of(out)
+poly = nth * math.sin(2 * math.pi / nth) / (2 * math.pi)  # the faceted section's area / the circle's
+A_sigma = L * nth * 2 * R * math.sin(math.pi / nth)
+check(abs(g["interface"][1] / A_sigma - 1) < 5e-3, f"interface area {g['interface'][1]:.5f} against the faceted tube's {A_sigma:.5f}")
+V_wall = math.pi * ((R + T) ** 2 - R ** 2) * L * poly
+check(abs(g["wall"][1] / V_wall - 1) < 0.02, f"wall volume {g['wall'][1]:.5f} against pi((R+T)^2-R^2)L {V_wall:.5f} (thickness {T} along the normals)")
+for end, x in (("inlet", 0.0), ("outlet", L)):
+    nodes = g[end][2]
+    check(abs(g[end][1] / (math.pi * R * R * poly) - 1) < 0.01 and np.allclose(nodes[:, 0], x, atol=1e-9),
+          f"{end}: the plane x = {x}, area {g[end][1]:.5f} against {math.pi * R * R * poly:.5f}")
+# the boundary layer: fluid nodes at the layers' depths below Σ, none thinner than the first
+fl = g["fluid"][2]
+depth = R * math.cos(math.pi / nth) - np.hypot(fl[:, 1], fl[:, 2])  # below the facets' inner radius
+near = depth[(depth > 0.002) & (depth < 0.5 * (bl[0] + bl[0] + bl[1]))]
+check(len(near) > 0 and abs(np.median(near) / bl[0] - 1) < 0.2 and not np.any((depth > 0.002) & (depth < 0.7 * bl[0])),
+      f"first boundary-layer nodes at depth {np.median(near) if len(near) else float('nan'):.4f} (asked {bl[0]}), none between 0.002 and {0.7 * bl[0]:.4f}")
+
+# the same tube closed with flat caps (ASCII STL): the caps are found and removed
+stl_cap = os.path.join(work, "tube_capped.stl")
+vs.write_stl(stl_cap, vs.tube(R, L, nth, 16, caps=True), binary=False)
+out_cap = os.path.join(work, "tube_capped.msh")
+p = mesh_vessel([stl_cap, "-o", out_cap] + opts)
+gc = groups_of(out_cap) if p.returncode == 0 else {}
+check(p.returncode == 0 and abs(gc["interface"][1] / g["interface"][1] - 1) < 1e-3 and abs(gc["inlet"][1] / g["inlet"][1] - 1) < 1e-3,
+      "a capped (closed) ASCII STL gives the same interface and inlet: its flat caps removed")
+
+# forward on the mesh-vessel mesh against the structured tube3d.geo of the same tube: two
+# discretisations of one case (the wall's displacement after 2 steps of the 2e4 pulse)
+d_mv, d_st = outdir("tube-mv"), outdir("tube-st")
+run(base3d + ["-mesh", out, "-output_dir", d_mv], ranks=2)
+run(base3d + ["-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.15, "-mesh_geo_set", f"R={R},hs={T},L={L}", "-output_dir", d_st], ranks=2)
+e_mv, e_st = max_eta(d_mv)[-1], max_eta(d_st)[-1]
+check(abs(e_mv / e_st - 1) < 0.1, f"forward on the surface-made mesh: max|eta| {e_mv:.5e} against {e_st:.5e} on tube3d.geo (within 10 %)")
+
+# ---------------------------------------------------------------- the shipped carotid
+print("--- the carotid")
+stl = os.path.join(work, "carotid.stl")
+subprocess.run([PY, f"{ROOT}/scripts/make-carotid", "-o", stl], check=True, env=ENV)
+cmsh = os.path.join(work, "carotid.msh")
+p = mesh_vessel([stl, "-o", cmsh, "--h", 0.15, "--names", "inlet,ica,eca"])
+check(p.returncode == 0, "mesh-vessel meshes the carotid")
+gc = groups_of(cmsh)
+for name, r in (("inlet", 0.30), ("ica", 0.21), ("eca", 0.18)):
+    check(name in gc and abs(gc[name][1] / (math.pi * r * r) - 1) < 0.03, f"carotid {name}: area {gc[name][1] if name in gc else 0:.4f} against pi r^2 = {math.pi * r * r:.4f}")
+d_c = outdir("carotid")
+rc, so, se = run(["-options_file", f"{OPTIONS}/carotid3d.opts", "-mesh", cmsh, "-T", 1e-3, "-output_dir", d_c], ranks=2, check=False)
+check(rc == 0 and max_eta(d_c)[-1] > 0, f"the carotid runs forward from options/carotid3d.opts on 2 ranks (max|eta| {max_eta(d_c)[-1] if rc == 0 else float('nan'):.4e})" + ("" if rc == 0 else se[-800:]))
+
+for d in (d_ref, d_name, d_pos, d_neg, d_pos2, d_neg2, d_mv, d_st, d_c, work):
+    shutil.rmtree(d, ignore_errors=True)
+finish()
