@@ -1,10 +1,18 @@
 #!/usr/bin/python3
 """Bad input gives one clear error line and a non-zero exit, never a crash, and never
 destroys earlier results."""
+import math
 import os
 import shutil
+import subprocess
+import sys
 
-from ifsi_testlib import MESHES, OPTIONS, ROOT, check, finish, outdir, run
+import numpy as np
+
+from ifsi_testlib import ENV, MESHES, OPTIONS, ROOT, check, finish, outdir, run
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vessel_surfaces as vs  # noqa: E402
 
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 0.002]
 # an earlier good result in the output directory must survive every failed run
@@ -38,6 +46,41 @@ cases = [
     ("missing options file", ["-options_file", "/nonexistent/case.opts"], "cannot open options file '/nonexistent/case.opts'"),
     ("options file naming a missing one", ["-options_file", nested], "cannot open options file 'options/no-such-case.opts' (named in"),
 ]
+# lumen surfaces scripts/mesh-vessel must refuse (and ifsi with -mesh FILE.stl)
+surf = outdir("surfaces")
+tube = vs.tube(0.3, 2.0, 24, 12)
+flipped = tube.copy()
+flipped[5] = flipped[5][[0, 2, 1]]
+fin = np.vstack([tube, [[tube[0][1], tube[0][2], tube[0][1] + np.array([0.0, 0.5, 0.5])]]])  # on an interior edge
+faults = {
+    "nonplanar.stl": (vs.tube(0.3, 2.0, 24, 12, z_of=lambda th: 0.05 * np.sin(2 * th)), "is not planar"),
+    "millimetres.stl": (vs.tube(3.0, 20.0, 24, 12), "do not look like centimetres"),
+    "normals.stl": (flipped, "inconsistent normals"),
+    "pinched.stl": (vs.tube(0.3, 2.0, 24, 12, radius=lambda x: 0.3 * (1 - 1.7 * math.exp(-((x - 1.0) / 0.3) ** 2))), "intersects itself"),
+    "torus.stl": (vs.torus(), "closed but has 0 flat end caps"),
+    "fin.stl": (fin, "non-manifold surface"),
+    "two.stl": (np.vstack([tube, tube + np.array([0.0, 2.0, 0.0])]), "2 disconnected pieces"),
+    "empty.stl": (None, "empty or truncated STL"),
+}
+good_msh = os.path.join(surf, "vessel.msh")
+with open(good_msh, "w") as f:
+    f.write("an earlier mesh\n")
+for name, (soup, msg) in faults.items():
+    path = os.path.join(surf, name)
+    if soup is None:
+        open(path, "w").close()
+    else:
+        vs.write_stl(path, soup)
+    p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/mesh-vessel", path, "-o", good_msh], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = [l for l in p.stderr.splitlines() if l.strip()]
+    check(p.returncode == 2 and len(lines) == 1 and lines[0].startswith("mesh-vessel: error:") and msg in lines[0], f"mesh-vessel {name}: " + (lines[0] if lines else f"rc={p.returncode}"))
+p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/mesh-vessel", "/nonexistent/lumen.stl", "-o", good_msh], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+check(p.returncode == 2 and "no such file" in p.stderr, "mesh-vessel: a missing surface file: " + p.stderr.strip())
+with open(good_msh) as f:
+    check(f.read() == "an earlier mesh\n", "mesh-vessel: an earlier mesh of the same name is untouched by the refused surfaces")
+cases.append(("lumen surface with a non-planar end", ["-mesh", os.path.join(surf, "nonplanar.stl"), "-mesh_vessel_names", "inlet,outlet"], "cannot mesh the surface"))
+cases.append(("bad -mesh_vessel_set", ["-mesh", os.path.join(surf, "nonplanar.stl"), "-mesh_vessel_set", "h"], "-mesh_vessel_set expects NAME=VALUE"))
+
 for ranks in (1, 2):
     for what, extra, msg in cases:
         rc, so, se = run(base + extra + ["-output_dir", good], ranks=ranks, check=False)
@@ -50,5 +93,6 @@ for ranks in (1, 2):
 after = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
 check(after == before, "earlier results untouched by the failed runs (no partial files left)")
 shutil.rmtree(good, ignore_errors=True)
+shutil.rmtree(surf, ignore_errors=True)
 shutil.rmtree(os.path.dirname(nested), ignore_errors=True)
 finish()

@@ -68,7 +68,7 @@ def max_eta(d):
 
 # ---------------------------------------------------------------- the reader
 print("--- the mesh reader")
-base3d = ["-options_file", f"{OPTIONS}/tube3d.opts", "-T", 2e-3]
+base3d = ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-T", 2e-3]
 d_ref, d_name = outdir("tube-ref"), outdir("tube-name")
 run(base3d + ["-output_dir", d_ref], ranks=2)
 rc, so, _ = run(base3d + ["-mesh", f"{ROOT}/tests/data/straight_tube.geo", "-output_dir", d_name], ranks=2)
@@ -85,7 +85,7 @@ rc, so, _ = run(base3d + ["-mesh", os.path.join(work, "tube_reversed.msh"), "-ou
 check("negatively oriented cells reoriented" in so and np.allclose(max_eta(d_neg), max_eta(d_pos), rtol=1e-10, atol=0),
       f"3D: reversed tetrahedra are reoriented, same solution (max|eta| {max_eta(d_neg)[-1]:.6e} against {max_eta(d_pos)[-1]:.6e})")
 # 2D: the paper's pipe with clockwise triangles
-base2d = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-T", 2e-3]
+base2d = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 2e-3]
 d_pos2, d_neg2 = outdir("pipe-pos"), outdir("pipe-neg")
 run(base2d + ["-output_dir", d_pos2], ranks=2)
 rc, so, _ = run(base2d + ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo", "-output_dir", d_neg2], ranks=2)
@@ -105,15 +105,40 @@ check(p.returncode == 0 and os.path.isfile(out), "mesh-vessel meshes a tube give
 chk = subprocess.run([PY, f"{ROOT}/scripts/check_mesh.py", out, "--require", "fluid,wall,interface,inlet,outlet,wall_outer,wall_ends"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 check(chk.returncode == 0, "check_mesh: conforming interface, every boundary facet in one group, tetrahedra only" + ("" if chk.returncode == 0 else "\n" + chk.stdout[-1500:]))
 g = groups_of(out)
-poly = nth * math.sin(2 * math.pi / nth) / (2 * math.pi)  # the faceted section's area / the circle's
-A_sigma = L * nth * 2 * R * math.sin(math.pi / nth)
-check(abs(g["interface"][1] / A_sigma - 1) < 5e-3, f"interface area {g['interface'][1]:.5f} against the faceted tube's {A_sigma:.5f}")
-V_wall = math.pi * ((R + T) ** 2 - R ** 2) * L * poly
-check(abs(g["wall"][1] / V_wall - 1) < 0.02, f"wall volume {g['wall'][1]:.5f} against pi((R+T)^2-R^2)L {V_wall:.5f} (thickness {T} along the normals)")
+
+
+def section_polygon_area(nodes, axis_point, normal, count=False):
+    """Area of the polygon of Σ's nodes in an end plane (sorted by angle about their centroid);
+    with count, also the number of its vertices."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    q = nodes[np.abs((nodes - axis_point) @ n) < 1e-6]
+    c = q.mean(axis=0)
+    u = np.cross(n, [0, 0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    x, y = (q - c) @ u, (q - c) @ v
+    o = np.argsort(np.arctan2(y, x))
+    x, y = x[o], y[o]
+    A = 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return (A, len(q)) if count else A
+
+
+def ngon(n):
+    """Area of a regular n-gon inscribed in the unit circle, over pi."""
+    return n / (2 * math.pi) * math.sin(2 * math.pi / n)
+
+
+rs = np.hypot(g["interface"][2][:, 1], g["interface"][2][:, 2])
+check(rs.min() > R * math.cos(math.pi / nth) - 1e-6 and rs.max() < R + 1e-6,
+      f"interface nodes on the input surface: radius {rs.min():.5f} .. {rs.max():.5f} (facets span {R * math.cos(math.pi / nth):.5f} .. {R})")
+ro = np.hypot(g["wall_outer"][2][:, 1], g["wall_outer"][2][:, 2])
+check(ro.min() > R * math.cos(math.pi / nth) + 0.97 * T and ro.max() < R + T + 1e-6,
+      f"wall_outer nodes at the wall thickness {T} along the normals: radius {ro.min():.5f} .. {ro.max():.5f}")
 for end, x in (("inlet", 0.0), ("outlet", L)):
     nodes = g[end][2]
-    check(abs(g[end][1] / (math.pi * R * R * poly) - 1) < 0.01 and np.allclose(nodes[:, 0], x, atol=1e-9),
-          f"{end}: the plane x = {x}, area {g[end][1]:.5f} against {math.pi * R * R * poly:.5f}")
+    A_poly, n = section_polygon_area(g["interface"][2], [x, 0, 0], [1, 0, 0], count=True)
+    check(np.allclose(nodes[:, 0], x, atol=1e-9) and abs(g[end][1] / A_poly - 1) < 1e-6 and abs(A_poly / (math.pi * R * R * ngon(n)) - 1) < 0.02,
+          f"{end}: the plane x = {x}, area {g[end][1]:.6f} = the section bounded by the interface {A_poly:.6f}, its {n} rim nodes on the circle (regular {n}-gon {math.pi * R * R * ngon(n):.5f})")
 # the boundary layer: fluid nodes at the layers' depths below Σ, none thinner than the first
 fl = g["fluid"][2]
 depth = R * math.cos(math.pi / nth) - np.hypot(fl[:, 1], fl[:, 2])  # below the facets' inner radius
@@ -130,13 +155,20 @@ gc = groups_of(out_cap) if p.returncode == 0 else {}
 check(p.returncode == 0 and abs(gc["interface"][1] / g["interface"][1] - 1) < 1e-3 and abs(gc["inlet"][1] / g["inlet"][1] - 1) < 1e-3,
       "a capped (closed) ASCII STL gives the same interface and inlet: its flat caps removed")
 
-# forward on the mesh-vessel mesh against the structured tube3d.geo of the same tube: two
-# discretisations of one case (the wall's displacement after 2 steps of the 2e4 pulse)
-d_mv, d_st = outdir("tube-mv"), outdir("tube-st")
+# forward: the surface-made mesh (boundary layer) and the structured tube3d.geo (one or two P2
+# elements across the radius, no layer) against the converged axisymmetric model of the same
+# tube (h = 0.02; at 0.01 it moves by 0.1 %): the wall's largest displacement after 2 steps of the
+# 2e4 pulse. Measured: +1.7 % and -8.1 % (docs/verification.md §5b).
+d_mv, d_st, d_ax = outdir("tube-mv"), outdir("tube-st"), outdir("tube-ax")
 run(base3d + ["-mesh", out, "-output_dir", d_mv], ranks=2)
-run(base3d + ["-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.15, "-mesh_geo_set", f"R={R},hs={T},L={L}", "-output_dir", d_st], ranks=2)
-e_mv, e_st = max_eta(d_mv)[-1], max_eta(d_st)[-1]
-check(abs(e_mv / e_st - 1) < 0.1, f"forward on the surface-made mesh: max|eta| {e_mv:.5e} against {e_st:.5e} on tube3d.geo (within 10 %)")
+run(base3d + ["-mesh_h", 0.15, "-mesh_geo_set", f"R={R},hs={T},L={L}", "-output_dir", d_st], ranks=2)
+run(["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_geo_set", f"R={R},hs={T},L={L}", "-mesh_h", 0.02,
+     "-time_scheme", "be", "-dt", 1e-3, "-T", 2e-3, "-bdf_restart_times", 1, "-bc_inlet_value", "2e4*(t<=0.005)", "-bc_list", "axis,inlet,outlet,wall_ends",
+     "-bc_wall_ends_type", "clamped", "-bc_wall_ends_components", 0, "-bc_inlet_backflow", "none", "-bc_outlet_backflow", "none", "-output_dir", d_ax], ranks=2)
+e_mv, e_st, e_ax = max_eta(d_mv)[-1], max_eta(d_st)[-1], max_eta(d_ax)[-1]
+err_mv, err_st = e_mv / e_ax - 1, e_st / e_ax - 1
+check(abs(err_mv) < 0.04 and abs(err_mv) < 0.5 * abs(err_st),
+      f"forward on the surface-made mesh: max|eta| {e_mv:.5e}, {100 * err_mv:+.1f} % from the axisymmetric {e_ax:.5e} (tube3d.geo without a layer: {100 * err_st:+.1f} %)")
 
 # ---------------------------------------------------------------- the shipped carotid
 print("--- the carotid")
@@ -146,12 +178,16 @@ cmsh = os.path.join(work, "carotid.msh")
 p = mesh_vessel([stl, "-o", cmsh, "--h", 0.15, "--names", "inlet,ica,eca"])
 check(p.returncode == 0, "mesh-vessel meshes the carotid")
 gc = groups_of(cmsh)
-for name, r in (("inlet", 0.30), ("ica", 0.21), ("eca", 0.18)):
-    check(name in gc and abs(gc[name][1] / (math.pi * r * r) - 1) < 0.03, f"carotid {name}: area {gc[name][1] if name in gc else 0:.4f} against pi r^2 = {math.pi * r * r:.4f}")
+for name, r, x in (("inlet", 0.30, -3.0), ("ica", 0.21, None), ("eca", 0.18, None)):
+    nodes = gc[name][2]
+    x = nodes[:, 0].mean() if x is None else x
+    A_poly, n = section_polygon_area(gc["interface"][2], [x, 0, 0], [1, 0, 0], count=True)
+    check(np.allclose(nodes[:, 0], x, atol=1e-9) and abs(gc[name][1] / A_poly - 1) < 1e-6 and abs(A_poly / (math.pi * r * r * ngon(n)) - 1) < 0.02,
+          f"carotid {name}: the plane x = {x:.4f}, area {gc[name][1]:.5f} = its section {A_poly:.5f}, {n} rim nodes on the circle of radius {r} (regular {n}-gon {math.pi * r * r * ngon(n):.5f})")
 d_c = outdir("carotid")
 rc, so, se = run(["-options_file", f"{OPTIONS}/carotid3d.opts", "-mesh", cmsh, "-T", 1e-3, "-output_dir", d_c], ranks=2, check=False)
 check(rc == 0 and max_eta(d_c)[-1] > 0, f"the carotid runs forward from options/carotid3d.opts on 2 ranks (max|eta| {max_eta(d_c)[-1] if rc == 0 else float('nan'):.4e})" + ("" if rc == 0 else se[-800:]))
 
-for d in (d_ref, d_name, d_pos, d_neg, d_pos2, d_neg2, d_mv, d_st, d_c, work):
+for d in (d_ref, d_name, d_pos, d_neg, d_pos2, d_neg2, d_mv, d_st, d_ax, d_c, work):
     shutil.rmtree(d, ignore_errors=True)
 finish()
