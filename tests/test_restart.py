@@ -2,7 +2,8 @@
 """A forward run stopped part-way (-max_steps) and resumed (-restart) gives the same interface
 history as an uninterrupted run (2 ranks), for backward Euler and BDF2; a restart on another rank
 count is refused. The membrane aneurysm (options/aneurysm2d-membrane.opts, a long run) killed
-with SIGKILL part-way (after a -checkpoint_every checkpoint) and resumed: the same history."""
+with SIGKILL part-way (after a -checkpoint_every checkpoint): its streamed history is readable
+up to there; resumed: the same history."""
 import os
 import signal
 import subprocess
@@ -56,6 +57,27 @@ if not finished_first:
     os.killpg(p.pid, signal.SIGKILL)
 p.wait()
 check(not finished_first and not os.path.exists(f"{part}/interface.h5"), "aneurysm run killed by SIGKILL after its first checkpoint, before its end")
+# the history is streamed: the killed run's interface.h5.partial is readable and holds every
+# instant up to at least its checkpoint, the same as the uninterrupted run's
+def read_when_free(path, wait=60.0):
+    """read_interface once the killed ranks have exited (mpirun's own exit can come first, and a
+    rank alive holds the HDF5 file lock)"""
+    t0 = time.time()
+    while True:
+        try:
+            return read_interface(path)
+        except (BlockingIOError, OSError) as e:
+            if "lock" not in str(e) or time.time() - t0 > wait:
+                raise
+            time.sleep(0.2)
+
+
+killed = read_when_free(f"{part}/interface.h5.partial") if os.path.exists(f"{part}/interface.h5.partial") else None
+ref = read_interface(f"{full}/interface.h5")
+nk = len(killed["times"]) if killed else 0
+ok = killed is not None and nk >= 25 and killed["displacement"].shape[0] >= nk and np.array_equal(killed["times"], ref["times"][:nk]) \
+    and np.max(np.abs(killed["displacement"][:nk] - ref["displacement"][:nk])) <= 1e-12 * np.max(np.abs(ref["displacement"]))
+check(ok, f"the killed run left a readable streamed history of {nk} instants (>= its checkpoint's 25), equal to the uninterrupted run's")
 _, so, _ = run(an + ["-output_dir", part, "-restart", "-checkpoint_every", 25], ranks=2)
 resumed = [l for l in so.splitlines() if "resuming at step" in l]
 print(resumed[0] if resumed else "(no resume line)")

@@ -40,6 +40,17 @@ public:
   PetscErrorCode WriteSynthetic(const SyntheticOptions &so, const std::vector<std::pair<std::string, double>> &attrs) const;
   PetscInt numPoints() const { return np_; }
 
+  // Streaming (issue 28: a 3D history no longer fits in memory): every later Record also appends
+  // its instant to `path` (rank 0; extendable datasets, flushed each instant), so a killed run
+  // leaves a readable file of the instants so far. keepSteps > 0 reopens the file of a resumed
+  // run and keeps its first keepSteps instants; keepInMemory keeps the history in memory as well
+  // (synthetic data need all of it). EndStream closes the file and renames it to finalPath ("": keeps its name).
+  PetscErrorCode StreamTo(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs, PetscInt keepSteps, bool keepInMemory);
+  PetscErrorCode EndStream(const std::string &finalPath);
+  // A consistent copy of the streamed file at a checkpoint (flushed, copied to a temporary name,
+  // renamed): a kill during an append can leave the streamed file unreadable, never this copy.
+  PetscErrorCode Snapshot(const std::string &path);
+
 private:
   MPI_Comm              comm_ = MPI_COMM_NULL;
   PetscInt              dim_ = 0, np_ = 0;
@@ -48,6 +59,11 @@ private:
   std::vector<PetscInt> order_;            // rank 0: sorted position → gathered index
   std::vector<double>   points_, normals_; // rank 0, sorted
   std::vector<double>   times_, data_;
+  // rank 0, while streaming: the file, its times and displacement datasets, instants written
+  long long   sfile_ = -1, stimes_ = -1, sdisp_ = -1;
+  unsigned long long srows_ = 0;
+  std::string spath_;
+  bool        keepInMemory_ = true;
 };
 
 // HDF5 helpers shared by the writers

@@ -106,10 +106,13 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCheck(std::abs(hdr.time - n0 * ph.dt) <= 1e-9 * ph.dt, comm, PETSC_ERR_USER_INPUT, "checkpoint %s is at t = %g, step %d: written with another -dt", ckptPath.c_str(), (double)hdr.time, (int)n0);
     PetscCheck(n0 < N, comm, PETSC_ERR_USER_INPUT, "checkpoint is at step %d, the run has %d steps (raise -T)", (int)n0, (int)N);
     PetscCall(st.RestoreLocals(disc, n0 * ph.dt));
-    PetscCall(rec.Restore(obsPath + ".partial", n0 * ph.dt));
+    if (!syn.path.empty()) PetscCall(rec.Restore(obsPath + ".partial.ckpt", n0 * ph.dt)); // synthetic data need the whole history in memory
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
-  PetscCall(rec.Reserve(N));
+  // the history is streamed to interface.h5.partial (renamed at the end); in memory too only when
+  // synthetic data are written from it
+  const bool keepHistory = !syn.path.empty();
+  if (keepHistory) PetscCall(rec.Reserve(N));
   Progress progress(N - n0);
   for (PetscInt n = n0; n < N; ++n) {
     const PetscReal tNext = (n + 1) * ph.dt;
@@ -139,6 +142,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       if (sum >= 0) PetscCall(PetscPrintf(comm, "ifsi forward: MUMPS factorisation memory %.0f MB in all ranks (largest rank %.0f MB)\n", (double)sum, (double)mx));
       PetscCall(MakeOutputDirectory(comm, ro.dir));
       if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
+      PetscCall(rec.StreamTo(obsPath + ".partial", attrs, n0, keepHistory));
     }
     PetscCall(st.Commit(disc, sys, ale, ph, n));
     PetscCall(rec.Record(tNext, st.etaLoc));
@@ -155,23 +159,21 @@ PetscErrorCode RunForward(MPI_Comm comm)
     // restart point: state + observations so far (the result replaces earlier ones only at the end)
     const bool stopHere = ro.maxSteps > 0 && n + 1 - n0 == ro.maxSteps && n + 1 < N;
     if ((ro.checkpointEvery && (n + 1) % ro.checkpointEvery == 0 && n + 1 < N) || stopHere) {
-      PetscCall(rec.Write(obsPath + ".partial", attrs));
+      PetscCall(rec.Snapshot(obsPath + ".partial.ckpt")); // the streamed history's consistent copy, for -restart
       PetscCall(WriteCheckpoint(comm, ckptPath, {n + 1, tNext}, state));
     }
     if (stopHere) {
+      PetscCall(rec.EndStream("")); // closed, kept as interface.h5.partial for -restart
       PetscCall(PetscPrintf(comm, "ifsi forward: stopped after %d steps (-max_steps); resume with -restart\n", (int)ro.maxSteps));
       PetscFunctionReturn(0);
     }
   }
-  PetscCall(rec.Write(obsPath, attrs));
+  PetscCall(rec.EndStream(obsPath)); // interface.h5.partial → interface.h5 (a rename: atomic)
   if (!syn.path.empty()) PetscCall(rec.WriteSynthetic(syn, attrs));
   {
     PetscMPIInt rank;
     PetscCallMPI(MPI_Comm_rank(comm, &rank));
-    if (!rank) {
-      std::remove((obsPath + ".partial").c_str());
-      std::remove(ckptPath.c_str());
-    }
+    if (!rank) std::remove(ckptPath.c_str());
   }
   if (ro.fields) PetscCall(fw.Finish());
   PetscCall(PetscPrintf(comm, "ifsi forward: wrote %s%s\n", obsPath.c_str(), ro.fields ? (" and " + ro.dir + "/fields.h5/.xmf").c_str() : ""));

@@ -12,6 +12,7 @@
 #include <sstream>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <numeric>
 #include <unistd.h>
 
@@ -192,11 +193,31 @@ PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
     PetscCall(VecRestoreArrayRead(etaLoc, &e));
     std::vector<double> all(rank ? 0 : np_ * dim_);
     PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
-    if (!rank) {
+    if (!rank && keepInMemory_) {
       times_.push_back(t);
       for (PetscInt i = 0; i < np_; ++i)
         for (PetscInt d = 0; d < dim_; ++d) data_.push_back(all[order_[i] * dim_ + d]);
     }
+    int failed = 0;
+    if (!rank && sfile_ >= 0) { // append the instant: displacement first, then its time (a reader trusts times)
+      std::vector<double> row((size_t)np_ * dim_);
+      for (PetscInt i = 0; i < np_; ++i)
+        for (PetscInt d = 0; d < dim_; ++d) row[i * dim_ + d] = all[order_[i] * dim_ + d];
+      const hsize_t n = srows_ + 1, dd[3] = {n, (hsize_t)np_, (hsize_t)dim_}, start[3] = {srows_, 0, 0}, cnt[3] = {1, (hsize_t)np_, (hsize_t)dim_};
+      failed |= H5Dset_extent(sdisp_, dd) < 0;
+      hid_t fs = H5Dget_space(sdisp_), ms = H5Screate_simple(3, cnt, NULL);
+      failed |= H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, NULL, cnt, NULL) < 0 || H5Dwrite(sdisp_, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, row.data()) < 0;
+      H5Sclose(fs), H5Sclose(ms);
+      const hsize_t nt[1] = {n}, st1[1] = {srows_}, c1[1] = {1};
+      failed |= H5Dset_extent(stimes_, nt) < 0;
+      fs = H5Dget_space(stimes_), ms = H5Screate_simple(1, c1, NULL);
+      failed |= H5Sselect_hyperslab(fs, H5S_SELECT_SET, st1, NULL, c1, NULL) < 0 || H5Dwrite(stimes_, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, &t) < 0;
+      H5Sclose(fs), H5Sclose(ms);
+      failed |= H5Fflush(sfile_, H5F_SCOPE_LOCAL) < 0;
+      srows_ = n;
+    }
+    PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
+    PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot append to %s", spath_.c_str());
     return PetscErrorCode(0);
   }));
   PetscFunctionReturn(0);
@@ -215,6 +236,133 @@ PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vect
   }
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
   PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::StreamTo(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs, PetscInt keepSteps, bool keepInMemory)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  keepInMemory_ = keepInMemory;
+  spath_        = path;
+  if (!keepInMemory) times_.clear(), times_.shrink_to_fit(), data_.clear(), data_.shrink_to_fit();
+  if (!rank) {
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL); // failures are reported once, below, on comm_
+    const hsize_t np = (hsize_t)np_, D = (hsize_t)dim_;
+    if (keepSteps > 0) { // a resumed run: the instants up to its checkpoint stay, the rest go
+      { // from the checkpoint's consistent copy (Snapshot), when there is one
+        std::ifstream in(path + ".ckpt", std::ios::binary);
+        if (in) {
+          std::ofstream out(path, std::ios::binary | std::ios::trunc);
+          out << in.rdbuf();
+          if (!out) err = 1;
+        }
+      }
+      sfile_  = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+      stimes_ = sfile_ >= 0 ? H5Dopen2(sfile_, "times", H5P_DEFAULT) : -1;
+      sdisp_  = sfile_ >= 0 ? H5Dopen2(sfile_, "displacement", H5P_DEFAULT) : -1;
+      hsize_t dims[3] = {0, 0, 0}, nt = 0;
+      if (stimes_ < 0 || sdisp_ < 0) err = 1;
+      else {
+        hid_t a = H5Dget_space(stimes_), b = H5Dget_space(sdisp_);
+        H5Sget_simple_extent_dims(a, &nt, NULL);
+        if (H5Sget_simple_extent_ndims(b) != 3) err = 2;
+        else H5Sget_simple_extent_dims(b, dims, NULL);
+        H5Sclose(a), H5Sclose(b);
+        if (!err && (dims[1] != np || dims[2] != D || std::min(nt, dims[0]) < (hsize_t)keepSteps)) err = 2;
+      }
+      if (!err) {
+        const hsize_t d3[3] = {(hsize_t)keepSteps, np, D}, d1[1] = {(hsize_t)keepSteps};
+        if (H5Dset_extent(sdisp_, d3) < 0 || H5Dset_extent(stimes_, d1) < 0) err = 1;
+        srows_ = (unsigned long long)keepSteps;
+      }
+    } else {
+      // chunks of one instant; unlimited along time
+      hid_t         fcpl = H5P_DEFAULT;
+      const hsize_t d3[3] = {0, np, D}, m3[3] = {H5S_UNLIMITED, np, D}, c3[3] = {1, np, D};
+      const hsize_t d1[1] = {0}, m1[1] = {H5S_UNLIMITED}, c1[1] = {1024};
+      std::remove(path.c_str());
+      sfile_ = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
+      if (sfile_ < 0) err = 1;
+      else {
+        auto fixed = [&](const char *name, const std::vector<double> &v) {
+          const hsize_t dims[2] = {np, D};
+          hid_t         sp = H5Screate_simple(2, dims, NULL), ds = H5Dcreate2(sfile_, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+          if (ds < 0 || H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0) err = 1;
+          if (ds >= 0) H5Dclose(ds);
+          H5Sclose(sp);
+        };
+        fixed("points", points_);
+        fixed("normals", normals_);
+        auto growing = [&](const char *name, int rank, const hsize_t *d, const hsize_t *m, const hsize_t *c) -> hid_t {
+          hid_t sp = H5Screate_simple(rank, d, m), pl = H5Pcreate(H5P_DATASET_CREATE);
+          H5Pset_chunk(pl, rank, c);
+          hid_t ds = H5Dcreate2(sfile_, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, pl, H5P_DEFAULT);
+          H5Pclose(pl), H5Sclose(sp);
+          if (ds < 0) err = 1;
+          return ds;
+        };
+        stimes_ = growing("times", 1, d1, m1, c1);
+        sdisp_  = growing("displacement", 3, d3, m3, c3);
+        for (const auto &a : attrs) { // the same attributes as WriteObservationFile's
+          hid_t sp = H5Screate(H5S_SCALAR), at = H5Acreate2(sfile_, a.first.c_str(), H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);
+          if (at < 0 || H5Awrite(at, H5T_NATIVE_DOUBLE, &a.second) < 0) err = 1;
+          if (at >= 0) H5Aclose(at);
+          H5Sclose(sp);
+        }
+        if (!err && H5Fflush(sfile_, H5F_SCOPE_LOCAL) < 0) err = 1;
+        srows_ = 0;
+      }
+    }
+  }
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+  PetscCheck(err != 1, comm_, PETSC_ERR_FILE_WRITE, "cannot stream the interface history to %s", path.c_str());
+  PetscCheck(err != 2, comm_, PETSC_ERR_USER_INPUT, "the interface history %s does not match this run (another mesh, or fewer instants than its checkpoint)", path.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::EndStream(const std::string &finalPath)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank && sfile_ >= 0) {
+    err |= H5Dclose((hid_t)stimes_) < 0;
+    err |= H5Dclose((hid_t)sdisp_) < 0;
+    err |= H5Fclose((hid_t)sfile_) < 0;
+    sfile_ = stimes_ = sdisp_ = -1;
+    if (!err && !finalPath.empty()) {
+      err |= std::rename(spath_.c_str(), finalPath.c_str()) != 0;
+      std::remove((spath_ + ".ckpt").c_str());
+    }
+  }
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+  PetscCheck(!err, comm_, PETSC_ERR_FILE_WRITE, "cannot finish %s (from %s)", finalPath.c_str(), spath_.c_str());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode InterfaceRecorder::Snapshot(const std::string &path)
+{
+  PetscMPIInt rank;
+  int         err = 0;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
+  if (!rank && sfile_ >= 0) {
+    err = H5Fflush((hid_t)sfile_, H5F_SCOPE_LOCAL) < 0;
+    if (!err) {
+      const std::string tmp = path + ".tmp";
+      std::ifstream     in(spath_, std::ios::binary);
+      std::ofstream     out(tmp, std::ios::binary | std::ios::trunc);
+      out << in.rdbuf();
+      out.close();
+      err = !in || !out || std::rename(tmp.c_str(), path.c_str()) != 0;
+    }
+  }
+  PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
+  PetscCheck(!err, comm_, PETSC_ERR_FILE_WRITE, "cannot copy the interface history to %s", path.c_str());
   PetscFunctionReturn(0);
 }
 
