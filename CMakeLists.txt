@@ -42,6 +42,7 @@ add_library(ifsi_core
   src/mesh/discretization.cpp
   src/mesh/surface_curvature.cpp
   src/mesh/boundary.cpp
+  src/mesh/flow_inlet.cpp
   src/mesh/cell_assembler.cpp
   src/mesh/ale.cpp
   src/fsi/physics_modules.cpp

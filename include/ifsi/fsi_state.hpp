@@ -23,6 +23,9 @@ struct FsiState {
   VecHandle etaPrev, dPrev2, wmPrev;              // vector DM, global: η^{n−1}, d^{n−2}, w_mesh^{n−1}
   VecHandle etaLoc, dLoc, wmLoc, wVecLoc;         // vector DM, local
   VecHandle etaPrevLoc, dPrevLoc, wmPrevLoc;      // vector DM, local histories
+  // Windkessel outlets (PressureBC::rcr): P_c^n and P_c^{n−1}, one entry per outlet, all on rank 0
+  // (null without RCR outlets). At rest: P_c = P_c(0) (a sensitivity: 0, after Zero()).
+  VecHandle pc, pcPrev;
 
   PetscErrorCode Setup(Discretization &disc, const Physics &ph);
   // n: the step being taken (t^n → t^{n+1}), which fixes its BDF coefficients (Physics::StepBdf)
@@ -31,7 +34,12 @@ struct FsiState {
   // w_mesh^{n+1} = (a0 d^{n+1} − a1 d^n + a2 d^{n−1})/Δt, every history shifted by one step.
   // homogeneous: essential BCs are taken as zero (a sensitivity state ∂(state)/∂θ_i, whose
   // update is the same linear map without the boundary data)
-  PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous = false);
+  // Windkessel outlets: P_c^{n+1} = α (C/k P_c,hist + P_d/R_d + Q^{n+1}) with Q^{n+1} = StepSystem::
+  // OutletFluxes(w) (homogeneous: without P_d, and plus dQgeom, the flux's geometric part D_s Q[∂s],
+  // when given: a sensitivity's dQ = bᵀ ∂w + (∂b)ᵀ w)
+  PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous = false, const std::vector<PetscReal> *dQgeom = nullptr);
+  // P_c^n of every Windkessel outlet, on every rank (empty without them)
+  PetscErrorCode WindkesselPressures(std::vector<PetscReal> &pcn) const;
   PetscErrorCode CopyFrom(const FsiState &o);
   PetscErrorCode Zero(); // every vector
   // the local vectors that LoadAux reads: this = a + s·b
@@ -43,7 +51,9 @@ struct FsiState {
 
 private:
   std::vector<Vec> All() const; // every vector, in one fixed order (Zero, CopyFrom)
+  PetscErrorCode   WindkesselHistory(const Physics::Bdf &b, std::vector<PetscReal> &hist) const;
   Physics          ph_;
+  std::vector<const Windkessel *> wk_; // per RCR outlet (in disc.bcs)
   VecHandle        workVec_, workFsi_; // LoadAux's combinations (vector DM, FSI DM, local)
 };
 

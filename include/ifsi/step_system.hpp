@@ -66,6 +66,12 @@ public:
   // the largest relative difference over M0 and the M_i (Frobenius) and over r0, the r_i and the
   // flux functionals (2-norm). A test, not used in runs (-check_assembly).
   PetscErrorCode AssemblyDifference(PetscReal *matErr, PetscReal *vecErr);
+  // Windkessel outlets: Q = s bᵀ w per RCR outlet (index PressureBC::rcr) with the flux functional b
+  // of the last Assemble (s = 2π under -axisymmetric), for a state w or a sensitivity ∂w/∂θ
+  PetscErrorCode OutletFluxes(Vec w, std::vector<PetscReal> &Q) const;
+  // ... and Q = s b(aux)ᵀ w at the aux geometry and state of the last Residual (its central
+  // differences give the geometric part of a flux sensitivity, D_s Q[∂s/∂θ])
+  const std::vector<PetscReal> &ResidualFluxes() const { return rcrFlux_; }
   // Local vector with the essential-BC values at tNext and zeros elsewhere + w.
   PetscErrorCode ToLocal(Vec w, Vec wLoc) const;
 
@@ -112,12 +118,18 @@ private:
   PetscErrorCode AssembleFlux(int slot, Vec b);   // b at the current aux geometry (constants changed)
   PetscErrorCode SetFluxMatrix(Flux &fx, Mat M);  // M = b bᵀ from fx.b
   PetscErrorCode AddFluxResidual(const std::vector<PetscReal> &theta, Vec F); // F += Σ θ_i b (bᵀ w) + Σ Z b (bᵀ w) at xbcLoc_
-  // absorbing outlets (PressureBC::absorbing): the fixed resistance Z b bᵀ, part of M0
+  // absorbing outlets (PressureBC::absorbing): the fixed resistance Z b bᵀ, part of M0; Windkessel
+  // outlets (PressureBC::rcr): the same with the step's Z = s (R_p + α), plus their explicit
+  // pressure in the constants (SetConstants)
   struct Absorbing {
-    int       slot;
-    PetscReal Z;
-    Flux      fx;
-    MatHandle M; // b bᵀ
+    int               slot;
+    PetscReal         Z = 0;
+    Flux              fx;
+    MatHandle         M; // b bᵀ
+    const Windkessel *wk = nullptr; // rcr: its parameters (in disc_->bcs)
+    int               rcr = -1;
+    PetscReal         fluxScale = 1; // physical flux Q = fluxScale bᵀ w
+    PetscReal         Zstep = 0;     // this step's coefficient of b bᵀ (Assemble)
   };
   PetscErrorCode SetupAbsorbing(const PressureBC &pb);
 
@@ -137,6 +149,7 @@ private:
   std::vector<VecHandle>      ri_;
   std::vector<Flux>           flux_; // per piece (used by flux pieces only)
   std::vector<Absorbing>      absorbing_;
+  std::vector<PetscReal>      rcrFlux_; // Q per Windkessel outlet at the last AddFluxResidual
   VecHandle                   fluxB_, fluxW_; // AddFluxResidual's b and global w (made when a flux piece exists)
   KSPHandle                   ksp_;
   bool                        solverConfigured_ = false; // ConfigureVelocitySplit done

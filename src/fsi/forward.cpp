@@ -142,6 +142,14 @@ PetscErrorCode RunForward(MPI_Comm comm)
     }
     PetscCall(st.Commit(disc, sys, ale, ph, n));
     PetscCall(rec.Record(tNext, st.etaLoc));
+    if (disc.bcs.numRcr) { // the Windkessel outlets: flux, P_c and the outlet pressure P = R_p Q + P_c
+      std::vector<PetscReal> Q, pcn;
+      PetscCall(sys.OutletFluxes(st.w, Q));
+      PetscCall(st.WindkesselPressures(pcn));
+      for (const PressureBC &pb : disc.bcs.pressure)
+        if (pb.rcr >= 0)
+          PetscCall(PetscPrintf(comm, "rcr %4d  t = %.8e  %s  Q = %.10e  P_c = %.10e  P = %.10e\n", (int)(n + 1), (double)tNext, pb.name.c_str(), (double)Q[pb.rcr], (double)pcn[pb.rcr], (double)(pb.wk.Rp * Q[pb.rcr] + pcn[pb.rcr])));
+    }
     if (monitorGeo) {
       GeometryReport g;
       PetscCall(geo.Evaluate(st.dPrev, st.d, st.wLoc, ph.dt, &g));

@@ -5,6 +5,36 @@
 
 namespace ifsi {
 
+namespace {
+// a rank-0 vector's entries on every rank
+PetscErrorCode Replicated(Vec v, std::vector<PetscReal> &out)
+{
+  PetscInt           n, nloc;
+  const PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetSize(v, &n));
+  PetscCall(VecGetLocalSize(v, &nloc));
+  out.assign(n, 0.0);
+  PetscCall(VecGetArrayRead(v, &a));
+  for (PetscInt i = 0; i < nloc; ++i) out[i] = PetscRealPart(a[i]);
+  PetscCall(VecRestoreArrayRead(v, &a));
+  if (n) PetscCallMPI(MPI_Bcast(out.data(), (int)n, MPIU_REAL, 0, PetscObjectComm((PetscObject)v)));
+  PetscFunctionReturn(0);
+}
+// set a rank-0 vector from values known on every rank
+PetscErrorCode SetReplicated(Vec v, const std::vector<PetscReal> &vals)
+{
+  PetscInt     nloc;
+  PetscScalar *a;
+  PetscFunctionBeginUser;
+  PetscCall(VecGetLocalSize(v, &nloc));
+  PetscCall(VecGetArray(v, &a));
+  for (PetscInt i = 0; i < nloc; ++i) a[i] = vals[i];
+  PetscCall(VecRestoreArray(v, &a));
+  PetscFunctionReturn(0);
+}
+} // namespace
+
 PetscErrorCode FsiState::Setup(Discretization &disc, const Physics &ph)
 {
   PetscFunctionBeginUser;
@@ -18,13 +48,38 @@ PetscErrorCode FsiState::Setup(Discretization &disc, const Physics &ph)
   for (Vec *v : {d.out(), dPrev.out(), wm.out(), etaPrev.out(), dPrev2.out(), wmPrev.out()}) PetscCall(VecDuplicate(eta, v));
   PetscCall(DMCreateLocalVector(disc.dmVec, etaLoc.out()));
   for (Vec *v : {dLoc.out(), wmLoc.out(), wVecLoc.out(), etaPrevLoc.out(), dPrevLoc.out(), wmPrevLoc.out(), workVec_.out()}) PetscCall(VecDuplicate(etaLoc, v));
+  wk_.clear();
+  for (const PressureBC &pb : disc.bcs.pressure)
+    if (pb.rcr >= 0) wk_.push_back(&pb.wk);
+  if (!wk_.empty()) {
+    PetscMPIInt rank;
+    PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)disc.dm.get()), &rank));
+    PetscCall(VecCreateMPI(PetscObjectComm((PetscObject)disc.dm.get()), rank ? 0 : (PetscInt)wk_.size(), (PetscInt)wk_.size(), pc.out()));
+    PetscCall(VecDuplicate(pc, pcPrev.out()));
+  }
   PetscCall(Zero()); // at rest for t <= 0: the exact history of every scheme (no start-up step)
+  if (!wk_.empty()) { // ... with the Windkessels' initial pressure
+    std::vector<PetscReal> p0(wk_.size());
+    for (size_t i = 0; i < wk_.size(); ++i) p0[i] = wk_[i]->Pc0;
+    PetscCall(SetReplicated(pc, p0));
+    PetscCall(SetReplicated(pcPrev, p0));
+  }
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::WindkesselPressures(std::vector<PetscReal> &pcn) const
+{
+  PetscFunctionBeginUser;
+  pcn.clear();
+  if (pc) PetscCall(Replicated(pc, pcn));
   PetscFunctionReturn(0);
 }
 
 std::vector<Vec> FsiState::All() const
 {
-  return {w, wLoc, wPrev, wPrevLoc, eta, d, dPrev, wm, etaPrev, dPrev2, wmPrev, etaLoc, dLoc, wmLoc, wVecLoc, etaPrevLoc, dPrevLoc, wmPrevLoc};
+  std::vector<Vec> v = {w, wLoc, wPrev, wPrevLoc, eta, d, dPrev, wm, etaPrev, dPrev2, wmPrev, etaLoc, dLoc, wmLoc, wVecLoc, etaPrevLoc, dPrevLoc, wmPrevLoc};
+  if (pc) v.insert(v.end(), {pc, pcPrev});
+  return v;
 }
 
 PetscErrorCode FsiState::Zero()
@@ -63,13 +118,34 @@ PetscErrorCode FsiState::LoadAux(Discretization &disc, PetscInt n) const
     PetscCall(CopyFieldLocal(disc.dm, workFsi_, 0, disc.dmAux, disc.auxLoc, kernels::AUX_U));
     return PetscErrorCode(0);
   }));
+  if (pc) PetscCall(WindkesselHistory(b, disc.bcs.pcHist));
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous)
+// P_c,hist = (a1 P_c^n − a2 P_c^{n−1})/a0 of every Windkessel outlet
+PetscErrorCode FsiState::WindkesselHistory(const Physics::Bdf &b, std::vector<PetscReal> &hist) const
+{
+  std::vector<PetscReal> p, pp;
+  PetscFunctionBeginUser;
+  PetscCall(Replicated(pc, p));
+  PetscCall(Replicated(pcPrev, pp));
+  hist.resize(p.size());
+  for (size_t i = 0; i < p.size(); ++i) hist[i] = (b.a1 * p[i] - b.a2 * pp[i]) / b.a0;
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous, const std::vector<PetscReal> *dQgeom)
 {
   const Physics::Bdf b = ph.StepBdf(n);
   PetscFunctionBeginUser;
+  if (pc) { // the Windkessels first: Q^{n+1} from w with the step's flux functionals
+    std::vector<PetscReal> Q, hist;
+    PetscCall(sys.OutletFluxes(w, Q));
+    PetscCall(WindkesselHistory(b, hist));
+    for (size_t i = 0; i < Q.size(); ++i) hist[i] = wk_[i]->Update(ph.dt / b.a0, hist[i], Q[i] + (dQgeom ? (*dQgeom)[i] : 0.0), homogeneous);
+    PetscCall(VecCopy(pc, pcPrev));
+    PetscCall(SetReplicated(pc, hist));
+  }
   // shift the histories: (·)^{n−1} ← (·)^n
   PetscCall(VecCopy(wLoc, wPrevLoc));
   PetscCall(DMLocalToGlobal(disc.dm, wPrevLoc, INSERT_VALUES, wPrev));
@@ -130,6 +206,10 @@ PetscErrorCode FsiState::SetLocalsCombination(const FsiState &a, PetscReal s, co
   PetscCall(VecWAXPY(etaPrevLoc, s, b.etaPrevLoc, a.etaPrevLoc));
   PetscCall(VecWAXPY(dPrevLoc, s, b.dPrevLoc, a.dPrevLoc));
   PetscCall(VecWAXPY(wmPrevLoc, s, b.wmPrevLoc, a.wmPrevLoc));
+  if (pc) {
+    PetscCall(VecWAXPY(pc, s, b.pc, a.pc));
+    PetscCall(VecWAXPY(pcPrev, s, b.pcPrev, a.pcPrev));
+  }
   PetscFunctionReturn(0);
 }
 
@@ -147,7 +227,9 @@ PetscErrorCode FsiState::MaxAbs(PetscReal *m) const
 
 std::vector<std::pair<std::string, Vec>> FsiState::Named() const
 {
-  return {{"w", w}, {"eta", eta}, {"d", d}, {"d_prev", dPrev}, {"w_mesh", wm}, {"w_prev", wPrev}, {"eta_prev", etaPrev}, {"d_prev2", dPrev2}, {"w_mesh_prev", wmPrev}};
+  std::vector<std::pair<std::string, Vec>> v = {{"w", w}, {"eta", eta}, {"d", d}, {"d_prev", dPrev}, {"w_mesh", wm}, {"w_prev", wPrev}, {"eta_prev", etaPrev}, {"d_prev2", dPrev2}, {"w_mesh_prev", wmPrev}};
+  if (pc) v.insert(v.end(), {{"windkessel_pc", pc.get()}, {"windkessel_pc_prev", pcPrev.get()}});
+  return v;
 }
 
 PetscErrorCode FsiState::RestoreLocals(Discretization &disc, PetscReal t)

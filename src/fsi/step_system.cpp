@@ -41,6 +41,8 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal t, const std::
     c[kernels::C_BF_BETAN0 + pb.slot] = pb.backflow_normal_beta;
     try {
       c[kernels::C_PRES0 + pb.slot] = pb.P(0, 0, 0, t);
+      // a Windkessel outlet's explicit pressure from the stored P_c (include/ifsi/windkessel.hpp)
+      if (pb.rcr >= 0) c[kernels::C_PRES0 + pb.slot] += pb.wk.ExplicitPressure(PetscRealPart(c[kernels::C_DT]), disc_->bcs.pcHist[pb.rcr]);
     } catch (const std::exception &e) {
       SETERRQ(PETSC_COMM_SELF, PETSC_ERR_USER_INPUT, "boundary '%s': %s", pb.name.c_str(), e.what());
     }
@@ -177,7 +179,8 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   for (size_t i = 0; i < pieces_.size(); ++i)
     if (IsFlux(i)) PetscCall(SetupFlux(flux_[i], pieces_[i].fluxSlot));
   for (const PressureBC &pb : disc.bcs.pressure)
-    if (pb.absorbing) PetscCall(SetupAbsorbing(pb));
+    if (pb.absorbing || pb.rcr >= 0) PetscCall(SetupAbsorbing(pb));
+  rcrFlux_.assign(disc.bcs.numRcr, 0.0);
   for (Absorbing &ab : absorbing_) PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, ab.M.out())); // (after every dense block)
   PetscCall(DMCreateLocalVector(disc.dm, xbcLoc_.out()));
   PetscCall(VecDuplicate(xbcLoc_, fLoc_.out()));
@@ -438,9 +441,11 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
   PetscCall(SetConstants(1.0, tNext, {}));
   PetscCall(InStage(&LogStages::assembly, [&]() { return AssembleTerms(M0_, r0_, referenceAssembly_); })); // Jacobian and residual in one pass
   for (Absorbing &ab : absorbing_) { // M0 += Z b bᵀ (no part at the essential-BC values, as for a flux piece)
+    // a Windkessel's Z depends on the step's BDF coefficient: Z = s (R_p + α(Δt/a0)), s the flux's scale
+    ab.Zstep = ab.wk ? ab.fluxScale * ab.wk->Impedance(ph_.dt / ph_.StepBdf(StepOf(tNext)).a0) : ab.Z;
     PetscCall(AssembleFlux(ab.slot, ab.fx.b));
     PetscCall(SetFluxMatrix(ab.fx, ab.M));
-    PetscCall(MatAXPY(M0_, ab.Z, ab.M, SAME_NONZERO_PATTERN));
+    PetscCall(MatAXPY(M0_, ab.Zstep, ab.M, SAME_NONZERO_PATTERN));
   }
   PetscCall(InStage(&LogStages::pieces, [&]() -> PetscErrorCode {
     for (size_t i = 0; i < pieces_.size(); ++i) { // (none for a cell-wise field: assembled per solve)
@@ -704,7 +709,19 @@ PetscErrorCode StepSystem::SetupAbsorbing(const PressureBC &pb)
     return 0;
   }));
   PetscCall(MPIU_Allreduce(&A, &Ag, 1, MPIU_REAL, MPIU_SUM, comm));
-  PetscCheck(Ag > 0, comm, PETSC_ERR_USER_INPUT, "absorbing boundary '%s' has no area", pb.name.c_str());
+  PetscCheck(Ag > 0, comm, PETSC_ERR_USER_INPUT, "%s boundary '%s' has no area", pb.rcr >= 0 ? "rcr" : "absorbing", pb.name.c_str());
+  if (pb.rcr >= 0) { // a Windkessel: the resistance of each step from its parameters (Assemble)
+    Absorbing ab;
+    ab.slot      = pb.slot;
+    ab.wk        = &pb.wk;
+    ab.rcr       = pb.rcr;
+    ab.fluxScale = ph_.axisymmetric ? 2 * PETSC_PI : 1.0; // Q = 2π ∫ u·n r dr: the flux functional has the weight r
+    absorbing_.push_back(std::move(ab));
+    PetscCall(SetupFlux(absorbing_.back().fx, pb.slot));
+    PetscCall(PetscPrintf(comm, "ifsi: rcr boundary '%s': area %g, R_p = %g, C = %g, R_d = %g, P_d = %g, P_c(0) = %g (time constant R_d C = %g)\n", pb.name.c_str(), (double)(ph_.axisymmetric ? 2 * PETSC_PI * Ag : Ag),
+                          (double)pb.wk.Rp, (double)pb.wk.C, (double)pb.wk.Rd, (double)pb.wk.Pd, (double)pb.wk.Pc0, (double)(pb.wk.Rd * pb.wk.C)));
+    PetscFunctionReturn(0);
+  }
   const PetscReal R = ph_.axisymmetric ? std::sqrt(2 * Ag) : disc_->dim == 3 ? std::sqrt(Ag / PETSC_PI) : 0.5 * Ag;
   const PetscReal h = ph_.membrane_thickness, nu = ph_.nu;
   const PetscReal c = pb.wave_speed > 0 ? pb.wave_speed : std::sqrt(ph_.E * h / ((disc_->dim == 2 && !ph_.axisymmetric ? 1.0 : 2.0) * ph_.rho_f * R * (1 - nu * nu)));
@@ -750,20 +767,38 @@ PetscErrorCode StepSystem::AddFluxResidual(const std::vector<PetscReal> &theta, 
 {
   bool any = false;
   // F += coef b (bᵀ w) for the flux functional b of open boundary `slot`
-  auto add = [&](int slot, PetscReal coef) -> PetscErrorCode {
+  auto add = [&](int slot, PetscReal coef, PetscScalar *flux) -> PetscErrorCode {
     PetscScalar Q;
     if (!any) PetscCall(DMLocalToGlobal(disc_->dm, xbcLoc_, INSERT_VALUES, fluxW_));
     PetscCall(AssembleFlux(slot, fluxB_));
     PetscCall(VecDot(fluxW_, fluxB_, &Q));
     PetscCall(VecAXPY(F, coef * Q, fluxB_));
+    if (flux) *flux = Q;
     any = true;
     return PetscErrorCode(0);
   };
   PetscFunctionBeginUser;
   for (size_t i = 0; i < pieces_.size(); ++i)
-    if (IsFlux(i)) PetscCall(add(pieces_[i].fluxSlot, theta[i]));
-  for (const Absorbing &ab : absorbing_) PetscCall(add(ab.slot, ab.Z));
+    if (IsFlux(i)) PetscCall(add(pieces_[i].fluxSlot, theta[i], NULL));
+  for (const Absorbing &ab : absorbing_) {
+    PetscScalar Q;
+    PetscCall(add(ab.slot, ab.Zstep, &Q));
+    if (ab.rcr >= 0) rcrFlux_[ab.rcr] = ab.fluxScale * PetscRealPart(Q);
+  }
   if (any) PetscCall(SetCombined(theta, tNext_)); // the constants the caller had
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::OutletFluxes(Vec w, std::vector<PetscReal> &Q) const
+{
+  PetscFunctionBeginUser;
+  Q.assign(disc_->bcs.numRcr, 0.0);
+  for (const Absorbing &ab : absorbing_) {
+    PetscScalar q;
+    if (ab.rcr < 0) continue;
+    PetscCall(VecDot(w, ab.fx.b, &q));
+    Q[ab.rcr] = ab.fluxScale * PetscRealPart(q);
+  }
   PetscFunctionReturn(0);
 }
 

@@ -56,7 +56,59 @@ PetscErrorCode ParseExpression(MPI_Comm comm, const std::string &opt, const std:
 
 } // namespace
 
-PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs)
+// -<pre>rcr_Rp, _C, _Rd (required), _Pd, _Pc0 of a Windkessel outlet
+static PetscErrorCode ReadWindkessel(MPI_Comm comm, const std::string &pre, Windkessel &wk)
+{
+  PetscFunctionBeginUser;
+  struct Item {
+    const char *key;
+    PetscReal  *v;
+    bool        required;
+    const char *what;
+  } items[] = {{"rcr_Rp", &wk.Rp, true, "the proximal resistance R_p"}, {"rcr_C", &wk.C, true, "the compliance C"}, {"rcr_Rd", &wk.Rd, true, "the distal resistance R_d"}, {"rcr_Pd", &wk.Pd, false, ""}};
+  for (const Item &it : items) {
+    PetscBool set;
+    PetscCall(PetscOptionsGetReal(NULL, NULL, (pre + it.key).c_str(), it.v, &set));
+    PetscCheck(set || !it.required, comm, PETSC_ERR_USER_INPUT, "%s%s (%s) is required for an rcr boundary", pre.c_str(), it.key, it.what);
+    PetscCheck(std::isfinite(*it.v), comm, PETSC_ERR_USER_INPUT, "%s%s must be finite", pre.c_str(), it.key);
+  }
+  PetscCheck(wk.Rp >= 0, comm, PETSC_ERR_USER_INPUT, "%srcr_Rp must be >= 0 (got %g)", pre.c_str(), (double)wk.Rp);
+  PetscCheck(wk.C >= 0, comm, PETSC_ERR_USER_INPUT, "%srcr_C must be >= 0 (got %g)", pre.c_str(), (double)wk.C);
+  PetscCheck(wk.Rd > 0, comm, PETSC_ERR_USER_INPUT, "%srcr_Rd must be positive (got %g)", pre.c_str(), (double)wk.Rd);
+  PetscBool set;
+  wk.Pc0 = wk.Pd;
+  PetscCall(PetscOptionsGetReal(NULL, NULL, (pre + "rcr_Pc0").c_str(), &wk.Pc0, &set));
+  PetscCheck(std::isfinite(wk.Pc0), comm, PETSC_ERR_USER_INPUT, "%srcr_Pc0 must be finite", pre.c_str());
+  PetscFunctionReturn(0);
+}
+
+// -<pre>flow_file FILE [-<pre>flow_periodic] | -<pre>flow_value "expr(t)", -<pre>flow_scale s
+static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &name, const std::string &pre, const LabelRef &lab, bool axisymmetric, FlowInletBC &fb)
+{
+  std::string file, text;
+  PetscBool   hasFile, hasValue, periodic = PETSC_FALSE, set;
+  PetscFunctionBeginUser;
+  fb.name         = name;
+  fb.axisymmetric = axisymmetric;
+  PetscCall(GetStringOption(pre + "flow_file", &file, &hasFile));
+  PetscCall(GetStringOption(pre + "flow_value", &text, &hasValue));
+  PetscCheck(hasFile != hasValue, comm, PETSC_ERR_USER_INPUT, "a flow boundary needs exactly one of %sflow_file FILE and %sflow_value Q(t)", pre.c_str(), pre.c_str());
+  PetscCall(PetscOptionsGetBool(NULL, NULL, (pre + "flow_periodic").c_str(), &periodic, &set));
+  PetscCheck(!(periodic && hasValue), comm, PETSC_ERR_USER_INPUT, "%sflow_periodic applies to %sflow_file (write the expression periodic)", pre.c_str(), pre.c_str());
+  if (hasFile) PetscCall(ReadFlowWaveform(comm, file, pre + "flow_file", periodic, &fb.Q));
+  else {
+    PetscCall(ParseExpression(comm, pre + "flow_value", text, &fb.Q.expr));
+    PetscCheck(!fb.Q.expr.dependsOnSpace(), comm, PETSC_ERR_USER_INPUT, "%sflow_value is a flow rate Q(t): it must depend on t only", pre.c_str());
+  }
+  PetscCall(PetscOptionsGetReal(NULL, NULL, (pre + "flow_scale").c_str(), &fb.Q.scale, &set));
+  PetscCheck(std::isfinite(fb.Q.scale), comm, PETSC_ERR_USER_INPUT, "%sflow_scale must be finite", pre.c_str());
+  PetscCall(SetupFlowInletGeometry(dm, lab, fb));
+  PetscCall(PetscPrintf(comm, "ifsi: flow-rate inlet '%s': area %g, Poiseuille radius %g, centre (%g, %g, %g), inflow along (%g, %g, %g)\n", name.c_str(), (double)fb.area, (double)fb.radius, (double)fb.centre[0],
+                        (double)fb.centre[1], (double)fb.centre[2], -(double)fb.normal[0], -(double)fb.normal[1], -(double)fb.normal[2]));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axisymmetric)
 {
   MPI_Comm    comm = PetscObjectComm((PetscObject)dm);
   PetscInt    dim;
@@ -71,13 +123,26 @@ PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs)
     LabelRef          lab;
     PetscCall(GetStringOption(pre + "type", &type, &set));
     PetscCheck(set, comm, PETSC_ERR_USER_INPUT, "boundary '%s' is in -bc_list but %stype is not given", name.c_str(), pre.c_str());
-    PetscCheck(type == "pressure" || type == "velocity" || type == "noslip" || type == "clamped" || type == "free" || type == "absorbing", comm, PETSC_ERR_USER_INPUT,
-               "unknown boundary condition kind '%s' for %stype (pressure|velocity|noslip|clamped|free|absorbing)", type.c_str(), pre.c_str());
+    PetscCheck(type == "pressure" || type == "velocity" || type == "flow" || type == "noslip" || type == "clamped" || type == "free" || type == "absorbing" || type == "rcr", comm, PETSC_ERR_USER_INPUT,
+               "unknown boundary condition kind '%s' for %stype (pressure|velocity|flow|noslip|clamped|free|absorbing|rcr)", type.c_str(), pre.c_str());
     PetscCall(GetRequiredLabel(dm, name, pre + "type " + type, &lab));
-    if (type == "pressure" || type == "free" || type == "absorbing") {
-      // open boundary: pressure P(t) (0 for free and absorbing) and backflow stabilisation
+    if (type == "flow") { // flow-rate inlet: every velocity component from the profile
+      auto fb = std::make_unique<FlowInletBC>();
+      PetscCall(ReadFlowInlet(comm, dm, name, pre, lab, axisymmetric, *fb));
+      PetscInt comps[3] = {0, 1, 2};
+      PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, name.c_str(), lab.label, 1, &lab.value, 0, dim, comps, (void (*)(void))FlowInletValue, NULL, fb.get(), NULL));
+      bcs.flow.push_back(std::move(fb));
+      continue;
+    }
+    if (type == "pressure" || type == "free" || type == "absorbing" || type == "rcr") {
+      // open boundary: pressure P(t) (0 for free, absorbing and rcr) and backflow stabilisation
       std::string text = "0";
       PressureBC  pb;
+      if (type == "rcr") {
+        PetscCall(ReadWindkessel(comm, pre, pb.wk));
+        pb.rcr = bcs.numRcr++;
+        bcs.pcHist.push_back(pb.wk.Pc0);
+      }
       if (type == "absorbing") {
         pb.absorbing = true;
         PetscCall(PetscOptionsGetReal(NULL, NULL, (pre + "impedance").c_str(), &pb.impedance, &set));

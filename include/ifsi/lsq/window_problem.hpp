@@ -53,6 +53,7 @@ public:
     PetscCall(start_.Setup(fc_.disc, fc_.ph));
     PetscCall(pert_.Setup(fc_.disc, fc_.ph));
     sens_.resize(m);
+    dQgeom_.resize(m);
     bsEta_.resize(m);
     Sk_.resize(m);
     for (PetscInt i = 0; i < m; ++i) {
@@ -119,16 +120,20 @@ public:
         PetscCall(ParameterDerivative(i, st.w, rhs_));
         PetscReal sensMax;
         PetscCall(sens_[i].MaxAbs(&sensMax));
+        dQgeom_[i].assign(fc_.disc.bcs.numRcr, 0.0);
         if (n > n0_ && sensMax > 0) {
           const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / sensMax; // relative perturbation 1e-6 of the state
           PetscCall(pert_.SetLocalsCombination(st, eps, sens_[i]));
           PetscCall(pert_.LoadAux(fc_.disc, n));
           PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+          const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // Windkessel fluxes b(s + ε ∂s)ᵀ w
           PetscCall(pert_.SetLocalsCombination(st, -eps, sens_[i]));
           PetscCall(pert_.LoadAux(fc_.disc, n));
           PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
           PetscCall(VecAXPY(Fp_, -1.0, Fm_));
           PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
+          // the geometric part of the flux sensitivity, (∂b[∂s])ᵀ w, for the Windkessel update
+          for (size_t r = 0; r < Qp.size(); ++r) dQgeom_[i][r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
         }
         PetscCall(VecScale(rhs_, -1.0));
         PetscCall(KSPSolve(sys.ksp(), rhs_, sens_[i].w));
@@ -148,7 +153,7 @@ public:
       }
       PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
       for (PetscInt i = 0; i < m; ++i)
-        if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true));
+        if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
     }
     PetscFunctionReturn(0);
   }
@@ -246,6 +251,7 @@ private:
   PetscInt                n0_ = 0;
   FsiState                start_, pert_;
   std::vector<FsiState>   sens_;
+  std::vector<std::vector<PetscReal>> dQgeom_; // per parameter: D_s Q[∂s/∂θ_i] of each Windkessel outlet (this step)
   ObservedDisplacement    bEta_, bEtaStart_;
   std::vector<ObservedDisplacement> bsEta_;
   std::vector<VecHandle>  Sk_;

@@ -1,0 +1,243 @@
+#include "ifsi/flow_inlet.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace ifsi {
+
+PetscReal FlowWaveform::operator()(PetscReal time) const
+{
+  if (!fromFile) {
+    const double q = expr(0, 0, 0, time);
+    if (!std::isfinite(q)) throw std::runtime_error("flow rate Q(t) = " + expr.text() + " is not finite at t = " + std::to_string(time));
+    return scale * q;
+  }
+  PetscReal s = time;
+  if (periodic) {
+    const PetscReal T = t.back() - t.front();
+    s                 = t.front() + std::fmod(time - t.front(), T);
+    if (s < t.front()) s += T;
+  }
+  if (s <= t.front()) return scale * Q.front();
+  if (s >= t.back()) return scale * Q.back();
+  const size_t    j = (size_t)(std::upper_bound(t.begin(), t.end(), s) - t.begin()); // t[j-1] <= s < t[j]
+  const PetscReal a = (s - t[j - 1]) / (t[j] - t[j - 1]);
+  return scale * ((1 - a) * Q[j - 1] + a * Q[j]);
+}
+
+PetscErrorCode ReadFlowWaveform(MPI_Comm comm, const std::string &path, const std::string &what, bool periodic, FlowWaveform *w)
+{
+  PetscMPIInt            rank;
+  std::string            err;
+  std::vector<PetscReal> data; // t0, Q0, t1, Q1, ...
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (!rank) {
+    std::ifstream in(path);
+    if (!in) err = "cannot open the flow-rate file '" + path + "' (" + what + ")";
+    std::string line;
+    for (int ln = 1; err.empty() && std::getline(in, line); ++ln) {
+      const size_t hash = line.find('#');
+      if (hash != std::string::npos) line.erase(hash);
+      std::replace(line.begin(), line.end(), ',', ' ');
+      std::istringstream ss(line);
+      std::string        a, b, extra;
+      if (!(ss >> a)) continue; // blank or comment
+      double tv = NAN, qv = NAN;
+      size_t na = 0, nb = 0;
+      try {
+        tv = std::stod(a, &na);
+        if (ss >> b) qv = std::stod(b, &nb);
+      } catch (const std::exception &) {
+        na = 0;
+      }
+      if (na != a.size() || b.empty() || nb != b.size() || (ss >> extra)) err = path + ":" + std::to_string(ln) + ": expected two numbers (t Q), got '" + line + "' (" + what + ")";
+      else if (!std::isfinite(tv) || !std::isfinite(qv)) err = path + ":" + std::to_string(ln) + ": value is not finite (" + what + ")";
+      else if (!data.empty() && tv <= data[data.size() - 2]) err = path + ":" + std::to_string(ln) + ": times must increase strictly (" + std::to_string(tv) + " after " + std::to_string(data[data.size() - 2]) + ")";
+      else data.insert(data.end(), {tv, qv});
+    }
+    if (err.empty() && data.size() < 4) err = "flow-rate file '" + path + "' needs at least two rows (t Q) (" + what + ")";
+    if (err.empty() && periodic) {
+      const PetscReal q0 = data[1], q1 = data.back();
+      PetscReal       qmax = 0;
+      for (size_t i = 1; i < data.size(); i += 2) qmax = std::max(qmax, std::abs(data[i]));
+      if (std::abs(q1 - q0) > 1e-6 * qmax) err = "periodic flow-rate file '" + path + "': its last Q (" + std::to_string(q1) + ") must repeat its first (" + std::to_string(q0) + ") at t0 + period";
+    }
+  }
+  {
+    PetscInt n[2] = {(PetscInt)err.size(), (PetscInt)data.size()};
+    PetscCallMPI(MPI_Bcast(n, 2, MPIU_INT, 0, comm));
+    err.resize(n[0]);
+    data.resize(n[1]);
+    if (n[0]) PetscCallMPI(MPI_Bcast(err.data(), (int)n[0], MPI_CHAR, 0, comm));
+    if (n[1]) PetscCallMPI(MPI_Bcast(data.data(), (int)n[1], MPIU_REAL, 0, comm));
+  }
+  PetscCheck(err.empty(), comm, PETSC_ERR_USER_INPUT, "%s", err.c_str());
+  w->t.clear(), w->Q.clear();
+  for (size_t i = 0; i < data.size(); i += 2) w->t.push_back(data[i]), w->Q.push_back(data[i + 1]);
+  w->periodic = periodic;
+  w->fromFile = true;
+  PetscFunctionReturn(0);
+}
+
+PetscReal FlowInletBC::Shape(const PetscReal x[]) const
+{
+  PetscReal r2 = 0, dn = 0;
+  for (PetscInt c = 0; c < dim; ++c) {
+    const PetscReal d = x[c] - centre[c];
+    r2 += d * d, dn += d * normal[c];
+  }
+  r2 -= dn * dn; // distance² from the centroid within the section's plane
+  return std::max((PetscReal)0.0, 1 - r2 / (radius * radius));
+}
+
+namespace {
+
+// vertex coordinates of a simplex face (dim vertices) and whether it is oriented away from its cell
+PetscErrorCode FaceVertices(DM dm, PetscInt f, PetscInt dim, std::array<std::array<PetscReal, 3>, 3> &X, PetscReal n[3])
+{
+  Vec                cLoc;
+  PetscSection       cs;
+  const PetscScalar *c;
+  PetscInt          *cl = NULL, ncl, vStart, vEnd, nv = 0;
+  PetscFunctionBeginUser;
+  PetscCall(DMGetCoordinatesLocal(dm, &cLoc));
+  PetscCall(DMGetCoordinateSection(dm, &cs));
+  PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+  PetscCall(VecGetArrayRead(cLoc, &c));
+  PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+  for (PetscInt j = 0; j < ncl; ++j) {
+    const PetscInt q = cl[2 * j];
+    if (q < vStart || q >= vEnd) continue;
+    PetscInt off;
+    PetscCheck(nv < dim, PETSC_COMM_SELF, PETSC_ERR_SUP, "flow-rate inlet: a face of the section is not a simplex");
+    PetscCall(PetscSectionGetOffset(cs, q, &off));
+    X[nv] = {0, 0, 0};
+    for (PetscInt k = 0; k < dim; ++k) X[nv][k] = PetscRealPart(c[off + k]);
+    ++nv;
+  }
+  PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+  PetscCall(VecRestoreArrayRead(cLoc, &c));
+  PetscCheck(nv == dim, PETSC_COMM_SELF, PETSC_ERR_SUP, "flow-rate inlet: a face of the section is not a simplex");
+  // area-scaled normal (length = the face's measure), oriented away from the support cell
+  n[0] = n[1] = n[2] = 0;
+  if (dim == 2) n[0] = X[1][1] - X[0][1], n[1] = -(X[1][0] - X[0][0]);
+  else {
+    PetscReal a[3], b[3];
+    for (int k = 0; k < 3; ++k) a[k] = X[1][k] - X[0][k], b[k] = X[2][k] - X[0][k];
+    n[0] = 0.5 * (a[1] * b[2] - a[2] * b[1]), n[1] = 0.5 * (a[2] * b[0] - a[0] * b[2]), n[2] = 0.5 * (a[0] * b[1] - a[1] * b[0]);
+  }
+  const PetscInt *supp;
+  PetscInt        ns;
+  PetscReal       vol, cc[3] = {0, 0, 0}, s = 0;
+  PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+  PetscCheck(ns >= 1, PETSC_COMM_SELF, PETSC_ERR_PLIB, "boundary face without a cell");
+  PetscCall(DMPlexGetSupport(dm, f, &supp));
+  PetscCall(DMPlexComputeCellGeometryFVM(dm, supp[0], &vol, cc, NULL));
+  for (PetscInt k = 0; k < dim; ++k) s += n[k] * (X[0][k] - cc[k]);
+  if (s < 0)
+    for (PetscInt k = 0; k < dim; ++k) n[k] = -n[k];
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC &bc)
+{
+  MPI_Comm  comm = PetscObjectComm((PetscObject)dm);
+  PetscInt  dim;
+  PetscReal sums[7] = {0, 0, 0, 0, 0, 0, 0}, g[7]; // ∫ ds, ∫ x ds (3), ∫ n ds (3)
+  PetscFunctionBeginUser;
+  PetscCall(DMGetDimension(dm, &dim));
+  bc.dim = dim;
+  // 1. area, centroid, mean outward normal (plain measure: the section's geometry)
+  PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
+    std::array<std::array<PetscReal, 3>, 3> X;
+    PetscReal                               n[3], a = 0;
+    PetscFunctionBeginUser;
+    PetscCall(FaceVertices(dm, f, dim, X, n));
+    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
+    a = std::sqrt(a);
+    sums[0] += a;
+    for (PetscInt k = 0; k < dim; ++k) {
+      PetscReal xc = 0;
+      for (PetscInt v = 0; v < dim; ++v) xc += X[v][k] / dim;
+      sums[1 + k] += a * xc, sums[4 + k] += n[k];
+    }
+    PetscFunctionReturn(0);
+  }));
+  PetscCall(MPIU_Allreduce(sums, g, 7, MPIU_REAL, MPIU_SUM, comm));
+  PetscCheck(g[0] > 0, comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s' has no area", bc.name.c_str());
+  PetscReal nn = 0;
+  for (PetscInt k = 0; k < dim; ++k) nn += g[4 + k] * g[4 + k];
+  nn = std::sqrt(nn);
+  PetscCheck(nn > 0.5 * g[0], comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s' is not a section: its face normals do not share a direction", bc.name.c_str());
+  for (PetscInt k = 0; k < dim; ++k) bc.centre[k] = g[1 + k] / g[0], bc.normal[k] = g[4 + k] / nn;
+  if (bc.axisymmetric) { // the section is a radius r ∈ [0, R] at z = const: centred on the axis
+    bc.centre[1] = 0;
+    bc.radius    = 0;
+  }
+  // 2. R of the circle of the same area (axisymmetric: the section's extent in r, ∫ r dr = R²/2)
+  if (bc.axisymmetric) {
+    PetscReal A1 = 0, Ag;
+    PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
+      std::array<std::array<PetscReal, 3>, 3> X;
+      PetscReal                               n[3];
+      PetscFunctionBeginUser;
+      PetscCall(FaceVertices(dm, f, dim, X, n));
+      A1 += std::sqrt(n[0] * n[0] + n[1] * n[1]) * 0.5 * (X[0][1] + X[1][1]);
+      PetscFunctionReturn(0);
+    }));
+    PetscCall(MPIU_Allreduce(&A1, &Ag, 1, MPIU_REAL, MPIU_SUM, comm));
+    bc.radius = std::sqrt(2 * Ag);
+  } else bc.radius = dim == 2 ? 0.5 * g[0] : std::sqrt(g[0] / PETSC_PI);
+  // 3. κ = 1/∫ s_h ω ds, s_h the P2 interpolant of s (values at vertices and edge midpoints):
+  //    on a segment Simpson's rule (exact for s_h ω, cubic at most), on a triangle the edge-midpoint
+  //    rule (the P2 vertex functions integrate to zero there, the edge ones to A/3)
+  PetscReal F = 0, Fg;
+  PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
+    std::array<std::array<PetscReal, 3>, 3> X;
+    PetscReal                               n[3], a = 0;
+    PetscFunctionBeginUser;
+    PetscCall(FaceVertices(dm, f, dim, X, n));
+    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
+    a = std::sqrt(a);
+    auto om = [&](const PetscReal *x) { return bc.axisymmetric ? 2 * PETSC_PI * x[1] : 1.0; };
+    if (dim == 2) {
+      PetscReal m[3];
+      for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[0][k] + X[1][k]);
+      F += a / 6 * (bc.Shape(X[0].data()) * om(X[0].data()) + 4 * bc.Shape(m) * om(m) + bc.Shape(X[1].data()) * om(X[1].data()));
+    } else
+      for (int e = 0; e < 3; ++e) {
+        PetscReal m[3];
+        for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[e][k] + X[(e + 1) % 3][k]);
+        F += a / 3 * bc.Shape(m);
+      }
+    PetscFunctionReturn(0);
+  }));
+  PetscCall(MPIU_Allreduce(&F, &Fg, 1, MPIU_REAL, MPIU_SUM, comm));
+  PetscCheck(Fg > 0, comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s': the profile has no flux", bc.name.c_str());
+  bc.kappa = 1 / Fg;
+  bc.area  = bc.axisymmetric ? PETSC_PI * bc.radius * bc.radius : g[0];
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FlowInletValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx)
+{
+  const auto *bc = static_cast<const FlowInletBC *>(ctx);
+  PetscReal   q;
+  try { // no exception may unwind through PETSc's C code
+    q = bc->Q(time);
+  } catch (const std::exception &e) {
+    return PetscError(PETSC_COMM_SELF, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_USER_INPUT, PETSC_ERROR_INITIAL, "boundary '%s': %s", bc->name.c_str(), e.what());
+  }
+  const PetscReal v = -q * bc->kappa * bc->Shape(x);
+  for (PetscInt c = 0; c < Nc; ++c) u[c] = c < dim ? v * bc->normal[c] : 0.0;
+  return 0;
+}
+
+} // namespace ifsi
