@@ -92,6 +92,8 @@ static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &nam
   fb.axisymmetric = axisymmetric;
   PetscCall(GetStringOption(pre + "flow_file", &file, &hasFile));
   PetscCall(GetStringOption(pre + "flow_value", &text, &hasValue));
+  hasFile  = (PetscBool)(hasFile && !file.empty()); // an empty value clears an options file's setting
+  hasValue = (PetscBool)(hasValue && !text.empty());
   PetscCheck(hasFile != hasValue, comm, PETSC_ERR_USER_INPUT, "a flow boundary needs exactly one of %sflow_file FILE and %sflow_value Q(t)", pre.c_str(), pre.c_str());
   PetscCall(PetscOptionsGetBool(NULL, NULL, (pre + "flow_periodic").c_str(), &periodic, &set));
   PetscCheck(!(periodic && hasValue), comm, PETSC_ERR_USER_INPUT, "%sflow_periodic applies to %sflow_file (write the expression periodic)", pre.c_str(), pre.c_str());
