@@ -16,6 +16,14 @@ nested = os.path.join(outdir("nested"), "case.opts")
 with open(nested, "w") as f:
     f.write("# a case built on another\n-options_file options/no-such-case.opts\n-dt 5e-5\n")
 
+# flow-rate files with an error each
+bad_flow = {}
+for tag, rows in (("unsorted", "0 1\n0.002 2\n0.001 3\n"), ("nan", "0 1\n0.002 nan\n"), ("open", "0 1\n0.002 2\n")):
+    bad_flow[tag] = os.path.join(os.path.dirname(nested), f"{tag}.dat")
+    with open(bad_flow[tag], "w") as f:
+        f.write(rows)
+rcr = ["-bc_outlet_type", "rcr", "-bc_outlet_rcr_Rp", 200, "-bc_outlet_rcr_C", 1e-6, "-bc_outlet_rcr_Rd", 2000]
+
 cases = [
     ("missing mesh file", ["-mesh", "/nonexistent/pipe.msh"], "mesh file not found"),
     ("mesh lacks a physical group", ["-label_wall", "vessel_wall"], "no physical group 'vessel_wall'"),
@@ -38,6 +46,13 @@ cases = [
     ("inverted mesh cells", ["-mesh", f"{ROOT}/tests/data/pipe2d_inverted.geo"], "inverted (clockwise) cells"),
     ("missing options file", ["-options_file", "/nonexistent/case.opts"], "cannot open options file '/nonexistent/case.opts'"),
     ("options file naming a missing one", ["-options_file", nested], "cannot open options file 'options/no-such-case.opts' (named in"),
+    ("negative Windkessel resistance", rcr + ["-bc_outlet_rcr_Rp", -1], "-bc_outlet_rcr_Rp must be >= 0"),
+    ("negative Windkessel compliance", rcr + ["-bc_outlet_rcr_C", -1e-6], "-bc_outlet_rcr_C must be >= 0"),
+    ("Windkessel parameter not a number", rcr + ["-bc_outlet_rcr_Rd", "nan"], "-bc_outlet_rcr_Rd must be finite"),
+    ("missing flow-rate file", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", "/nonexistent/q.dat"], "cannot open the flow-rate file '/nonexistent/q.dat'"),
+    ("flow-rate times not increasing", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["unsorted"]], "unsorted.dat:3: times must increase strictly"),
+    ("flow rate not a number", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["nan"]], "nan.dat:2: value is not finite"),
+    ("periodic flow rate that does not close", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["open"], "-bc_inlet_flow_periodic"], "its last Q (2) must repeat its first (1)"),
 ]
 for ranks in (1, 2):
     for what, extra, msg in cases:

@@ -3,17 +3,26 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
 
 namespace ifsi {
 
+static std::string Num(double v)
+{
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%g", v);
+  return buf;
+}
+
+
 PetscReal FlowWaveform::operator()(PetscReal time) const
 {
   if (!fromFile) {
     const double q = expr(0, 0, 0, time);
-    if (!std::isfinite(q)) throw std::runtime_error("flow rate Q(t) = " + expr.text() + " is not finite at t = " + std::to_string(time));
+    if (!std::isfinite(q)) throw std::runtime_error("flow rate Q(t) = " + expr.text() + " is not finite at t = " + Num(time));
     return scale * q;
   }
   PetscReal s = time;
@@ -57,7 +66,7 @@ PetscErrorCode ReadFlowWaveform(MPI_Comm comm, const std::string &path, const st
       }
       if (na != a.size() || b.empty() || nb != b.size() || (ss >> extra)) err = path + ":" + std::to_string(ln) + ": expected two numbers (t Q), got '" + line + "' (" + what + ")";
       else if (!std::isfinite(tv) || !std::isfinite(qv)) err = path + ":" + std::to_string(ln) + ": value is not finite (" + what + ")";
-      else if (!data.empty() && tv <= data[data.size() - 2]) err = path + ":" + std::to_string(ln) + ": times must increase strictly (" + std::to_string(tv) + " after " + std::to_string(data[data.size() - 2]) + ")";
+      else if (!data.empty() && tv <= data[data.size() - 2]) err = path + ":" + std::to_string(ln) + ": times must increase strictly (" + Num(tv) + " after " + Num(data[data.size() - 2]) + ") (" + what + ")";
       else data.insert(data.end(), {tv, qv});
     }
     if (err.empty() && data.size() < 4) err = "flow-rate file '" + path + "' needs at least two rows (t Q) (" + what + ")";
@@ -65,7 +74,7 @@ PetscErrorCode ReadFlowWaveform(MPI_Comm comm, const std::string &path, const st
       const PetscReal q0 = data[1], q1 = data.back();
       PetscReal       qmax = 0;
       for (size_t i = 1; i < data.size(); i += 2) qmax = std::max(qmax, std::abs(data[i]));
-      if (std::abs(q1 - q0) > 1e-6 * qmax) err = "periodic flow-rate file '" + path + "': its last Q (" + std::to_string(q1) + ") must repeat its first (" + std::to_string(q0) + ") at t0 + period";
+      if (std::abs(q1 - q0) > 1e-6 * qmax) err = "periodic flow-rate file '" + path + "': its last Q (" + Num(q1) + ") must repeat its first (" + Num(q0) + ") at t0 + period";
     }
   }
   {
