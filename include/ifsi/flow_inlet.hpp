@@ -11,6 +11,7 @@
 #include "ifsi/expression.hpp"
 #include "ifsi/mesh.hpp"
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,10 @@ struct FlowInletBC {
   bool         axisymmetric = false;
   PetscReal    centre[3] = {0, 0, 0}, normal[3] = {0, 0, 0}; // centroid, outward unit normal
   PetscReal    radius = 0, kappa = 0, area = 0;              // R, κ, ∫ ω ds
+  // 3D: the nodes on the section's rim (vertices and edge midpoints of the edges of one inlet
+  // face only), where s = 0 whatever the circle's R: the profile meets the wall's no-slip there
+  // whichever of the two conditions is inserted last, and κ counts exactly the imposed values
+  std::vector<std::array<PetscReal, 3>> rim;
   PetscReal    Shape(const PetscReal x[]) const;             // s(x)
 };
 

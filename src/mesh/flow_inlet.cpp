@@ -1,5 +1,7 @@
 #include "ifsi/flow_inlet.hpp"
 
+#include "ifsi/gather.hpp"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -101,6 +103,9 @@ PetscReal FlowInletBC::Shape(const PetscReal x[]) const
     r2 += d * d, dn += d * normal[c];
   }
   r2 -= dn * dn; // distance² from the centroid within the section's plane
+  const PetscReal tol = 1e-9 * radius;
+  for (const auto &p : rim)
+    if (std::abs(p[0] - x[0]) <= tol && std::abs(p[1] - x[1]) <= tol && (dim < 3 || std::abs(p[2] - x[2]) <= tol)) return 0.0;
   return std::max((PetscReal)0.0, 1 - r2 / (radius * radius));
 }
 
@@ -204,7 +209,42 @@ PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC 
     PetscCall(MPIU_Allreduce(&A1, &Ag, 1, MPIU_REAL, MPIU_SUM, comm));
     bc.radius = std::sqrt(2 * Ag);
   } else bc.radius = dim == 2 ? 0.5 * g[0] : std::sqrt(g[0] / PETSC_PI);
-  // 3. κ = 1/∫ s_h ω ds, s_h the P2 interpolant of s (values at vertices and edge midpoints):
+  // 3. the rim (3D): edges of the inlet faces met once over all ranks
+  bc.rim.clear();
+  if (dim == 3) {
+    std::vector<double> mine, all;
+    PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
+      std::array<std::array<PetscReal, 3>, 3> X;
+      PetscReal                               n[3];
+      PetscFunctionBeginUser;
+      PetscCall(FaceVertices(dm, f, dim, X, n));
+      for (int e = 0; e < 3; ++e) {
+        std::array<PetscReal, 3> a = X[e], b = X[(e + 1) % 3];
+        if (b < a) std::swap(a, b); // one key per edge, whichever face lists it
+        mine.insert(mine.end(), {a[0], a[1], a[2], b[0], b[1], b[2]});
+      }
+      PetscFunctionReturn(0);
+    }));
+    PetscCall(AllGatherConcat(comm, mine, all));
+    std::vector<std::array<double, 6>> edges(all.size() / 6);
+    for (size_t i = 0; i < edges.size(); ++i)
+      for (int k = 0; k < 6; ++k) edges[i][k] = all[6 * i + k];
+    std::sort(edges.begin(), edges.end());
+    for (size_t i = 0; i < edges.size();) {
+      size_t j = i;
+      while (j < edges.size() && edges[j] == edges[i]) ++j;
+      if (j - i == 1) {
+        const auto &e = edges[i];
+        bc.rim.push_back({e[0], e[1], e[2]});
+        bc.rim.push_back({e[3], e[4], e[5]});
+        bc.rim.push_back({0.5 * (e[0] + e[3]), 0.5 * (e[1] + e[4]), 0.5 * (e[2] + e[5])});
+      }
+      i = j;
+    }
+    std::sort(bc.rim.begin(), bc.rim.end());
+    bc.rim.erase(std::unique(bc.rim.begin(), bc.rim.end()), bc.rim.end());
+  }
+  // 4. κ = 1/∫ s_h ω ds, s_h the P2 interpolant of s (values at vertices and edge midpoints):
   //    on a segment Simpson's rule (exact for s_h ω, cubic at most), on a triangle the edge-midpoint
   //    rule (the P2 vertex functions integrate to zero there, the edge ones to A/3)
   PetscReal F = 0, Fg;
