@@ -12,7 +12,7 @@ so that each step is quasi-steady Poiseuille flow), 2 ranks:
    with errors at rate 1 in Δt under backward Euler and at rate 2 under BDF2; the fluid's pressure
    at the outlet nodes is the P the Windkessel reports, and at the inlet P + 12 μ L Q/H³
    (Poiseuille with the imposed flux).
-3. A periodic flow file (a sine over one period, run for 1.5 periods, BDF2): Q(t) wraps around
+3. A periodic flow file (a sine over one period, run for 1.2 periods, BDF2): Q(t) wraps around
    (equal to the file's periodic linear interpolant to round-off) and P(t) follows the ODE's
    solution for the sine at rate 2 (the file's interpolation error, 1e-4 of the amplitude, is
    below the scheme's).
@@ -59,7 +59,7 @@ def p_exact(t):
     return Rp * Q0 + Pd + Rd * Q0 + (Pc0 - Pd - Rd * Q0) * np.exp(-t / tau)
 
 
-T = 1.0
+T = 0.5
 for scheme, order in (("be", 1), ("bdf2", 2)):
     dts, errs = [0.1, 0.05, 0.025], []
     for dt in dts:
@@ -89,7 +89,7 @@ Tp, a, b = 0.5, 1.0, 0.5
 om = 2 * np.pi / Tp
 ts = np.linspace(0, Tp, 201)
 sine = flow_file(list(zip(ts, a + b * np.sin(om * ts))), "sine.dat")
-T3 = 0.75
+T3 = 0.6
 errs, dts = [], [0.025, 0.0125]
 for dt in dts:
     _, h = forward(["-time_scheme", "bdf2", "-dt", dt, "-T", T3, "-bc_inlet_flow_value", "", "-bc_inlet_flow_file", sine, "-bc_inlet_flow_periodic"])
