@@ -120,7 +120,12 @@ PetscErrorCode OpenBoundaryWeight(Discretization &disc, Effect *e, const char *o
 PetscErrorCode PressureScalePieces(Discretization &disc, Effect *e)
 {
   int slot;
-  return OpenBoundaryWeight(disc, e, "-pressure_scale_boundary", "inlet", kernels::C_PSCALE0, &slot);
+  PetscFunctionBeginUser;
+  PetscCall(OpenBoundaryWeight(disc, e, "-pressure_scale_boundary", "inlet", kernels::C_PSCALE0, &slot));
+  // an rcr boundary's pressure is the Windkessel's: the scale would reach its explicit part only
+  for (const PressureBC &pb : disc.bcs.pressure)
+    PetscCheck(pb.slot != slot || pb.rcr < 0, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_SUP, "effect inlet_pressure_scale: '%s' is an rcr boundary, whose pressure comes from its Windkessel (scale an imposed pressure)", pb.name.c_str());
+  PetscFunctionReturn(0);
 }
 
 PetscErrorCode InletPressureScale(EffectModule *m)
