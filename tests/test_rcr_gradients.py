@@ -11,7 +11,7 @@ inlet's 2e4 by step 4), 2 ranks, backward Euler and BDF2:
    over the three smallest steps. The sensitivities carry ∂P_c/∂θ from step to step (its
    explicit load in D_s F and its update from ∂Q, including the flux functional's geometric
    part): without ∂P_c in the perturbed state the rates drop to 1.29 (E) and 1.00 (R); without the
-   geometric part of ∂Q, R's drops to 1.06 (docs/verification.md §13).
+   geometric part of ∂Q, R's drops to 1.06 (docs/verification.md §14).
 3. `ifsi estimate` per-instant (one-step adjoint: P_c^n is part of the fixed state s^n) and window
    (forward sensitivities) recover E = 1.3e6 from E0 = 1e6 on noise-free data made with the RCR."""
 import json
