@@ -191,10 +191,7 @@ PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC 
   nn = std::sqrt(nn);
   PetscCheck(nn > 0.5 * g[0], comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s' is not a section: its face normals do not share a direction", bc.name.c_str());
   for (PetscInt k = 0; k < dim; ++k) bc.centre[k] = g[1 + k] / g[0], bc.normal[k] = g[4 + k] / nn;
-  if (bc.axisymmetric) { // the section is a radius r ∈ [0, R] at z = const: centred on the axis
-    bc.centre[1] = 0;
-    bc.radius    = 0;
-  }
+  if (bc.axisymmetric) bc.centre[1] = 0; // the section is a radius r ∈ [0, R] at z = const: centred on the axis
   // 2. R of the circle of the same area (axisymmetric: the section's extent in r, ∫ r dr = R²/2)
   if (bc.axisymmetric) {
     PetscReal A1 = 0, Ag;
