@@ -16,8 +16,8 @@ so that each step is quasi-steady Poiseuille flow), 2 ranks:
    (equal to the file's periodic linear interpolant to round-off) and P(t) follows the ODE's
    solution for the sine at rate 2 (the file's interpolation error, 1e-4 of the amplitude, is
    below the scheme's).
-4. Restart: 6 steps in one run and 3 + 3 with -max_steps/-restart give the same Windkessel
-   history (P_c is part of the checkpoint).
+4. Restart: 3 + 3 steps with -max_steps/-restart give the Windkessel history of the first 6 steps
+   of the uninterrupted BDF2 run of 2. (P_c is part of the checkpoint).
 """
 import os
 import re
@@ -65,6 +65,8 @@ for scheme, order in (("be", 1), ("bdf2", 2)):
     for dt in dts:
         out, h = forward(["-time_scheme", scheme, "-dt", dt, "-T", T, "-bc_inlet_flow_value", "",
                           "-bc_inlet_flow_file", step])
+        if scheme == "bdf2" and dt == 0.05:
+            reference = h  # the uninterrupted run of the restart check (4.)
         n = int(round(T / dt))
         eq = np.max(np.abs(h[:, 1] - Q0)) if len(h) else np.inf
         e = abs(h[-1, 3] - p_exact(T)) if len(h) == n else np.inf
@@ -110,8 +112,8 @@ print(f"periodic sine: observed rate {r:.3f}")
 check(abs(r - 2) < 0.15 and errs[-1] < 2e-2, f"periodic sine: P(t) follows the RCR ODE's solution at rate 2 (error {errs[-1]:.1e} of the pressure amplitude at dt = {dts[-1]})")
 
 # 4. restart: P_c is carried through the checkpoint
-opts = ["-time_scheme", "bdf2", "-dt", 0.05, "-T", 0.3]
-_, full = forward(opts)
+opts = ["-time_scheme", "bdf2", "-dt", 0.05, "-T", 0.3, "-bc_inlet_flow_value", "", "-bc_inlet_flow_file", step]
+full = reference[:6]
 d = outdir("rcr-restart")
 _, first = forward(opts + ["-max_steps", 3], out=d)
 _, second = forward(opts + ["-restart"], out=d)
