@@ -61,7 +61,7 @@ else:
     check(hor.get("established") is False and hor.get("why"), "error_check: non-monotone changes give no order, and say why")
 # per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
 out_pi = outdir("est_pi")
-run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
+run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-per_instant_horizon", 1, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
 with open(f"{out_pi}/estimate.json") as f:
     spi = json.load(f)
 with open(f"{out_pi}/error_check_dt_half/estimate.json") as f:

@@ -17,8 +17,8 @@ E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
 
 
-def estimate(args, ranks=2, check_rc=True):
-    return run(base + args, ranks=ranks, check=check_rc, command="estimate")
+def estimate(args, ranks=2, check_rc=True):  # the paper's Problem 2: each instant alone (the default fits 3 instants: docs/inverse.md)
+    return run(base + ["-per_instant_horizon", 1] + args, ranks=ranks, check=check_rc, command="estimate")
 
 
 data_dir = outdir("data")

@@ -56,7 +56,7 @@ def compare(ref, res, what):
     check(same_t and z < 1e-4, f"{what}: the resumed estimation gives the uninterrupted one's estimates (to 1e-4 of their std)")
 
 
-# 1. the stepped path, killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
+# 1. the stepped path (the default moving horizon of 3 instants: the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
 opts = est + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2]
 ref, part = outdir("ref"), outdir("killed")
 run(opts + ["-output_dir", ref], ranks=2, command="estimate")
@@ -100,13 +100,14 @@ def cut_and_resume(extra, what, data_file):
 
 
 cut_and_resume(["-estimate_mode", "window", "-window_instants", 1], "per-instant Gauss-Newton (window mode, 1 instant per window)", f"{data}/meas_q5.h5")
-res = cut_and_resume([], "per-instant, one step per instant", f"{data}/meas_q1.h5")
+one = ["-per_instant_horizon", 1]  # the one-step adjoint path: each instant alone (the default fits 3)
+res = cut_and_resume(one, "per-instant, one step per instant", f"{data}/meas_q1.h5")
 
 # a run killed after its fit (during its -error_check refits) has only estimate.json: -restart
 # replays all of it, fits nothing and writes the same estimates
 keep = outdir("first")
 shutil.copy(f"{res}/estimate.json", f"{keep}/estimate.json")
-_, so, _ = run(est + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart"], ranks=2, command="estimate")
+_, so, _ = run(est + one + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart"], ranks=2, command="estimate")
 check("resuming after 10 estimate(s)" in so and not any(l.startswith("instant t =") for l in so.splitlines()), "a finished estimation resumed: all 10 replayed, none refitted")
 compare(keep, res, "a finished estimation, resumed")
 
@@ -114,6 +115,6 @@ compare(keep, res, "a finished estimation, resumed")
 rc, _, se = run(est + ["-data", f"{data}/meas_q1.h5", "-output_dir", outdir("empty"), "-restart"], ranks=2, command="estimate", check=False)
 check(rc != 0 and "-restart: cannot read" in se, "-restart without a partial summary: a clear error")
 os.replace(f"{res}/estimate.json", f"{res}/estimate.partial.json")
-rc, _, se = run(est + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart", "-E0", 1e7], ranks=2, command="estimate", check=False)
+rc, _, se = run(est + one + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart", "-E0", 1e7], ranks=2, command="estimate", check=False)
 check(rc != 0 and "written by another estimation" in se, "-restart from another estimation's summary (E0 differs): a clear error")
 finish()

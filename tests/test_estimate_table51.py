@@ -18,7 +18,7 @@ bounds = ["-E_min", 1e3, "-E_max", 1e9]
 
 
 def estimate(args):
-    return run(case + bounds + args, ranks=2, command="estimate")[1]
+    return run(case + bounds + ["-per_instant_horizon", 1] + args, ranks=2, command="estimate")[1]  # the paper's Problem 2 (the default fits 3 instants)
 
 
 def instants(out):

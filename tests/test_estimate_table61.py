@@ -20,7 +20,7 @@ CASE = ["-options_file", f"{OPTIONS}/tube2d-axisymmetric-membrane.opts", "-mesh"
 
 def estimate(data, E0, extra=()):
     out = outdir("est61")
-    run(CASE + ["-data", data, "-E0", E0, "-E_min", 1e3, "-E_max", 1e9, "-output_dir", out, *extra], ranks=2, command="estimate")
+    run(CASE + ["-per_instant_horizon", 1, "-data", data, "-E0", E0, "-E_min", 1e3, "-E_max", 1e9, "-output_dir", out, *extra], ranks=2, command="estimate")
     with open(f"{out}/estimate.json") as f:
         return json.load(f)
 

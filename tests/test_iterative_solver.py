@@ -32,7 +32,7 @@ check(diff < 1e-7, "fieldsplit: the wall motion of the LU solve (relative 1e-7)"
 
 def estimate(extra):
     out = outdir("est")
-    _, so, _ = run(case + extra + ["-data", f"{lu_dir}/noisy.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out], ranks=2, command="estimate")
+    _, so, _ = run(case + extra + ["-per_instant_horizon", 1, "-data", f"{lu_dir}/noisy.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out], ranks=2, command="estimate")
     with open(f"{out}/estimate.json") as f:
         return so, [i["E"] for i in json.load(f)["instants"]]
 

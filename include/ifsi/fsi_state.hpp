@@ -34,6 +34,7 @@ struct FsiState {
   PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous = false);
   PetscErrorCode CopyFrom(const FsiState &o);
   PetscErrorCode Zero(); // every vector
+  PetscErrorCode AXPY(PetscReal a, const FsiState &x); // every vector: this += a·x (a sum of tangents)
   // the local vectors that LoadAux reads: this = a + s·b
   PetscErrorCode SetLocalsCombination(const FsiState &a, PetscReal s, const FsiState &b);
   PetscErrorCode MaxAbs(PetscReal *m) const; // largest entry of η, d, w (scales perturbations)

@@ -60,7 +60,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
   }
   PetscErrorCode ierr;
-  if (eo.mode == "window" || !oneStepInstants) {
+  if (eo.mode == "window" || !oneStepInstants || eo.instantState != "carried" || eo.stateE > 0 || eo.horizon > 1 || eo.penalty > 0) { // (a reference trajectory: the stepped path)
     VecHandle obsTemplate;
     PetscCall(obs.CreateObservationVec(obsTemplate.out()));
     if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
@@ -117,6 +117,10 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   const Parameterization &par    = fs.par;
   const PetscInt          nTheta = (PetscInt)par.size();
   PetscCheck(fs.effects.empty(), comm, PETSC_ERR_USER_INPUT, "ifsi estimate fits the wall stiffness: -effects are for ifsi forward (making data) and ifsi diagnose (finding and fitting them)");
+  if (par.kind == "cells" && eo.mode == "per-instant") { // the one-step adjoint only: the instant alone
+    PetscCheck(!eo.horizonSet || eo.horizon == 1, comm, PETSC_ERR_USER_INPUT, "-E_param cells fits one instant alone (the one-step adjoint): -per_instant_horizon 1");
+    eo.horizon = 1;
+  }
   PetscCheck(!eo.errorCheck || par.kind != "cells", comm, PETSC_ERR_USER_INPUT, "-error_check refits at dt/2, where per-instant mode needs forward sensitivities: not available for -E_param cells");
   PetscCheck(eo.xiW == 0 || par.kind == "hat", comm, PETSC_ERR_USER_INPUT, "-reg_log_w1inf (Prop. 5) needs -E_param hat (a gradient along the nodes)");
   eo.hatNodes = par.hatNodes;
@@ -140,6 +144,12 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   }
   PetscCall(WriteResults(comm, fc, meas, fs.par, out));
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json, estimate.h5\n", par.names[0].c_str(), (int)out.results.size(), out.ThetaMean()[0], eo.dir.c_str()));
+  if (eo.mode == "per-instant" && meas.hasSigma) { // the sequence's spread against its stds: one line when they do not explain it
+    const SequenceSpread sp = SequenceChi2(out.results);
+    if (std::isfinite(sp.chi2) && sp.chi2 > eo.sequenceChi2Warn)
+      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants, estimate.json: sequence): model or discretisation error the stds do not hold; one %s per window: -estimate_mode window\n", par.names[0].c_str(), (double)std::sqrt(sp.chi2),
+                            (double)sp.chi2, (int)sp.n, par.names[0].c_str()));
+  }
   PetscFunctionReturn(0);
 }
 

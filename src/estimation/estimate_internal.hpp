@@ -37,6 +37,16 @@ struct EstimateOptions {
   PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
   PetscBool   continuation = PETSC_TRUE; // window mode: grow the fitted window 1, 2, 4, ... instants
   PetscBool   coldStart = PETSC_FALSE;   // every instant (window) fitted from E0, not from the previous estimate
+  // per-instant: the state each instant's fit starts from. carried: the one the previous
+  // instants' estimates left (paper Problem 2: their errors feed forward); window: the
+  // trajectory of a window fit over all instants (one E), made first; stateE > 0: the
+  // trajectory of that fixed E (a study: the true E)
+  std::string instantState = "carried";
+  PetscReal   stateE       = 0;
+  PetscReal   penalty      = 0; // per-instant: c > 0 adds c/2 ((E_k − E_{k−1})/s_{k−1})² (s: the previous estimate's Laplace std)
+  PetscInt    horizon      = 3; // per-instant: instants per fit (a moving horizon from the state horizon instants back; 1: the paper's)
+  PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
+  PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
   std::string method   = "blmvm";
@@ -117,6 +127,10 @@ struct EstimateRecord {
   PetscInt               nObs     = 0; // observations fitted (for χ² = 2J/n_obs with σ from the data)
   bool                   converged = true; // false when the fit stopped on a limit or a failure (the best iterate is kept)
   std::string            stop;             // why the fit stopped
+  // per-instant, first parameter: the std with the uncertainty inherited from the start state
+  // (the earlier instants' estimates, or the reference trajectory's E), and the gain dE_k/dE_start
+  // of the linearised fit (NaN: not computed, e.g. the one-step path)
+  PetscReal              stdTotal = NAN, gain = NAN;
 };
 
 // Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records
@@ -201,6 +215,15 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
 // mode, data, parameters, E0, bounds, variable, Δt, h, scheme, regularisation, cold start, window)
 PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o);
 PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res);
+
+// The spread of a per-instant sequence against its stds (first parameter; the total std where
+// known, else the Laplace one): χ² per degree of freedom about the inverse-variance weighted
+// mean, Σ (E_k − Ē)²/s_k² / (K − 1); NaN with fewer than 2 finite stds
+struct SequenceSpread {
+  PetscReal chi2 = NAN, weightedMean = NAN, weightedMeanStd = NAN;
+  PetscInt  n = 0;
+};
+SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res);
 
 // One estimation from the options database (src/estimation/estimate.cpp): fit, then fit.h5,
 // estimate.json and estimate.h5.

@@ -64,6 +64,23 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
       PetscCheck(!has, comm, PETSC_ERR_USER_INPUT, "%s applies to -estimate_mode window only", w);
     }
   PetscCheck(eo.windowInstants >= 0 && eo.gnMaxIt >= 1 && eo.gnXtol > 0, comm, PETSC_ERR_USER_INPUT, "-window_instants must be >= 0, -window_max_it >= 1 and -window_xtol > 0");
+  PetscCheck(std::isfinite(eo.stateE) && eo.stateE >= 0, comm, PETSC_ERR_USER_INPUT, "-per_instant_state_E must be >= 0");
+  if (eo.mode == "window")
+    for (const char *w : {"-per_instant_state", "-per_instant_state_E", "-per_instant_horizon", "-per_instant_penalty"}) {
+      PetscBool has;
+      PetscCall(PetscOptionsHasName(NULL, NULL, w, &has));
+      PetscCheck(!has, comm, PETSC_ERR_USER_INPUT, "%s applies to -estimate_mode per-instant only", w);
+    }
+  PetscCheck(std::isfinite(eo.penalty) && eo.penalty >= 0, comm, PETSC_ERR_USER_INPUT, "-per_instant_penalty must be >= 0");
+  PetscCheck(eo.penalty == 0 || (eo.xi == 0 && eo.xiLog == 0 && eo.xiW == 0 && eo.morozovTau == 0), comm, PETSC_ERR_USER_INPUT, "-per_instant_penalty is a Tikhonov term about the previous estimate: not with -reg_*");
+  // the features of the one-step path (the paper's Problem 2 with one step per instant) take the
+  // instant alone unless a horizon is asked for (then they refuse it, below)
+  if (!eo.horizonSet && (eo.morozovTau > 0 || eo.gradientCheck > 0 || eo.penalty > 0 || eo.instantState != "carried" || eo.stateE > 0)) eo.horizon = 1;
+  PetscCheck(eo.horizon == 1 || (eo.morozovTau == 0 && eo.gradientCheck == 0), comm, PETSC_ERR_USER_INPUT, "-reg_morozov and -gradient_check fit one instant alone: -per_instant_horizon 1");
+  PetscCheck(eo.horizon == 1 || eo.penalty == 0, comm, PETSC_ERR_USER_INPUT, "-per_instant_penalty is a candidate for the instant alone: -per_instant_horizon 1");
+  PetscCheck(eo.horizon >= 1, comm, PETSC_ERR_USER_INPUT, "-per_instant_horizon must be >= 1");
+  PetscCheck(eo.horizon == 1 || (eo.instantState == "carried" && eo.stateE == 0), comm, PETSC_ERR_USER_INPUT, "-per_instant_horizon > 1 restarts from the carried state: not with a reference trajectory (-per_instant_state window, -per_instant_state_E)");
+  PetscCheck(eo.stateE == 0 || eo.instantState == "carried", comm, PETSC_ERR_USER_INPUT, "-per_instant_state_E gives the reference trajectory itself: not with -per_instant_state window");
   PetscCheck(eo.checkpointEvery >= 0, comm, PETSC_ERR_USER_INPUT, "-checkpoint_every must be >= 0");
   PetscCheck(!eo.restart || eo.gradientCheck == 0, comm, PETSC_ERR_USER_INPUT, "-restart resumes an estimation: -gradient_check makes none");
   PetscCheck(eo.variable == "scaled" || eo.variable == "log", comm, PETSC_ERR_USER_INPUT, "-estimate_variable must be scaled or log (got %s)", eo.variable.c_str());
@@ -101,6 +118,17 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
     PetscBool has;
     PetscCall(PetscOptionsHasName(NULL, NULL, "-E_values", &has));
   }
+  {
+    char state[32];
+    PetscCall(PetscStrncpy(state, eo.instantState.c_str(), sizeof(state)));
+    PetscCall(PetscOptionsString("-per_instant_state", "per-instant mode: the state each instant's fit starts from: carried (the previous estimates' state, paper Problem 2) or window (the trajectory of a window fit over all instants, made first)", "", state, state, sizeof(state), NULL));
+    eo.instantState = state;
+    PetscCheck(eo.instantState == "carried" || eo.instantState == "window", comm, PETSC_ERR_USER_INPUT, "unknown -per_instant_state %s (carried, window)", state);
+  }
+  PetscCall(PetscOptionsReal("-per_instant_state_E", "per-instant mode, a study: each instant's fit starts from the trajectory of this fixed E (e.g. the true one; 0: off)", "", eo.stateE, &eo.stateE, NULL));
+  PetscCall(PetscOptionsInt("-per_instant_horizon", "per-instant mode: each instant's E is fitted to the last m instants, from the state m instants back (a moving horizon; 1: the instant alone, the paper's Problem 2)", "", eo.horizon, &eo.horizon, &eo.horizonSet));
+  PetscCall(PetscOptionsReal("-per_instant_penalty", "per-instant mode: c > 0 adds c/2 ((E_k - E_{k-1})/s_{k-1})^2 to each instant's misfit (s: the previous estimate's Laplace std; one parameter, no other regularisation)", "", eo.penalty, &eo.penalty, NULL));
+  PetscCall(PetscOptionsReal("-per_instant_chi2_warn", "per-instant mode: warn when the chi^2 per instant of the sequence's spread against its stds exceeds this", "", eo.sequenceChi2Warn, &eo.sequenceChi2Warn, NULL));
   PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
   PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
   PetscCall(PetscOptionsReal("-E_ref", "scale of E seen by the optimiser (default E0)", "", eo.Eref, &eo.Eref, NULL));

@@ -14,6 +14,26 @@
 
 namespace ifsi {
 
+SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res)
+{
+  SequenceSpread sp;
+  PetscReal      sw = 0, swe = 0;
+  std::vector<std::pair<PetscReal, PetscReal>> es; // E, s
+  for (const auto &r : res) {
+    const PetscReal s = std::isfinite(r.stdTotal) ? r.stdTotal : r.std.empty() ? NAN : r.std[0];
+    if (!(std::isfinite(s) && s > 0)) continue;
+    es.push_back({r.theta[0], s});
+    sw += 1 / (s * s), swe += r.theta[0] / (s * s);
+  }
+  sp.n = (PetscInt)es.size();
+  if (sp.n < 2) return sp;
+  sp.weightedMean = swe / sw, sp.weightedMeanStd = 1 / std::sqrt(sw);
+  PetscReal c = 0;
+  for (const auto &[e, s] : es) c += (e - sp.weightedMean) * (e - sp.weightedMean) / (s * s);
+  sp.chi2 = c / (sp.n - 1);
+  return sp;
+}
+
 // estimate.json: one record per instant (per-instant mode) or per window (window mode), the
 // misfit against the noise level, and (with -error_check) the discretisation error bar
 io::Json SummaryJson(const EstimateOutcome &o)
@@ -37,6 +57,16 @@ io::Json SummaryJson(const EstimateOutcome &o)
   j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_p"] = eo.pLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
   if (window) j["window_instants"] = eo.windowInstants;
   j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);
+  if (!window) { // the sequence's spread against its stds (χ² per instant ≈ 1 when the stds explain it)
+    j["per_instant_state"] = eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState;
+    j["per_instant_horizon"] = eo.horizon, j["per_instant_penalty"] = eo.penalty;
+    const SequenceSpread sp = o.haveSigma ? SequenceChi2(res) : SequenceSpread(); // (without σ from the data the stds are the residual's: at round-off for noise-free data)
+    io::Json             q;
+    q["chi2_per_instant"] = io::Number(sp.chi2), q["spread_over_std"] = io::Number(std::sqrt(sp.chi2)), q["n"] = sp.n;
+    q["weighted_mean"] = io::Number(sp.weightedMean), q["weighted_mean_std"] = io::Number(sp.weightedMeanStd);
+    q["warn_above"] = eo.sequenceChi2Warn, q["consistent"] = std::isfinite(sp.chi2) ? io::Json(sp.chi2 <= eo.sequenceChi2Warn) : io::Json(nullptr);
+    j["sequence"] = q;
+  }
   j["theta_mean"] = io::NumberList(mean), j["theta_std_over_" + over] = io::NumberList(var);
   io::Json hist = io::Json::array();
   for (const auto &h : o.history) hist.push_back(m == 1 ? io::Number(h[0]) : io::NumberList(h));
@@ -54,7 +84,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
     e["t"] = r.t;
     if (window) e["t_first"] = r.tFirst, e["n_instants"] = r.nInstants;
     e["converged"] = r.converged, e["stop"] = r.stop;
-    e["E"] = io::Number(r.theta[0]), e["laplace_std"] = io::Number(r.std[0]), e["theta"] = io::NumberList(r.theta), e["theta_std"] = io::NumberList(r.std);
+    e["E"] = io::Number(r.theta[0]), e["laplace_std"] = io::Number(r.std[0]), e["std_total"] = io::Number(r.stdTotal), e["inherited_gain"] = io::Number(r.gain), e["theta"] = io::NumberList(r.theta), e["theta_std"] = io::NumberList(r.std);
     e["J"] = r.J, e["n_obs"] = r.nObs, e["chi2_per_datum"] = o.haveSigma && r.nObs > 0 ? io::Number(2 * r.J / r.nObs) : io::Json(nullptr);
     e["gradient_norm"] = r.gnorm, e["iterations"] = r.its, e["state_solves"] = r.stateSolves, e["adjoint_solves"] = r.adjointSolves, e["sensitivity_solves"] = r.sensitivitySolves, e["reg_scale"] = r.regScale;
     list.push_back(e);
@@ -122,6 +152,9 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
     if (differ.empty() && !same(kv.first, kv.second)) differ = kv.first;
   if (differ.empty() && j.value("cold_start", false) != (bool)eo.coldStart) differ = "cold_start"; // (absent before it existed: false)
   if (differ.empty() && j.value("reg_log_p", 0.0) != eo.pLog) differ = "reg_log_p";
+  if (differ.empty() && !window && j.value("per_instant_horizon", (PetscInt)1) != eo.horizon) differ = "per_instant_horizon";
+  if (differ.empty() && !window && j.value("per_instant_penalty", 0.0) != eo.penalty) differ = "per_instant_penalty";
+  if (differ.empty() && !window && j.value("per_instant_state", std::string("carried")) != (eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState)) differ = "per_instant_state";
   if (differ.empty() && window && !same("window_instants", eo.windowInstants)) differ = "window_instants";
   if (differ.empty() && !j.contains(over)) differ = over;
   PetscCheck(differ.empty(), comm, PETSC_ERR_USER_INPUT, "-restart: %s was written by another estimation (its %s differs from this run's)", path.c_str(), differ.c_str());
@@ -135,6 +168,7 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       r.theta = Reals(e.at("theta")), r.std = Reals(e.at("theta_std"));
       r.its = e.at("iterations"), r.stateSolves = e.at("state_solves"), r.adjointSolves = e.at("adjoint_solves"), r.sensitivitySolves = e.at("sensitivity_solves");
       r.nInstants = window ? e.at("n_instants").get<PetscInt>() : 1;
+      r.stdTotal = e.contains("std_total") ? Real(e.at("std_total")) : NAN, r.gain = e.contains("inherited_gain") ? Real(e.at("inherited_gain")) : NAN;
       r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
       for (PetscReal th : r.theta)

@@ -9,7 +9,9 @@
 #include "ifsi/lsq/window_problem.hpp"
 #include "ifsi/progress.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <iomanip>
 #include <sstream>
 
@@ -101,6 +103,58 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(AttachDiagonalH0(tao, x, &lmvm, h0diag.out(), H0.out()));
   PetscBool userGatol;
   PetscCall(PetscOptionsHasName(NULL, "inv_", "-tao_gatol", &userGatol));
+  // -per_instant_state window (or -per_instant_state_E): every instant's fit starts from the
+  // reference trajectory (the window fit's E, or the given one), not from the state the previous
+  // estimates left, so an instant's error does not enter the next one's start
+  const bool             reference = eo.instantState == "window" || eo.stateE > 0;
+  std::vector<PetscReal> thetaRef;
+  PetscReal              refStd = 0; // of the reference E (first parameter)
+  if (reference) {
+    if (eo.stateE > 0) thetaRef.assign(m, eo.stateE);
+    else {
+      FsiState init; // the state at t = 0, restored after the window fit
+      PetscCall(init.Setup(fc.disc, fc.ph));
+      PetscCall(init.CopyFrom(fs.st));
+      EstimateOptions weo = eo;
+      weo.mode = "window", weo.windowInstants = 0, weo.instantState = "carried";
+      std::vector<EstimateRecord>         wrec;
+      std::vector<double>                 wfit, wtimes;
+      std::vector<std::vector<PetscReal>> whist;
+      PetscCall(PetscPrintf(comm, "ifsi estimate: -per_instant_state window: first one E over all %d instants (window fit), whose trajectory every instant's fit starts from\n", (int)instants.size()));
+      PetscCall(RunWindowMode(fc, fs, Bw, obsTemplate, meas, instants, weo, Resume(), wrec, wfit, wtimes, whist));
+      thetaRef = wrec.at(0).theta, refStd = wrec.at(0).std.at(0);
+      PetscCall(fs.st.CopyFrom(init));
+    }
+  }
+  const bool     honest = m == 1; // the inherited std along the one parameter (not for several)
+  PetscReal      varPrev = NAN;   // carried: the total variance of the previous estimate
+  WindowEval     evRef;
+  // after instant k's fit: the tangent and variance the next instant inherits, and this instant's
+  // total std and gain (from ev: carried, the accepted fit's evaluation; reference, the reference one)
+  auto inherit = [&](const WindowEval &ev, PetscReal lstd, PetscReal *stdTotal, PetscReal *gain) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    *stdTotal = lstd, *gain = NAN;
+    if (!honest) PetscFunctionReturn(0);
+    const PetscReal varIn = reference ? refStd * refStd : varPrev;
+    // -per_instant_penalty: curvature a = ξ/E_reg² about E_{k−1}, which pulls E_k towards it
+    // (gain (a − C)/(H + a)) and shrinks the noise part (by H/(H + a))
+    const PetscReal a = eo.penalty > 0 && si.reg.xiT > 0 ? si.reg.xiT / (si.reg.Ereg * si.reg.Ereg) : 0;
+    if (ev.inherited && ev.H[0] > 0) {
+      const PetscReal H0 = ev.H[0], shrink = H0 / (H0 + a);
+      *gain = (a - ev.crossInherited) / (H0 + a);
+      if (std::isfinite(varIn)) *stdTotal = std::sqrt(lstd * lstd * shrink * shrink + *gain * *gain * varIn);
+    }
+    varPrev = *stdTotal * *stdTotal;
+    if (eo.horizon == 1) PetscCall(prob.KeepTangent(reference)); // reference: the trajectory's total tangent in E_ref (a horizon: where its start state is made)
+    PetscFunctionReturn(0);
+  };
+  // -per_instant_horizon Hz > 1: instant i's E is fitted to instants i−Hz+1..i from the state at
+  // instant i−Hz (rest before the first), which the fit of instant i−1 made: starts[j] is the
+  // state at instant j (j = −1: t = 0), advanced from starts[j−1] with E_{j+Hz−1}
+  const PetscInt                     Hz = eo.horizon;
+  std::map<PetscInt, lsq::WindowStart> starts;
+  std::vector<PetscInt>               nOf; // the step of each instant
+  if (Hz > 1) PetscCall(prob.Snapshot(starts[-1]));
   std::vector<PetscReal> theta(m, eo.E0);
   PetscInt               n0 = 0;
   const PetscInt         total = instants.empty() ? 0 : instants.rbegin()->first;
@@ -110,7 +164,11 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   for (const auto &kv : instants) {
     const PetscInt  n1 = kv.first, k = kv.second.k;
     const bool      first = index == 0, replay = index < rs.done;
-    PetscCall(prob.BeginWindow(n0));
+    nOf.push_back(n1);
+    const PetscInt  j0     = std::max<PetscInt>(-1, (PetscInt)index - Hz); // a horizon's start instant
+    const PetscInt  nStart = Hz > 1 ? (j0 < 0 ? 0 : nOf[j0]) : n0;
+    if (Hz > 1) PetscCall(prob.BeginWindowFrom(starts.at(j0), nStart));
+    else PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
     si.nEnd = n1, si.history = first && !replay ? &history : nullptr;
     if (replay) { // an estimate of the interrupted run: its θ through the instant's steps
@@ -123,15 +181,52 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(MakeOutputDirectory(comm, eo.dir));
       if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0));
     }
+    if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
+      prob.SetTangentActive(false);
+      PetscCall(prob.Evaluate(theta, n1, si.ev));
+      const size_t block = si.ev.fit.size() / si.ev.fitTimes.size();
+      fit.insert(fit.end(), si.ev.fit.end() - block, si.ev.fit.end());
+      fitTimes.push_back(si.ev.fitTimes.back());
+      if ((PetscInt)index - Hz + 1 >= 0) {
+        const PetscInt j = (PetscInt)index - Hz + 1;
+        WindowEval     evC;
+        PetscCall(prob.Evaluate(theta, nOf[j], evC));
+        PetscCall(prob.Snapshot(starts[j]));
+        if (honest) PetscCall(prob.KeepTangent(false));
+        starts.erase(starts.begin(), starts.find(j));
+      }
+      varPrev = records[index].stdTotal * records[index].stdTotal;
+      n0 = n1, ++index;
+      progress.Reset(total - n1), nFit0 = n1;
+      continue;
+    }
     if (replay) {
-      if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev));
+      prob.SetTangentActive(!reference);
+      if (!first || honest) PetscCall(prob.Evaluate(theta, n1, si.ev));
       AppendFit(si.ev, fit, fitTimes);
+      if (reference) {
+        prob.SetTangentActive(true);
+        PetscCall(prob.Evaluate(thetaRef, n1, evRef));
+      }
+      if (honest) {
+        PetscReal st, gn;
+        varPrev = records[index].stdTotal * records[index].stdTotal;
+        PetscCall(inherit(reference ? evRef : si.ev, records[index].std[0], &st, &gn));
+        varPrev = records[index].stdTotal * records[index].stdTotal; // the record's (as fitted)
+      }
       n0 = n1, ++index;
       progress.Reset(total - n1), nFit0 = n1; // the time left from the fitted steps only
       continue;
     }
     if (eo.coldStart && !first) theta.assign(m, eo.E0);
-    const PetscReal dataNorm = lsq::DataNorm(meas, k); // J's natural scale for the stopping test
+    if (eo.penalty > 0 && !first) { // about the previous estimate, in units of its std
+      PetscCheck(m == 1, comm, PETSC_ERR_SUP, "-per_instant_penalty is for one parameter");
+      const EstimateRecord &pr = records.back();
+      const PetscReal       sp = pr.std[0]; // the conditional (Laplace) std: the total one grows with the feedback and would release the penalty
+      si.reg.Ereg = pr.theta[0], si.reg.xiT = std::isfinite(sp) && sp > 0 ? eo.penalty * (pr.theta[0] / sp) * (pr.theta[0] / sp) : 0;
+    }
+    PetscReal dataNorm = 0; // J's natural scale for the stopping test (of the horizon's instants)
+    for (PetscInt j = std::max<PetscInt>(0, j0 + 1); j <= (PetscInt)index; ++j) dataNorm += lsq::DataNorm(meas, instants.at(nOf[j]).k);
     if (!userGatol) {
       PetscReal ga, gr, gt;
       PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
@@ -146,6 +241,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
     }
     si.stop.Reset();
+    prob.SetTangentActive(false); // the fit itself needs no inherited tangent
     PetscCall(TaoSolve(tao));
     PetscInt its;
     PetscCall(TaoGetSolutionStatus(tao, &its, NULL, NULL, NULL, NULL, NULL));
@@ -157,16 +253,42 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (!outcome.converged)
       PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the fit at t = %g stopped without converging (%s): its best iterate is kept (estimate.json: converged false)\n", (double)meas.times[k], outcome.stop.c_str()));
     theta = outcome.theta;
-    if (si.ev.theta != theta) PetscCall(prob.Evaluate(theta, n1, si.ev)); // the stepper ends at the accepted θ
+    // the stepper ends at the accepted θ (carried: with the inherited tangent, for the honest std)
+    prob.SetTangentActive(!reference);
+    if (si.ev.theta != theta || (honest && !reference && !first)) PetscCall(prob.Evaluate(theta, n1, si.ev));
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
-    records.push_back({meas.times[k], meas.times[k], ev.J, outcome.gnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, ev.nObs, outcome.converged, outcome.stop});
-    AppendFit(ev, fit, fitTimes);
+    if (Hz == 1) AppendFit(ev, fit, fitTimes);
+    else { // the horizon's last instant only
+      const size_t block = ev.fit.size() / ev.fitTimes.size();
+      fit.insert(fit.end(), ev.fit.end() - block, ev.fit.end());
+      fitTimes.push_back(ev.fitTimes.back());
+    }
+    const PetscReal Jk = ev.J, gnk = outcome.gnorm;
+    const PetscInt  nObsk = ev.nObs;
+    if (reference) { // the next instant starts from the reference trajectory
+      prob.SetTangentActive(true);
+      PetscCall(prob.Evaluate(thetaRef, n1, evRef));
+    }
+    PetscReal stdTotal, gain;
+    PetscCall(inherit(reference ? evRef : si.ev, stdv[0], &stdTotal, &gain));
+    if (Hz > 1 && (PetscInt)index - Hz + 1 >= 0) { // the state at the next horizon's start, with this E
+      const PetscInt j = (PetscInt)index - Hz + 1;
+      WindowEval     evC;
+      prob.SetTangentActive(false);
+      PetscCall(prob.Evaluate(theta, nOf[j], evC));
+      PetscCall(prob.Snapshot(starts[j]));
+      if (honest) PetscCall(prob.KeepTangent(false)); // ∂(that state)/∂E_i: what the next fit inherits
+      starts.erase(starts.begin(), starts.find(j)); // older starts are no longer needed
+    }
+    records.push_back({meas.times[k], meas.times[k], Jk, gnk, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, nObsk, outcome.converged, outcome.stop});
+    records.back().stdTotal = stdTotal, records.back().gain = gain;
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
-    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)ev.J, (double)outcome.gnorm, (int)its,
-                          (int)(n1 - n0), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1 - nFit0).c_str()));
+    if (std::isfinite(gain)) est << " (with the inherited: +- " << std::setprecision(2) << stdTotal << ", gain " << std::fixed << std::setprecision(3) << gain << std::scientific << std::setprecision(8) << ")";
+    PetscCall(PetscPrintf(comm, "instant t = %.5f  %s  J = %.4e  |g| = %.2e  iterations %d  steps %d  state solves %d  sensitivity solves %d  (%s)  %s\n", (double)meas.times[k], est.str().c_str(), (double)Jk, (double)gnk, (int)its,
+                          (int)(n1 - nStart), (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), outcome.stop.c_str(), progress.Eta(n1 - nFit0).c_str()));
     PetscCall(rs.Recorded(records.size()));
     n0 = n1, ++index;
   }

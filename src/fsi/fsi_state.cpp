@@ -34,6 +34,14 @@ PetscErrorCode FsiState::Zero()
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode FsiState::AXPY(PetscReal a, const FsiState &x)
+{
+  const std::vector<Vec> from = x.All(), to = All();
+  PetscFunctionBeginUser;
+  for (size_t i = 0; i < to.size(); ++i) PetscCall(VecAXPY(to[i], a, from[i]));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode FsiState::LoadAux(Discretization &disc, PetscInt n) const
 {
   const Physics::Bdf b = ph_.StepBdf(n);

@@ -34,6 +34,16 @@ struct WindowEval {
   std::vector<double>    fitTimes;
   std::vector<PetscReal> theta;
   std::vector<PetscReal> gInst, hInst; // per instant: its part of g_0 and H_00 (the first parameter)
+  // with an inherited tangent (WindowProblem::KeepTangent): R = ∂Bη/∂(the tangent's direction)
+  // through the window's start state, θ held; Σ_k S_0ᵀ W_k R_k and Σ_k R_kᵀ W_k R_k
+  bool                   inherited = false;
+  PetscReal              crossInherited = 0, hInherited = 0;
+};
+
+// a window's start: the stepper's state and the model's Bη history (WindowProblem::Snapshot)
+struct WindowStart {
+  FsiState             st;
+  ObservedDisplacement bEta;
 };
 
 class WindowProblem {
@@ -63,6 +73,13 @@ public:
     for (Vec *v : {base_.out(), res_.out(), wres_.out(), inc_.out(), dataK_.out(), weightK_.out()}) PetscCall(VecDuplicate(obsTemplate, v));
     PetscCall(bEta_.Setup(obsTemplate, fc_.ph)); // Bη = 0 at rest
     PetscCall(bEtaStart_.Setup(obsTemplate, fc_.ph));
+    if (m > 0) {
+      PetscCall(inh_.Setup(fc_.disc, fc_.ph));
+      PetscCall(inhStart_.Setup(fc_.disc, fc_.ph));
+      PetscCall(bInh_.Setup(obsTemplate, fc_.ph));
+      PetscCall(bInhStart_.Setup(obsTemplate, fc_.ph));
+      PetscCall(VecDuplicate(obsTemplate, Rk_.out()));
+    }
     PetscCall(VecDuplicate(fs_.st.w, rhs_.out()));
     PetscCall(VecDuplicate(fs_.st.w, dF_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
@@ -80,6 +97,54 @@ public:
     PetscCall(bEtaStart_.CopyFrom(bEta_));
     PetscFunctionReturn(0);
   }
+
+  // the current state (the stepper's, after an Evaluate: at its n1) into s, for a later
+  // BeginWindowFrom (a moving horizon restarts from an older instant's state)
+  PetscErrorCode Snapshot(WindowStart &s)
+  {
+    PetscFunctionBeginUser;
+    if (!s.st.w) {
+      PetscCall(s.st.Setup(fc_.disc, fc_.ph));
+      PetscCall(s.bEta.Setup(base_, fc_.ph));
+    }
+    PetscCall(s.st.CopyFrom(fs_.st));
+    PetscCall(s.bEta.CopyFrom(bEta_));
+    PetscFunctionReturn(0);
+  }
+  // the next window (steps n0 → ...) starts from a snapshot taken at n0
+  PetscErrorCode BeginWindowFrom(const WindowStart &s, PetscInt n0)
+  {
+    PetscFunctionBeginUser;
+    n0_ = n0;
+    PetscCall(start_.CopyFrom(s.st));
+    PetscCall(bEtaStart_.CopyFrom(s.bEta));
+    PetscFunctionReturn(0);
+  }
+
+  // The inherited tangent (the per-instant mode's honest std): after an Evaluate, the state's
+  // derivative at its end along the first parameter, ∂s^{n1}/∂θ_0 (plus, total = true, the
+  // inherited tangent carried through it: the derivative of a trajectory whose every window ran
+  // with θ_0) becomes the tangent of the next window's start state; each Evaluate then also
+  // propagates it (θ held: one more back-substitution per step) and reports how the instants'
+  // Bη respond to it (WindowEval::crossInherited, hInherited). DropTangent: none.
+  PetscErrorCode KeepTangent(bool total)
+  {
+    PetscFunctionBeginUser;
+    PetscCheck(NumParameters() > 0, PETSC_COMM_SELF, PETSC_ERR_PLIB, "no parameter to take a tangent along");
+    PetscCall(inhStart_.CopyFrom(sens_[0]));
+    PetscCall(bInhStart_.CopyFrom(bsEta_[0]));
+    if (total && usedTangent_) {
+      PetscCall(inhStart_.AXPY(1.0, inh_));
+      PetscCall(VecAXPY(bInhStart_.cur, 1.0, bInh_.cur));
+      PetscCall(VecAXPY(bInhStart_.prev, 1.0, bInh_.prev));
+    }
+    inherit_ = true;
+    PetscFunctionReturn(0);
+  }
+  void DropTangent() { inherit_ = false; }
+  // whether Evaluate propagates the inherited tangent (off: the tangent waits for an evaluation
+  // that needs it; KeepTangent(true) after an evaluation without it keeps only ∂s/∂θ_0)
+  void SetTangentActive(bool on) { tangentOn_ = on; }
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
   // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
@@ -104,6 +169,12 @@ public:
     for (PetscInt i = 0; i < m; ++i) { // θ acts from the window's start: zero sensitivities (and histories) there
       PetscCall(sens_[i].Zero());
       PetscCall(bsEta_[i].Zero());
+    }
+    const bool useTangent = inherit_ && tangentOn_;
+    ev.inherited = usedTangent_ = useTangent;
+    if (useTangent) {
+      PetscCall(inh_.CopyFrom(inhStart_));
+      PetscCall(bInh_.CopyFrom(bInhStart_));
     }
     for (PetscInt n = n0_; n < n1; ++n) {
       PetscCall(st.LoadAux(fc_.disc, n));
@@ -137,6 +208,27 @@ public:
         PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "sensitivity solve failed: %s", KSPConvergedReasons[reason]);
         ++sensitivitySolves;
       }
+      if (useTangent) { // the inherited tangent, θ held: M ∂w/∂s·t = −D_s F[t]
+        PetscReal inhMax;
+        PetscCall(inh_.MaxAbs(&inhMax));
+        PetscCall(VecZeroEntries(rhs_));
+        if (inhMax > 0) {
+          const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / inhMax;
+          PetscCall(pert_.SetLocalsCombination(st, eps, inh_));
+          PetscCall(pert_.LoadAux(fc_.disc, n));
+          PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+          PetscCall(pert_.SetLocalsCombination(st, -eps, inh_));
+          PetscCall(pert_.LoadAux(fc_.disc, n));
+          PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+          PetscCall(VecAXPY(Fp_, -1.0, Fm_));
+          PetscCall(VecAXPY(rhs_, -0.5 / eps, Fp_));
+        }
+        PetscCall(KSPSolve(sys.ksp(), rhs_, inh_.w));
+        KSPConvergedReason reason;
+        PetscCall(KSPGetConvergedReason(sys.ksp(), &reason));
+        PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "inherited-tangent solve failed: %s", KSPConvergedReasons[reason]);
+        ++sensitivitySolves;
+      }
       if (m > 0) PetscCall(st.LoadAux(fc_.disc, n)); // the perturbations changed the aux fields
       auto it = instants_.find(n + 1);
       if (it != instants_.end()) PetscCall(AddInstant(it->second, n, ev));
@@ -146,9 +238,14 @@ public:
         PetscCall(MatMult(Bw_, sens_[i].w, inc_));
         PetscCall(bsEta_[i].Advance(inc_, n));
       }
+      if (useTangent) {
+        PetscCall(MatMult(Bw_, inh_.w, inc_));
+        PetscCall(bInh_.Advance(inc_, n));
+      }
       PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
       for (PetscInt i = 0; i < m; ++i)
         if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true));
+      if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true));
     }
     PetscFunctionReturn(0);
   }
@@ -233,6 +330,16 @@ private:
       PetscCall(VecPointwiseMult(inc_, weightK_, Sk_[0]));
       PetscCall(VecDot(Sk_[0], inc_, &j));
       ev.hInst.push_back(PetscRealPart(j));
+      if (ev.inherited) { // R_k = Base(α) of the tangent's Bη + Coefficient(α) B_w ∂w/∂t; inc_ = W S_0 here
+        PetscCall(MatMult(Bw_, inh_.w, Rk_));
+        PetscCall(bInh_.Base(ins.alpha, n, base_));
+        PetscCall(VecAYPX(Rk_, ad, base_));
+        PetscCall(VecDot(Rk_, inc_, &j));
+        ev.crossInherited += PetscRealPart(j);
+        PetscCall(VecPointwiseMult(inc_, weightK_, Rk_));
+        PetscCall(VecDot(Rk_, inc_, &j));
+        ev.hInherited += PetscRealPart(j);
+      }
     }
     PetscFunctionReturn(0);
   }
@@ -247,6 +354,10 @@ private:
   FsiState                start_, pert_;
   std::vector<FsiState>   sens_;
   ObservedDisplacement    bEta_, bEtaStart_;
+  bool                    inherit_ = false, tangentOn_ = true, usedTangent_ = false; // KeepTangent: an inherited tangent at the window's start
+  FsiState                inh_, inhStart_;
+  ObservedDisplacement    bInh_, bInhStart_;
+  VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
   std::vector<VecHandle>  Sk_;
   std::vector<bool>       active_;
