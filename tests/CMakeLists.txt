@@ -49,7 +49,7 @@ ifsi_py_test(backflow_stability test_backflow.py 2)
 ifsi_py_test(estimate_pipe test_estimate.py 2)
 ifsi_py_test(estimate_window test_estimate_window.py 2)
 ifsi_py_test(estimate_per_instant_robust test_estimate_per_instant_robust.py 2)
-set_tests_properties(estimate_per_instant_robust PROPERTIES TIMEOUT 1500) # about 60-90 s idle on 2 ranks (8 runs on the h = 0.2 pipe); far longer on a loaded machine
+set_tests_properties(estimate_per_instant_robust PROPERTIES TIMEOUT 1500) # 37 s idle on 2 ranks (2 forward + 6 estimate runs on the h = 0.2 pipe); it timed out at 900 s beside five other MPI jobs (load 9)
 ifsi_py_test(estimate_table51 test_estimate_table51.py 2)
 ifsi_py_test(diagnose test_diagnose.py 2)
 ifsi_py_test(diagnose_resistance test_diagnose_resistance.py 2)
