@@ -42,6 +42,7 @@ struct FsiState {
   PetscErrorCode WindkesselPressures(std::vector<PetscReal> &pcn) const;
   PetscErrorCode CopyFrom(const FsiState &o);
   PetscErrorCode Zero(); // every vector
+  PetscErrorCode AXPY(PetscReal a, const FsiState &x); // every vector: this += a·x (a sum of tangents)
   // the local vectors that LoadAux reads: this = a + s·b
   PetscErrorCode SetLocalsCombination(const FsiState &a, PetscReal s, const FsiState &b);
   PetscErrorCode MaxAbs(PetscReal *m) const; // largest entry of η, d, w (scales perturbations)
