@@ -17,7 +17,7 @@ E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
 
 
-def estimate(args, ranks=2, check_rc=True):  # the paper's Problem 2: each instant alone (the default fits 3 instants: docs/inverse.md)
+def estimate(args, ranks=2, check_rc=True):  # the paper's Problem 2: each instant alone (the default; pinned)
     return run(base + ["-per_instant_horizon", 1] + args, ranks=ranks, check=check_rc, command="estimate")
 
 

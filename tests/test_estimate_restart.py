@@ -56,8 +56,8 @@ def compare(ref, res, what):
     check(same_t and z < 1e-4, f"{what}: the resumed estimation gives the uninterrupted one's estimates (to 1e-4 of their std)")
 
 
-# 1. the stepped path (the default moving horizon of 3 instants: the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
-opts = est + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2]
+# 1. the stepped path with the moving horizon of 3 instants (the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
+opts = est + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2, "-per_instant_horizon", 3]
 ref, part = outdir("ref"), outdir("killed")
 run(opts + ["-output_dir", ref], ranks=2, command="estimate")
 cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(x) for x in opts + ["-output_dir", part]]
@@ -100,7 +100,7 @@ def cut_and_resume(extra, what, data_file):
 
 
 cut_and_resume(["-estimate_mode", "window", "-window_instants", 1], "per-instant Gauss-Newton (window mode, 1 instant per window)", f"{data}/meas_q5.h5")
-one = ["-per_instant_horizon", 1]  # the one-step adjoint path: each instant alone (the default fits 3)
+one = ["-per_instant_horizon", 1]  # the one-step adjoint path: each instant alone (the default)
 res = cut_and_resume(one, "per-instant, one step per instant", f"{data}/meas_q1.h5")
 
 # a run killed after its fit (during its -error_check refits) has only estimate.json: -restart
