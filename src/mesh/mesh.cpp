@@ -189,6 +189,25 @@ PetscErrorCode CheckCellOrientation(DM dm, const std::string &msh)
   PetscFunctionReturn(0);
 }
 
+// NAME=VALUE[,NAME=VALUE] of option `what` → "<flag>NAME VALUE ..." for a mesher's command line
+// (names and values of letters, digits and _ . - + only: the result goes through a shell)
+PetscErrorCode NameValueArgs(MPI_Comm comm, const char *what, const std::string &list, const std::string &flag, std::string *out)
+{
+  std::stringstream ss(list);
+  std::string       item;
+  PetscFunctionBeginUser;
+  out->clear();
+  while (std::getline(ss, item, ',')) {
+    if (item.empty()) continue;
+    const size_t eq = item.find('=');
+    PetscCheck(eq != std::string::npos && eq > 0, comm, PETSC_ERR_USER_INPUT, "%s expects NAME=VALUE, got '%s'", what, item.c_str());
+    const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+    for (char c : name + value) PetscCheck(std::isalnum((unsigned char)c) || std::strchr("_.-+", c), comm, PETSC_ERR_USER_INPUT, "%s: bad character in '%s'", what, item.c_str());
+    *out += flag + name + " " + value;
+  }
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
@@ -206,34 +225,10 @@ PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
   PetscOptionsEnd();
   PetscCheck(set && file[0], comm, PETSC_ERR_USER_INPUT, "no mesh given: use -mesh FILE.msh or -mesh FILE.geo");
   opt.file        = file;
-  // NAME=VALUE,... → -setnumber NAME VALUE ...
-  {
-    std::stringstream ss(args);
-    std::string       item;
-    opt.geoArgs.clear();
-    while (std::getline(ss, item, ',')) {
-      if (item.empty()) continue;
-      const size_t eq = item.find('=');
-      PetscCheck(eq != std::string::npos && eq > 0, comm, PETSC_ERR_USER_INPUT, "-mesh_geo_set expects NAME=VALUE, got '%s'", item.c_str());
-      const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
-      for (char c : name + value) PetscCheck(std::isalnum((unsigned char)c) || c == '_' || c == '.' || c == '-' || c == '+', comm, PETSC_ERR_USER_INPUT, "-mesh_geo_set: bad character in '%s'", item.c_str());
-      opt.geoArgs += " -setnumber " + name + " " + value;
-    }
-  }
-  { // NAME=VALUE,... → --NAME VALUE ...; names → --names a,b,c
-    std::stringstream ss(vset);
-    std::string       item;
-    opt.vesselArgs.clear();
-    while (std::getline(ss, item, ',')) {
-      if (item.empty()) continue;
-      const size_t eq = item.find('=');
-      PetscCheck(eq != std::string::npos && eq > 0, comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_set expects NAME=VALUE, got '%s'", item.c_str());
-      for (char c : item) PetscCheck(std::isalnum((unsigned char)c) || std::strchr("_.-+=", c), comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_set: bad character in '%s'", item.c_str());
-      opt.vesselArgs += " --" + item.substr(0, eq) + " " + item.substr(eq + 1);
-    }
-    for (const char *c = vnames; *c; ++c) PetscCheck(std::isalnum((unsigned char)*c) || std::strchr("_,", *c), comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_names: bad character '%c' in '%s'", *c, vnames);
-    if (vnames[0]) opt.vesselArgs += std::string(" --names ") + vnames;
-  }
+  PetscCall(NameValueArgs(comm, "-mesh_geo_set", args, " -setnumber ", &opt.geoArgs)); // → gmsh -setnumber NAME VALUE ...
+  PetscCall(NameValueArgs(comm, "-mesh_vessel_set", vset, " --", &opt.vesselArgs));  // → mesh-vessel --NAME VALUE ...
+  for (const char *c = vnames; *c; ++c) PetscCheck(std::isalnum((unsigned char)*c) || std::strchr("_,", *c), comm, PETSC_ERR_USER_INPUT, "-mesh_vessel_names: bad character '%c' in '%s'", *c, vnames);
+  if (vnames[0]) opt.vesselArgs += std::string(" --names ") + vnames;
   opt.partitioner = part;
   PetscCheck(opt.partitioner == "metis" || opt.partitioner == "petsc", comm, PETSC_ERR_USER_INPUT, "unknown -mesh_partitioner '%s' (metis or petsc)", part);
   PetscFunctionReturn(0);
