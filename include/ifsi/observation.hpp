@@ -32,8 +32,6 @@ public:
   PetscErrorCode Reserve(PetscInt n);
   // Record η (dmVec local vector) at time t.
   PetscErrorCode Record(PetscReal t, Vec etaLoc);
-  // Write all recorded instants (rank 0; temporary file then rename). attrs: name=value pairs.
-  PetscErrorCode Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const;
   // Restart: take back the instants t <= tMax recorded in an earlier file of the same run.
   PetscErrorCode Restore(const std::string &path, PetscReal tMax);
   // Write synthetic measurements (rank 0) from everything recorded.

@@ -18,6 +18,19 @@
 
 namespace ifsi {
 
+namespace {
+// Byte copy of a file; false if either side failed (a missing source included).
+bool CopyFile(const std::string &from, const std::string &to)
+{
+  std::ifstream in(from, std::ios::binary);
+  if (!in) return false;
+  std::ofstream out(to, std::ios::binary | std::ios::trunc);
+  out << in.rdbuf();
+  out.close();
+  return bool(in) && bool(out);
+}
+} // namespace
+
 PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
 {
   DM           dm = disc.dmVec;
@@ -193,16 +206,15 @@ PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
     PetscCall(VecRestoreArrayRead(etaLoc, &e));
     std::vector<double> all(rank ? 0 : np_ * dim_);
     PetscCallMPI(MPI_Gatherv(v.data(), (int)v.size(), MPI_DOUBLE, all.data(), counts_.data(), displs_.data(), MPI_DOUBLE, 0, comm_));
+    std::vector<double> row(rank ? 0 : (size_t)np_ * dim_); // the instant in the sorted point order
+    for (PetscInt i = 0; !rank && i < np_; ++i)
+      for (PetscInt d = 0; d < dim_; ++d) row[i * dim_ + d] = all[order_[i] * dim_ + d];
     if (!rank && keepInMemory_) {
       times_.push_back(t);
-      for (PetscInt i = 0; i < np_; ++i)
-        for (PetscInt d = 0; d < dim_; ++d) data_.push_back(all[order_[i] * dim_ + d]);
+      data_.insert(data_.end(), row.begin(), row.end());
     }
     int failed = 0;
     if (!rank && sfile_ >= 0) { // append the instant: displacement first, then its time (a reader trusts times)
-      std::vector<double> row((size_t)np_ * dim_);
-      for (PetscInt i = 0; i < np_; ++i)
-        for (PetscInt d = 0; d < dim_; ++d) row[i * dim_ + d] = all[order_[i] * dim_ + d];
       const hsize_t n = srows_ + 1, dd[3] = {n, (hsize_t)np_, (hsize_t)dim_}, start[3] = {srows_, 0, 0}, cnt[3] = {1, (hsize_t)np_, (hsize_t)dim_};
       failed |= H5Dset_extent(sdisp_, dd) < 0;
       hid_t fs = H5Dget_space(sdisp_), ms = H5Screate_simple(3, cnt, NULL);
@@ -223,22 +235,6 @@ PetscErrorCode InterfaceRecorder::Record(PetscReal t, Vec etaLoc)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode InterfaceRecorder::Write(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs) const
-{
-  PetscMPIInt rank;
-  PetscFunctionBeginUser;
-  PetscCallMPI(MPI_Comm_rank(comm_, &rank));
-  int failed = 0;
-  if (!rank) {
-    PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // report once, below, on comm_
-    failed = WriteObservationFile(path, dim_, points_, normals_, times_, data_, attrs) != 0;
-    PetscCall(PetscPopErrorHandler());
-  }
-  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm_));
-  PetscCheck(!failed, comm_, PETSC_ERR_FILE_WRITE, "cannot write %s", path.c_str());
-  PetscFunctionReturn(0);
-}
-
 PetscErrorCode InterfaceRecorder::StreamTo(const std::string &path, const std::vector<std::pair<std::string, double>> &attrs, PetscInt keepSteps, bool keepInMemory)
 {
   PetscMPIInt rank;
@@ -252,14 +248,8 @@ PetscErrorCode InterfaceRecorder::StreamTo(const std::string &path, const std::v
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL); // failures are reported once, below, on comm_
     const hsize_t np = (hsize_t)np_, D = (hsize_t)dim_;
     if (keepSteps > 0) { // a resumed run: the instants up to its checkpoint stay, the rest go
-      { // from the checkpoint's consistent copy (Snapshot), when there is one
-        std::ifstream in(path + ".ckpt", std::ios::binary);
-        if (in) {
-          std::ofstream out(path, std::ios::binary | std::ios::trunc);
-          out << in.rdbuf();
-          if (!out) err = 1;
-        }
-      }
+      // from the checkpoint's consistent copy (Snapshot), when there is one
+      if (std::ifstream(path + ".ckpt").good() && !CopyFile(path + ".ckpt", path)) err = 1;
       sfile_  = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
       stimes_ = sfile_ >= 0 ? H5Dopen2(sfile_, "times", H5P_DEFAULT) : -1;
       sdisp_  = sfile_ >= 0 ? H5Dopen2(sfile_, "displacement", H5P_DEFAULT) : -1;
@@ -352,14 +342,7 @@ PetscErrorCode InterfaceRecorder::Snapshot(const std::string &path)
   PetscCallMPI(MPI_Comm_rank(comm_, &rank));
   if (!rank && sfile_ >= 0) {
     err = H5Fflush((hid_t)sfile_, H5F_SCOPE_LOCAL) < 0;
-    if (!err) {
-      const std::string tmp = path + ".tmp";
-      std::ifstream     in(spath_, std::ios::binary);
-      std::ofstream     out(tmp, std::ios::binary | std::ios::trunc);
-      out << in.rdbuf();
-      out.close();
-      err = !in || !out || std::rename(tmp.c_str(), path.c_str()) != 0;
-    }
+    if (!err) err = !CopyFile(spath_, path + ".tmp") || std::rename((path + ".tmp").c_str(), path.c_str()) != 0;
   }
   PetscCallMPI(MPI_Bcast(&err, 1, MPI_INT, 0, comm_));
   PetscCheck(!err, comm_, PETSC_ERR_FILE_WRITE, "cannot copy the interface history to %s", path.c_str());
