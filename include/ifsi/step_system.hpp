@@ -114,7 +114,8 @@ private:
     VecScatterHandle      toAll;
   };
   bool           IsFlux(size_t i) const { return pieces_[i].fluxSlot >= 0; }
-  PetscErrorCode SetupFlux(Flux &fx, int slot);   // the dofs of open boundary `slot`, their dense block in M0's pattern
+  PetscErrorCode SetupFlux(Flux &fx, int slot);   // the dofs of open boundary `slot` and its b
+  PetscErrorCode AddDenseBlocks(const std::vector<const Flux *> &blocks); // M0 preallocated with their dense blocks
   PetscErrorCode AssembleFlux(int slot, Vec b);   // b at the current aux geometry (constants changed)
   PetscErrorCode SetFluxMatrix(Flux &fx, Mat M);  // M = b bᵀ from fx.b
   PetscErrorCode AddFluxResidual(const std::vector<PetscReal> &theta, Vec F); // F += Σ θ_i b (bᵀ w) + Σ Z b (bᵀ w) at xbcLoc_

@@ -181,6 +181,13 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   for (const PressureBC &pb : disc.bcs.pressure)
     if (pb.absorbing || pb.rcr >= 0) PetscCall(SetupAbsorbing(pb));
   rcrFlux_.assign(disc.bcs.numRcr, 0.0);
+  {
+    std::vector<const Flux *> blocks;
+    for (size_t i = 0; i < pieces_.size(); ++i)
+      if (IsFlux(i)) blocks.push_back(&flux_[i]);
+    for (const Absorbing &ab : absorbing_) blocks.push_back(&ab.fx);
+    if (!blocks.empty()) PetscCall(AddDenseBlocks(blocks));
+  }
   for (Absorbing &ab : absorbing_) PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, ab.M.out())); // (after every dense block)
   PetscCall(DMCreateLocalVector(disc.dm, xbcLoc_.out()));
   PetscCall(VecDuplicate(xbcLoc_, fLoc_.out()));
@@ -669,18 +676,10 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
     fx.dofs.erase(std::unique(fx.dofs.begin(), fx.dofs.end()), fx.dofs.end());
   }
   PetscCheck(!fx.dofs.empty(), comm, PETSC_ERR_USER_INPUT, "boundary '%s' has no velocity dofs for the flux", pb->name.c_str());
-  // the dense block into the pattern of M0 (M_ and every M_i are duplicates of it)
   PetscCall(MatGetOwnershipRange(M0_, &rStart, &rEnd));
-  std::vector<PetscScalar> zeros(fx.dofs.size(), 0.0);
-  PetscCall(MatSetOption(M0_, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_FALSE));
   fx.owned.clear();
   for (size_t k = 0; k < fx.dofs.size(); ++k)
-    if (fx.dofs[k] >= rStart && fx.dofs[k] < rEnd) {
-      fx.owned.push_back((PetscInt)k);
-      PetscCall(MatSetValues(M0_, 1, &fx.dofs[k], (PetscInt)fx.dofs.size(), fx.dofs.data(), zeros.data(), INSERT_VALUES));
-    }
-  PetscCall(MatAssemblyBegin(M0_, MAT_FINAL_ASSEMBLY));
-  PetscCall(MatAssemblyEnd(M0_, MAT_FINAL_ASSEMBLY));
+    if (fx.dofs[k] >= rStart && fx.dofs[k] < rEnd) fx.owned.push_back((PetscInt)k);
   // b and its values at the dofs on every rank
   {
     ISHandle from;
@@ -689,6 +688,63 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
     PetscCall(ISCreateGeneral(PETSC_COMM_SELF, (PetscInt)fx.dofs.size(), fx.dofs.data(), PETSC_COPY_VALUES, from.out()));
     PetscCall(VecScatterCreate(fx.b, from, fx.bAll, NULL, fx.toAll.out()));
   }
+  PetscFunctionReturn(0);
+}
+
+// M0 rebuilt with the dense blocks dofs × dofs of the flux boundaries in its pattern, preallocated
+// (MATPREALLOCATOR: DMCreateMatrix's pattern plus the blocks). Inserting the blocks into the DM's
+// matrix unpreallocated cost minutes in 3D (a carotid's outlets: 480 s of a 525 s set-up).
+PetscErrorCode StepSystem::AddDenseBlocks(const std::vector<const Flux *> &blocks)
+{
+  MPI_Comm               comm = PetscObjectComm((PetscObject)M0_.get());
+  MatHandle              pre, M;
+  MatType                type;
+  PetscInt               m, n, mG, nG, rStart, rEnd, rbs, cbs;
+  ISLocalToGlobalMapping rmap, cmap;
+  PetscFunctionBeginUser;
+  PetscCall(MatGetType(M0_, &type));
+  PetscCall(MatGetLocalSize(M0_, &m, &n));
+  PetscCall(MatGetSize(M0_, &mG, &nG));
+  PetscCall(MatGetBlockSizes(M0_, &rbs, &cbs));
+  PetscCall(MatGetLocalToGlobalMapping(M0_, &rmap, &cmap));
+  PetscCall(MatGetOwnershipRange(M0_, &rStart, &rEnd));
+  auto sized = [&](Mat A, MatType t) {
+    PetscFunctionBeginUser;
+    PetscCall(MatSetSizes(A, m, n, mG, nG));
+    PetscCall(MatSetBlockSizes(A, rbs, cbs));
+    PetscCall(MatSetType(A, t));
+    if (rmap && cmap) PetscCall(MatSetLocalToGlobalMapping(A, rmap, cmap));
+    PetscFunctionReturn(0);
+  };
+  PetscCall(MatCreate(comm, pre.out()));
+  PetscCall(sized(pre, MATPREALLOCATOR));
+  PetscCall(MatSetUp(pre));
+  {
+    std::vector<PetscScalar> zeros;
+    for (PetscInt r = rStart; r < rEnd; ++r) {
+      PetscInt           nc;
+      const PetscInt    *cols;
+      PetscCall(MatGetRow(M0_, r, &nc, &cols, NULL));
+      if ((size_t)nc > zeros.size()) zeros.assign(nc, 0.0);
+      PetscCall(MatSetValues(pre, 1, &r, nc, cols, zeros.data(), INSERT_VALUES));
+      PetscCall(MatRestoreRow(M0_, r, &nc, &cols, NULL));
+    }
+    for (const Flux *fx : blocks) {
+      if (fx->dofs.size() > zeros.size()) zeros.assign(fx->dofs.size(), 0.0);
+      for (PetscInt k : fx->owned) PetscCall(MatSetValues(pre, 1, &fx->dofs[k], (PetscInt)fx->dofs.size(), fx->dofs.data(), zeros.data(), INSERT_VALUES));
+    }
+  }
+  PetscCall(MatAssemblyBegin(pre, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(pre, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatCreate(comm, M.out()));
+  PetscCall(sized(M, type));
+  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, M)); // the pattern filled with zeros
+  {
+    DM dm;
+    PetscCall(MatGetDM(M0_, &dm));
+    if (dm) PetscCall(MatSetDM(M, dm));
+  }
+  M0_ = std::move(M);
   PetscFunctionReturn(0);
 }
 
