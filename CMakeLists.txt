@@ -52,6 +52,7 @@ add_library(ifsi_core
   src/fsi/parameterization.cpp
   src/fsi/fsi_state.cpp
   src/fsi/forward.cpp
+  src/fsi/wall_shear_stress.cpp
   src/io/files.cpp
   src/io/measurement.cpp
   src/io/observation.cpp

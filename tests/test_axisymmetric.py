@@ -42,10 +42,14 @@ CHANNEL = ["-mu", mu, "-rho_f", rho, "-convection", 0, "-bc_list", "axis,inlet,o
            "-bc_outlet_type", "pressure", "-bc_outlet_value", 0, "-bc_outlet_fix_components", 1]
 
 
+LAST = {}  # the last run's vertex fields
+
+
 def solve(dt, T, extra, h=0.1, fluid=True):
     out = outdir("axisymmetric")
     run(AXI + ["-mesh_h", h, "-dt", dt, "-T", T, "-output_dir", out] + extra, ranks=2)
     f = read_fields(f"{out}/fields.h5")
+    LAST.update(f)
     sel = f["X"][:, 1] <= R + 1e-12 if fluid else f["X"][:, 1] >= R - 1e-12
     return f["X"][sel], f["velocity_vector"][sel], f["pressure_scalar"][sel], (f["wall_displacement_vector"][sel] if not fluid else None)
 
@@ -56,6 +60,11 @@ ue = G / (4 * mu) * (R**2 - X[:, 1] ** 2)
 e_u, e_p = np.max(np.abs(U[:, 0] - ue)) / np.max(ue), np.max(np.abs(p - G * (L - X[:, 0]))) / (G * L)
 print(f"steady Poiseuille in the tube: max rel. error u_z {e_u:.2e}, p {e_p:.2e}, max |u_r| {np.max(np.abs(U[:, 1])):.1e}")
 check(e_u < 1e-8 and e_p < 1e-8, "tube Poiseuille reproduced to round-off (P2-P1 contains it)")
+on = np.abs(LAST["X"][:, 1] - R) < 1e-9  # the interface r = R: μ|∂u_z/∂r| = G R/2 along the flow
+W = LAST["wall_shear_stress_vector"]
+e_w = max(np.abs(W[on, 0] - G * R / 2).max(), np.abs(W[on, 1]).max()) / (G * R / 2)
+print(f"steady Poiseuille in the tube: wall shear stress at {on.sum()} interface vertices, max rel. error {e_w:.2e} (G R/2 = {G * R / 2:g})")
+check(on.sum() > 0 and e_w < 1e-8, "tube wall shear stress G R/2 (P2 contains it)")
 
 R_o = 16 * mu * L / R**4  # the tube's own resistance: halves the flow
 X, U, p, _ = solve(1e8, 1e8, CHANNEL + ["-bc_inlet_value", G * L, "-effects", "outlet_resistance", "-outlet_resistance", R_o])

@@ -50,7 +50,11 @@ def solve(dt, T, inlet=G * L, scheme="be", extra=()):
          "-output_dir", out, *extra], ranks=2)
     f = read_fields(f"{out}/fields.h5")
     fluid = np.abs(f["X"][:, 1]) <= R + 1e-12
+    LAST.update(f)
     return f["X"][fluid], f["velocity_vector"][fluid], f["pressure_scalar"][fluid]
+
+
+LAST = {}  # the last run's vertex fields
 
 
 X, U, p = solve(1e8, 1e8)  # one step: inertia rho R^2/(mu dt) ~ 1e-9
@@ -58,6 +62,12 @@ e_u = np.max(np.abs(U[:, 0] - G / (2 * mu) * (R**2 - X[:, 1] ** 2))) / (G * R**2
 e_p = np.max(np.abs(p - G * (L - X[:, 0]))) / (G * L)
 print(f"steady Poiseuille: max rel. error u {e_u:.2e}, p {e_p:.2e}, max |u_y| {np.max(np.abs(U[:, 1])):.1e}")
 check(e_u < 1e-8 and e_p < 1e-8, "steady Poiseuille reproduced to round-off (P2-P1 contains it)")
+# the wall shear stress on the interface y = ±R: μ|∂u/∂y| = G R, along the flow, on both walls
+on = np.abs(np.abs(LAST["X"][:, 1]) - R) < 1e-9
+W = LAST["wall_shear_stress_vector"]
+e_w = max(np.abs(W[on, 0] - G * R).max(), np.abs(W[on, 1]).max()) / (G * R)
+print(f"steady Poiseuille: wall shear stress at {on.sum()} interface vertices, max rel. error {e_w:.2e} (G R = {G * R:g}); max off the interface {np.abs(W[~on]).max():.1e}")
+check(on.sum() > 0 and e_w < 1e-8 and np.abs(W[~on]).max() == 0, "wall shear stress G R on both walls (P2 contains it), 0 off the interface")
 
 R_o, H = 12.0, 2 * R  # halves the flow: R_o = 12 μ L / H³, the channel's own resistance
 X, U, p = solve(1e8, 1e8, extra=["-effects", "outlet_resistance", "-outlet_resistance", R_o])

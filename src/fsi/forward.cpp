@@ -141,7 +141,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       PetscCall(DirectSolverMemory(sys.ksp(), &mx, &sum));
       if (sum >= 0) PetscCall(PetscPrintf(comm, "ifsi forward: MUMPS factorisation memory %.0f MB in all ranks (largest rank %.0f MB)\n", (double)sum, (double)mx));
       PetscCall(MakeOutputDirectory(comm, ro.dir));
-      if (ro.fields) PetscCall(fw.Setup(disc, ro.dir));
+      if (ro.fields) PetscCall(fw.Setup(disc, ro.dir, ph.mu));
       PetscCall(rec.StreamTo(obsPath + ".partial", attrs, n0, keepHistory));
     }
     PetscCall(st.Commit(disc, sys, ale, ph, n));

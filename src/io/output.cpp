@@ -25,7 +25,7 @@ PetscErrorCode VertexDM(DM mesh, PetscInt Nc, const char *name, DM *dm)
 }
 } // namespace
 
-PetscErrorCode FieldWriter::Setup(Discretization &disc, const std::string &dir)
+PetscErrorCode FieldWriter::Setup(Discretization &disc, const std::string &dir, PetscReal mu)
 {
   PetscFunctionBeginUser;
   disc_ = &disc;
@@ -36,6 +36,7 @@ PetscErrorCode FieldWriter::Setup(Discretization &disc, const std::string &dir)
   PetscCall(DMCreateLocalVector(dmS_, sLoc_.out()));
   PetscCall(DMCreateGlobalVector(dmV_, vGlob_.out()));
   PetscCall(DMCreateGlobalVector(dmS_, sGlob_.out()));
+  PetscCall(wss_.Setup(disc, mu, dmV_));
   // written under a temporary name, renamed by Finish(): a failed run never clobbers earlier results
   PetscCall(PetscViewerHDF5Open(PetscObjectComm((PetscObject)disc.dm.get()), (dir + "/fields.h5.partial").c_str(), FILE_MODE_WRITE, viewer_.out()));
   PetscCall(PetscViewerPushFormat(viewer_, PETSC_VIEWER_HDF5_VIZ));
@@ -61,6 +62,9 @@ PetscErrorCode FieldWriter::Write(PetscInt step, PetscReal t, Vec wLoc, Vec etaL
   PetscCall(put(disc_->dm, wLoc, 1, dmS_, sLoc_, sGlob_, "pressure"));
   PetscCall(put(disc_->dmVec, etaLoc, 0, dmV_, vLoc_, vGlob_, "wall_displacement"));
   PetscCall(put(disc_->dmVec, dLoc, 0, dmV_, vLoc_, vGlob_, "mesh_displacement"));
+  PetscCall(wss_.Compute(wLoc, dLoc, vGlob_));
+  PetscCall(PetscObjectSetName((PetscObject)vGlob_.get(), "wall_shear_stress"));
+  PetscCall(VecView(vGlob_, viewer_));
   PetscFunctionReturn(0);
 }
 
