@@ -2,8 +2,12 @@
 """Draw a 3D FSI mesh (gmsh .msh from scripts/mesh-vessel or a .geo's mesh): the interface
 coloured by group, the open ends, and a cut through the lumen and wall showing the boundary
 layer and the wall layers. matplotlib only (no VTK needed).
+With --fields (an `ifsi forward` run's fields.h5 on that mesh): one instant instead, the
+interface on its moved geometry coloured by the wall displacement's magnitude and by the wall
+shear stress's (docs/theory.md §2.9), the displacement drawn --scale times.
 
     /usr/bin/python3 scripts/plot_vessel.py vessel.msh -o vessel.png [--cut z=0]
+    /usr/bin/python3 scripts/plot_vessel.py vessel.msh --fields OUT/fields.h5 [--step -1] [--scale 1] -o instant.png
 """
 import argparse
 import sys
@@ -43,6 +47,9 @@ def main(argv=None):
     ap.add_argument("mesh")
     ap.add_argument("-o", "--output", required=True)
     ap.add_argument("--cut", default="z=0", help="the section plane of the right panel, AXIS=VALUE")
+    ap.add_argument("--fields", help="fields.h5 of a forward run on this mesh: draw one instant")
+    ap.add_argument("--step", type=int, default=-1, help="the output step of --fields (default the last)")
+    ap.add_argument("--scale", type=float, default=1.0, help="displacement magnification of --fields (1)")
     args = ap.parse_args(argv)
     import matplotlib
     matplotlib.use("Agg")
@@ -51,6 +58,8 @@ def main(argv=None):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     xyz, groups = read_msh(args.mesh)
+    if args.fields:
+        return draw_instant(args, xyz, groups, plt, Poly3DCollection)
     fig = plt.figure(figsize=(14, 6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     colours = {"interface": "#d9a0a0"}
@@ -106,6 +115,57 @@ def main(argv=None):
     ax2.set_xlabel(f"{'xyz'[other[0]]} [cm]")
     ax2.set_ylabel(f"{'xyz'[other[1]]} [cm]")
     ax2.set_title(f"section {args.cut}: lumen (blue) with its boundary layer, wall (red)")
+    fig.tight_layout()
+    fig.savefig(args.output, dpi=130)
+    print(f"plot_vessel: wrote {args.output}")
+    return 0
+
+
+def vertex_fields(path, step, xyz):
+    """the fields.h5 vertex fields at output step `step`, reordered to the .msh nodes xyz (matched
+    by coordinates: the run's vertices are the mesh's nodes, in the distributed order); the time"""
+    import h5py
+    with h5py.File(path, "r") as f:
+        X = f["geometry/vertices"][...]
+        t = float(f["time"][...].ravel()[step]) if "time" in f else float("nan")
+        F = {k: f["vertex_fields"][k][step] for k in f["vertex_fields"].keys()}
+    key = lambda p: tuple(np.round(p, 9))
+    where = {key(p): i for i, p in enumerate(X)}
+    idx = np.array([where.get(key(p), -1) for p in xyz])
+    return idx, F, t
+
+
+def draw_instant(args, xyz, groups, plt, Poly3DCollection):
+    if "interface" not in groups:
+        sys.exit("plot_vessel: the mesh has no 'interface' group")
+    tri = groups["interface"][1]
+    idx, F, t = vertex_fields(args.fields, args.step, xyz)
+    if (idx[np.unique(tri)] < 0).any():
+        sys.exit(f"plot_vessel: {args.fields} is not a run on {args.mesh} (interface nodes not among its vertices)")
+    for name in ("wall_displacement_vector", "wall_shear_stress_vector"):
+        if name not in F:
+            sys.exit(f"plot_vessel: {args.fields} has no {name.rsplit('_', 1)[0]} (an older run?)")
+    u = F["wall_displacement_vector"][idx[tri]]  # (faces, 3, 3)
+    w = F["wall_shear_stress_vector"][idx[tri]]
+    P = xyz[tri] + args.scale * u
+    fig = plt.figure(figsize=(14, 6))
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    c, r = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+    for k, (vals, label, cmap) in enumerate(((np.linalg.norm(u, axis=2).mean(axis=1) * 1e4, "|wall displacement| [µm]", "viridis"),
+                                            (np.linalg.norm(w, axis=2).mean(axis=1), "|wall shear stress| [dyn/cm²]", "magma"))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        norm = plt.Normalize(vals.min(), vals.max())
+        pc = Poly3DCollection(P, facecolor=plt.get_cmap(cmap)(norm(vals)), edgecolor="none")
+        ax.add_collection3d(pc)
+        ax.set_xlim(c[0] - r, c[0] + r)
+        ax.set_ylim(c[1] - r, c[1] + r)
+        ax.set_zlim(c[2] - r, c[2] + r)
+        ax.set_xlabel("x [cm]")
+        ax.set_ylabel("y [cm]")
+        ax.view_init(elev=35, azim=-60)
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+        fig.colorbar(sm, ax=ax, shrink=0.6, label=label)
+        ax.set_title(f"{label.split(' [')[0]} at t = {1e3 * t:g} ms" + (f" (shape ×{args.scale:g})" if args.scale != 1 else ""))
     fig.tight_layout()
     fig.savefig(args.output, dpi=130)
     print(f"plot_vessel: wrote {args.output}")
