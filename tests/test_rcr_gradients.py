@@ -12,6 +12,8 @@ inlet's 2e4 by step 4), 2 ranks, backward Euler and BDF2:
    explicit load in D_s F and its update from ∂Q, including the flux functional's geometric
    part): without ∂P_c in the perturbed state the rates drop to 1.29 (E) and 1.00 (R); without the
    geometric part of ∂Q, R's drops to 1.06 (docs/verification.md §14).
+   With a flow-rate inlet instead, diagnose's default candidate list leaves out the inlet pressure
+   scale (nothing to scale) and says so, and the others pass through the Taylor test's set-up.
 3. `ifsi estimate` per-instant (one-step adjoint: P_c^n is part of the fixed state s^n) and window
    (forward sensitivities) recover E = 1.3e6 from E0 = 1e6 on noise-free data made with the RCR."""
 import json
@@ -57,6 +59,17 @@ for scheme in ("be", "bdf2"):
         r = rates.get(p, [])
         print(f"  {scheme} {p}: rates " + " ".join(f"{x:.3f}" for x in r))
         check(len(r) >= 3 and all(abs(x - 2) < 0.1 for x in r[-3:]), f"{scheme}: window sensitivity of {p} through the Windkessel, Taylor remainder at rate 2")
+
+# diagnose's default candidates on a case with a flow-rate inlet: the inlet pressure scale has no
+# imposed pressure to scale (it stopped the run before), so it is left out and said so; the rest run
+_, so, _ = run(case + ["-time_scheme", "be", "-bc_inlet_type", "flow", "-bc_inlet_flow_value", 20, "-bc_inlet_value", "",
+                       "-allow_unused_options", "-stiffness_patches_bins", 1, "-stiffness_patches_sides", 1, "-stiffness_segments", 2,
+                       "-data", f"{noisy}/m.h5", "-diagnose_taylor_test", "-output_dir", outdir("rcr-flow-diagnose")],
+               ranks=2, command="diagnose")
+rates = taylor_rates(so)
+print("flow inlet, default candidates: Taylor tests of " + ", ".join(rates))
+check("candidate inlet_pressure_scale left out: 'inlet' (-pressure_scale_boundary) is a flow boundary" in so and "s" not in rates and "R" in rates,
+      "diagnose's default candidates on a flow inlet: the inlet pressure scale left out with its reason, the outlet resistance kept")
 
 for mode in ("per-instant", "window"):
     d = outdir("rcr-estimate")

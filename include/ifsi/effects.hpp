@@ -75,6 +75,8 @@ struct EffectModule {
   PetscErrorCode (*pieces)(Discretization &, Effect *) = nullptr;
   // its forward values (values sized to the pieces); nullptr: the one scalar option -<name>
   PetscErrorCode (*readValues)(MPI_Comm, const Effect &, std::vector<PetscReal> *) = nullptr;
+  // whether the case's options give it something to act on (why not, in words); nullptr: always
+  PetscErrorCode (*applies)(bool *, std::string *why) = nullptr;
 };
 using EffectCreator = PetscErrorCode (*)(EffectModule *);
 
@@ -82,6 +84,9 @@ using EffectCreator = PetscErrorCode (*)(EffectModule *);
 PetscErrorCode EffectRegister(const std::string &name, EffectCreator create);
 // every effect name of the library, in its order of registration
 PetscErrorCode EffectLibrary(std::vector<std::string> *names);
+// whether effect `name` applies to the case in the options (e.g. an inlet pressure scale needs an
+// imposed-pressure boundary): diagnose's default candidate list leaves out the others, saying why
+PetscErrorCode EffectApplies(MPI_Comm comm, const std::string &name, bool *applies, std::string *why);
 // -effects (validated against the library; empty when not given)
 PetscErrorCode ReadEffectList(MPI_Comm comm, std::vector<std::string> *names);
 // kernels on the groups that effects in -effects need (the tissue boundary); before the DS is

@@ -94,8 +94,13 @@ PetscErrorCode SetCandidateList(MPI_Comm comm, std::vector<std::string> *names)
     PetscBool wset;
     PetscCall(PetscOptionsGetString(NULL, NULL, "-wall_model", wall, sizeof(wall), &wset));
     const bool membrane = wset && std::string(wall) == "membrane";
-    for (const std::string &n : library)
-      if (!(membrane && n.rfind("tissue_", 0) == 0)) all += (all.empty() ? "" : ",") + n;
+    for (const std::string &n : library) {
+      bool        ok;
+      std::string why;
+      PetscCall(EffectApplies(comm, n, &ok, &why));
+      if (!ok) PetscCall(PetscPrintf(comm, "ifsi diagnose: candidate %s left out: %s\n", n.c_str(), why.c_str()));
+      if (ok && !(membrane && n.rfind("tissue_", 0) == 0)) all += (all.empty() ? "" : ",") + n;
+    }
     PetscCall(PetscOptionsSetValue(NULL, "-effects", all.c_str()));
   }
   PetscCall(ReadEffectList(comm, names));

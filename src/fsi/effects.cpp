@@ -34,6 +34,25 @@ PetscErrorCode OpenBoundarySlot(const Discretization &disc, const std::string &e
   PetscFunctionReturn(0);
 }
 
+// whether the boundary named by `option` (default dflt) is in -bc_list with one of `types`
+PetscErrorCode OpenBoundaryApplies(const char *option, const char *dflt, const std::vector<std::string> &types, bool *ok, std::string *why)
+{
+  std::string b = dflt, list, type;
+  PetscFunctionBeginUser;
+  PetscCall(GetStringOption(option, &b));
+  PetscCall(GetStringOption("-bc_list", &list));
+  const std::vector<std::string> names = SplitList(list);
+  *ok = std::find(names.begin(), names.end(), b) != names.end();
+  if (!*ok) {
+    *why = "'" + b + "' (" + option + ") is not in -bc_list";
+    PetscFunctionReturn(0);
+  }
+  PetscCall(GetStringOption("-bc_" + b + "_type", &type));
+  *ok = std::find(types.begin(), types.end(), type) != types.end();
+  if (!*ok) *why = "'" + b + "' (" + option + ") is a " + type + " boundary";
+  PetscFunctionReturn(0);
+}
+
 // --- tissue support (k_s, c_s): a traction on -tissue_boundary, shared by both tissue effects
 PetscErrorCode SetupTissueBoundary(Discretization &disc)
 {
@@ -131,7 +150,8 @@ PetscErrorCode PressureScalePieces(Discretization &disc, Effect *e)
 PetscErrorCode InletPressureScale(EffectModule *m)
 {
   m->info   = {"inlet_pressure_scale", "s", "1", "relative error of the imposed inlet pressure, P -> (1 + s) P", -0.9, 10.0, 0.1, false};
-  m->pieces = PressureScalePieces;
+  m->pieces  = PressureScalePieces;
+  m->applies = [](bool *ok, std::string *why) { return OpenBoundaryApplies("-pressure_scale_boundary", "inlet", {"pressure"}, ok, why); };
   return 0;
 }
 
@@ -148,7 +168,8 @@ PetscErrorCode OutletResistancePieces(Discretization &disc, Effect *e)
 PetscErrorCode OutletResistance(EffectModule *m)
 {
   m->info   = {"outlet_resistance", "R", "dyn s/cm^4 (3D: cm^5)", "lumped resistance of the downstream vessels: outlet traction -R Q n", 0.0, 1e9, 30.0, true};
-  m->pieces = OutletResistancePieces;
+  m->pieces  = OutletResistancePieces;
+  m->applies = [](bool *ok, std::string *why) { return OpenBoundaryApplies("-resistance_boundary", "outlet", {"pressure", "free", "absorbing", "rcr"}, ok, why); };
   return 0;
 }
 
@@ -328,6 +349,17 @@ PetscErrorCode EffectRegister(const std::string &name, EffectCreator create)
   PetscFunctionBeginUser;
   PetscCall(RegisterLibrary());
   PetscCall(PetscFunctionListAdd(&Registry(), name.c_str(), create));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode EffectApplies(MPI_Comm comm, const std::string &name, bool *applies, std::string *why)
+{
+  EffectModule m;
+  PetscFunctionBeginUser;
+  PetscCall(FindModule(comm, name, "", &m));
+  *applies = true;
+  why->clear();
+  if (m.applies) PetscCall(m.applies(applies, why));
   PetscFunctionReturn(0);
 }
 
