@@ -39,6 +39,7 @@ cases = [
     ("unknown boundary condition kind", ["-bc_inlet_type", "suction"], "unknown boundary condition kind 'suction'"),
     ("zero time step", ["-dt", 0], "-dt must be positive"),
     ("negative time step", ["-dt", -1e-3], "-dt must be positive"),
+    ("final time shorter than a step", ["-T", 1e-4, "-dt", 1e-3], "is shorter than half a step"),
     ("zero Young modulus", ["-E", 0], "-E must be positive"),
     ("negative Young modulus", ["-E", -1e6], "-E must be positive"),
     ("unknown backflow stabilisation", ["-bc_inlet_backflow", "upwind"], "unknown backflow stabilisation 'upwind'"),

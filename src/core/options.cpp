@@ -46,6 +46,7 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
   auto finitePos = [](PetscReal v) { return std::isfinite(v) && v > 0; };
   PetscCheck(finitePos(ph.dt), comm, PETSC_ERR_USER_INPUT, "-dt must be positive (got %g)", (double)ph.dt);
   PetscCheck(finitePos(ph.T), comm, PETSC_ERR_USER_INPUT, "-T must be positive (got %g)", (double)ph.T);
+  PetscCheck(ph.numSteps() >= 1, comm, PETSC_ERR_USER_INPUT, "-T %g is shorter than half a step (-dt %g): no step to take", (double)ph.T, (double)ph.dt);
   PetscCheck(finitePos(ph.E), comm, PETSC_ERR_USER_INPUT, "-E must be positive (got %g)", (double)ph.E);
   PetscCheck(finitePos(ph.rho_f) && finitePos(ph.rho_s), comm, PETSC_ERR_USER_INPUT, "-rho_f and -rho_s must be positive");
   PetscCheck(finitePos(ph.mu), comm, PETSC_ERR_USER_INPUT, "-mu must be positive (got %g)", (double)ph.mu);
