@@ -37,6 +37,15 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
   PetscCall(ov.Set(option, value));
   PetscCall(ov.Set("-output_dir", dir));
   PetscCall(ov.Set("-E0", Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, E)))));
+  // each instant (window) from its own estimate: the refit's optimum is a discretisation change
+  // away, one or two Gauss–Newton steps (with skipped data instants the refit's may differ: the mean)
+  if (o.skipped == 0 && !o.results.empty()) {
+    std::string warm;
+    for (const auto &r : o.results)
+      for (PetscReal v : r.theta) warm += (warm.empty() ? "" : ",") + Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, v)));
+    PetscCall(ov.Set("-E0_per_instant", warm));
+    if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
+  }
   PetscCall(ov.Set("-error_check", "0"));
   PetscCall(ov.Set("-taylor_test", "0"));
   // a resumed run resumes its refits too, where they left something (else they start afresh)

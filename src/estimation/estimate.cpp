@@ -59,8 +59,11 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     PetscCheck(rs.done <= nEst, comm, PETSC_ERR_USER_INPUT, "-restart: %s holds %d estimates, this run makes %d (another -T or sampling?)", from.c_str(), (int)rs.done, (int)nEst);
     PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
   }
+  // Gauss–Newton per instant needs the window problem's sensitivities (the stepped path); where
+  // every step is an instant TAO's one-step adjoint path stays the default (the paper's tables)
+  if (eo.mode == "per-instant" && eo.method == "gn" && oneStepInstants && !eo.methodSet) out.eo.method = "blmvm";
   PetscErrorCode ierr;
-  if (eo.mode == "window" || !oneStepInstants || eo.instantState != "carried" || eo.stateE > 0 || eo.horizon > 1 || eo.penalty > 0) { // (a reference trajectory: the stepped path)
+  if (eo.mode == "window" || !oneStepInstants || eo.method == "gn" || eo.instantState != "carried" || eo.stateE > 0 || eo.horizon > 1 || eo.penalty > 0) { // (a reference trajectory: the stepped path)
     VecHandle obsTemplate;
     PetscCall(obs.CreateObservationVec(obsTemplate.out()));
     if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
@@ -137,6 +140,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   PetscCall(VecGetSize(fs.st.w, &nDofs));
   PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable, %s mode\n",
                         eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str(), eo.mode.c_str()));
+  out.skipped = skipped;
   PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
   if (eo.gradientCheck > 0) {
     PetscCall(PetscPrintf(comm, "ifsi estimate: gradient check done (-gradient_check is a diagnostic: no estimate is made)\n"));

@@ -48,13 +48,16 @@ struct EstimateOptions {
   PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
   PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
+  std::vector<PetscReal> warmTheta; // -E0_per_instant: θ to start each instant's (window's) fit from, K·m values (-error_check's refits: the fit's own)
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
-  std::string method   = "blmvm";
+  std::string method   = "gn"; // gn: Gauss–Newton (the least-squares layer) per instant; blmvm, sd, bfgs-log: TAO
+  bool        methodSet = false; // -estimate_method given (else the one-step path keeps TAO's BLMVM)
   PetscBool   taylor = PETSC_FALSE;
   PetscInt    gradientCheck = 0; // components of the adjoint gradient checked against finite differences
   PetscReal   gatolRel = 1e-9; // stop when |dJ/dx| <= gatolRel * ½|d|²_W (J's natural scale)
   PetscReal   xtol     = 1e-10; // per-instant: stop when the step in log θ is below this ...
   PetscReal   ftol     = 1e-12; // ... or the relative decrease of J is (both scale-free, unlike gatol)
+  PetscReal   stopStd  = 0.1;   // every mode: stop when the Gauss–Newton step is below this fraction of the Laplace std (0: off)
   PetscReal   xi = 0, xiLog = 0, xiW = 0, Ereg = -1; // Tikhonov, log-L∞, log-W^{1,∞} weights, reference E_reg
   PetscReal   pLog = 0;                          // log-L∞ term: 0 the max (Prop. 6), >= 2 its smooth p-norm
   std::vector<double> hatNodes;                      // for the W^{1,∞} term (set from the parameterisation)
@@ -79,18 +82,32 @@ PetscErrorCode SetX(Vec X, const std::vector<PetscReal> &x);
 // instants); the rule below holds at every scale: converged when the step in log θ (max over the
 // parameters) or the relative decrease of J falls below -estimate_xtol / -estimate_ftol. Offer()
 // sees every evaluation, so that a solve stopped on a limit still yields its best iterate.
+// The statistical rule (-estimate_stop_std f, every mode): converged when the Gauss–Newton step
+// from the iterate, Δθ = −H⁻¹g (of J + R), is below f times the misfit's Laplace std in every
+// parameter; Model() gives the evaluation's g, H (θ-space) for it.
 struct InstantStop {
   const EstimateOptions *eo = nullptr; // the optimiser's variable (θ from x) and the tolerances
+  bool                   haveSigma = true; // the Laplace std with W = 1/σ² (else scaled by the residual variance)
   std::vector<PetscReal> thetaPrev, bestTheta;
   PetscReal              fPrev = 0, bestF = INFINITY;
   PetscReal              bestGnorm = NAN; // TAO's gradient norm at the best point when it was an iterate (NaN: a line-search trial)
   std::string            why; // set when this rule (not TAO's own) stopped the solve
-  void                   Reset() { thetaPrev.clear(), bestTheta.clear(), bestF = INFINITY, bestGnorm = NAN, why.clear(); } // before each TaoSolve
+  std::vector<PetscReal> modelTheta, modelG, modelH, misfitH; // the last evaluation's (empty: no model)
+  PetscReal              misfitJ = 0;
+  PetscInt               nObs    = 0;
+  void                   Reset() { thetaPrev.clear(), bestTheta.clear(), bestF = INFINITY, bestGnorm = NAN, why.clear(), modelTheta.clear(); } // before each TaoSolve
   void                   Offer(PetscReal f, const std::vector<PetscReal> &theta)
   {
     if (f < bestF) bestF = f, bestTheta = theta, bestGnorm = NAN;
   }
+  void Model(const std::vector<PetscReal> &theta, const std::vector<PetscReal> &g, const std::vector<PetscReal> &H, const std::vector<PetscReal> &Hmisfit, PetscReal J, PetscInt n)
+  {
+    modelTheta = theta, modelG = g, modelH = H, misfitH = Hmisfit, misfitJ = J, nObs = n;
+  }
 };
+// max_i |Δθ_i|/σ_i of the Gauss–Newton step Δθ = −H⁻¹g (g, H of J + R; σ from the misfit's Hmisfit,
+// J, nObs); INFINITY where H is singular or a σ is zero or infinite (then the rule does not stop)
+PetscReal StepOverStd(const std::vector<PetscReal> &g, const std::vector<PetscReal> &H, const std::vector<PetscReal> &Hmisfit, PetscReal J, PetscInt nObs, bool haveSigma);
 // TAO's convergence test for an InstantStop (ctx): TAO's default test first, then the rule above
 PetscErrorCode InstantConvergenceTest(Tao tao, void *ctx);
 // After a TaoSolve: whether it converged, why it stopped (TAO's reason or the rule's), and θ to
@@ -194,6 +211,7 @@ struct EstimateOutcome {
   std::vector<double>                 fit, fitTimes; // B η at the measurement instants (rank 0)
   PetscReal                           dt = 0;
   PetscInt                            refine = 0;
+  PetscInt                            skipped = 0; // data instants not fitted (several in one step): then a refit's instants may differ
   PetscInt                            dim = 0;
   bool                                haveSigma = false;
   io::Json                            errorCheck; // null until -error_check adds it

@@ -14,10 +14,12 @@ namespace {
 PetscErrorCode ReadMethod(PetscOptionItems *PetscOptionsObject, MPI_Comm comm, EstimateOptions &eo, char *var, size_t len)
 {
   PetscFunctionBeginUser;
-  char method[32] = "blmvm";
-  PetscCall(PetscOptionsString("-estimate_method", "blmvm (default), sd (steepest descent, Algorithm 1) or bfgs-log (BFGS on log E, Remark 3)", "", method, method, sizeof(method), NULL));
+  char      method[32] = "gn";
+  PetscBool set;
+  PetscCall(PetscOptionsString("-estimate_method", "per-instant optimiser: gn (default: Gauss-Newton of the least-squares layer; where every step is an instant the default stays blmvm), blmvm (TAO), sd (steepest descent, Algorithm 1) or bfgs-log (BFGS on log E, Remark 3)", "", method, method, sizeof(method), &set));
   const std::string m = method;
-  PetscCheck(m == "blmvm" || m == "sd" || m == "bfgs-log", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_method %s (blmvm, sd, bfgs-log)", method);
+  PetscCheck(m == "gn" || m == "blmvm" || m == "sd" || m == "bfgs-log", comm, PETSC_ERR_USER_INPUT, "unknown -estimate_method %s (gn, blmvm, sd, bfgs-log)", method);
+  eo.methodSet = set;
   auto def = [](const char *name, const char *value) {
     PetscBool has;
     PetscFunctionBeginUser;
@@ -25,7 +27,7 @@ PetscErrorCode ReadMethod(PetscOptionItems *PetscOptionsObject, MPI_Comm comm, E
     if (!has) PetscCall(PetscOptionsSetValue(NULL, name, value));
     PetscFunctionReturn(0);
   };
-  PetscCheck(m == "blmvm" || eo.mode == "per-instant", comm, PETSC_ERR_USER_INPUT, "-estimate_method %s is a per-instant optimiser (window mode uses the bounded least-squares fit)", method);
+  PetscCheck(m == "blmvm" || m == "gn" || eo.mode == "per-instant", comm, PETSC_ERR_USER_INPUT, "-estimate_method %s is a per-instant optimiser (window mode uses the bounded least-squares fit)", method);
   if (m == "sd") {
     PetscCall(def("-inv_tao_type", "bncg"));
     PetscCall(def("-inv_tao_bncg_type", "gd"));
@@ -55,6 +57,8 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.Ereg) && eo.Ereg > 0, comm, PETSC_ERR_USER_INPUT, "-reg_E_ref must be positive");
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.xtol) && eo.xtol >= 0 && std::isfinite(eo.ftol) && eo.ftol >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_xtol and -estimate_ftol must be >= 0");
+  PetscCheck(std::isfinite(eo.stopStd) && eo.stopStd >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_stop_std must be >= 0");
+  for (PetscReal v : eo.warmTheta) PetscCheck(v >= eo.Emin && v <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g lies outside [-E_min, -E_max] = [%g, %g]", (double)v, (double)eo.Emin, (double)eo.Emax);
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   if (eo.mode == "per-instant")
@@ -137,6 +141,14 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
   PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
+  PetscCall(PetscOptionsReal("-estimate_stop_std", "every mode: stop when the Gauss-Newton step is below this fraction of the Laplace std in every parameter (0: off)", "", eo.stopStd, &eo.stopStd, NULL));
+  {
+    std::vector<PetscReal> w(1 << 16);
+    PetscInt               nw = (PetscInt)w.size();
+    PetscBool              has;
+    PetscCall(PetscOptionsRealArray("-E0_per_instant", "start each instant's (window's) fit from its own value (K x parameters, instant-major; -error_check's refits: the fit's estimates)", "", w.data(), &nw, &has));
+    if (has) eo.warmTheta.assign(w.begin(), w.begin() + nw);
+  }
   PetscCall(PetscOptionsReal("-reg_tikhonov", "Tikhonov weight xi: J + xi/2 sum((E_i - E_reg)/E_reg)^2", "", eo.xi, &eo.xi, NULL));
   PetscCall(PetscOptionsReal("-reg_log", "log-norm weight xi_L (paper Prop. 6): J + xi_L/2 max_i log^2(E_i/E_reg)", "", eo.xiLog, &eo.xiLog, NULL));
   PetscCall(PetscOptionsReal("-reg_log_p", "p >= 2: -reg_log's max_i |log(E_i/E_reg)| replaced by the p-norm (sum_i |log(E_i/E_reg)|^p)^(1/p), smooth where the max switches (0: the max)", "", eo.pLog, &eo.pLog, NULL));

@@ -2,6 +2,9 @@
 // stopping rule and best iterate, the Gauss–Newton start of BLMVM's quasi-Newton model.
 #include "estimate_internal.hpp"
 
+#include "ifsi/lsq/dense.hpp"
+#include "ifsi/lsq/statistics.hpp"
+
 #include <cmath>
 
 namespace ifsi {
@@ -34,6 +37,17 @@ PetscErrorCode SetX(Vec X, const std::vector<PetscReal> &x)
   PetscFunctionReturn(0);
 }
 
+PetscReal StepOverStd(const std::vector<PetscReal> &g, const std::vector<PetscReal> &H, const std::vector<PetscReal> &Hmisfit, PetscReal J, PetscInt nObs, bool haveSigma)
+{
+  const int           m = (int)g.size();
+  std::vector<double> d(g.begin(), g.end());
+  if (m == 0 || !lsq::Solve(std::vector<double>(H.begin(), H.end()), m, d)) return INFINITY;
+  const std::vector<double> sd = lsq::LaplaceStd(std::vector<double>(Hmisfit.begin(), Hmisfit.end()), m, J, nObs, haveSigma);
+  PetscReal                 r  = 0;
+  for (int i = 0; i < m; ++i) r = PetscMax(r, std::isfinite(sd[i]) && sd[i] > 0 ? PetscAbsReal(d[i]) / sd[i] : INFINITY);
+  return r;
+}
+
 PetscErrorCode InstantConvergenceTest(Tao tao, void *ctx)
 {
   auto              *s = static_cast<InstantStop *>(ctx);
@@ -51,6 +65,14 @@ PetscErrorCode InstantConvergenceTest(Tao tao, void *ctx)
   std::vector<PetscReal> x, theta;
   PetscCall(GatherParameters(X, n, x));
   for (PetscReal v : x) theta.push_back(s->eo->Theta(v));
+  // the statistical rule, at the iterate TAO holds when the last evaluation was there (also at
+  // its start: a warm start already within the fraction stops with no step)
+  if (s->eo->stopStd > 0 && s->modelTheta == theta && StepOverStd(s->modelG, s->modelH, s->misfitH, s->misfitJ, s->nObs, s->haveSigma) <= s->eo->stopStd) {
+    s->why = "Gauss-Newton step below " + std::to_string((int)std::lround(100 * s->eo->stopStd)) + " % of the Laplace std";
+    PetscCall(TaoSetConvergedReason(tao, TAO_CONVERGED_USER));
+    s->thetaPrev = theta, s->fPrev = f;
+    PetscFunctionReturn(0);
+  }
   if (its > 0 && s->thetaPrev.size() == theta.size()) {
     PetscReal step = 0;
     for (size_t i = 0; i < theta.size(); ++i) step = PetscMax(step, PetscAbsReal(std::log(theta[i] / s->thetaPrev[i])));

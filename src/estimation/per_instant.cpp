@@ -35,6 +35,7 @@ struct InstantProblem {
   bool                   primed = false; // the state and gradient at lastTheta are current (PrimeAt)
   std::vector<PetscReal> lastGradient;   // dJ/dθ at lastTheta (misfit only) when primed
   InstantStop            stop;           // the stopping rule and the best iterate of the current solve
+  PetscInt               nObs = 0;       // of the instant (the statistical stop's Laplace std)
 
   PetscInt  n() const { return sys->numParameters(); }
   PetscReal Theta(PetscReal x) const { return logVar ? Eref * std::exp(x) : Eref * x; }
@@ -181,8 +182,15 @@ PetscErrorCode FormObjectiveGradient(Tao tao, Vec X, PetscReal *f, Vec G, void *
     PetscCall(P->Gradient(g));
   }
   P->primed = false;
-  *f += P->reg.Add(theta, g);
+  // the statistical stop's model: SᵀWS at this state (n back-substitutions; not for a field)
+  const bool             model = P->stop.eo && P->stop.eo->stopStd > 0 && !P->sys->cellwise();
+  std::vector<PetscReal> Hm, H;
+  if (model) PetscCall(P->GaussNewtonMatrix(Hm));
+  H = Hm;
+  const PetscReal Jm = *f;
+  *f += P->reg.Add(theta, g, model ? &H : nullptr);
   P->stop.Offer(*f, theta);
+  if (model) P->stop.Model(theta, g, H, Hm, Jm, P->nObs);
   for (PetscInt i = 0; i < P->n(); ++i) g[i] *= P->dThetadx(x[i]);
   PetscCall(SetX(G, g));
   PetscFunctionReturn(0);
@@ -224,6 +232,7 @@ struct PerInstantRun {
     prob.w = fs.st.w, prob.base = base, prob.data = dataK, prob.weight = weightK;
     PetscCall(prob.Setup());
     PetscCall(CreateInstantTao(comm, prob.n(), eo, FormObjectiveGradient, &prob, &prob.stop, &tao, x.out()));
+    prob.stop.haveSigma = meas.hasSigma;
     hist.prob = &prob;
     PetscCall(TaoSetMonitor(tao, HistoryMonitor, &hist, NULL));
     PetscCall(TaoSetFromOptions(tao)); // the user's -inv_tao_* options, once
@@ -245,6 +254,7 @@ struct PerInstantRun {
     PetscCall(VecFromArray(weightK, wk.data()));
     nObs = 0;
     for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[ins.k * meas.np + i] > 0 ? meas.dim : 0;
+    prob.nObs = nObs;
     dataScale = lsq::DataNorm(meas, ins.k);
     PetscFunctionReturn(0);
   }
@@ -403,6 +413,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   PetscFunctionBeginUser;
   PetscCall(run.Setup(fs, ph));
   std::vector<PetscReal> theta(fs.par.size(), eo.E0);
+  PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == (size_t)N * theta.size(), run.comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)N, (int)theta.size());
   Progress               progress(N);
   PetscInt               nFit0 = 0; // the step where fitting starts (after a replay)
   for (PetscInt n = 0; n < N; ++n) {
@@ -431,6 +442,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
     run.prob.stateSolves = run.prob.adjointSolves = 0; // the fit's own (not the Taylor test's)
     PetscReal scale;
     if (eo.coldStart) theta.assign(theta.size(), eo.E0);
+    if (!eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + n * theta.size(), eo.warmTheta.begin() + (n + 1) * theta.size());
     PetscCall(run.FitInstant(t, theta, &scale));
     if (n == 0) history = run.hist.theta; // (before the first checkpoint; after a restart, the restored one)
     PetscCall(run.Record(t, theta, scale, fs.par.names, progress.Eta(n + 1 - nFit0), results));

@@ -68,9 +68,10 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   for (PetscReal v : x) theta.push_back(P->eo->Theta(v));
   if (!(P->primed && P->ev.theta == theta)) PetscCall(P->prob->Evaluate(theta, P->nEnd, P->ev));
   P->primed = false;
-  std::vector<PetscReal> g(P->ev.g);
-  *f = P->ev.J + P->reg.Add(theta, g);
+  std::vector<PetscReal> g(P->ev.g), H(P->ev.H);
+  *f = P->ev.J + P->reg.Add(theta, g, &H);
   P->stop.Offer(*f, theta);
+  P->stop.Model(theta, g, H, P->ev.H, P->ev.J, P->ev.nObs);
   for (size_t i = 0; i < x.size(); ++i) g[i] *= P->eo->dThetadx(x[i]);
   if (P->history) P->history->push_back(theta);
   PetscCall(SetX(G, g));
@@ -94,6 +95,11 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(prob.Setup(obsTemplate));
   si.prob = &prob, si.eo = &eo, si.reg = eo.Reg(), si.m = m;
   PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, tao.out(), x.out()));
+  si.stop.haveSigma = meas.hasSigma;
+  const bool gn     = eo.method == "gn"; // Gauss–Newton (lsq::BoundedFit) instead of TAO
+  lsq::Variables vars; // gn: x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
+  for (PetscInt i = 0; i < m; ++i) vars.names.push_back(fs.par.names[i]), vars.scale.push_back(eo.Eref), vars.lo.push_back(eo.Emin), vars.hi.push_back(eo.Emax), vars.logScale.push_back(eo.variable == "log");
+  PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == instants.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)instants.size(), (int)m);
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
   // job's dt/2 refit, warm-started at the fitted E, stopped on a bound at t = 1 ms without it)
@@ -171,6 +177,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     else PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
     si.nEnd = n1, si.history = first && !replay ? &history : nullptr;
+    if (!replay && !eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + index * m, eo.warmTheta.begin() + (index + 1) * m);
     if (replay) { // an estimate of the interrupted run: its θ through the instant's steps
       PetscCall(CheckReplayed(comm, records[index], meas.times[k]));
       theta = records[index].theta;
@@ -232,30 +239,46 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(TaoGetTolerances(tao, &ga, &gr, &gt));
       PetscCall(TaoSetTolerances(tao, eo.gatolRel * (dataNorm + si.reg.weight()), gr, gt));
     }
-    std::vector<PetscReal> x0;
-    for (PetscReal t : theta) x0.push_back(eo.ToX(t));
-    PetscCall(SetX(x, x0));
-    if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
-      if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
-      si.primed = true;
-      PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
-    }
-    si.stop.Reset();
-    prob.SetTangentActive(false); // the fit itself needs no inherited tangent
-    PetscCall(TaoSolve(tao));
-    PetscInt its;
-    PetscCall(TaoGetSolutionStatus(tao, &its, NULL, NULL, NULL, NULL, NULL));
-    std::vector<PetscReal> xs, sol;
-    PetscCall(GatherParameters(x, m, xs));
-    for (PetscInt i = 0; i < m; ++i) sol.push_back(eo.Theta(xs[i]));
+    PetscInt       its;
     InstantOutcome outcome;
-    PetscCall(InstantResult(tao, si.stop, sol, &outcome));
+    // the inherited tangent is needed at the accepted θ only; Gauss–Newton's last evaluation is
+    // there, so it carries the tangent (a back-substitution per step) instead of a re-evaluation
+    const bool tangentInFit = gn && honest && !reference && !first;
+    if (gn) {
+      lsq::FitControl ctl;
+      lsq::FitResult  res;
+      std::ostringstream label;
+      label << "instant t = " << std::fixed << std::setprecision(5) << meas.times[k];
+      ctl.maxIt = 50, ctl.gatol = userGatol ? 0 : eo.gatolRel * (dataNorm + si.reg.weight()), ctl.xtol = eo.xtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
+      ctl.reg = &si.reg, ctl.label = label.str(), ctl.history = si.history, ctl.start = first && si.ev.theta == theta ? &si.ev : nullptr;
+      prob.SetTangentActive(tangentInFit);
+      PetscCall(lsq::BoundedFit(comm, prob, n1, vars, std::vector<bool>(m, true), theta, ctl, res));
+      its = res.its, si.ev = res.ev;
+      outcome = {res.converged, res.why, res.theta, res.pgnorm};
+    } else {
+      std::vector<PetscReal> x0;
+      for (PetscReal t : theta) x0.push_back(eo.ToX(t));
+      PetscCall(SetX(x, x0));
+      if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
+        if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
+        si.primed = true;
+        PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
+      }
+      si.stop.Reset();
+      prob.SetTangentActive(false); // the fit itself needs no inherited tangent
+      PetscCall(TaoSolve(tao));
+      PetscCall(TaoGetSolutionStatus(tao, &its, NULL, NULL, NULL, NULL, NULL));
+      std::vector<PetscReal> xs, sol;
+      PetscCall(GatherParameters(x, m, xs));
+      for (PetscInt i = 0; i < m; ++i) sol.push_back(eo.Theta(xs[i]));
+      PetscCall(InstantResult(tao, si.stop, sol, &outcome));
+    }
     if (!outcome.converged)
       PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the fit at t = %g stopped without converging (%s): its best iterate is kept (estimate.json: converged false)\n", (double)meas.times[k], outcome.stop.c_str()));
     theta = outcome.theta;
     // the stepper ends at the accepted θ (carried: with the inherited tangent, for the honest std)
     prob.SetTangentActive(!reference);
-    if (si.ev.theta != theta || (honest && !reference && !first)) PetscCall(prob.Evaluate(theta, n1, si.ev));
+    if (si.ev.theta != theta || (honest && !reference && !first && !tangentInFit)) PetscCall(prob.Evaluate(theta, n1, si.ev));
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     if (Hz == 1) AppendFit(ev, fit, fitTimes);
@@ -318,6 +341,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCall(prob.Setup(obsTemplate));
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   std::vector<PetscReal> theta(m, eo.E0);
+  PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == windows.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d windows x %d parameters", (int)eo.warmTheta.size(), (int)windows.size(), (int)m);
   PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
     const std::vector<PetscInt> &win = windows[wi];
@@ -343,6 +367,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       continue;
     }
     if (eo.coldStart) theta.assign(m, eo.E0);
+    if (!eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + wi * m, eo.warmTheta.begin() + (wi + 1) * m);
     // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
     // window is not convex far from the optimum (a soft initial wall swings out of phase with
     // the data), that of its first instant is; each stage starts from the previous optimum
@@ -361,7 +386,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       std::ostringstream label;
       label << "window " << wi + 1 << "/" << windows.size() << " (t " << std::fixed << std::setprecision(5) << meas.times[instants.at(win.front()).k] << ".." << meas.times[instants.at(win[stage - 1]).k] << ")";
       lsq::FitControl ctl;
-      ctl.maxIt = eo.gnMaxIt, ctl.gatol = eo.gatolRel * (dataNorm + reg.weight()), ctl.xtol = eo.gnXtol, ctl.haveSigma = meas.hasSigma;
+      ctl.maxIt = eo.gnMaxIt, ctl.gatol = eo.gatolRel * (dataNorm + reg.weight()), ctl.xtol = eo.gnXtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
       ctl.reg = &reg, ctl.label = label.str(), ctl.history = first ? &history : nullptr;
       PetscCall(lsq::BoundedFit(comm, prob, win[stage - 1], vars, std::vector<bool>(m, true), theta, ctl, gn));
       // accepted steps only decrease f: the last accepted iterate is the best; a large-residual fit

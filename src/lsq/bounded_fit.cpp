@@ -112,9 +112,12 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
   out = FitResult();
   for (int i : F) theta[i] = std::min(v.hi[i], std::max(v.lo[i], theta[i]));
   prob.SetActive(fitted);
-  PetscCall(prob.Evaluate(theta, nEnd, out.ev));
+  if (ctl.start && ctl.start->theta == theta) out.ev = *ctl.start; // (the stepper is left at its end)
+  else {
+    PetscCall(prob.Evaluate(theta, nEnd, out.ev));
+    ++out.evaluations;
+  }
   lastEvaluated = theta;
-  ++out.evaluations;
   if (ctl.history) ctl.history->push_back(theta);
   ModelX              md = MakeModel(out.ev, v, F, ctl.reg);
   std::vector<double> sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);

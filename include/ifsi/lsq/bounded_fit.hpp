@@ -43,6 +43,7 @@ struct FitControl {
   const Regularization *reg = nullptr; // R(θ), or none
   std::string label;                   // prefix of the per-iteration line
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ at the start and after every accepted step
+  const WindowEval *start = nullptr; // an evaluation the caller made at θ0 (used when its θ is θ0: one evaluation fewer)
 };
 
 struct FitResult {
