@@ -72,6 +72,9 @@ got = rec.get("relative_change_per_record", [])
 print(f"per-instant dt/2 changes {got}, from the files {want}; worst {rec.get('worst_record')}")
 check(len(got) == len(want) == 2 and all(abs(g - w) < 1e-12 for g, w in zip(got, want)), "error_check per instant: every instant's dt/2 change recorded")
 check(rec.get("worst_record", {}).get("relative_change") == max(got, key=abs) if got else False, "error_check per instant: the largest change is the worst record")
+its = [h["iterations"] for h in shalf["instants"]]
+print(f"dt/2 refit: Gauss-Newton iterations per instant {its} (from the fit's E per instant)")
+check(shalf["instants"] and all(i <= 2 for i in its), "error_check per instant: the dt/2 refit starts each instant from the fit's E and needs at most two Gauss-Newton steps")
 bad_rc, _, bad_se = run(base + ["-data", f"{ddir}/m.h5", "-E_param", "cells", "-output_dir", outdir("bad"), "-error_check"], ranks=2, check=False, command="estimate")
 err = [l for l in bad_se.splitlines() if "error_check" in l]
 check(bad_rc != 0 and len(err) >= 1, "error_check with -E_param cells: clear error, non-zero exit")
