@@ -41,9 +41,9 @@ for E0 in (1e4, 1e5, 1e6, 1e7, 1e8):
     check(err < 1e-6, f"E0 = {E0:g}: E recovered to 1e-6 at every instant")
 
 fits = {}
-for E0 in (1e4, 1e8):
+for E0 in (1e4, 1e8): # run to the gradient tolerance (the statistical stop off): the optimum's independence of E0
     out = outdir("t51-noisy")
-    estimate(["-data", noisy, "-E0", E0, "-output_dir", out])
+    estimate(["-data", noisy, "-E0", E0, "-estimate_stop_std", 0, "-output_dir", out])
     fits[E0] = instants(out)
     mean = sum(r["E"] for r in fits[E0]) / len(fits[E0])
     print(f"5 % noise, E0 = {E0:g}: mean E {mean:.6e} ({100 * (mean / E_true - 1):+.3f} %), iterations {[r['iterations'] for r in fits[E0]][:5]}...")
@@ -51,6 +51,17 @@ for E0 in (1e4, 1e8):
 spread = max(abs(a["E"] / b["E"] - 1) for a, b in zip(fits[1e4], fits[1e8]))
 print(f"5 % noise: largest relative difference between the E0 = 1e4 and 1e8 estimates over the instants {spread:.2e}")
 check(spread < 1e-6, "5 % noise: the per-instant estimates do not depend on E0")
+out = outdir("t51-stop")
+estimate(["-data", noisy, "-E0", 1e4, "-output_dir", out])
+rule = instants(out)
+# the rule bounds each fit from its start state; later instants inherit the earlier differences
+# through the feedback gain (here up to 3: the drifting sequence of docs/inverse.md), the mean does not
+diff = [(a["E"] - b["E"]) / b["laplace_std"] for a, b in zip(rule, fits[1e4])]
+s_mean = sum(b["laplace_std"] for b in fits[1e4]) / len(fits[1e4])
+d_mean = abs(sum(a["E"] for a in rule) - sum(b["E"] for b in fits[1e4])) / len(rule) / s_mean
+ss = [sum(r["state_solves"] for r in x) for x in (rule, fits[1e4])]
+print(f"5 % noise, E0 = 1e4, the default stop: state solves {ss[0]} (converged fit {ss[1]}); first instant {diff[0]:+.3f}, largest {max(diff, key=abs):+.3f} Laplace stds, mean E {d_mean:.4f} of the mean Laplace std from the converged fit")
+check(len(rule) == 20 and abs(diff[0]) <= 0.1 and d_mean <= 0.1, "5 % noise: the statistical stop moves the first instant's E and the mean E by at most 0.1 of the Laplace std")
 
 # an unreachable iteration limit: a warning and the best iterate, not an abort
 out = outdir("t51-maxit")

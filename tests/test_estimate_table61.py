@@ -7,7 +7,8 @@ at Δt = 1 ms, the first 10 ms; options/tube2d-axisymmetric-membrane.opts), 2 ra
   from E_guess) gives the same estimates at more solves per instant;
 - one realisation of P = 0.1 noise (M = max |η| in space and time) on data from the mesh refined
   once: the time-averaged E within 2 % of 1.3e6 (the paper: 1.302 ± 0.027e6 over 10), the same
-  from E0 = 1e7 and 1e5 (Table 6.2's two rows). The full tables: scripts/sweep table61, table62
+  from E0 = 1e7 and 1e5 (Table 6.2's two rows, run to the gradient tolerance: -estimate_stop_std 0),
+  and the default statistical stop within 0.1 of the mean Laplace std of that. The full tables: scripts/sweep table61, table62
   (docs/results.md).
 """
 import json
@@ -45,10 +46,15 @@ check(dE < 1e-6 and all(c >= w for w, c in zip(sw, sc)) and sum(sc) > sum(sw), "
 noisy = outdir("d61n")
 run(CASE + ["-dm_refine", 1, "-output_fields", 0, "-output_dir", noisy, "-synthetic_data", f"{noisy}/m.h5", "-noise_level", 0.1, "-noise_scale", "global", "-noise_seed", 1], ranks=2)
 means = {}
-for E0 in (1e7, 1e5):
-    j = estimate(f"{noisy}/m.h5", E0)
+for E0 in (1e7, 1e5): # the paper's Table 6.2: fits run to the gradient tolerance (the statistical stop off)
+    j = estimate(f"{noisy}/m.h5", E0, ["-estimate_stop_std", 0])
     means[E0] = j["E_mean"]
     print(f"P = 0.1, E0 = {E0:g}: mean E over {len(j['instants'])} instants = {j['E_mean']:.5e} ({j['E_mean'] / E - 1:+.2%})")
 check(abs(means[1e7] / E - 1) < 0.02, f"P = 0.1: E within 2 % ({means[1e7] / E - 1:+.2%})")
 check(abs(means[1e7] / means[1e5] - 1) < 1e-6, "P = 0.1: the same estimate from E0 = 1e7 and 1e5")
+# the default stop (a Gauss-Newton step below 0.1 of the Laplace std) costs at most that fraction
+j = estimate(f"{noisy}/m.h5", 1e5)
+s_mean = sum(i["laplace_std"] for i in j["instants"]) / len(j["instants"])
+print(f"P = 0.1, E0 = 1e5, the default stop: mean E {j['E_mean']:.5e}, {abs(j['E_mean'] - means[1e5]) / s_mean:.3f} Laplace stds from the converged fit")
+check(abs(j["E_mean"] - means[1e5]) <= 0.1 * s_mean, "P = 0.1: the statistical stop moves the mean E by at most 0.1 of its Laplace std")
 finish()
