@@ -78,6 +78,14 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionReturn(0);
 }
 
+// the least-squares layer's view of θ: x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
+lsq::Variables OptimiserVariables(const EstimateOptions &eo, const std::vector<std::string> &names, PetscInt m)
+{
+  lsq::Variables v;
+  for (PetscInt i = 0; i < m; ++i) v.names.push_back(names[i]), v.scale.push_back(eo.Eref), v.lo.push_back(eo.Emin), v.hi.push_back(eo.Emax), v.logScale.push_back(eo.variable == "log");
+  return v;
+}
+
 } // namespace
 
 PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs,
@@ -97,8 +105,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, tao.out(), x.out()));
   si.stop.haveSigma = meas.hasSigma;
   const bool gn     = eo.method == "gn"; // Gauss–Newton (lsq::BoundedFit) instead of TAO
-  lsq::Variables vars; // gn: x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
-  for (PetscInt i = 0; i < m; ++i) vars.names.push_back(fs.par.names[i]), vars.scale.push_back(eo.Eref), vars.lo.push_back(eo.Emin), vars.hi.push_back(eo.Emax), vars.logScale.push_back(eo.variable == "log");
+  const lsq::Variables vars = OptimiserVariables(eo, fs.par.names, m);
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == instants.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)instants.size(), (int)m);
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
@@ -377,9 +384,8 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     stages.push_back(win.size());
     lsq::FitResult  gn;
     PetscInt        its = 0;
-    lsq::Variables  vars; // x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
-    const Regularization reg = eo.Reg();
-    for (PetscInt i = 0; i < m; ++i) vars.names.push_back(fs.par.names[i]), vars.scale.push_back(eo.Eref), vars.lo.push_back(eo.Emin), vars.hi.push_back(eo.Emax), vars.logScale.push_back(eo.variable == "log");
+    const lsq::Variables vars = OptimiserVariables(eo, fs.par.names, m);
+    const Regularization reg  = eo.Reg();
     for (size_t stage : stages) {
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
       for (size_t j = 0; j < stage; ++j) dataNorm += lsq::DataNorm(meas, instants.at(win[j]).k);
