@@ -255,7 +255,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       lsq::FitControl ctl;
       lsq::FitResult  res;
       std::ostringstream label;
-      label << "instant t = " << std::fixed << std::setprecision(5) << meas.times[k];
+      label << "  Gauss-Newton at t = " << std::fixed << std::setprecision(5) << meas.times[k]; // (not "instant t =": the record's line)
       ctl.maxIt = 50, ctl.gatol = userGatol ? 0 : eo.gatolRel * (dataNorm + si.reg.weight()), ctl.xtol = eo.xtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
       ctl.reg = &si.reg, ctl.label = label.str(), ctl.history = si.history, ctl.start = first && si.ev.theta == theta ? &si.ev : nullptr;
       prob.SetTangentActive(tangentInFit);
