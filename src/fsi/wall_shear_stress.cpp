@@ -1,5 +1,6 @@
 #include "ifsi/wall_shear_stress.hpp"
 
+#include "ifsi/kernels/fsi.hpp"
 #include "ifsi/mesh.hpp"
 
 #include <cmath>
@@ -8,20 +9,6 @@
 namespace ifsi {
 
 namespace {
-// inverse of a dim × dim matrix (dim 2 or 3), row-major
-void Invert(PetscInt dim, const PetscReal *A, PetscReal *Ai)
-{
-  if (dim == 2) {
-    const PetscReal det = A[0] * A[3] - A[1] * A[2];
-    Ai[0] = A[3] / det, Ai[1] = -A[1] / det, Ai[2] = -A[2] / det, Ai[3] = A[0] / det;
-    return;
-  }
-  const PetscReal det = A[0] * (A[4] * A[8] - A[5] * A[7]) - A[1] * (A[3] * A[8] - A[5] * A[6]) + A[2] * (A[3] * A[7] - A[4] * A[6]);
-  Ai[0] = (A[4] * A[8] - A[5] * A[7]) / det, Ai[1] = (A[2] * A[7] - A[1] * A[8]) / det, Ai[2] = (A[1] * A[5] - A[2] * A[4]) / det;
-  Ai[3] = (A[5] * A[6] - A[3] * A[8]) / det, Ai[4] = (A[0] * A[8] - A[2] * A[6]) / det, Ai[5] = (A[2] * A[3] - A[0] * A[5]) / det;
-  Ai[6] = (A[3] * A[7] - A[4] * A[6]) / det, Ai[7] = (A[1] * A[6] - A[0] * A[7]) / det, Ai[8] = (A[0] * A[4] - A[1] * A[3]) / det;
-}
-
 // ∇_X of every basis function of fe at the reference points ref (np of them) in a cell with the
 // affine map's invJ: out[((p Nb + b) Nc + c) dim + d]
 PetscErrorCode BasisGradients(PetscFE fe, PetscInt dim, PetscInt np, const PetscReal *ref, const PetscReal *invJ, PetscInt *Nb, std::vector<PetscReal> &out)
@@ -71,6 +58,8 @@ PetscErrorCode WallShearStress::Setup(const Discretization &disc, PetscReal mu, 
   PetscCall(DMGetPointSF(dm, &sf));
   PetscCall(PetscSFGetGraph(sf, NULL, &nLeaves, &leaves, NULL));
   for (PetscInt i = 0; i < nLeaves; ++i) ghosts.insert(leaves ? leaves[i] : i);
+  const PetscScalar *xc;
+  PetscCall(VecGetArrayRead(coords, &xc));
   PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
     const PetscInt *supp;
     PetscInt        ns, cell = -1;
@@ -97,13 +86,10 @@ PetscErrorCode WallShearStress::Setup(const Discretization &disc, PetscReal mu, 
     for (PetscInt j = 0; j < ncl; ++j) {
       const PetscInt p = cl[2 * j];
       if (p < vStart || p >= vEnd) continue;
-      PetscInt     off, coff;
-      const PetscScalar *x;
+      PetscInt off, coff;
       PetscCall(PetscSectionGetOffset(outSec, p, &off));
       PetscCall(PetscSectionGetOffset(csec, p, &coff));
-      PetscCall(VecGetArrayRead(coords, &x));
-      for (PetscInt d = 0; d < dim; ++d) X.push_back(PetscRealPart(x[coff + d]));
-      PetscCall(VecRestoreArrayRead(coords, &x));
+      for (PetscInt d = 0; d < dim; ++d) X.push_back(PetscRealPart(xc[coff + d]));
       fc.outOff.push_back(off);
     }
     PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
@@ -116,6 +102,7 @@ PetscErrorCode WallShearStress::Setup(const Discretization &disc, PetscReal mu, 
     faces_.push_back(std::move(fc));
     PetscFunctionReturn(0);
   }));
+  PetscCall(VecRestoreArrayRead(coords, &xc));
   PetscCall(DMCreateLocalVector(dmOut, sumLoc_.out()));
   PetscCall(VecDuplicate(sumLoc_, wgtLoc_.out()));
   PetscCall(DMCreateGlobalVector(dmOut, wgt_.out()));
@@ -141,20 +128,19 @@ PetscErrorCode WallShearStress::Compute(Vec wLoc, Vec dLoc, Vec out)
     PetscCall(DMPlexVecGetClosure(disc_->dmVec, sD, dLoc, fc.cell, &nd, &dd));
     PetscCheck(nw >= nbW_ && nd == nbD_, PETSC_COMM_SELF, PETSC_ERR_PLIB, "wall shear stress: closure layout mismatch");
     for (size_t v = 0; v < fc.outOff.size(); ++v) {
-      PetscReal Gu[9] = {0}, F[9] = {0}, Fi[9], gu[9] = {0}, n[3] = {0}, nn = 0, t[3] = {0}, tn = 0;
+      PetscScalar    Gu[9] = {0}, Gd[9] = {0};
+      PetscReal      gu[9], n[3] = {0}, nn = 0, t[3] = {0}, tn = 0;
+      kernels::AleMap m;
       for (PetscInt b = 0; b < nbW_; ++b)
         for (PetscInt c = 0; c < dim; ++c)
-          for (PetscInt d = 0; d < dim; ++d) Gu[c * dim + d] += PetscRealPart(w[b]) * fc.gradW[((v * nbW_ + b) * dim + c) * dim + d];
-      for (PetscInt c = 0; c < dim; ++c) F[c * dim + c] = 1;
+          for (PetscInt d = 0; d < dim; ++d) Gu[c * dim + d] += w[b] * fc.gradW[((v * nbW_ + b) * dim + c) * dim + d];
       for (PetscInt b = 0; b < nbD_; ++b)
         for (PetscInt c = 0; c < dim; ++c)
-          for (PetscInt d = 0; d < dim; ++d) F[c * dim + d] += PetscRealPart(dd[b]) * fc.gradD[((v * nbD_ + b) * dim + c) * dim + d];
-      Invert(dim, F, Fi);
-      for (PetscInt c = 0; c < dim; ++c) // ∇_x u = ∇_X u F⁻¹; n ∝ F⁻ᵀ N (Nanson)
-        for (PetscInt d = 0; d < dim; ++d) {
-          for (PetscInt e = 0; e < dim; ++e) gu[c * dim + d] += Gu[c * dim + e] * Fi[e * dim + d];
-          n[c] += Fi[d * dim + c] * fc.N[d];
-        }
+          for (PetscInt d = 0; d < dim; ++d) Gd[c * dim + d] += dd[b] * fc.gradD[((v * nbD_ + b) * dim + c) * dim + d];
+      kernels::MakeAleMap(dim, Gd, m); // F = I + ∇_X d and F⁻¹, as in the step's kernels
+      kernels::PhysGrad(dim, Gu, m, gu); // ∇_x u = ∇_X u F⁻¹
+      for (PetscInt c = 0; c < dim; ++c) // n ∝ F⁻ᵀ N (Nanson)
+        for (PetscInt d = 0; d < dim; ++d) n[c] += m.Finv[d * dim + c] * fc.N[d];
       for (PetscInt c = 0; c < dim; ++c) nn += n[c] * n[c];
       for (PetscInt c = 0; c < dim; ++c) n[c] /= std::sqrt(nn);
       for (PetscInt c = 0; c < dim; ++c)
