@@ -51,6 +51,7 @@ add_library(ifsi_core
   src/fsi/effects.cpp
   src/fsi/parameterization.cpp
   src/fsi/fsi_state.cpp
+  src/fsi/steady_start.cpp
   src/fsi/forward.cpp
   src/fsi/wall_shear_stress.cpp
   src/io/files.cpp

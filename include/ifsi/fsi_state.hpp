@@ -40,6 +40,9 @@ struct FsiState {
   PetscErrorCode Commit(Discretization &disc, const StepSystem &sys, AleExtension &ale, const Physics &ph, PetscInt n, bool homogeneous = false, const std::vector<PetscReal> *dQgeom = nullptr);
   // P_c^n of every Windkessel outlet, on every rank (empty without them)
   PetscErrorCode WindkesselPressures(std::vector<PetscReal> &pcn) const;
+  // the histories of a state that has been steady for all t ≤ 0: (·)^{n−1} = (·)^{n−2} = (·)^n,
+  // mesh velocities zero (the steady start, after its pseudo-steps converged)
+  PetscErrorCode SettleSteady();
   PetscErrorCode CopyFrom(const FsiState &o);
   PetscErrorCode Zero(); // every vector
   PetscErrorCode AXPY(PetscReal a, const FsiState &x); // every vector: this += a·x (a sum of tangents)

@@ -31,6 +31,13 @@ struct Physics {
   std::string time_scheme = "be"; // -time_scheme: be (backward Euler, the paper's) or bdf2
   std::vector<PetscReal> bdf_restart_times; // -bdf_restart_times: where the forcing jumps (BDF2 restarts)
   bool bdf2() const { return time_scheme == "bdf2"; }
+  // -initial_state: `rest` (the paper's: everything zero for t <= 0) or `steady`: the steady state
+  // of the data at t = 0 (the inflow Q(0), the Windkessels in equilibrium with it, the wall in
+  // static equilibrium with the fluid's pressure), found by pseudo-time steps of length
+  // -steady_dt before the first step (src/fsi/steady_start.cpp; docs/theory.md §2.10)
+  std::string initial_state = "rest";
+  PetscReal   steady_dt     = 1.0;
+  bool steadyStart() const { return initial_state == "steady"; }
   // BDF coefficients of step n (t^n → t^{n+1}), a0 y^{n+1} − a1 y^n + a2 y^{n−1} ≈ Δt ẏ^{n+1}:
   // (1, 1, 0) backward Euler, (3/2, 2, 1/2) BDF2 (docs/theory.md §2, §5). Under bdf2 the first
   // step and the step from each forcing jump (a time of -bdf_restart_times in [t^n, t^{n+1})) are
@@ -40,9 +47,12 @@ struct Physics {
     PetscReal a0, a1, a2;
     bool      second; // BDF2 with second-order extrapolation of geometry and convection
   };
+  // Steps n < 0 are the steady start's pseudo-time steps: backward Euler of length steady_dt at
+  // t = 0, written with a0 = a1 = Δt/steady_dt so that every Δt/a0 of the step is steady_dt.
   Bdf StepBdf(PetscInt n) const
   {
-    if (!bdf2() || n <= 0) return {1.0, 1.0, 0.0, false};
+    if (n < 0) return {dt / steady_dt, dt / steady_dt, 0.0, false};
+    if (!bdf2() || n == 0) return {1.0, 1.0, 0.0, false};
     for (PetscReal tj : bdf_restart_times) {
       const PetscReal s = tj / dt;
       if (n == (PetscInt)std::floor(s + 1e-6)) return {1.0, 1.0, 0.0, false};

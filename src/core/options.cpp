@@ -40,8 +40,15 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
     PetscBool set;
     PetscCall(PetscOptionsRealArray("-bdf_restart_times", "bdf2: times where the forcing jumps (e.g. the end of a step pulse); the step from each (and the first step) is a backward-Euler step, which keeps BDF2 second order", "", times, &nt, &set));
     if (set) ph.bdf_restart_times.assign(times, times + nt);
+    char init[32];
+    PetscCall(PetscStrncpy(init, ph.initial_state.c_str(), sizeof(init)));
+    PetscCall(PetscOptionsString("-initial_state", "rest (everything zero for t <= 0, the paper's) or steady (the steady state of the boundary data at t = 0: fluid, Windkessels and wall in equilibrium)", "", init, init, sizeof(init), NULL));
+    ph.initial_state = init;
+    PetscCall(PetscOptionsReal("-steady_dt", "-initial_state steady: length of its pseudo-time steps", "", ph.steady_dt, &ph.steady_dt, NULL));
   }
   PetscOptionsEnd();
+  PetscCheck(ph.initial_state == "rest" || ph.initial_state == "steady", comm, PETSC_ERR_USER_INPUT, "unknown -initial_state %s (rest, steady)", ph.initial_state.c_str());
+  PetscCheck(std::isfinite(ph.steady_dt) && ph.steady_dt > 0, comm, PETSC_ERR_USER_INPUT, "-steady_dt must be positive (got %g)", (double)ph.steady_dt);
   PetscCheck(ph.time_scheme == "be" || ph.time_scheme == "bdf2", comm, PETSC_ERR_USER_INPUT, "unknown -time_scheme %s (be, bdf2)", ph.time_scheme.c_str());
   auto finitePos = [](PetscReal v) { return std::isfinite(v) && v > 0; };
   PetscCheck(finitePos(ph.dt), comm, PETSC_ERR_USER_INPUT, "-dt must be positive (got %g)", (double)ph.dt);

@@ -3,6 +3,7 @@
 // effect of the library at the fit (score test with the fitted parameters refitted), add the
 // winner if it is significant, refit jointly, repeat. Writes report.json, report.md and the
 // residual maps (residual_round<r>.h5); scripts/plot_diagnose.py draws the PNGs.
+#include "ifsi/steady_start.hpp"
 #include "ifsi/diagnose.hpp"
 
 #include "fit.hpp"
@@ -641,6 +642,7 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   std::vector<std::string> candidates;
   PetscCall(SetCandidateList(comm, &candidates));
   PetscCall(fc.Create(comm));
+  PetscCall(RefuseSteadyStart(comm, fc.ph, "diagnose"));
   PetscCall(ReadDiagnoseOptions(comm, fc.ph.E, o));
   Measurements meas;
   PetscCall(ReadMeasurements(comm, o.data, fc.disc.dim, fc.ph.T, &meas));

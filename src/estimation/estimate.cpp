@@ -1,6 +1,7 @@
 // `ifsi estimate` (include/ifsi/estimate.hpp): read the case and the data, fit in the mode asked
 // for (per_instant.cpp, window_estimate.cpp), write the results (summary.cpp) and, with
 // -error_check, the discretisation error bar (error_check.cpp).
+#include "ifsi/steady_start.hpp"
 #include "ifsi/estimate.hpp"
 
 #include "estimate_internal.hpp"
@@ -108,6 +109,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   EstimateOptions &eo = out.eo;
   PetscFunctionBeginUser;
   PetscCall(fc.Create(comm));
+  PetscCall(RefuseSteadyStart(comm, fc.ph, "estimate"));
   PetscCall(ReadEstimateOptions(comm, eo));
   const Physics  &ph   = fc.ph;
   Discretization &disc = fc.disc;

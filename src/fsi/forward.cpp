@@ -9,6 +9,7 @@
 #include "ifsi/observation.hpp"
 #include "ifsi/output.hpp"
 #include "ifsi/progress.hpp"
+#include "ifsi/steady_start.hpp"
 #include "ifsi/step_system.hpp"
 
 #include <sys/stat.h>
@@ -111,6 +112,8 @@ PetscErrorCode RunForward(MPI_Comm comm)
   }
   // the history is streamed to interface.h5.partial (renamed at the end); in memory too only when
   // synthetic data are written from it
+  if (ph.steadyStart() && !ro.restart) PetscCall(SteadyStart(fc, fs, theta)); // the state at t = 0 (a restart has it in its checkpoint)
+  const bool writeInitial = ph.steadyStart() && n0 == 0; // fields at t = 0: the steady state (from rest: zero)
   const bool keepHistory = !syn.path.empty();
   if (keepHistory) PetscCall(rec.Reserve(N));
   Progress progress(N - n0);
@@ -142,6 +145,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       if (sum >= 0) PetscCall(PetscPrintf(comm, "ifsi forward: MUMPS factorisation memory %.0f MB in all ranks (largest rank %.0f MB)\n", (double)sum, (double)mx));
       PetscCall(MakeOutputDirectory(comm, ro.dir));
       if (ro.fields) PetscCall(fw.Setup(disc, ro.dir, ph.mu));
+      if (ro.fields && writeInitial) PetscCall(fw.Write(0, 0.0, st.wLoc, st.etaLoc, st.dLoc)); // the state is still that of t^n = 0
       PetscCall(rec.StreamTo(obsPath + ".partial", attrs, n0, keepHistory));
     }
     PetscCall(st.Commit(disc, sys, ale, ph, n));

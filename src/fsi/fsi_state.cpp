@@ -174,9 +174,9 @@ PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, Ale
     PetscCall(VecAXPY(workVec_, ph.dt / b.a0, wVecLoc));
     PetscCall(VecCopy(etaLoc, etaPrevLoc));
     PetscCall(VecCopy(workVec_, etaLoc));
-  } else {
+  } else { // a1 = a0 (1 for backward Euler, Δt/steady_dt for a pseudo-time step)
     PetscCall(VecCopy(etaLoc, etaPrevLoc));
-    PetscCall(VecAXPY(etaLoc, ph.dt, wVecLoc));
+    PetscCall(VecAXPY(etaLoc, ph.dt / b.a0, wVecLoc));
   }
   PetscCall(DMLocalToGlobal(disc.dmVec, etaLoc, INSERT_VALUES, eta));
   PetscCall(VecCopy(d, dPrev));
@@ -188,10 +188,25 @@ PetscErrorCode FsiState::Commit(Discretization &disc, const StepSystem &sys, Ale
     PetscCall(VecAXPY(wm, b.a2 / ph.dt, dPrev2));
   } else {
     PetscCall(VecWAXPY(wm, -1.0, dPrev, d));
-    PetscCall(VecScale(wm, 1.0 / ph.dt));
+    PetscCall(VecScale(wm, b.a0 / ph.dt));
   }
   PetscCall(DMGlobalToLocal(disc.dmVec, d, INSERT_VALUES, dLoc));
   PetscCall(DMGlobalToLocal(disc.dmVec, wm, INSERT_VALUES, wmLoc));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode FsiState::SettleSteady()
+{
+  PetscFunctionBeginUser;
+  PetscCall(VecCopy(wLoc, wPrevLoc)); // the boundary data of t ≤ 0 are those of t = 0
+  PetscCall(VecCopy(w, wPrev));
+  PetscCall(VecCopy(eta, etaPrev));
+  PetscCall(VecCopy(etaLoc, etaPrevLoc));
+  PetscCall(VecCopy(d, dPrev));
+  PetscCall(VecCopy(d, dPrev2));
+  PetscCall(VecCopy(dLoc, dPrevLoc));
+  for (Vec v : {wm.get(), wmPrev.get(), wmLoc.get(), wmPrevLoc.get()}) PetscCall(VecZeroEntries(v));
+  if (pc) PetscCall(VecCopy(pc, pcPrev));
   PetscFunctionReturn(0);
 }
 

@@ -427,7 +427,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(MatSetOption(Mi_[i], MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
     PetscCall(VecDuplicate(r0_, ri_[i].out()));
     if (IsFlux(i)) continue; // b bᵀ on the step's geometry: Assemble
-    PetscCall(SetPiece(i, 0.0));
+    PetscCall(SetPiece(i, ph_.dt)); // the first step's constants: C_DT = Δt (a0 = 1), as MiScale assumes
     PetscCall(ComputeJacobian(Mi_[i], Support(i)));
     MatInfo a, b;
     PetscCall(MatGetInfo(M0_, MAT_GLOBAL_SUM, &a));

@@ -1,0 +1,66 @@
+#include "ifsi/steady_start.hpp"
+
+#include "ifsi/petsc_handle.hpp"
+
+#include <cmath>
+
+namespace ifsi {
+
+PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscReal> &theta)
+{
+  MPI_Comm       comm = PetscObjectComm((PetscObject)fc.disc.dm.get());
+  const Physics &ph   = fc.ph;
+  FsiState      &st   = fs.st;
+  PetscReal      rtol = 1e-8;
+  PetscInt       maxSteps = 60;
+  PetscFunctionBeginUser;
+  PetscOptionsBegin(comm, "", "Steady start", "ifsi");
+  PetscCall(PetscOptionsReal("-steady_rtol", "-initial_state steady: stop when the relative change of the step's unknowns over a pseudo-step is below this", "", rtol, &rtol, NULL));
+  PetscCall(PetscOptionsInt("-steady_max_steps", "-initial_state steady: at most this many pseudo-time steps", "", maxSteps, &maxSteps, NULL));
+  PetscOptionsEnd();
+  PetscCheck(rtol > 0 && std::isfinite(rtol), comm, PETSC_ERR_USER_INPUT, "-steady_rtol must be positive (got %g)", (double)rtol);
+  PetscCheck(maxSteps > 0, comm, PETSC_ERR_USER_INPUT, "-steady_max_steps must be positive (got %d)", (int)maxSteps);
+  PetscCall(PetscPrintf(comm, "ifsi forward: steady start at t = 0, pseudo-time steps of %g (-steady_dt), until the relative change is below %g\n", (double)ph.steady_dt, (double)rtol));
+  VecHandle wOld;
+  PetscCall(VecDuplicate(st.w, wOld.out()));
+  PetscReal change = 1;
+  PetscInt  k      = 0;
+  while (change >= rtol && k < maxSteps) {
+    ++k;
+    PetscCall(VecCopy(st.w, wOld));
+    PetscCall(st.LoadAux(fc.disc, -1)); // n < 0: the pseudo-step's coefficients (Physics::StepBdf)
+    PetscCall(fs.sys.Assemble(0.0));    // the boundary data of t = 0
+    PetscCall(fs.sys.Solve(theta, st.w));
+    PetscReal dw, wn;
+    PetscCall(VecAXPY(wOld, -1.0, st.w));
+    PetscCall(VecNorm(wOld, NORM_2, &dw));
+    PetscCall(VecNorm(st.w, NORM_2, &wn));
+    change = wn > 0 ? dw / wn : dw;
+    PetscCall(st.Commit(fc.disc, fs.sys, fs.ale, ph, -1));
+    PetscReal etaMax;
+    PetscCall(VecNorm(st.eta, NORM_INFINITY, &etaMax));
+    PetscCall(PetscPrintf(comm, "steady %3d  ksp its %d  rel. residual %.2e  rel. change %.3e  max|eta| = %.6e\n", (int)k, (int)fs.sys.lastIterations(), (double)fs.sys.lastRelResidual(), (double)change, (double)etaMax));
+    PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
+  }
+  PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: no steady state within %d pseudo-steps of %g (relative change %.2e, -steady_rtol %.1e): raise -steady_max_steps or -steady_dt", (int)maxSteps, (double)ph.steady_dt, (double)change, (double)rtol);
+  PetscCall(st.SettleSteady());
+  if (fc.disc.bcs.numRcr) {
+    std::vector<PetscReal> Q, pcn;
+    PetscCall(fs.sys.OutletFluxes(st.w, Q));
+    PetscCall(st.WindkesselPressures(pcn));
+    for (const PressureBC &pb : fc.disc.bcs.pressure)
+      if (pb.rcr >= 0)
+        PetscCall(PetscPrintf(comm, "rcr    0  t = %.8e  %s  Q = %.10e  P_c = %.10e  P = %.10e\n", 0.0, pb.name.c_str(), (double)Q[pb.rcr], (double)pcn[pb.rcr], (double)(pb.wk.Rp * Q[pb.rcr] + pcn[pb.rcr])));
+  }
+  PetscCall(PetscPrintf(comm, "ifsi forward: steady state after %d pseudo-steps\n", (int)k));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode RefuseSteadyStart(MPI_Comm comm, const Physics &ph, const char *command)
+{
+  PetscFunctionBeginUser;
+  PetscCheck(!ph.steadyStart(), comm, PETSC_ERR_SUP, "ifsi %s: -initial_state steady is for ifsi forward only (the steady state depends on the parameters and its sensitivity is not built): fit with -initial_state rest", command);
+  PetscFunctionReturn(0);
+}
+
+} // namespace ifsi

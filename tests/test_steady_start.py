@@ -1,0 +1,103 @@
+#!/usr/bin/python3
+"""-initial_state steady: the run starts from the steady state of its boundary data at t = 0.
+
+The flexible 2D pipe (pipe2d-paper.opts: Navier–Stokes, ALE, the wall with the ring term, L = 2,
+h = 0.1; μ = 1 so that Re = 10 and the flow redevelops within half a width of the inlet, where the
+wall is held by the profile's zero), a constant flow-rate inlet Q0 = 10 and an RCR outlet (R_p = 20, C = 1e-3, R_d = 200,
+P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact parts to check:
+1. the Windkessel is in equilibrium with the outflow: P_c = P_d + R_d Q_out, the outlet pressure
+   P = P_d + (R_p + R_d) Q_out, and Q_out is the imposed Q0 to round-off (the flow inlet's section
+   held in the ALE extension: with only its normal held, its nodes slide with the extension and
+   the imposed profile carried 0.26 % more, docs/theory.md §2.8);
+2. the fluid is Poiseuille flow in the channel widened by the wall's displacement η: the
+   pressure gradient along the axis (away from the ends) is 12 μ Q_out / (H + 2η)³;
+3. the wall is the static ring-term strip of tests/test_wall_static.py under the local pressure p:
+   v(y) = A cosh(k (|y| − 0.5 − hs)), A = p/(E' k sinh(k hs)), at the interface at mid-length;
+4. it is a fixed point of the time-stepping: five BDF2 steps of Δt = 1e-3 from it keep η, Q and P
+   (to the steady start's tolerance); the same five steps from rest stay far from it (the
+   Windkessel charges with R_d C = 0.2 s), so the check can fail;
+5. -restart continues the run without repeating the steady start (the checkpoint holds it);
+6. `ifsi estimate` refuses -initial_state steady with a one-line error (its sensitivity is not built).
+"""
+import re
+
+import numpy as np
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_fields, run
+
+Q0, Rp, C, Rd, Pd = 10.0, 20.0, 1e-3, 200.0, 0.0
+mu, L, H, hs, E, nu, R = 1.0, 2.0, 1.0, 0.1, 1.3e6, 0.3, 0.5
+case = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.1,
+        "-mesh_geo_set", f"L={L}", "-mu", mu, "-time_scheme", "bdf2", "-dt", 1e-3, "-T", 5e-3,
+        "-bc_list", "inlet,outlet,wall_ends", "-bc_inlet_type", "flow", "-bc_inlet_flow_value", Q0, "-bc_inlet_value", "",
+        "-bc_outlet_type", "rcr", "-bc_outlet_rcr_Rp", Rp, "-bc_outlet_rcr_C", C, "-bc_outlet_rcr_Rd", Rd, "-bc_outlet_rcr_Pd", Pd,
+        "-bc_outlet_backflow", "velocity", "-bc_wall_ends_type", "clamped", "-bc_wall_ends_components", 0,
+        "-ale_bc_inlet_components", "0,1", "-allow_unused_options"]
+RCR = re.compile(r"^rcr +(\d+) +t = (\S+) +outlet +Q = (\S+) +P_c = (\S+) +P = (\S+)", re.M)
+ETA = re.compile(r"^step +\d+ .*max\|eta\| = (\S+)", re.M)
+
+
+def forward(extra, out=None):
+    out = out or outdir("steady-start")
+    _, so, _ = run(case + ["-output_dir", out, *extra], ranks=2)
+    rcr = np.array([[float(x) for x in m] for m in RCR.findall(so)])  # step, t, Q, P_c, P
+    return out, so, rcr, np.array([float(x) for x in ETA.findall(so)])
+
+
+out, so, rcr, eta = forward(["-initial_state", "steady"])
+k = int(re.search(r"steady state after (\d+) pseudo-steps", so).group(1))
+print(f"steady state after {k} pseudo-steps")
+s0 = rcr[rcr[:, 0] == 0][0]
+P_exact = Pd + (Rp + Rd) * Q0
+eQ, ePc, eP = abs(s0[2] - Q0) / Q0, abs(s0[3] - (Pd + Rd * s0[2])) / (Rd * s0[2]), abs(s0[4] - (Pd + (Rp + Rd) * s0[2])) / s0[4]
+print(f"1. t = 0: Q_out = {s0[2]:.10g} (Q0 {Q0}: error {eQ:.1e}), P_c = {s0[3]:.10g} "
+      f"(P_d + R_d Q_out: error {ePc:.1e}), P = {s0[4]:.10g} (P_d + (R_p + R_d) Q_out: error {eP:.1e})")
+check(ePc < 1e-6 and eP < 1e-6, "1. the Windkessel is in equilibrium with the outflow at t = 0")
+check(eQ < 1e-9, "1. the outflow is the imposed inflow")
+
+f0 = read_fields(f"{out}/fields.h5", step=0)
+X, p, U = f0["X"], f0["pressure_scalar"], f0["wall_displacement_vector"]
+sigma = np.abs(np.abs(X[:, 1]) - H / 2) < 1e-9
+mid = sigma & (np.abs(X[:, 0] - L / 2) < 1e-9)
+eta_mid = np.mean(np.abs(U[mid, 1]))
+# the pressure gradient along the axis away from the ends (the outlet's traction condition bends the
+# last cells' profile), against Poiseuille's in the channel widened by the wall
+axis = (np.abs(X[:, 1]) < 1e-9) & (X[:, 0] > 0.2 * L - 1e-9) & (X[:, 0] < 0.8 * L + 1e-9)
+slope = -np.polyfit(X[axis, 0], p[axis], 1)[0]
+slope_exact = 12 * mu * s0[2] / (H + 2 * eta_mid) ** 3
+e_slope = abs(slope - slope_exact) / slope_exact
+print(f"2. pressure gradient along the axis {slope:.6g}, Poiseuille in the channel widened by 2 eta = {2 * eta_mid:.3e}: {slope_exact:.6g} "
+      f"(rigid {12 * mu * Q0 / H**3:.6g}): error {e_slope:.1e}")
+check(e_slope < 2e-2, "2. the fluid is Poiseuille flow in the channel widened by the wall")
+
+Ep = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+kk = np.sqrt(E / ((1 - nu**2) * R**2) / Ep)
+p_mid = np.mean(p[mid])
+v_exact = p_mid / (Ep * kk * np.sinh(kk * hs)) * np.cosh(kk * hs)
+e_v = abs(eta_mid - v_exact) / v_exact
+print(f"3. interface displacement at mid-length {eta_mid:.6e}, static ring-term strip under p = {p_mid:.6g}: {v_exact:.6e} (error {e_v:.1e})")
+check(e_v < 2e-3, "3. the wall in static equilibrium with the fluid's pressure")
+
+drift_eta = np.max(np.abs(eta - eta[0])) / eta[0]
+steps = rcr[rcr[:, 0] > 0]
+drift_P = np.max(np.abs(steps[:, 4] - s0[4])) / s0[4]
+drift_Q = np.max(np.abs(steps[:, 2] - s0[2])) / s0[2]
+_, _, rcr_rest, eta_rest = forward([])
+off_rest = abs(eta_rest[-1] - eta[-1]) / eta[-1]
+print(f"4. 5 BDF2 steps from the steady state: max|eta| drift {drift_eta:.1e}, P drift {drift_P:.1e}, Q drift {drift_Q:.1e}; "
+      f"from rest: max|eta| = {eta_rest[-1]:.4e} at step 5 ({off_rest:.0%} off the steady {eta[-1]:.4e}), P = {rcr_rest[-1, 4]:.6g}")
+check(drift_eta < 1e-6 and drift_P < 1e-6 and drift_Q < 1e-8, "4. the steady state is a fixed point of the time-stepping")
+check(off_rest > 0.1, "4. ... and the run from rest is not (the check can fail)")
+
+d = outdir("steady-restart")
+_, so1, r1, _ = forward(["-initial_state", "steady", "-max_steps", 2], out=d)
+_, so2, r2, _ = forward(["-initial_state", "steady", "-restart"], out=d)
+both = np.vstack([r1[r1[:, 0] > 0], r2])
+diff = np.max(np.abs(both[:, 2:] - steps[:, 2:]) / np.abs(steps[:, 2:])) if both.shape == steps.shape else np.inf
+print(f"5. restart: {len(r1) - 1} + {len(r2)} steps, the second without a steady start: {'steady state after' not in so2}; max relative difference {diff:.1e}")
+check("steady state after" not in so2 and diff < 1e-10, "5. -restart goes on from the checkpoint without a second steady start")
+
+rc, so, se = run(case + ["-initial_state", "steady", "-data", f"{out}/interface.h5", "-output_dir", outdir("steady-estimate")], ranks=2, check=False, command="estimate")
+msg = [l for l in se.splitlines() if "initial_state" in l]
+print(f"6. estimate -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")
+check(rc != 0 and len(msg) >= 1, "6. estimate refuses -initial_state steady with a one-line error")
+finish()
