@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Convergence history of E_k at the first measurement instant (paper Fig. 5.1), one panel per
+"""Convergence history of E_k at the first measurement instant (paper Fig. 5.1; E on a log axis), one panel per
 estimate.json (e.g. runs from different initial guesses E0).
 
     scripts/plot_convergence.py RUN1/estimate.json [RUN2/estimate.json ...] [--E-true 1.3e6] -o fig.png
@@ -32,6 +32,7 @@ for f in a.files:
 fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 3.4), squeeze=False)
 for ax, (E0, h) in zip(axes[0], runs):
     ax.plot(range(len(h)), h, "o-", ms=4)
+    ax.set_yscale("log")  # a jump to E_max or a slow start shows on a log axis, not on a linear one
     if a.E_true:
         ax.axhline(a.E_true, color="gray", lw=1, ls="--", label="$E_{data}$")
         ax.legend(frameon=False)
