@@ -47,6 +47,8 @@ cases = [
     ("bad expression", ["-bc_inlet_value", "2e4*(t<=0.005"], "invalid expression"),
     ("unknown option", ["-rho_fluid", 1.0], "unknown or unused option(s): -rho_fluid"),
     ("unknown time scheme", ["-time_scheme", "bdf3"], "unknown -time_scheme bdf3 (be, bdf2)"),
+    ("unknown initial state", ["-initial_state", "steady_state"], "unknown -initial_state steady_state (rest, steady)"),
+    ("steady start that does not converge", ["-initial_state", "steady", "-steady_max_steps", 1], "-initial_state steady: no steady state within 1 pseudo-steps"),
     ("geometry monitor under BDF2", ["-time_scheme", "bdf2", "-monitor_geometry"], "-monitor_geometry checks the backward-Euler identity"),
     ("unknown effect", ["-effects", "plaque"], "unknown effect 'plaque' in -effects"),
     ("effect without its value", ["-effects", "wall_viscosity"], "give its value with -wall_viscosity"),
