@@ -19,6 +19,7 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 5. -restart continues the run without repeating the steady start (the checkpoint holds it);
 6. `ifsi estimate` refuses -initial_state steady with a one-line error (its sensitivity is not built).
 """
+import os
 import re
 
 import numpy as np
@@ -26,12 +27,17 @@ from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_fields, ru
 
 Q0, Rp, C, Rd, Pd = 10.0, 20.0, 1e-3, 200.0, 0.0
 mu, L, H, hs, E, nu, R = 1.0, 2.0, 1.0, 0.1, 1.3e6, 0.3, 0.5
-case = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.1,
+# pipe2d-paper.opts without its pressure inlet's lines, so that no option goes unused (the run is
+# checked for unused options: a restart, which skips the steady start, must still use its options)
+opts = os.path.join(outdir("steady-opts"), "case.opts")
+with open(f"{OPTIONS}/pipe2d-paper.opts") as src, open(opts, "w") as dst:
+    dst.writelines(l for l in src if not l.startswith(("-bc_inlet_value", "-bc_inlet_backflow", "-bc_inlet_type")))
+case = ["-options_file", opts, "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.1,
         "-mesh_geo_set", f"L={L}", "-mu", mu, "-time_scheme", "bdf2", "-dt", 1e-3, "-T", 5e-3,
-        "-bc_list", "inlet,outlet,wall_ends", "-bc_inlet_type", "flow", "-bc_inlet_flow_value", Q0, "-bc_inlet_value", "",
+        "-bc_list", "inlet,outlet,wall_ends", "-bc_inlet_type", "flow", "-bc_inlet_flow_value", Q0,
         "-bc_outlet_type", "rcr", "-bc_outlet_rcr_Rp", Rp, "-bc_outlet_rcr_C", C, "-bc_outlet_rcr_Rd", Rd, "-bc_outlet_rcr_Pd", Pd,
         "-bc_outlet_backflow", "velocity", "-bc_wall_ends_type", "clamped", "-bc_wall_ends_components", 0,
-        "-ale_bc_inlet_components", "0,1", "-allow_unused_options"]
+        "-ale_bc_inlet_components", "0,1"]
 RCR = re.compile(r"^rcr +(\d+) +t = (\S+) +outlet +Q = (\S+) +P_c = (\S+) +P = (\S+)", re.M)
 ETA = re.compile(r"^step +\d+ .*max\|eta\| = (\S+)", re.M)
 
@@ -89,8 +95,10 @@ check(drift_eta < 1e-6 and drift_P < 1e-6 and drift_Q < 1e-8, "4. the steady sta
 check(off_rest > 0.1, "4. ... and the run from rest is not (the check can fail)")
 
 d = outdir("steady-restart")
-_, so1, r1, _ = forward(["-initial_state", "steady", "-max_steps", 2], out=d)
-_, so2, r2, _ = forward(["-initial_state", "steady", "-restart"], out=d)
+# the start's own options given both times, as an options file would: the restart skips the start
+# but must not refuse its options as unused
+_, so1, r1, _ = forward(["-initial_state", "steady", "-steady_rtol", 1e-8, "-steady_max_steps", 60, "-max_steps", 2], out=d)
+_, so2, r2, _ = forward(["-initial_state", "steady", "-steady_rtol", 1e-8, "-steady_max_steps", 60, "-restart"], out=d)
 both = np.vstack([r1[r1[:, 0] > 0], r2])
 diff = np.max(np.abs(both[:, 2:] - steps[:, 2:]) / np.abs(steps[:, 2:])) if both.shape == steps.shape else np.inf
 print(f"5. restart: {len(r1) - 1} + {len(r2)} steps, the second without a steady start: {'steady state after' not in so2}; max relative difference {diff:.1e}")

@@ -37,6 +37,8 @@ struct Physics {
   // -steady_dt before the first step (src/fsi/steady_start.cpp; docs/theory.md §2.10)
   std::string initial_state = "rest";
   PetscReal   steady_dt     = 1.0;
+  PetscReal   steady_rtol   = 1e-8; // stop when the relative change over a pseudo-step is below this
+  PetscInt    steady_max_steps = 60;
   bool steadyStart() const { return initial_state == "steady"; }
   // BDF coefficients of step n (t^n → t^{n+1}), a0 y^{n+1} − a1 y^n + a2 y^{n−1} ≈ Δt ẏ^{n+1}:
   // (1, 1, 0) backward Euler, (3/2, 2, 1/2) BDF2 (docs/theory.md §2, §5). Under bdf2 the first

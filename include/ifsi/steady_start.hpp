@@ -18,7 +18,7 @@
 namespace ifsi {
 
 // Pseudo-time steps until the relative change of the step's unknowns is below -steady_rtol
-// (default 1e-8; at most -steady_max_steps, default 60, else a one-line error), progress printed
+// (Physics::steady_rtol; at most -steady_max_steps, else a one-line error), progress printed
 // per pseudo-step; the state fs.st is left at the steady state with its histories settled.
 PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscReal> &theta);
 

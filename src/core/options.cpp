@@ -45,10 +45,14 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
     PetscCall(PetscOptionsString("-initial_state", "rest (everything zero for t <= 0, the paper's) or steady (the steady state of the boundary data at t = 0: fluid, Windkessels and wall in equilibrium)", "", init, init, sizeof(init), NULL));
     ph.initial_state = init;
     PetscCall(PetscOptionsReal("-steady_dt", "-initial_state steady: length of its pseudo-time steps", "", ph.steady_dt, &ph.steady_dt, NULL));
+    PetscCall(PetscOptionsReal("-steady_rtol", "-initial_state steady: stop when the relative change of the step's unknowns over a pseudo-step is below this", "", ph.steady_rtol, &ph.steady_rtol, NULL));
+    PetscCall(PetscOptionsInt("-steady_max_steps", "-initial_state steady: at most this many pseudo-time steps", "", ph.steady_max_steps, &ph.steady_max_steps, NULL));
   }
   PetscOptionsEnd();
   PetscCheck(ph.initial_state == "rest" || ph.initial_state == "steady", comm, PETSC_ERR_USER_INPUT, "unknown -initial_state %s (rest, steady)", ph.initial_state.c_str());
   PetscCheck(std::isfinite(ph.steady_dt) && ph.steady_dt > 0, comm, PETSC_ERR_USER_INPUT, "-steady_dt must be positive (got %g)", (double)ph.steady_dt);
+  PetscCheck(std::isfinite(ph.steady_rtol) && ph.steady_rtol > 0, comm, PETSC_ERR_USER_INPUT, "-steady_rtol must be positive (got %g)", (double)ph.steady_rtol);
+  PetscCheck(ph.steady_max_steps > 0, comm, PETSC_ERR_USER_INPUT, "-steady_max_steps must be positive (got %d)", (int)ph.steady_max_steps);
   PetscCheck(ph.time_scheme == "be" || ph.time_scheme == "bdf2", comm, PETSC_ERR_USER_INPUT, "unknown -time_scheme %s (be, bdf2)", ph.time_scheme.c_str());
   auto finitePos = [](PetscReal v) { return std::isfinite(v) && v > 0; };
   PetscCheck(finitePos(ph.dt), comm, PETSC_ERR_USER_INPUT, "-dt must be positive (got %g)", (double)ph.dt);

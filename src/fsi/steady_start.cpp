@@ -11,15 +11,9 @@ PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscR
   MPI_Comm       comm = PetscObjectComm((PetscObject)fc.disc.dm.get());
   const Physics &ph   = fc.ph;
   FsiState      &st   = fs.st;
-  PetscReal      rtol = 1e-8;
-  PetscInt       maxSteps = 60;
+  const PetscReal rtol = ph.steady_rtol; // options read with the physics (ReadPhysics), so a restart, which skips the start, uses them too
+  const PetscInt  maxSteps = ph.steady_max_steps;
   PetscFunctionBeginUser;
-  PetscOptionsBegin(comm, "", "Steady start", "ifsi");
-  PetscCall(PetscOptionsReal("-steady_rtol", "-initial_state steady: stop when the relative change of the step's unknowns over a pseudo-step is below this", "", rtol, &rtol, NULL));
-  PetscCall(PetscOptionsInt("-steady_max_steps", "-initial_state steady: at most this many pseudo-time steps", "", maxSteps, &maxSteps, NULL));
-  PetscOptionsEnd();
-  PetscCheck(rtol > 0 && std::isfinite(rtol), comm, PETSC_ERR_USER_INPUT, "-steady_rtol must be positive (got %g)", (double)rtol);
-  PetscCheck(maxSteps > 0, comm, PETSC_ERR_USER_INPUT, "-steady_max_steps must be positive (got %d)", (int)maxSteps);
   PetscCall(PetscPrintf(comm, "ifsi forward: steady start at t = 0, pseudo-time steps of %g (-steady_dt), until the relative change is below %g\n", (double)ph.steady_dt, (double)rtol));
   VecHandle wOld;
   PetscCall(VecDuplicate(st.w, wOld.out()));
