@@ -61,6 +61,10 @@ private:
   VecHandle        workVec_, workFsi_; // LoadAux's combinations (vector DM, FSI DM, local)
 };
 
+// One `rcr` line per Windkessel outlet (flux Q, P_c and the outlet pressure P = R_p Q + P_c) of the
+// state after `step` at time t; nothing without Windkessel outlets
+PetscErrorCode PrintWindkessels(MPI_Comm comm, const Discretization &disc, const StepSystem &sys, const FsiState &st, PetscInt step, PetscReal t);
+
 // What every command builds from the case options: the mesh and its discretisation ...
 struct FsiCase {
   MeshOptions    mo;

@@ -3,7 +3,6 @@
 // effect of the library at the fit (score test with the fitted parameters refitted), add the
 // winner if it is significant, refit jointly, repeat. Writes report.json, report.md and the
 // residual maps (residual_round<r>.h5); scripts/plot_diagnose.py draws the PNGs.
-#include "ifsi/steady_start.hpp"
 #include "ifsi/diagnose.hpp"
 
 #include "fit.hpp"
@@ -11,6 +10,7 @@
 #include "report.hpp"
 
 #include "ifsi/observation.hpp"
+#include "ifsi/steady_start.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -1,7 +1,6 @@
 // `ifsi estimate` (include/ifsi/estimate.hpp): read the case and the data, fit in the mode asked
 // for (per_instant.cpp, window_estimate.cpp), write the results (summary.cpp) and, with
 // -error_check, the discretisation error bar (error_check.cpp).
-#include "ifsi/steady_start.hpp"
 #include "ifsi/estimate.hpp"
 
 #include "estimate_internal.hpp"
@@ -10,6 +9,7 @@
 #include "ifsi/measurement.hpp"
 #include "ifsi/observation.hpp"
 #include "ifsi/parameterization.hpp"
+#include "ifsi/steady_start.hpp"
 
 #include <unistd.h>
 

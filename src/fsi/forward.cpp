@@ -110,10 +110,10 @@ PetscErrorCode RunForward(MPI_Comm comm)
     if (!syn.path.empty()) PetscCall(rec.Restore(obsPath + ".partial.ckpt", n0 * ph.dt)); // synthetic data need the whole history in memory
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
-  // the history is streamed to interface.h5.partial (renamed at the end); in memory too only when
-  // synthetic data are written from it
   if (ph.steadyStart() && !ro.restart) PetscCall(SteadyStart(fc, fs, theta)); // the state at t = 0 (a restart has it in its checkpoint)
   const bool writeInitial = ph.steadyStart() && n0 == 0; // fields at t = 0: the steady state (from rest: zero)
+  // the history is streamed to interface.h5.partial (renamed at the end); in memory too only when
+  // synthetic data are written from it
   const bool keepHistory = !syn.path.empty();
   if (keepHistory) PetscCall(rec.Reserve(N));
   Progress progress(N - n0);
@@ -150,14 +150,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
     }
     PetscCall(st.Commit(disc, sys, ale, ph, n));
     PetscCall(rec.Record(tNext, st.etaLoc));
-    if (disc.bcs.numRcr) { // the Windkessel outlets: flux, P_c and the outlet pressure P = R_p Q + P_c
-      std::vector<PetscReal> Q, pcn;
-      PetscCall(sys.OutletFluxes(st.w, Q));
-      PetscCall(st.WindkesselPressures(pcn));
-      for (const PressureBC &pb : disc.bcs.pressure)
-        if (pb.rcr >= 0)
-          PetscCall(PetscPrintf(comm, "rcr %4d  t = %.8e  %s  Q = %.10e  P_c = %.10e  P = %.10e\n", (int)(n + 1), (double)tNext, pb.name.c_str(), (double)Q[pb.rcr], (double)pcn[pb.rcr], (double)(pb.wk.Rp * Q[pb.rcr] + pcn[pb.rcr])));
-    }
+    PetscCall(PrintWindkessels(comm, disc, sys, st, n + 1, tNext));
     if (monitorGeo) {
       GeometryReport g;
       PetscCall(geo.Evaluate(st.dPrev, st.d, st.wLoc, ph.dt, &g));

@@ -210,6 +210,19 @@ PetscErrorCode FsiState::SettleSteady()
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode PrintWindkessels(MPI_Comm comm, const Discretization &disc, const StepSystem &sys, const FsiState &st, PetscInt step, PetscReal t)
+{
+  PetscFunctionBeginUser;
+  if (!disc.bcs.numRcr) PetscFunctionReturn(0);
+  std::vector<PetscReal> Q, pcn;
+  PetscCall(sys.OutletFluxes(st.w, Q));
+  PetscCall(st.WindkesselPressures(pcn));
+  for (const PressureBC &pb : disc.bcs.pressure)
+    if (pb.rcr >= 0)
+      PetscCall(PetscPrintf(comm, "rcr %4d  t = %.8e  %s  Q = %.10e  P_c = %.10e  P = %.10e\n", (int)step, (double)t, pb.name.c_str(), (double)Q[pb.rcr], (double)pcn[pb.rcr], (double)(pb.wk.Rp * Q[pb.rcr] + pcn[pb.rcr])));
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode FsiState::CopyFrom(const FsiState &o)
 {
   PetscFunctionBeginUser;

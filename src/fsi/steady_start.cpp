@@ -38,14 +38,7 @@ PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscR
   }
   PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: no steady state within %d pseudo-steps of %g (relative change %.2e, -steady_rtol %.1e): raise -steady_max_steps or -steady_dt", (int)maxSteps, (double)ph.steady_dt, (double)change, (double)rtol);
   PetscCall(st.SettleSteady());
-  if (fc.disc.bcs.numRcr) {
-    std::vector<PetscReal> Q, pcn;
-    PetscCall(fs.sys.OutletFluxes(st.w, Q));
-    PetscCall(st.WindkesselPressures(pcn));
-    for (const PressureBC &pb : fc.disc.bcs.pressure)
-      if (pb.rcr >= 0)
-        PetscCall(PetscPrintf(comm, "rcr    0  t = %.8e  %s  Q = %.10e  P_c = %.10e  P = %.10e\n", 0.0, pb.name.c_str(), (double)Q[pb.rcr], (double)pcn[pb.rcr], (double)(pb.wk.Rp * Q[pb.rcr] + pcn[pb.rcr])));
-  }
+  PetscCall(PrintWindkessels(comm, fc.disc, fs.sys, st, 0, 0.0));
   PetscCall(PetscPrintf(comm, "ifsi forward: steady state after %d pseudo-steps\n", (int)k));
   PetscFunctionReturn(0);
 }
