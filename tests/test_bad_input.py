@@ -94,6 +94,8 @@ for name, (soup, msg) in faults.items():
     check(p.returncode == 2 and len(lines) == 1 and lines[0].startswith("mesh-vessel: error:") and msg in lines[0], f"mesh-vessel {name}: " + (lines[0] if lines else f"rc={p.returncode}"))
 p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/mesh-vessel", "/nonexistent/lumen.stl", "-o", good_msh], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 check(p.returncode == 2 and "no such file" in p.stderr, "mesh-vessel: a missing surface file: " + p.stderr.strip())
+p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/mesh-vessel", os.path.join(surf, "two.stl"), "-o", good_msh, "--h-radius", "-0.4"], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+check(p.returncode == 2 and "--h-radius must be >= 0" in p.stderr and len(p.stderr.strip().splitlines()) == 1, "mesh-vessel: a negative --h-radius: " + p.stderr.strip())
 with open(good_msh) as f:
     check(f.read() == "an earlier mesh\n", "mesh-vessel: an earlier mesh of the same name is untouched by the refused surfaces")
 cases.append(("lumen surface with a non-planar end", ["-mesh", os.path.join(surf, "nonplanar.stl"), "-mesh_vessel_names", "inlet,outlet"], "cannot mesh the surface"))

@@ -156,6 +156,48 @@ gc = groups_of(out_cap) if p.returncode == 0 else {}
 check(p.returncode == 0 and abs(gc["interface"][1] / g["interface"][1] - 1) < 1e-3 and abs(gc["inlet"][1] / g["inlet"][1] - 1) < 1e-3,
       "a capped (closed) ASCII STL gives the same interface and inlet: its flat caps removed")
 
+# radius-based sizing (--h-radius F: size min(h, F R)): a tube tapering from R = 0.3 to 0.15,
+# whose interface edges at --h 0.15 are uniform without it and follow F R(x) with it (gmsh's
+# edges come out a constant ~0.9 of the asked size: the ratio's spread along x is the check)
+def iface_edge_lengths(msh):
+    import gmsh
+    gmsh.initialize(["t", "-nopopup"], readConfigFiles=False)
+    gmsh.option.setNumber("General.Terminal", 0)
+    try:
+        gmsh.open(msh)
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        idx = np.zeros(int(tags.max()) + 1, np.int64)
+        idx[tags] = np.arange(len(tags))
+        xyz = xyz.reshape(-1, 3)
+        tri = []
+        for dim, tag in gmsh.model.getPhysicalGroups():
+            if gmsh.model.getPhysicalName(dim, tag) == "interface":
+                for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
+                    for t, c in zip(*gmsh.model.mesh.getElements(dim, ent)[::2]):
+                        tri.append(idx[np.asarray(c, np.int64)].reshape(-1, 3))
+    finally:
+        gmsh.finalize()
+    tri = np.vstack(tri)
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    return 0.5 * (xyz[e[:, 0], 0] + xyz[e[:, 1], 0]), np.linalg.norm(xyz[e[:, 0]] - xyz[e[:, 1]], axis=1)
+
+
+stl_taper = os.path.join(work, "taper.stl")
+vs.write_stl(stl_taper, vs.tube(0.3, 3.0, 64, 30, radius=lambda x: 0.3 - 0.05 * x))
+ratios = {}
+for F in (0, 0.4):
+    m_t = os.path.join(work, f"taper_{F}.msh")
+    p = mesh_vessel([stl_taper, "-o", m_t, "--h", 0.15, "--h-radius", F])
+    if p.returncode != 0:
+        ratios[F] = np.array([np.nan])
+        continue
+    xm, le = iface_edge_lengths(m_t)
+    ratios[F] = np.array([np.median(le[(xm > a) & (xm < a + 0.5)]) / (0.4 * (0.3 - 0.05 * (a + 0.25))) for a in np.arange(0, 3, 0.5)])
+spread = {F: r.max() / r.min() for F, r in ratios.items()}
+check(spread[0.4] < 1.15 and spread[0] > 1.5,
+      f"--h-radius 0.4 on a taper R 0.3 -> 0.15: interface edges / (0.4 R) {np.round(ratios[0.4], 3).tolist()} (spread {spread[0.4]:.3f}; "
+      f"without it {np.round(ratios[0], 3).tolist()}, spread {spread[0]:.3f})")
+
 # forward: the surface-made mesh (boundary layer) and the structured tube3d.geo (one or two P2
 # elements across the radius, no layer) against the converged axisymmetric model of the same
 # tube (h = 0.02; at 0.01 it moves by 0.1 %): the wall's largest displacement after 2 steps of the
