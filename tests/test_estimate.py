@@ -5,6 +5,7 @@
 - consistency ("inverse crime"): noise-free data made on the inversion's own mesh give E to
   better than 0.01 % at every instant from E0 = 1e4 and 1e7;
 - the same two under -time_scheme bdf2 (Taylor at an instant between steps);
+- points just off the wall (in the lumen) are observed at their nearest point of Σ;
 - bad bounds and bad measurement files give one clear error line and a non-zero exit."""
 import json
 import shutil
@@ -41,6 +42,25 @@ for E0 in (1e4, 1e7):
     its = [i["iterations"] for i in s["instants"]]
     print(f"E0 = {E0:g}: max rel. error {max(errs):.2e} over {len(errs)} instants, iterations {its}")
     check(len(errs) == 10 and max(errs) < 1e-4, f"E0 = {E0:g}: E recovered to better than 0.01% at every instant")
+    E_consistency = [i["E"] for i in s["instants"]]
+
+# points off the wall by a little (image points scatter about Σ; a coarser Σ's chords pass inside
+# a finer one's vertices): every point moved 0.01 into the lumen (a tenth of a facet) is observed
+# at its nearest point of Σ, which on the pipe's flat walls is where it was: the same estimate
+inside = f"{data_dir}/inside.h5"
+shutil.copy(data, inside)
+with h5py.File(inside, "r+") as f:
+    p = f["points"][...]
+    p[:, 1] -= 0.01 * np.sign(p[:, 1])
+    f["points"][...] = p
+out = outdir("est")
+_, so, _ = estimate(["-data", inside, "-E0", 1e7, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out])
+with open(f"{out}/estimate.json") as f:
+    E_inside = [i["E"] for i in json.load(f)["instants"]]
+moved = [l for l in so.splitlines() if "observed at its nearest point of the interface" in l]
+diff = max(abs(a / b - 1) for a, b in zip(E_inside, E_consistency)) if len(E_inside) == len(E_consistency) else float("nan")
+check(len(moved) == 1 and f"{len(p)} of {len(p)} observation points lie off the wall" in moved[0] and diff < 1e-9,
+      f"points 0.01 inside the lumen are observed on Σ: {moved[0].split(': ', 2)[-1] if moved else 'no message'}; E per instant as from the points on Σ to {diff:.1e}")
 
 # BDF2 (-time_scheme bdf2): the adjoint gradient with the BDF factor alpha dt/a0 and the
 # displacement history, at an instant off the step grid (dt = 4e-4: t = 1 ms is step 3, alpha =

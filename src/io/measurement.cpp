@@ -1,5 +1,7 @@
 #include "ifsi/measurement.hpp"
 
+#include "ifsi/mesh.hpp"
+
 #include <hdf5.h>
 #include <petscsf.h>
 
@@ -8,6 +10,54 @@
 namespace ifsi {
 
 namespace {
+
+PetscReal Distance(const PetscReal *a, const PetscReal *b, PetscInt dim)
+{
+  PetscReal s = 0;
+  for (PetscInt d = 0; d < dim; ++d) s += (a[d] - b[d]) * (a[d] - b[d]);
+  return std::sqrt(s);
+}
+
+// the closest point y to p of the segment (nv = 2) or triangle (nv = 3) V (Ericson, Real-Time
+// Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face)
+void ClosestPointOnSimplex(const double *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y)
+{
+  auto dot = [&](const PetscReal *u, const PetscReal *v) {
+    PetscReal s = 0;
+    for (PetscInt d = 0; d < dim; ++d) s += u[d] * v[d];
+    return s;
+  };
+  PetscReal ab[3], ac[3], ap[3];
+  for (PetscInt d = 0; d < dim; ++d) ab[d] = V[1][d] - V[0][d], ap[d] = p[d] - V[0][d];
+  auto set = [&](PetscReal u, PetscReal v) { // y = a + u ab + v ac
+    for (PetscInt d = 0; d < dim; ++d) y[d] = V[0][d] + u * ab[d] + v * (nv == 3 ? ac[d] : 0);
+  };
+  if (nv == 2) {
+    const PetscReal L = dot(ab, ab);
+    set(L > 0 ? PetscMin(1.0, PetscMax(0.0, dot(ap, ab) / L)) : 0, 0);
+    return;
+  }
+  for (PetscInt d = 0; d < dim; ++d) ac[d] = V[2][d] - V[0][d];
+  const PetscReal d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return set(0, 0);
+  PetscReal bp[3], cp[3];
+  for (PetscInt d = 0; d < dim; ++d) bp[d] = p[d] - V[1][d], cp[d] = p[d] - V[2][d];
+  const PetscReal d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return set(1, 0);
+  const PetscReal vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return set(d1 / (d1 - d3), 0);
+  const PetscReal d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return set(0, 1);
+  const PetscReal vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return set(0, d2 / (d2 - d6));
+  const PetscReal va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const PetscReal w = (d4 - d3) / ((d4 - d3) + (d5 - d6)); // on BC: a + (1 − w) ab + w ac
+    return set(1 - w, w);
+  }
+  const PetscReal den = 1 / (va + vb + vc);
+  set(vb * den, vc * den);
+}
 
 // read a float64 dataset of the expected rank on rank 0; returns 0 ok, 1 missing, 2 wrong rank
 int ReadDataset(hid_t f, const char *name, int rank, std::vector<hsize_t> &dims, std::vector<double> &data)
@@ -184,9 +234,6 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
       }
     }
   }
-  for (PetscInt i = 0; i < np; ++i)
-    PetscCheck(owner[i] != PETSC_MPI_INT_MAX, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) lies outside the mesh", m.path.c_str(), (int)i, m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "");
-
   // B_w: P2 basis of the velocity at the point, wall dofs only
   PetscInt nLoc;
   {
@@ -208,15 +255,15 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
   PetscCall(PetscFEGetDimension(fe, &Nb));
   const PetscScalar *wm;
   PetscCall(VecGetArrayRead(disc.wallMaskLoc, &wm));
-  int offWall = -1;
-  for (PetscInt i = 0; i < np; ++i) {
-    if (owner[i] != rank) continue;
-    const PetscInt cell = cellOf[i];
-    PetscReal      ref[3];
-    PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, &m.points[i * dim], ref));
+  // the basis at x in the cell: the fraction of its weight on wall dofs (1: the point moves with
+  // the wall), and with insert its wall entries into row block i of B_w
+  auto basisAt = [&](PetscInt i, PetscInt cell, const PetscReal *x, bool insert, PetscReal *wallFraction) -> PetscErrorCode {
+    PetscReal       ref[3];
     PetscTabulation T;
+    PetscInt       *idx = NULL, nidx, offsets[3];
+    PetscFunctionBeginUser;
+    PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, x, ref));
     PetscCall(PetscFECreateTabulation(fe, 1, 1, ref, 0, &T));
-    PetscInt *idx = NULL, nidx, offsets[3];
     PetscCall(DMPlexGetClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
     // wall flag per closure dof of field 0, in closure order
     std::vector<char> wallDof;
@@ -241,20 +288,111 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
         if (!wallDof[b]) continue;
         onWall += PetscAbsReal(v);
         const PetscInt col = idx[offsets[0] + b];
-        if (col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
+        if (!insert || col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
         PetscCall(MatSetValue(Bw_, row, col, v, ADD_VALUES));
       }
     }
-    if (onWall < (1 - 1e-6) * total && offWall < 0) offWall = (int)i;
+    *wallFraction = total > 0 ? onWall / total : 0;
     PetscCall(DMPlexRestoreClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
     PetscCall(PetscTabulationDestroy(&T));
+    PetscFunctionReturn(0);
+  };
+  // A point in the lumen or just outside the mesh (a segmented or image point scatters about Σ;
+  // a chord of a coarser Σ passes inside a finer one's vertex) is observed at its nearest point
+  // of Σ, if that is within -obs_projection_tol times the nearest interface facet's size (0: refuse
+  // it, as before); farther, it is refused with its distance (wrong units or registration).
+  PetscReal tol = 0.5;
+  PetscCall(PetscOptionsGetReal(NULL, NULL, "-obs_projection_tol", &tol, NULL));
+  PetscCheck(tol >= 0 && std::isfinite(tol), comm, PETSC_ERR_USER_INPUT, "-obs_projection_tol must be >= 0 (a fraction of the interface facet size; 0: refuse points off the wall), got %g", (double)tol);
+  std::vector<PetscReal> x(m.points.begin(), m.points.end()); // where each point is observed
+  std::vector<int>       off(np, 0), offAll(np);
+  for (PetscInt i = 0; i < np; ++i) {
+    PetscReal frac = 0;
+    if (owner[i] == rank) PetscCall(basisAt(i, cellOf[i], &x[i * dim], false, &frac));
+    off[i] = owner[i] == PETSC_MPI_INT_MAX || (owner[i] == rank && frac < 1 - 1e-6);
+  }
+  PetscCallMPI(MPIU_Allreduce(off.data(), offAll.data(), (PetscMPIInt)np, MPI_INT, MPI_MAX, comm));
+  std::vector<PetscInt> offPts;
+  for (PetscInt i = 0; i < np; ++i)
+    if (offAll[i]) offPts.push_back(i);
+  if (!offPts.empty()) {
+    // the nearest point on this rank's Σ facets (closest point of a segment or triangle)
+    const size_t           K = offPts.size();
+    std::vector<PetscReal> bestD(K, PETSC_MAX_REAL), bestX(K * dim), bestSize(K, 0);
+    std::vector<PetscInt>  bestCell(K, -1);
+    DM                 cdm;
+    PetscSection       csec;
+    Vec                coords;
+    const PetscScalar *xc;
+    PetscInt           vStart, vEnd;
+    PetscCall(DMGetCoordinateDM(dm, &cdm));
+    PetscCall(DMGetLocalSection(cdm, &csec));
+    PetscCall(DMGetCoordinatesLocal(dm, &coords));
+    PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+    PetscCall(VecGetArrayRead(coords, &xc));
+    PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
+      PetscInt *cl = NULL, ncl, ns;
+      PetscReal V[3][3] = {{0}}, size = 0;
+      int       nv = 0;
+      const PetscInt *supp;
+      PetscFunctionBeginUser;
+      PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+      for (PetscInt j = 0; j < ncl && nv < 3; ++j) {
+        const PetscInt p = cl[2 * j];
+        if (p < vStart || p >= vEnd) continue;
+        PetscInt coff;
+        PetscCall(PetscSectionGetOffset(csec, p, &coff));
+        for (PetscInt d = 0; d < dim; ++d) V[nv][d] = PetscRealPart(xc[coff + d]);
+        ++nv;
+      }
+      PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+      PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+      PetscCall(DMPlexGetSupport(dm, f, &supp));
+      if (ns < 1 || nv != dim) PetscFunctionReturn(0);
+      for (int a = 0; a < nv; ++a)
+        for (int b = a + 1; b < nv; ++b) size = PetscMax(size, Distance(V[a], V[b], dim));
+      for (size_t q = 0; q < K; ++q) {
+        PetscReal y[3];
+        ClosestPointOnSimplex(&m.points[offPts[q] * dim], V, nv, dim, y);
+        const PetscReal d = Distance(&m.points[offPts[q] * dim], y, dim);
+        if (d < bestD[q]) {
+          bestD[q] = d, bestSize[q] = size, bestCell[q] = supp[0];
+          for (PetscInt c = 0; c < dim; ++c) bestX[q * dim + c] = y[c];
+        }
+      }
+      PetscFunctionReturn(0);
+    }));
+    PetscCall(VecRestoreArrayRead(coords, &xc));
+    struct {
+      double v;
+      int    r;
+    } loc, glob;
+    PetscReal worst = 0;
+    for (size_t q = 0; q < K; ++q) {
+      const PetscInt i = offPts[q];
+      loc              = {(double)bestD[q], (int)rank};
+      PetscCallMPI(MPIU_Allreduce(&loc, &glob, 1, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+      PetscReal size = glob.r == rank ? bestSize[q] : 0, gsize;
+      PetscCallMPI(MPIU_Allreduce(&size, &gsize, 1, MPIU_REAL, MPI_MAX, comm));
+      PetscCheck(glob.v <= tol * gsize, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall: %g from the interface (more than -obs_projection_tol %g x its facet size %g: wrong units or registration?)", m.path.c_str(), (int)i,
+                 m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "", glob.v, (double)tol, (double)gsize);
+      owner[i] = glob.r, cellOf[i] = glob.r == rank ? bestCell[q] : -1;
+      if (glob.r == rank)
+        for (PetscInt c = 0; c < dim; ++c) x[i * dim + c] = bestX[q * dim + c];
+      worst = PetscMax(worst, (PetscReal)glob.v);
+    }
+    PetscCall(PetscInfo(dm, "%d observation points projected onto the interface\n", (int)K));
+    PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)K, (int)np, (double)worst));
+  }
+  for (PetscInt i = 0; i < np; ++i) {
+    if (owner[i] != rank) continue;
+    PetscReal frac;
+    PetscCall(basisAt(i, cellOf[i], &x[i * dim], true, &frac));
+    PetscCheck(frac >= 1 - 1e-6, PETSC_COMM_SELF, PETSC_ERR_PLIB, "observation point %d: its basis is not on the wall after the projection (%g)", (int)i, (double)frac);
   }
   PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wm));
   PetscCall(MatAssemblyBegin(Bw_, MAT_FINAL_ASSEMBLY));
   PetscCall(MatAssemblyEnd(Bw_, MAT_FINAL_ASSEMBLY));
-  int gOff;
-  PetscCallMPI(MPIU_Allreduce(&offWall, &gOff, 1, MPI_INT, MPI_MAX, comm));
-  PetscCheck(gOff < 0, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall (observations must lie on the interface or in the wall)", m.path.c_str(), gOff, m.points[gOff * dim], m.points[gOff * dim + 1], dim > 2 ? ", ..." : "");
   PetscFunctionReturn(0);
 }
 
