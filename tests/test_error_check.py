@@ -61,7 +61,7 @@ else:
     check(hor.get("established") is False and hor.get("why"), "error_check: non-monotone changes give no order, and say why")
 # per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
 out_pi = outdir("est_pi")
-run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-per_instant_horizon", 1, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
+_, so_pi, _ = run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-per_instant_horizon", 1, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
 with open(f"{out_pi}/estimate.json") as f:
     spi = json.load(f)
 with open(f"{out_pi}/error_check_dt_half/estimate.json") as f:
@@ -75,6 +75,18 @@ check(rec.get("worst_record", {}).get("relative_change") == max(got, key=abs) if
 its = [h["iterations"] for h in shalf["instants"]]
 print(f"dt/2 refit: Gauss-Newton iterations per instant {its} (from the fit's E per instant)")
 check(shalf["instants"] and all(i <= 2 for i in its), "error_check per instant: the dt/2 refit starts each instant from the fit's E and needs at most two Gauss-Newton steps")
+# the sequence's spread against the noise stds and each instant's discretisation bar together
+# (s_k^2 = total std_k^2 + (E_k dt/2 change_k)^2, recomputed here), and the one verdict line
+sq = spi["error_check"].get("sequence_with_discretisation", {})
+Es = [i["E"] for i in spi["instants"]]
+ss = [math.hypot(i["std_total"] if i.get("std_total") is not None else i["laplace_std"], e * abs(c)) for i, e, c in zip(spi["instants"], Es, got)]
+wm = sum(e / s ** 2 for e, s in zip(Es, ss)) / sum(1 / s ** 2 for s in ss)
+chi2_both = sum((e - wm) ** 2 / s ** 2 for e, s in zip(Es, ss)) / (len(Es) - 1)
+verdict = [l for l in so_pi.splitlines() if "per-instant E spread" in l]
+print(f"sequence: chi2 {sq.get('chi2_per_instant')} with the discretisation bars (recomputed {chi2_both:.6g}), {sq.get('chi2_per_instant_noise_only')} against the noise alone; {verdict}")
+check(sq and abs(sq["chi2_per_instant"] / chi2_both - 1) < 1e-9 and sq["chi2_per_instant"] < sq["chi2_per_instant_noise_only"]
+      and len(verdict) == 1 and (("within its noise and discretisation bars" in verdict[0]) == sq["consistent"]) and (("WARNING" in verdict[0]) != sq["consistent"]),
+      "error_check per instant: the sequence judged against its noise and discretisation bars, one verdict line that agrees with estimate.json")
 bad_rc, _, bad_se = run(base + ["-data", f"{ddir}/m.h5", "-E_param", "cells", "-output_dir", outdir("bad"), "-error_check"], ranks=2, check=False, command="estimate")
 err = [l for l in bad_se.splitlines() if "error_check" in l]
 check(bad_rc != 0 and len(err) >= 1, "error_check with -E_param cells: clear error, non-zero exit")

@@ -47,6 +47,7 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
     if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
   }
   PetscCall(ov.Set("-error_check", "0"));
+  PetscCall(ov.Set("-per_instant_chi2_warn", "0")); // the check judges the fit's spread, below
   PetscCall(ov.Set("-taylor_test", "0"));
   // a resumed run resumes its refits too, where they left something (else they start afresh)
   PetscCall(ov.Set("-restart", o.eo.restart && (FileExists(comm, dir + "/estimate.partial.json") || FileExists(comm, dir + "/estimate.json")) ? "1" : "0"));
@@ -108,6 +109,53 @@ io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *
   return j;
 }
 
+// Per-instant mode: is the sequence's spread within its noise stds and each instant's own
+// discretisation bar together? The bar of record k is its Δt/2 change or its h bar (Richardson
+// where the record's three fits give an order, else the larger of its h/2 and 2h changes),
+// whichever is larger: the rule of the estimate's own bar, per record. A discretisation error is
+// a smooth bias, not noise, but it is what the refits say each E may be off by; a spread beyond
+// both is a model error no refinement removes (ifsi diagnose names such effects).
+PetscErrorCode SequenceVerdict(MPI_Comm comm, const EstimateOutcome &o, const Refit &dt, const Refit *fine, const Refit *coarse, io::Json &check)
+{
+  const auto &res = o.results;
+  PetscFunctionBeginUser;
+  if (o.eo.mode != "per-instant" || !o.haveSigma || o.eo.sequenceChi2Warn <= 0) PetscFunctionReturn(0);
+  const SequenceSpread noiseOnly = SequenceChi2(res);
+  if (!std::isfinite(noiseOnly.chi2)) PetscFunctionReturn(0);
+  const bool haveBars = dt.perRecord.size() == res.size() && (!fine || fine->perRecord.size() == res.size()) && (!coarse || coarse->perRecord.size() == res.size());
+  if (!haveBars) { // the refits' records differ (skipped instants): the noise stds alone
+    if (noiseOnly.chi2 > o.eo.sequenceChi2Warn)
+      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants; the refits' instants differ, so no per-instant discretisation bar): one %s per window: -estimate_mode window\n",
+                            o.names[0].c_str(), (double)std::sqrt(noiseOnly.chi2), (double)noiseOnly.chi2, (int)noiseOnly.n, o.names[0].c_str()));
+    PetscFunctionReturn(0);
+  }
+  std::vector<PetscReal> bar(res.size());
+  for (size_t k = 0; k < res.size(); ++k) {
+    PetscReal rel = PetscAbsReal(dt.perRecord[k]);
+    if (fine) {
+      PetscReal h = PetscAbsReal(fine->perRecord[k]);
+      if (coarse) {
+        const ObservedOrder pk = ObserveOrder(1 + coarse->perRecord[k], 1.0, 1 + fine->perRecord[k]);
+        h = pk.established ? PetscAbsReal(pk.error) : PetscMax(h, PetscAbsReal(coarse->perRecord[k]));
+      }
+      rel = PetscMax(rel, h);
+    }
+    bar[k] = rel * PetscAbsReal(res[k].theta[0]);
+  }
+  const SequenceSpread both = SequenceChi2(res, &bar);
+  const bool           ok   = both.chi2 <= o.eo.sequenceChi2Warn;
+  check["sequence_with_discretisation"] = {{"chi2_per_instant", io::Number(both.chi2)}, {"spread_over_bars", io::Number(std::sqrt(both.chi2))}, {"chi2_per_instant_noise_only", io::Number(noiseOnly.chi2)},
+                                           {"discretisation_bar_per_record", io::NumberList(bar)}, {"weighted_mean", io::Number(both.weightedMean)}, {"weighted_mean_std", io::Number(both.weightedMeanStd)},
+                                           {"warn_above", o.eo.sequenceChi2Warn}, {"consistent", ok}};
+  if (ok)
+    PetscCall(PetscPrintf(comm, "ifsi estimate: the per-instant %s spread is within its noise and discretisation bars (chi^2 per instant %.3g; %.3g against the noise stds alone: the rest is each instant's discretisation error, measured by the refits)\n",
+                          o.names[0].c_str(), (double)both.chi2, (double)noiseOnly.chi2));
+  else
+    PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its noise and discretisation bars (chi^2 per instant %.3g; %.3g against the noise stds alone): a model error the refits do not hold (ifsi diagnose); one %s per window: -estimate_mode window\n",
+                          o.names[0].c_str(), (double)std::sqrt(both.chi2), (double)both.chi2, (double)noiseOnly.chi2, o.names[0].c_str()));
+  PetscFunctionReturn(0);
+}
+
 // -error_check: the discretisation error bar of the estimate. Refit from the estimate with Δt/2
 // and on the mesh refined once (and, when the mesh is itself a refinement, on the coarser level):
 // the changes of E are what the fit's own discretisation moves it by; the Δt part is taken at the
@@ -127,11 +175,11 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   noise = nNoise ? noise / nNoise : INFINITY;
   io::Json check;
   Refit                  dtHalf("dt_half", "dt/2");
+  Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
   PetscCall(RefitWith(comm, o, "-dt", Format("%.17g", o.dt / 2), dtHalf));
   check["dt_half"] = RefitJson(o, dtHalf, line);
   worst            = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);
   if (o.eo.errorCheckH) {
-    Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
     PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine + 1), hHalf));
     check["h_half"] = RefitJson(o, hHalf, line);
     if (o.refine >= 1) {
@@ -150,6 +198,8 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   const io::Json chi2 = SummaryJson(o)["chi2_per_datum"];
   PetscCall(PetscPrintf(comm, "ifsi estimate: E = %.6e; noise std (Laplace) %.3f %%; discretisation (change on refitting)%s; chi2 per datum %s: %s limits this estimate\n", (double)E, (double)(100 * noise / E), line.c_str(),
                         chi2.is_null() ? "n/a (no sigma in the data)" : Format("%.3g", chi2.get<double>()).c_str(), discLimited ? "discretisation, not noise," : "noise"));
+  PetscCall(SequenceVerdict(comm, o, dtHalf, o.eo.errorCheckH ? &hHalf : nullptr, o.eo.errorCheckH && o.refine >= 1 ? &hDouble : nullptr, check));
+  o.errorCheck = check;
   PetscCall(WriteSummary(comm, o.eo.dir + "/estimate.json", o));
   PetscFunctionReturn(0);
 }

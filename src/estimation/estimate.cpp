@@ -150,7 +150,9 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   }
   PetscCall(WriteResults(comm, fc, meas, fs.par, out));
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json, estimate.h5\n", par.names[0].c_str(), (int)out.results.size(), out.ThetaMean()[0], eo.dir.c_str()));
-  if (eo.mode == "per-instant" && meas.hasSigma) { // the sequence's spread against its stds: one line when they do not explain it
+  // the sequence's spread against its stds: one line when they do not explain it (with
+  // -error_check, after the refits, against the noise and discretisation bars together)
+  if (eo.mode == "per-instant" && meas.hasSigma && !eo.errorCheck && eo.sequenceChi2Warn > 0) {
     const SequenceSpread sp = SequenceChi2(out.results);
     if (std::isfinite(sp.chi2) && sp.chi2 > eo.sequenceChi2Warn)
       PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants, estimate.json: sequence): model or discretisation error the stds do not hold; one %s per window: -estimate_mode window\n", par.names[0].c_str(), (double)std::sqrt(sp.chi2),

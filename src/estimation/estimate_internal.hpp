@@ -44,7 +44,7 @@ struct EstimateOptions {
   std::string instantState = "carried";
   PetscReal   stateE       = 0;
   PetscReal   penalty      = 0; // per-instant: c > 0 adds c/2 ((E_k − E_{k−1})/s_{k−1})² (s: the previous estimate's Laplace std)
-  PetscInt    horizon      = 1; // per-instant: instants per fit (a moving horizon from the state horizon instants back; 1: the paper's, the default)
+  PetscInt    horizon      = 3; // per-instant: instants per fit (a moving horizon from the state horizon instants back; 1: the paper's; 3 the default, docs/inverse.md "Per-instant mode under model error")
   PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
   PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
@@ -241,7 +241,9 @@ struct SequenceSpread {
   PetscReal chi2 = NAN, weightedMean = NAN, weightedMeanStd = NAN;
   PetscInt  n = 0;
 };
-SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res);
+// With disc (one absolute bar per record, -error_check's), s_k² = std_k² + disc_k²: whether the
+// spread is within the noise and the discretisation bars together.
+SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res, const std::vector<PetscReal> *disc = nullptr);
 
 // One estimation from the options database (src/estimation/estimate.cpp): fit, then fit.h5,
 // estimate.json and estimate.h5.

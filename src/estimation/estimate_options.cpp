@@ -130,9 +130,9 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
     PetscCheck(eo.instantState == "carried" || eo.instantState == "window", comm, PETSC_ERR_USER_INPUT, "unknown -per_instant_state %s (carried, window)", state);
   }
   PetscCall(PetscOptionsReal("-per_instant_state_E", "per-instant mode, a study: each instant's fit starts from the trajectory of this fixed E (e.g. the true one; 0: off)", "", eo.stateE, &eo.stateE, NULL));
-  PetscCall(PetscOptionsInt("-per_instant_horizon", "per-instant mode: each instant's E is fitted to the last m instants, from the state m instants back (a moving horizon; 1: the instant alone, the paper's Problem 2)", "", eo.horizon, &eo.horizon, &eo.horizonSet));
+  PetscCall(PetscOptionsInt("-per_instant_horizon", "per-instant mode: each instant's E is fitted to the last m instants, from the state m instants back (a moving horizon, 3 by default; 1: the instant alone, the paper's Problem 2)", "", eo.horizon, &eo.horizon, &eo.horizonSet));
   PetscCall(PetscOptionsReal("-per_instant_penalty", "per-instant mode: c > 0 adds c/2 ((E_k - E_{k-1})/s_{k-1})^2 to each instant's misfit (s: the previous estimate's Laplace std; one parameter, no other regularisation)", "", eo.penalty, &eo.penalty, NULL));
-  PetscCall(PetscOptionsReal("-per_instant_chi2_warn", "per-instant mode: warn when the chi^2 per instant of the sequence's spread against its stds exceeds this", "", eo.sequenceChi2Warn, &eo.sequenceChi2Warn, NULL));
+  PetscCall(PetscOptionsReal("-per_instant_chi2_warn", "per-instant mode: warn when the chi^2 per instant of the sequence's spread against its stds exceeds this (<= 0: no warning)", "", eo.sequenceChi2Warn, &eo.sequenceChi2Warn, NULL));
   PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
   PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
   PetscCall(PetscOptionsReal("-E_ref", "scale of E seen by the optimiser (default E0)", "", eo.Eref, &eo.Eref, NULL));

@@ -14,13 +14,15 @@
 
 namespace ifsi {
 
-SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res)
+SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res, const std::vector<PetscReal> *disc)
 {
   SequenceSpread sp;
   PetscReal      sw = 0, swe = 0;
   std::vector<std::pair<PetscReal, PetscReal>> es; // E, s
-  for (const auto &r : res) {
-    const PetscReal s = std::isfinite(r.stdTotal) ? r.stdTotal : r.std.empty() ? NAN : r.std[0];
+  for (size_t k = 0; k < res.size(); ++k) {
+    const EstimateRecord &r  = res[k];
+    const PetscReal       s0 = std::isfinite(r.stdTotal) ? r.stdTotal : r.std.empty() ? NAN : r.std[0];
+    const PetscReal       s  = disc && k < disc->size() ? std::hypot(s0, (*disc)[k]) : s0;
     if (!(std::isfinite(s) && s > 0)) continue;
     es.push_back({r.theta[0], s});
     sw += 1 / (s * s), swe += r.theta[0] / (s * s);
@@ -64,7 +66,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
     io::Json             q;
     q["chi2_per_instant"] = io::Number(sp.chi2), q["spread_over_std"] = io::Number(std::sqrt(sp.chi2)), q["n"] = sp.n;
     q["weighted_mean"] = io::Number(sp.weightedMean), q["weighted_mean_std"] = io::Number(sp.weightedMeanStd);
-    q["warn_above"] = eo.sequenceChi2Warn, q["consistent"] = std::isfinite(sp.chi2) ? io::Json(sp.chi2 <= eo.sequenceChi2Warn) : io::Json(nullptr);
+    q["warn_above"] = eo.sequenceChi2Warn, q["consistent"] = std::isfinite(sp.chi2) && eo.sequenceChi2Warn > 0 ? io::Json(sp.chi2 <= eo.sequenceChi2Warn) : io::Json(nullptr);
     j["sequence"] = q;
   }
   j["theta_mean"] = io::NumberList(mean), j["theta_std_over_" + over] = io::NumberList(var);
