@@ -31,7 +31,7 @@ def mesh_vessel(args):
 
 
 def groups_of(msh):
-    """Per physical group: (dim, measure, node coordinates)."""
+    """Per physical group: (dim, measure, node coordinates, cells as their vertices' coordinates)."""
     import gmsh
     gmsh.initialize(["t", "-nopopup"], readConfigFiles=False)
     gmsh.option.setNumber("General.Terminal", 0)
@@ -44,7 +44,7 @@ def groups_of(msh):
         xyz = xyz.reshape(-1, 3)
         for dim, tag in gmsh.model.getPhysicalGroups():
             name = gmsh.model.getPhysicalName(dim, tag)
-            meas, nodes = 0.0, []
+            meas, nodes, cells = 0.0, [], []
             for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
                 types, _, conn = gmsh.model.mesh.getElements(dim, ent)
                 for t, c in zip(types, conn):
@@ -55,7 +55,8 @@ def groups_of(msh):
                     else:
                         meas += abs(np.einsum("ij,ij->i", P[:, 1] - P[:, 0], np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 0]))).sum() / 6
                     nodes.append(P.reshape(-1, 3))
-            out[name] = (dim, meas, np.unique(np.vstack(nodes), axis=0))
+                    cells.append(P)
+            out[name] = (dim, meas, np.unique(np.vstack(nodes), axis=0), np.vstack(cells))
     finally:
         gmsh.finalize()
     return out
@@ -160,26 +161,9 @@ check(p.returncode == 0 and abs(gc["interface"][1] / g["interface"][1] - 1) < 1e
 # whose interface edges at --h 0.15 are uniform without it and follow F R(x) with it (gmsh's
 # edges come out a constant ~0.9 of the asked size: the ratio's spread along x is the check)
 def iface_edge_lengths(msh):
-    import gmsh
-    gmsh.initialize(["t", "-nopopup"], readConfigFiles=False)
-    gmsh.option.setNumber("General.Terminal", 0)
-    try:
-        gmsh.open(msh)
-        tags, xyz, _ = gmsh.model.mesh.getNodes()
-        idx = np.zeros(int(tags.max()) + 1, np.int64)
-        idx[tags] = np.arange(len(tags))
-        xyz = xyz.reshape(-1, 3)
-        tri = []
-        for dim, tag in gmsh.model.getPhysicalGroups():
-            if gmsh.model.getPhysicalName(dim, tag) == "interface":
-                for ent in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
-                    for t, c in zip(*gmsh.model.mesh.getElements(dim, ent)[::2]):
-                        tri.append(idx[np.asarray(c, np.int64)].reshape(-1, 3))
-    finally:
-        gmsh.finalize()
-    tri = np.vstack(tri)
-    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    return 0.5 * (xyz[e[:, 0], 0] + xyz[e[:, 1], 0]), np.linalg.norm(xyz[e[:, 0]] - xyz[e[:, 1]], axis=1)
+    P = groups_of(msh)["interface"][3]  # triangles x 3 vertices x 3
+    a, b = P, np.roll(P, -1, axis=1)
+    return (0.5 * (a + b)[:, :, 0]).ravel(), np.linalg.norm(a - b, axis=2).ravel()
 
 
 stl_taper = os.path.join(work, "taper.stl")
