@@ -143,7 +143,8 @@ PetscErrorCode SequenceVerdict(MPI_Comm comm, const EstimateOutcome &o, const Re
     bar[k] = rel * PetscAbsReal(res[k].theta[0]);
   }
   const SequenceSpread both = SequenceChi2(res, &bar);
-  const bool           ok   = both.chi2 <= o.eo.sequenceChi2Warn;
+  if (!std::isfinite(both.chi2)) PetscFunctionReturn(0); // fewer than two finite bars: nothing to judge
+  const bool ok = both.chi2 <= o.eo.sequenceChi2Warn;
   check["sequence_with_discretisation"] = {{"chi2_per_instant", io::Number(both.chi2)}, {"spread_over_bars", io::Number(std::sqrt(both.chi2))}, {"chi2_per_instant_noise_only", io::Number(noiseOnly.chi2)},
                                            {"discretisation_bar_per_record", io::NumberList(bar)}, {"weighted_mean", io::Number(both.weightedMean)}, {"weighted_mean_std", io::Number(both.weightedMeanStd)},
                                            {"warn_above", o.eo.sequenceChi2Warn}, {"consistent", ok}};

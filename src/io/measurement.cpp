@@ -363,34 +363,41 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
       PetscFunctionReturn(0);
     }));
     PetscCall(VecRestoreArrayRead(coords, &xc));
-    struct {
+    struct DistRank {
       double v;
       int    r;
-    } loc, glob;
+    };
+    std::vector<DistRank> loc(K), glob(K);
+    for (size_t q = 0; q < K; ++q) loc[q] = {(double)bestD[q], (int)rank};
+    PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+    std::vector<PetscReal> size(K), gsizes(K);
+    for (size_t q = 0; q < K; ++q) size[q] = glob[q].r == rank ? bestSize[q] : 0;
+    PetscCallMPI(MPIU_Allreduce(size.data(), gsizes.data(), (PetscMPIInt)K, MPIU_REAL, MPI_MAX, comm));
     PetscReal worst = 0;
     for (size_t q = 0; q < K; ++q) {
-      const PetscInt i = offPts[q];
-      loc              = {(double)bestD[q], (int)rank};
-      PetscCallMPI(MPIU_Allreduce(&loc, &glob, 1, MPI_DOUBLE_INT, MPI_MINLOC, comm));
-      PetscReal size = glob.r == rank ? bestSize[q] : 0, gsize;
-      PetscCallMPI(MPIU_Allreduce(&size, &gsize, 1, MPIU_REAL, MPI_MAX, comm));
-      PetscCheck(glob.v <= tol * gsize, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall: %g from the interface (more than -obs_projection_tol %g x its facet size %g: wrong units or registration?)", m.path.c_str(), (int)i,
-                 m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "", glob.v, (double)tol, (double)gsize);
-      owner[i] = glob.r, cellOf[i] = glob.r == rank ? bestCell[q] : -1;
-      if (glob.r == rank)
+      const PetscInt  i = offPts[q];
+      const DistRank  g = glob[q];
+      const PetscReal gsize = gsizes[q];
+      PetscCheck(g.v <= tol * gsize, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall: %g from the interface (more than -obs_projection_tol %g x its facet size %g: wrong units or registration?)", m.path.c_str(), (int)i,
+                 m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "", g.v, (double)tol, (double)gsize);
+      owner[i] = g.r, cellOf[i] = g.r == rank ? bestCell[q] : -1;
+      if (g.r == rank)
         for (PetscInt c = 0; c < dim; ++c) x[i * dim + c] = bestX[q * dim + c];
-      worst = PetscMax(worst, (PetscReal)glob.v);
+      worst = PetscMax(worst, (PetscReal)g.v);
     }
     PetscCall(PetscInfo(dm, "%d observation points projected onto the interface\n", (int)K));
     PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)K, (int)np, (double)worst));
   }
+  int badLocal = -1, bad; // (checked on every rank before the collective assembly)
   for (PetscInt i = 0; i < np; ++i) {
     if (owner[i] != rank) continue;
     PetscReal frac;
     PetscCall(basisAt(i, cellOf[i], &x[i * dim], true, &frac));
-    PetscCheck(frac >= 1 - 1e-6, PETSC_COMM_SELF, PETSC_ERR_PLIB, "observation point %d: its basis is not on the wall after the projection (%g)", (int)i, (double)frac);
+    if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)i;
   }
   PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wm));
+  PetscCallMPI(MPIU_Allreduce(&badLocal, &bad, 1, MPI_INT, MPI_MAX, comm));
+  PetscCheck(bad < 0, comm, PETSC_ERR_USER_INPUT, "%s: point %d: its nearest interface facet is not in the wall's closure (a mislabelled interface?)", m.path.c_str(), bad);
   PetscCall(MatAssemblyBegin(Bw_, MAT_FINAL_ASSEMBLY));
   PetscCall(MatAssemblyEnd(Bw_, MAT_FINAL_ASSEMBLY));
   PetscFunctionReturn(0);
