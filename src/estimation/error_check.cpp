@@ -82,11 +82,14 @@ io::Json RefitJson(const EstimateOutcome &o, const Refit &f, std::string &line)
 // refined at least once) the three fits 2h, h, h/2 give an observed order and a Richardson
 // estimate of E's spatial error (include/ifsi/richardson.hpp); without it, or where the changes
 // do not shrink monotonically, the order is not established and the larger change is the bar.
-io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *coarse, PetscReal &bar, std::string &line)
+// The same rule per record into barPerRecord (relative; empty when the refits' records differ).
+io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *coarse, PetscReal &bar, std::vector<PetscReal> &barPerRecord, std::string &line)
 {
   const PetscReal        E = o.ThetaMean()[0], Ef = fine.r.ThetaMean()[0];
   io::Json j;
+  barPerRecord.clear();
   if (!coarse) {
+    for (PetscReal c : fine.perRecord) barPerRecord.push_back(PetscAbsReal(c));
     bar = PetscAbsReal(Ef - E);
     j   = {{"established", false}, {"why", "no coarser mesh: the base mesh is not a refinement (give it as -dm_refine >= 1 of a coarser one for an order)"}};
     line += "  h order: not established (no coarser level)";
@@ -103,6 +106,7 @@ io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *
     for (size_t k = 0; k < fine.perRecord.size(); ++k) { // relative to each record's E: q = 1 + change
       const ObservedOrder pk = ObserveOrder(1 + coarse->perRecord[k], 1.0, 1 + fine.perRecord[k]);
       orders.push_back(pk.order), errors.push_back(pk.error);
+      barPerRecord.push_back(pk.established ? PetscAbsReal(pk.error) : PetscMax(PetscAbsReal(fine.perRecord[k]), PetscAbsReal(coarse->perRecord[k])));
     }
     j["order_per_record"] = io::NumberList(orders), j["relative_error_estimate_per_record"] = io::NumberList(errors);
   }
@@ -110,38 +114,24 @@ io::Json SpatialOrder(const EstimateOutcome &o, const Refit &fine, const Refit *
 }
 
 // Per-instant mode: is the sequence's spread within its noise stds and each instant's own
-// discretisation bar together? The bar of record k is its Δt/2 change or its h bar (Richardson
-// where the record's three fits give an order, else the larger of its h/2 and 2h changes),
-// whichever is larger: the rule of the estimate's own bar, per record. A discretisation error is
+// discretisation bar together? The bar of record k is its Δt/2 change (dtRel) or its h bar (hRel,
+// SpatialOrder's per record; null without -error_check_h), whichever is larger: the rule of the
+// estimate's own bar, per record. A discretisation error is
 // a smooth bias, not noise, but it is what the refits say each E may be off by; a spread beyond
 // both is a model error no refinement removes (ifsi diagnose names such effects).
-PetscErrorCode SequenceVerdict(MPI_Comm comm, const EstimateOutcome &o, const Refit &dt, const Refit *fine, const Refit *coarse, io::Json &check)
+PetscErrorCode SequenceVerdict(MPI_Comm comm, const EstimateOutcome &o, const std::vector<PetscReal> &dtRel, const std::vector<PetscReal> *hRel, io::Json &check)
 {
   const auto &res = o.results;
   PetscFunctionBeginUser;
   if (o.eo.mode != "per-instant" || !o.haveSigma || o.eo.sequenceChi2Warn <= 0) PetscFunctionReturn(0);
   const SequenceSpread noiseOnly = SequenceChi2(res);
   if (!std::isfinite(noiseOnly.chi2)) PetscFunctionReturn(0);
-  const bool haveBars = dt.perRecord.size() == res.size() && (!fine || fine->perRecord.size() == res.size()) && (!coarse || coarse->perRecord.size() == res.size());
-  if (!haveBars) { // the refits' records differ (skipped instants): the noise stds alone
-    if (noiseOnly.chi2 > o.eo.sequenceChi2Warn)
-      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants; the refits' instants differ, so no per-instant discretisation bar): one %s per window: -estimate_mode window\n",
-                            o.names[0].c_str(), (double)std::sqrt(noiseOnly.chi2), (double)noiseOnly.chi2, (int)noiseOnly.n, o.names[0].c_str()));
+  if (dtRel.size() != res.size() || (hRel && hRel->size() != res.size())) { // the refits' records differ (skipped instants): the noise stds alone
+    if (noiseOnly.chi2 > o.eo.sequenceChi2Warn) PetscCall(WarnSequenceSpread(comm, o.names[0], noiseOnly, "; the refits' instants differ, so no per-instant discretisation bar"));
     PetscFunctionReturn(0);
   }
   std::vector<PetscReal> bar(res.size());
-  for (size_t k = 0; k < res.size(); ++k) {
-    PetscReal rel = PetscAbsReal(dt.perRecord[k]);
-    if (fine) {
-      PetscReal h = PetscAbsReal(fine->perRecord[k]);
-      if (coarse) {
-        const ObservedOrder pk = ObserveOrder(1 + coarse->perRecord[k], 1.0, 1 + fine->perRecord[k]);
-        h = pk.established ? PetscAbsReal(pk.error) : PetscMax(h, PetscAbsReal(coarse->perRecord[k]));
-      }
-      rel = PetscMax(rel, h);
-    }
-    bar[k] = rel * PetscAbsReal(res[k].theta[0]);
-  }
+  for (size_t k = 0; k < res.size(); ++k) bar[k] = PetscMax(PetscAbsReal(dtRel[k]), hRel ? (*hRel)[k] : 0) * PetscAbsReal(res[k].theta[0]);
   const SequenceSpread both = SequenceChi2(res, &bar);
   if (!std::isfinite(both.chi2)) PetscFunctionReturn(0); // fewer than two finite bars: nothing to judge
   const bool ok = both.chi2 <= o.eo.sequenceChi2Warn;
@@ -176,11 +166,12 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   noise = nNoise ? noise / nNoise : INFINITY;
   io::Json check;
   Refit                  dtHalf("dt_half", "dt/2");
-  Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
+  std::vector<PetscReal> hBarPerRecord; // relative, per record (SpatialOrder)
   PetscCall(RefitWith(comm, o, "-dt", Format("%.17g", o.dt / 2), dtHalf));
   check["dt_half"] = RefitJson(o, dtHalf, line);
   worst            = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);
   if (o.eo.errorCheckH) {
+    Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
     PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine + 1), hHalf));
     check["h_half"] = RefitJson(o, hHalf, line);
     if (o.refine >= 1) {
@@ -188,7 +179,7 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
       check["h_double"] = RefitJson(o, hDouble, line);
     }
     PetscReal hBar = 0;
-    check["h_order"] = SpatialOrder(o, hHalf, o.refine >= 1 ? &hDouble : nullptr, hBar, line);
+    check["h_order"] = SpatialOrder(o, hHalf, o.refine >= 1 ? &hDouble : nullptr, hBar, hBarPerRecord, line);
     worst            = PetscMax(worst, hBar);
   }
   const bool discLimited = worst > noise;
@@ -199,7 +190,7 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   const io::Json chi2 = SummaryJson(o)["chi2_per_datum"];
   PetscCall(PetscPrintf(comm, "ifsi estimate: E = %.6e; noise std (Laplace) %.3f %%; discretisation (change on refitting)%s; chi2 per datum %s: %s limits this estimate\n", (double)E, (double)(100 * noise / E), line.c_str(),
                         chi2.is_null() ? "n/a (no sigma in the data)" : Format("%.3g", chi2.get<double>()).c_str(), discLimited ? "discretisation, not noise," : "noise"));
-  PetscCall(SequenceVerdict(comm, o, dtHalf, o.eo.errorCheckH ? &hHalf : nullptr, o.eo.errorCheckH && o.refine >= 1 ? &hDouble : nullptr, check));
+  PetscCall(SequenceVerdict(comm, o, dtHalf.perRecord, o.eo.errorCheckH ? &hBarPerRecord : nullptr, check));
   o.errorCheck = check;
   PetscCall(WriteSummary(comm, o.eo.dir + "/estimate.json", o));
   PetscFunctionReturn(0);

@@ -154,9 +154,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   // -error_check, after the refits, against the noise and discretisation bars together)
   if (eo.mode == "per-instant" && meas.hasSigma && !eo.errorCheck && eo.sequenceChi2Warn > 0) {
     const SequenceSpread sp = SequenceChi2(out.results);
-    if (std::isfinite(sp.chi2) && sp.chi2 > eo.sequenceChi2Warn)
-      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants, estimate.json: sequence): model or discretisation error the stds do not hold; one %s per window: -estimate_mode window\n", par.names[0].c_str(), (double)std::sqrt(sp.chi2),
-                            (double)sp.chi2, (int)sp.n, par.names[0].c_str()));
+    if (std::isfinite(sp.chi2) && sp.chi2 > eo.sequenceChi2Warn) PetscCall(WarnSequenceSpread(comm, par.names[0], sp, ", estimate.json: sequence"));
   }
   PetscFunctionReturn(0);
 }

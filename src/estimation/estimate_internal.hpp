@@ -244,6 +244,8 @@ struct SequenceSpread {
 // With disc (one absolute bar per record, -error_check's), s_k² = std_k² + disc_k²: whether the
 // spread is within the noise and the discretisation bars together.
 SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res, const std::vector<PetscReal> *disc = nullptr);
+// The one-line warning that a sequence's spread exceeds its noise stds (`note` inside its parenthesis).
+PetscErrorCode WarnSequenceSpread(MPI_Comm comm, const std::string &name, const SequenceSpread &sp, const char *note);
 
 // One estimation from the options database (src/estimation/estimate.cpp): fit, then fit.h5,
 // estimate.json and estimate.h5.

@@ -36,6 +36,14 @@ SequenceSpread SequenceChi2(const std::vector<EstimateRecord> &res, const std::v
   return sp;
 }
 
+PetscErrorCode WarnSequenceSpread(MPI_Comm comm, const std::string &name, const SequenceSpread &sp, const char *note)
+{
+  PetscFunctionBeginUser;
+  PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: the per-instant %s spread is %.3g times its stds (chi^2 per instant %.3g over %d instants%s): model or discretisation error the stds do not hold; one %s per window: -estimate_mode window\n", name.c_str(),
+                        (double)std::sqrt(sp.chi2), (double)sp.chi2, (int)sp.n, note, name.c_str()));
+  PetscFunctionReturn(0);
+}
+
 // estimate.json: one record per instant (per-instant mode) or per window (window mode), the
 // misfit against the noise level, and (with -error_check) the discretisation error bar
 io::Json SummaryJson(const EstimateOutcome &o)

@@ -20,7 +20,7 @@ PetscReal Distance(const PetscReal *a, const PetscReal *b, PetscInt dim)
 
 // the closest point y to p of the segment (nv = 2) or triangle (nv = 3) V (Ericson, Real-Time
 // Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face)
-void ClosestPointOnSimplex(const double *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y)
+void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y)
 {
   auto dot = [&](const PetscReal *u, const PetscReal *v) {
     PetscReal s = 0;
@@ -255,9 +255,13 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
   PetscCall(PetscFEGetDimension(fe, &Nb));
   const PetscScalar *wm;
   PetscCall(VecGetArrayRead(disc.wallMaskLoc, &wm));
-  // the basis at x in the cell: the fraction of its weight on wall dofs (1: the point moves with
-  // the wall), and with insert its wall entries into row block i of B_w
-  auto basisAt = [&](PetscInt i, PetscInt cell, const PetscReal *x, bool insert, PetscReal *wallFraction) -> PetscErrorCode {
+  // the basis at x in the cell: its wall entries of row block i of B_w, and the fraction of its
+  // weight on wall dofs (1: the point moves with the wall)
+  struct Entry {
+    PetscInt  row, col;
+    PetscReal v;
+  };
+  auto basisAt = [&](PetscInt i, PetscInt cell, const PetscReal *x, std::vector<Entry> &entries, PetscReal *wallFraction) -> PetscErrorCode {
     PetscReal       ref[3];
     PetscTabulation T;
     PetscInt       *idx = NULL, nidx, offsets[3];
@@ -280,6 +284,7 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
     }
     PetscCheck((PetscInt)wallDof.size() == Nb && offsets[1] - offsets[0] == Nb, PETSC_COMM_SELF, PETSC_ERR_PLIB, "closure layout mismatch");
     PetscReal onWall = 0, total = 0;
+    entries.clear();
     for (PetscInt c = 0; c < dim; ++c) {
       const PetscInt row = i * dim + c;
       for (PetscInt b = 0; b < Nb; ++b) {
@@ -288,8 +293,8 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
         if (!wallDof[b]) continue;
         onWall += PetscAbsReal(v);
         const PetscInt col = idx[offsets[0] + b];
-        if (!insert || col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
-        PetscCall(MatSetValue(Bw_, row, col, v, ADD_VALUES));
+        if (col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
+        entries.push_back({row, col, v});
       }
     }
     *wallFraction = total > 0 ? onWall / total : 0;
@@ -306,10 +311,17 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
   PetscCheck(tol >= 0 && std::isfinite(tol), comm, PETSC_ERR_USER_INPUT, "-obs_projection_tol must be >= 0 (a fraction of the interface facet size; 0: refuse points off the wall), got %g", (double)tol);
   std::vector<PetscReal> x(m.points.begin(), m.points.end()); // where each point is observed
   std::vector<int>       off(np, 0), offAll(np);
-  for (PetscInt i = 0; i < np; ++i) {
+  std::vector<Entry>     entries;
+  auto insert = [&]() -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    for (const Entry &e : entries) PetscCall(MatSetValue(Bw_, e.row, e.col, e.v, ADD_VALUES));
+    PetscFunctionReturn(0);
+  };
+  for (PetscInt i = 0; i < np; ++i) { // the points on the wall go in now, the others after their projection
     PetscReal frac = 0;
-    if (owner[i] == rank) PetscCall(basisAt(i, cellOf[i], &x[i * dim], false, &frac));
+    if (owner[i] == rank) PetscCall(basisAt(i, cellOf[i], &x[i * dim], entries, &frac));
     off[i] = owner[i] == PETSC_MPI_INT_MAX || (owner[i] == rank && frac < 1 - 1e-6);
+    if (owner[i] == rank && !off[i]) PetscCall(insert());
   }
   PetscCallMPI(MPIU_Allreduce(off.data(), offAll.data(), (PetscMPIInt)np, MPI_INT, MPI_MAX, comm));
   std::vector<PetscInt> offPts;
@@ -353,8 +365,8 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
         for (int b = a + 1; b < nv; ++b) size = PetscMax(size, Distance(V[a], V[b], dim));
       for (size_t q = 0; q < K; ++q) {
         PetscReal y[3];
-        ClosestPointOnSimplex(&m.points[offPts[q] * dim], V, nv, dim, y);
-        const PetscReal d = Distance(&m.points[offPts[q] * dim], y, dim);
+        ClosestPointOnSimplex(&x[offPts[q] * dim], V, nv, dim, y);
+        const PetscReal d = Distance(&x[offPts[q] * dim], y, dim);
         if (d < bestD[q]) {
           bestD[q] = d, bestSize[q] = size, bestCell[q] = supp[0];
           for (PetscInt c = 0; c < dim; ++c) bestX[q * dim + c] = y[c];
@@ -385,15 +397,15 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
         for (PetscInt c = 0; c < dim; ++c) x[i * dim + c] = bestX[q * dim + c];
       worst = PetscMax(worst, (PetscReal)g.v);
     }
-    PetscCall(PetscInfo(dm, "%d observation points projected onto the interface\n", (int)K));
     PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)K, (int)np, (double)worst));
   }
   int badLocal = -1, bad; // (checked on every rank before the collective assembly)
   for (PetscInt i = 0; i < np; ++i) {
-    if (owner[i] != rank) continue;
+    if (!offAll[i] || owner[i] != rank) continue;
     PetscReal frac;
-    PetscCall(basisAt(i, cellOf[i], &x[i * dim], true, &frac));
+    PetscCall(basisAt(i, cellOf[i], &x[i * dim], entries, &frac));
     if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)i;
+    PetscCall(insert());
   }
   PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wm));
   PetscCallMPI(MPIU_Allreduce(&badLocal, &bad, 1, MPI_INT, MPI_MAX, comm));
