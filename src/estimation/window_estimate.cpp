@@ -86,6 +86,25 @@ lsq::Variables OptimiserVariables(const EstimateOptions &eo, const std::vector<s
   return v;
 }
 
+// A moving horizon's next start: the state at step nAt with the accepted θ (and, honest, its
+// ∂/∂E as the tangent the next fit inherits). The fit's last evaluation, at θ from this
+// horizon's start, passed nAt and kept it (WindowProblem::SnapshotAt); else it is re-run to nAt.
+PetscErrorCode NextHorizonStart(WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt nAt, bool honest, lsq::WindowStart &start)
+{
+  bool taken;
+  PetscFunctionBeginUser;
+  PetscCall(prob.TakeSnapshot(theta, start, honest, &taken));
+  if (!taken) {
+    WindowEval evC;
+    prob.SetTangentActive(false);
+    PetscCall(prob.Evaluate(theta, nAt, evC));
+    PetscCall(prob.Snapshot(start));
+    if (honest) PetscCall(prob.KeepTangent(false)); // ∂(that state)/∂E_i: what the next fit inherits
+  }
+  prob.SnapshotAt(-1);
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs,
@@ -182,6 +201,9 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     const PetscInt  nStart = Hz > 1 ? (j0 < 0 ? 0 : nOf[j0]) : n0;
     if (Hz > 1) PetscCall(prob.BeginWindowFrom(starts.at(j0), nStart));
     else PetscCall(prob.BeginWindow(n0));
+    // the next horizon's start (instant index − Hz + 1), kept on the way by the evaluations
+    const PetscInt jNext = Hz > 1 ? (PetscInt)index - Hz + 1 : -1;
+    prob.SnapshotAt(jNext >= 0 ? nOf[jNext] : -1);
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
     si.nEnd = n1, si.history = first && !replay ? &history : nullptr;
     if (!replay && !eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + index * m, eo.warmTheta.begin() + (index + 1) * m);
@@ -201,13 +223,9 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       const size_t block = si.ev.fit.size() / si.ev.fitTimes.size();
       fit.insert(fit.end(), si.ev.fit.end() - block, si.ev.fit.end());
       fitTimes.push_back(si.ev.fitTimes.back());
-      if ((PetscInt)index - Hz + 1 >= 0) {
-        const PetscInt j = (PetscInt)index - Hz + 1;
-        WindowEval     evC;
-        PetscCall(prob.Evaluate(theta, nOf[j], evC));
-        PetscCall(prob.Snapshot(starts[j]));
-        if (honest) PetscCall(prob.KeepTangent(false));
-        starts.erase(starts.begin(), starts.find(j));
+      if (jNext >= 0) {
+        PetscCall(NextHorizonStart(prob, theta, nOf[jNext], honest, starts[jNext]));
+        starts.erase(starts.begin(), starts.find(jNext));
       }
       varPrev = records[index].stdTotal * records[index].stdTotal;
       n0 = n1, ++index;
@@ -302,14 +320,9 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     PetscReal stdTotal, gain;
     PetscCall(inherit(reference ? evRef : si.ev, stdv[0], &stdTotal, &gain));
-    if (Hz > 1 && (PetscInt)index - Hz + 1 >= 0) { // the state at the next horizon's start, with this E
-      const PetscInt j = (PetscInt)index - Hz + 1;
-      WindowEval     evC;
-      prob.SetTangentActive(false);
-      PetscCall(prob.Evaluate(theta, nOf[j], evC));
-      PetscCall(prob.Snapshot(starts[j]));
-      if (honest) PetscCall(prob.KeepTangent(false)); // ∂(that state)/∂E_i: what the next fit inherits
-      starts.erase(starts.begin(), starts.find(j)); // older starts are no longer needed
+    if (jNext >= 0) { // the state at the next horizon's start, with this E
+      PetscCall(NextHorizonStart(prob, theta, nOf[jNext], honest, starts[jNext]));
+      starts.erase(starts.begin(), starts.find(jNext)); // older starts are no longer needed
     }
     records.push_back({meas.times[k], meas.times[k], Jk, gnk, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, nObsk, outcome.converged, outcome.stop});
     records.back().stdTotal = stdTotal, records.back().gain = gain;

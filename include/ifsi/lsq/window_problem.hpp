@@ -122,6 +122,31 @@ public:
     PetscFunctionReturn(0);
   }
 
+  // A snapshot on the way: every Evaluate that passes step nAt keeps the state there (and
+  // ∂s/∂θ_0), so a moving horizon takes its next start from its accepted evaluation instead of
+  // re-running the steps to it (the same operations: the same numbers). nAt < 0: none.
+  void SnapshotAt(PetscInt nAt) { snapAt_ = nAt, snapTaken_ = false; }
+  // the snapshot of the last Evaluate, if it passed nAt at θ: into s and, keepTangent, as the
+  // inherited tangent of the next window's start (KeepTangent(false) at that step); false: none
+  PetscErrorCode TakeSnapshot(const std::vector<PetscReal> &theta, WindowStart &s, bool keepTangent, bool *taken)
+  {
+    PetscFunctionBeginUser;
+    *taken = snapTaken_ && snapTheta_ == theta && (!keepTangent || NumParameters() > 0);
+    if (!*taken) PetscFunctionReturn(0);
+    if (!s.st.w) {
+      PetscCall(s.st.Setup(fc_.disc, fc_.ph));
+      PetscCall(s.bEta.Setup(base_, fc_.ph));
+    }
+    PetscCall(s.st.CopyFrom(snap_.st));
+    PetscCall(s.bEta.CopyFrom(snap_.bEta));
+    if (keepTangent) {
+      PetscCall(inhStart_.CopyFrom(snapSens_));
+      PetscCall(bInhStart_.CopyFrom(snapBsEta_));
+      inherit_ = true;
+    }
+    PetscFunctionReturn(0);
+  }
+
   // The inherited tangent (the per-instant mode's honest std): after an Evaluate, the state's
   // derivative at its end along the first parameter, ∂s^{n1}/∂θ_0 (plus, total = true, the
   // inherited tangent carried through it: the derivative of a trajectory whose every window ran
@@ -167,6 +192,7 @@ public:
     ev.H.assign(m * m, 0.0);
     PetscCall(st.CopyFrom(start_));
     PetscCall(bEta_.CopyFrom(bEtaStart_));
+    snapTaken_ = false;
     for (PetscInt i = 0; i < m; ++i) { // θ acts from the window's start: zero sensitivities (and histories) there
       PetscCall(sens_[i].Zero());
       PetscCall(bsEta_[i].Zero());
@@ -254,6 +280,7 @@ public:
       for (PetscInt i = 0; i < m; ++i)
         if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
       if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
+      if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
     }
     PetscFunctionReturn(0);
   }
@@ -283,6 +310,27 @@ private:
         PetscCall(VecAXPY(out, c, dF_));
       }
     }
+    PetscFunctionReturn(0);
+  }
+
+  PetscErrorCode KeepSnapshot(const std::vector<PetscReal> &x)
+  {
+    PetscFunctionBeginUser;
+    if (!snap_.st.w) {
+      PetscCall(snap_.st.Setup(fc_.disc, fc_.ph));
+      PetscCall(snap_.bEta.Setup(base_, fc_.ph));
+      if (NumParameters() > 0) {
+        PetscCall(snapSens_.Setup(fc_.disc, fc_.ph));
+        PetscCall(snapBsEta_.Setup(base_, fc_.ph));
+      }
+    }
+    PetscCall(snap_.st.CopyFrom(fs_.st));
+    PetscCall(snap_.bEta.CopyFrom(bEta_));
+    if (NumParameters() > 0) {
+      PetscCall(snapSens_.CopyFrom(sens_[0]));
+      PetscCall(snapBsEta_.CopyFrom(bsEta_[0]));
+    }
+    snapTheta_ = x, snapTaken_ = true;
     PetscFunctionReturn(0);
   }
 
@@ -366,6 +414,12 @@ private:
   ObservedDisplacement    bEta_, bEtaStart_;
   bool                    inherit_ = false, tangentOn_ = true, usedTangent_ = false; // KeepTangent: an inherited tangent at the window's start
   FsiState                inh_, inhStart_;
+  PetscInt                snapAt_ = -1; // SnapshotAt: the step, the state and ∂s/∂θ_0 there, at θ
+  bool                    snapTaken_ = false;
+  WindowStart             snap_;
+  FsiState                snapSens_;
+  ObservedDisplacement    snapBsEta_;
+  std::vector<PetscReal>  snapTheta_;
   ObservedDisplacement    bInh_, bInhStart_;
   VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
