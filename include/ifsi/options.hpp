@@ -20,6 +20,9 @@ struct Physics {
   PetscReal backflow_beta = 1.0; // -backflow_beta: backflow stabilisation on open boundaries (0 = off)
   PetscBool convection = PETSC_TRUE; // -convection: Navier–Stokes (true) or Stokes (false)
   PetscBool moving_mesh = PETSC_TRUE; // -moving_mesh: ALE geometry update (false: fixed reference geometry)
+  // -wall_geometric_stiffness: the thick wall's initial-stress stiffness (kernels::wall_f1_w; not the
+  // paper's model: off by default; plane and 3D forms)
+  PetscBool wall_geometric = PETSC_FALSE;
   PetscBool axisymmetric = PETSC_FALSE; // -axisymmetric: a 2D (z, r) mesh, r = y ≥ 0, forms of the body of revolution
   // -wall_model: the wall's physics module (linear_elastic[_axisymmetric], the default) or
   // `membrane`: the thin wall of paper eq. 6.1 as a generalised Robin condition on Σ of a

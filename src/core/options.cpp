@@ -29,6 +29,7 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
   }
   PetscCall(PetscOptionsReal("-membrane_thickness", "membrane wall thickness h_s", "", ph.membrane_thickness, &ph.membrane_thickness, NULL));
   PetscCall(PetscOptionsReal("-membrane_slip_penalty", "membrane: penalty gamma of the tangential velocity on the interface", "", ph.membrane_slip_penalty, &ph.membrane_slip_penalty, NULL));
+  PetscCall(PetscOptionsBool("-wall_geometric_stiffness", "thick wall: add the geometric (initial-stress) stiffness of its lagged stress, grad(eta) sigma*, which a pressure turning with the wall needs (not the paper's model)", "", ph.wall_geometric, &ph.wall_geometric, NULL));
   PetscCall(PetscOptionsBool("-moving_mesh", "ALE geometry update (false: fluid on the fixed reference mesh)", "", ph.moving_mesh, &ph.moving_mesh, NULL));
   {
     char scheme[32];
@@ -65,6 +66,7 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
   PetscCheck(ph.ring_radius >= 0, comm, PETSC_ERR_USER_INPUT, "-ring_radius must be >= 0");
   PetscCheck(ph.membrane_thickness > 0 && std::isfinite(ph.membrane_thickness), comm, PETSC_ERR_USER_INPUT, "-membrane_thickness must be positive");
   PetscCheck(ph.membrane_slip_penalty >= 0 && std::isfinite(ph.membrane_slip_penalty), comm, PETSC_ERR_USER_INPUT, "-membrane_slip_penalty must be >= 0");
+  PetscCheck(!ph.wall_geometric || (!ph.axisymmetric && !ph.membrane()), comm, PETSC_ERR_USER_INPUT, "-wall_geometric_stiffness has the thick wall's plane and 3D forms only (not -axisymmetric, not -wall_model membrane)");
   PetscCheck(!(ph.axisymmetric && ph.ring_radius > 0), comm, PETSC_ERR_USER_INPUT, "-ring_radius is the plane model's stand-in for the hoop strain, which -axisymmetric has itself: set -ring_radius 0");
   PetscFunctionReturn(0);
 }

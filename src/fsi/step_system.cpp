@@ -35,6 +35,7 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal t, const std::
   c[kernels::C_AXI]   = ph_.axisymmetric ? 1.0 : 0.0;
   c[kernels::C_HS]    = ph_.membrane_thickness;
   c[kernels::C_SLIP]  = ph_.membrane_slip_penalty;
+  c[kernels::C_GEOM]  = ph_.wall_geometric ? 1.0 : 0.0;
   for (const PressureBC &pb : disc_->bcs.pressure) {
     c[kernels::C_BF_KIND0 + pb.slot] = pb.backflow;
     c[kernels::C_BF_BETA0 + pb.slot]  = pb.backflow == kernels::BF_NONE ? 0.0 : (pb.backflow_beta >= 0 ? pb.backflow_beta : ph_.backflow_beta);
@@ -136,6 +137,7 @@ PetscErrorCode StepSystem::SetupCellAssembler(Discretization &disc)
              "-assembly petscfe has the default modules only (ale_navier_stokes, linear_elastic and their axisymmetric forms)");
   PetscCall(GetVolumeModule(comm, fluid, &modules[0]));
   PetscCall(GetVolumeModule(comm, wall, &modules[1])); // (the membrane has no wall cells: the module is not used)
+  if (ph_.wall_geometric) modules[1].auxGradients |= 1u << kernels::AUX_D; // σ* = E S_s(d*)
   for (const VolumeModule &m : modules)
     PetscCheck(m.axisymmetric == axi, comm, PETSC_ERR_USER_INPUT, "physics module '%s' is %s, the problem %s (-axisymmetric)", m.name.c_str(), m.axisymmetric ? "axisymmetric" : "plane", axi ? "axisymmetric" : "plane");
   PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
@@ -463,6 +465,13 @@ PetscErrorCode StepSystem::Assemble(PetscReal tNext)
         continue;
       }
       PetscCall(SetPiece(i, tNext));
+      if (ph_.wall_geometric && pieces_[i].weight == kernels::C_EW) {
+        // the geometric stiffness is an E piece's and moves with the state: M_i re-assembled
+        // with r_i (one pass), kept at C_DT = Δt as MiScale assumes (M_i is linear in C_DT)
+        PetscCall(AssembleTerms(Mi_[i], ri_[i], referenceAssembly_, Support(i)));
+        if (miScale_ != 1.0) PetscCall(MatScale(Mi_[i], 1.0 / miScale_));
+        continue;
+      }
       PetscCall(ComputeResidual(ri_[i], Support(i)));
     }
     return PetscErrorCode(0);

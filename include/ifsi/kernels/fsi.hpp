@@ -49,6 +49,7 @@ enum Const {
                             // functional b_i = ∫ φ_i·n ds of the outlet resistance, StepSystem)
   C_HS = C_NLOAD0 + 8,     // membrane thickness h_s (paper eq. 6.1)
   C_SLIP,                   // membrane: penalty γ of the tangential velocity on Σ
+  C_GEOM,                   // 1: the thick wall's geometric (initial-stress) stiffness, -wall_geometric_stiffness
   C_NUM
 };
 constexpr int kMaxPressureSlots = 8;
@@ -312,6 +313,21 @@ inline void wall_f0_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstan
   }
 }
 
+// -wall_geometric_stiffness (plane and 3D forms): the first Piola stress of the linear strain,
+// P = (I + ∇η) σ(η), to second order: the wall's stress σ* = E S_s(d*) on the step's extrapolated
+// geometry (d = η on the wall), lagged, turning with the wall, ∇η^{n+1} σ* added to σ(η^{n+1}).
+// It is the geometric (initial-stress) stiffness that balances the pressure's follower load on a
+// rotated wall (docs/theory.md §4, "A rotation the linear wall does not resist"); affine in E, so
+// it belongs to the E pieces, which then change with the state every step (StepSystem::Assemble).
+inline void WallGeometricStress(PetscInt dim, const PetscScalar a_x[], const PetscInt aOff_x[], PetscReal E, PetscReal aa, PetscReal bb, PetscReal S[9])
+{
+  const PetscScalar *gd = &a_x[aOff_x[AUX_D]];
+  PetscReal          tr = 0;
+  for (PetscInt l = 0; l < dim; ++l) tr += PetscRealPart(gd[l * dim + l]);
+  for (PetscInt l = 0; l < dim; ++l)
+    for (PetscInt k = 0; k < dim; ++k) S[l * dim + k] = E * (aa * PetscRealPart(gd[l * dim + k] + gd[k * dim + l]) + (l == k ? bb * tr : 0.0));
+}
+
 inline void wall_f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstants, const PetscScalar c[], PetscScalar f1[])
 {
   const PetscReal dt = PetscRealPart(c[C_DT]);
@@ -322,6 +338,17 @@ inline void wall_f1_w(IFSI_KERNEL_ARGS, const PetscReal x[], PetscInt numConstan
   MakeWallStrain(dim, u, uOff, u_x, uOff_x, a, aOff, a_x, aOff_x, x, c, E, E * dt + PetscRealPart(c[C_EV]), st);
   for (PetscInt i = 0; i < dim; ++i)
     for (PetscInt k = 0; k < dim; ++k) f1[i * dim + k] = om * (aa * (st.G[i * dim + k] + st.G[k * dim + i]) + (i == k ? bb * st.tr : 0.0));
+  if (PetscRealPart(c[C_GEOM]) != 0.0 && E != 0.0) {
+    PetscReal          S[9];
+    const PetscScalar *gw = &u_x[uOff_x[0]], *ge = &a_x[aOff_x[AUX_ETA]];
+    WallGeometricStress(dim, a_x, aOff_x, E, aa, bb, S);
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt k = 0; k < dim; ++k) {
+        PetscReal v = 0;
+        for (PetscInt l = 0; l < dim; ++l) v += PetscRealPart(ge[i * dim + l] + dt * gw[i * dim + l]) * S[l * dim + k]; // ∇η^{n+1} σ*
+        f1[i * dim + k] += om * v;
+      }
+  }
 }
 
 // ∂(E S_s)/∂w scales with s = E C_DT + E_v
@@ -367,6 +394,15 @@ inline void wall_g3_ww(IFSI_JAC_ARGS, PetscScalar g3[])
     for (PetscInt g = 0; g < dim; ++g)
       for (PetscInt k = 0; k < dim; ++k)
         for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + g) * dim + k) * dim + l] = s * (aa * ((i == g && k == l ? 1.0 : 0.0) + (i == l && k == g ? 1.0 : 0.0)) + (i == k && g == l ? bb : 0.0));
+  const PetscReal E = PetscRealPart(c[C_EW] * a[aOff[AUX_E]]);
+  if (PetscRealPart(c[C_GEOM]) != 0.0 && E != 0.0) { // ∂(∇η^{n+1} σ*)/∂∇w = C_DT δ_ig σ*_lk
+    PetscReal S[9];
+    WallGeometricStress(dim, a_x, aOff_x, E, aa, bb, S);
+    const PetscReal sg = WallWeight(x, c) * PetscRealPart(c[C_DT]);
+    for (PetscInt i = 0; i < dim; ++i)
+      for (PetscInt k = 0; k < dim; ++k)
+        for (PetscInt l = 0; l < dim; ++l) g3[((i * dim + i) * dim + k) * dim + l] += sg * S[l * dim + k];
+  }
 }
 
 // ---------------------------------------------------------------- χ-dispatch (PetscFE reference path)
