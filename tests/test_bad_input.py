@@ -40,6 +40,7 @@ cases = [
     ("zero time step", ["-dt", 0], "-dt must be positive"),
     ("negative time step", ["-dt", -1e-3], "-dt must be positive"),
     ("final time shorter than a step", ["-T", 1e-4, "-dt", 1e-3], "is shorter than half a step"),
+    ("geometric stiffness with the membrane wall", ["-wall_geometric_stiffness", "-wall_model", "membrane"], "-wall_geometric_stiffness has the thick wall's plane and 3D forms only"),
     ("zero Young modulus", ["-E", 0], "-E must be positive"),
     ("negative Young modulus", ["-E", -1e6], "-E must be positive"),
     ("unknown backflow stabilisation", ["-bc_inlet_backflow", "upwind"], "unknown backflow stabilisation 'upwind'"),
