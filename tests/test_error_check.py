@@ -75,6 +75,32 @@ check(rec.get("worst_record", {}).get("relative_change") == max(got, key=abs) if
 its = [h["iterations"] for h in shalf["instants"]]
 print(f"dt/2 refit: Gauss-Newton iterations per instant {its} (from the fit's E per instant)")
 check(shalf["instants"] and all(i <= 2 for i in its), "error_check per instant: the dt/2 refit starts each instant from the fit's E and needs at most two Gauss-Newton steps")
+# the refits' linearised Gauss-Newton step (the default: one step per instant, not evaluated, where
+# its estimated second-order error is below the stop rule) against refits iterated to the stop
+# rule, on data of another mesh and step (h = 0.1 at dt/2, fitted at h = 0.2, the default horizon):
+# per-instant changes up to ~50 %, most instants linearised
+fdir = outdir("foreign")
+fcase = ["-options_file", f"{OPTIONS}/pipe2d.opts", "-T", 2e-3, "-mesh", f"{MESHES}/pipe2d.geo", "-dm_refine", 0]
+run(fcase + ["-mesh_h", 0.1, "-dt", 5e-5, "-sample_steps", 4, "-noise_level", 0.05, "-noise_seed", 1, "-output_fields", 0, "-output_dir", fdir, "-synthetic_data", f"{fdir}/m.h5"], ranks=2)
+refits = {}
+for tag, extra in (("linearised", []), ("iterated", ["-error_check_iterate"])):
+    d = outdir("est_" + tag)
+    run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/m.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check"] + extra, ranks=2, command="estimate")
+    with open(f"{d}/estimate.json") as f:
+        refits[tag] = json.load(f)
+    for k in ("dt_half", "h_half"):
+        with open(f"{d}/error_check_{k}/estimate.json") as f:
+            refits[tag][k] = json.load(f)["instants"]
+lin, it = refits["linearised"], refits["iterated"]
+for k in ("dt_half", "h_half"):
+    dev = [abs(a["E"] - b["E"]) / c["laplace_std"] for a, b, c in zip(lin[k], it[k], lin["instants"])]
+    bars = (lin["error_check"][k]["relative_change"], it["error_check"][k]["relative_change"])
+    nlin = sum("linearised" in h["stop"] for h in lin[k])
+    solves = [sum(h["state_solves"] for h in r[k]) for r in (lin, it)]
+    print(f"{k} refit, linearised vs iterated: bar {100 * bars[0]:+.3f} % vs {100 * bars[1]:+.3f} %; per instant |dE| / Laplace std max {max(dev):.3f}; "
+          f"{nlin} of {len(dev)} instants linearised; state solves {solves[0]} vs {solves[1]}")
+    check(len(dev) >= 10 and abs(bars[0] / bars[1] - 1) < 0.05 and max(dev) < 0.5, f"error_check {k}: the linearised refits' bar within 5 % of the iterated one's, every instant within 0.5 Laplace std")
+    check(nlin >= len(dev) // 2 and solves[0] < 0.7 * solves[1], f"error_check {k}: most instants linearised, the refit's state solves cut by 30 % or more")
 # the sequence's spread against the noise stds and each instant's discretisation bar together
 # (s_k^2 = total std_k^2 + (E_k dt/2 change_k)^2, recomputed here), and the one verdict line
 sq = spi["error_check"].get("sequence_with_discretisation", {})

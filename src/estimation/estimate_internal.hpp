@@ -48,6 +48,7 @@ struct EstimateOptions {
   PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
   PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
+  bool                   linearisedStep = false; // -estimate_linearised_step: per-instant GN, one step from warmTheta, unevaluated (the state moved along its sensitivity)
   std::vector<PetscReal> warmTheta; // -E0_per_instant: θ to start each instant's (window's) fit from, K·m values (-error_check's refits: the fit's own)
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
   std::string method   = "gn"; // gn: Gauss–Newton (the least-squares layer) per instant; blmvm, sd, bfgs-log: TAO
@@ -64,6 +65,7 @@ struct EstimateOptions {
   PetscReal   morozovTau = 0;               // > 0: per-instant weights scaled so that 2J = τ·n_obs (Morozov)
   PetscBool   errorCheck  = PETSC_FALSE;    // refit at Δt/2 (and h/2) and report the change of E
   PetscBool   errorCheckH = PETSC_TRUE;     // ... including h/2 (-dm_refine + 1)
+  PetscBool   errorCheckIterate = PETSC_FALSE; // -error_check_iterate: per-instant refits iterate to the stop rule (default: one linearised Gauss–Newton step)
   PetscBool   restart = PETSC_FALSE;        // resume from <dir>/estimate.partial.json (Resume)
   PetscInt    checkpointEvery = 10;         // write it every k estimates (0: only on a failure)
   Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes, pLog}; }

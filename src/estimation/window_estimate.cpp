@@ -266,6 +266,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     PetscInt       its;
     InstantOutcome outcome;
+    bool           linearised = false; // -estimate_linearised_step: the state was moved, not re-run
     // the inherited tangent is needed at the accepted θ only; Gauss–Newton's last evaluation is
     // there, so it carries the tangent (a back-substitution per step) instead of a re-evaluation
     const bool tangentInFit = gn && honest && !reference && !first;
@@ -276,10 +277,12 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       label << "  Gauss-Newton at t = " << std::fixed << std::setprecision(5) << meas.times[k]; // (not "instant t =": the record's line)
       ctl.maxIt = 50, ctl.gatol = userGatol ? 0 : eo.gatolRel * (dataNorm + si.reg.weight()), ctl.xtol = eo.xtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
       ctl.reg = &si.reg, ctl.label = label.str(), ctl.history = si.history, ctl.start = first && si.ev.theta == theta ? &si.ev : nullptr;
+      ctl.linearisedStep = eo.linearisedStep && m == 1;
       prob.SetTangentActive(tangentInFit);
       PetscCall(lsq::BoundedFit(comm, prob, n1, vars, std::vector<bool>(m, true), theta, ctl, res));
       its = res.its, si.ev = res.ev;
       outcome = {res.converged, res.why, res.theta, res.pgnorm};
+      if ((linearised = res.linearised)) PetscCall(prob.ShiftLinearised(res.theta)); // J, g, std and the fit stay θ0's
     } else {
       std::vector<PetscReal> x0;
       for (PetscReal t : theta) x0.push_back(eo.ToX(t));
@@ -303,7 +306,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     theta = outcome.theta;
     // the stepper ends at the accepted θ (carried: with the inherited tangent, for the honest std)
     prob.SetTangentActive(!reference);
-    if (si.ev.theta != theta || (honest && !reference && !first && !tangentInFit)) PetscCall(prob.Evaluate(theta, n1, si.ev));
+    if (!linearised && (si.ev.theta != theta || (honest && !reference && !first && !tangentInFit))) PetscCall(prob.Evaluate(theta, n1, si.ev));
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     if (Hz == 1) AppendFit(ev, fit, fitTimes);

@@ -90,6 +90,18 @@ Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md
   return tr;
 }
 
+// A linearised step is taken when its own error is below the stop rule: the next Gauss–Newton
+// step after it, estimated for a response η ∝ 1/θ (the wall's, to first order) as Δθ²/θ
+// (log variable: Δx² in x), below stdFraction of the Laplace std; one free parameter only
+bool SecondOrderSmall(const Variables &v, const std::vector<int> &F, const std::vector<PetscReal> &theta, const std::vector<PetscReal> &thetaT, const std::vector<bool> &held, const std::vector<double> &sx, double stdFraction)
+{
+  if (F.size() != 1 || held[0] || !(std::isfinite(sx[0]) && sx[0] > 0)) return false;
+  const int    i  = F[0];
+  const double x  = v.X(i, theta[i]), dx = v.X(i, thetaT[i]) - x;
+  const double e2 = v.Log(i) ? dx * dx : dx * dx / std::max(std::abs(v.X(i, thetaT[i])), 1e-300);
+  return e2 <= stdFraction * sx[0];
+}
+
 std::string Describe(const Variables &v, const std::vector<int> &F, const std::vector<PetscReal> &theta)
 {
   std::ostringstream o;
@@ -155,6 +167,11 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         lambda *= 4;
         continue;
       }
+      if (ctl.linearisedStep && lastEvaluated == theta && SecondOrderSmall(v, F, theta, thetaT, held, sx, ctl.stdFraction)) { // the step is the answer; the stepper stays at θ (its sensitivity moves it)
+        theta = thetaT, out.linearised = true;
+        if (ctl.history) ctl.history->push_back(theta);
+        break;
+      }
       WindowEval evT;
       PetscCall(prob.Evaluate(thetaT, nEnd, evT));
       lastEvaluated = thetaT;
@@ -172,6 +189,10 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
       } else lambda *= 4;
     }
     if (accepted) sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
+    if (out.linearised) {
+      ++out.its, out.converged = true, out.why = "one linearised Gauss-Newton step";
+      break;
+    }
     if (belowStd || belowXtol) {
       if (accepted) ++out.its;
       out.converged = true;
@@ -186,7 +207,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
   out.theta = theta, out.f = md.f;
   out.std.assign(theta.size(), 0.0);
   for (int a = 0; a < k; ++a) out.std[F[a]] = sx[a] * v.dThetadx(F[a], v.X(F[a], theta[F[a]]));
-  if (lastEvaluated != theta) PetscCall(prob.Evaluate(theta, nEnd, out.ev)); // the stepper ends at the accepted θ
+  if (lastEvaluated != theta && !out.linearised) PetscCall(prob.Evaluate(theta, nEnd, out.ev)); // the stepper ends at the accepted θ
   PetscFunctionReturn(0);
 }
 

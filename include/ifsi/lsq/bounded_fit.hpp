@@ -44,6 +44,12 @@ struct FitControl {
   std::string label;                   // prefix of the per-iteration line
   std::vector<std::vector<PetscReal>> *history = nullptr; // θ at the start and after every accepted step
   const WindowEval *start = nullptr; // an evaluation the caller made at θ0 (used when its θ is θ0: one evaluation fewer)
+  // a Gauss–Newton step from the last evaluated iterate returned without evaluating it
+  // (FitResult::linearised; the caller moves the state along its sensitivity,
+  // WindowProblem::ShiftLinearised) when its estimated second-order error (Δθ²/θ, as for
+  // η ∝ 1/θ; one free parameter) is below stdFraction of the Laplace std: a refit whose optimum
+  // is a small change away (-error_check); a larger step is evaluated as usual
+  bool linearisedStep = false;
 };
 
 struct FitResult {
@@ -52,6 +58,7 @@ struct FitResult {
   PetscReal              f = 0, pgnorm = 0; // J + R and the projected gradient norm (in x) at theta
   PetscInt               its = 0, evaluations = 0;
   bool                   converged = false;
+  bool                   linearised = false; // FitControl::linearisedStep taken: ev, f and std are θ0's
   std::string            why;
 };
 

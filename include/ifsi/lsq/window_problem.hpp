@@ -126,6 +126,27 @@ public:
   // ∂s/∂θ_0), so a moving horizon takes its next start from its accepted evaluation instead of
   // re-running the steps to it (the same operations: the same numbers). nAt < 0: none.
   void SnapshotAt(PetscInt nAt) { snapAt_ = nAt, snapTaken_ = false; }
+  // A linearised step θ0 → θ (one parameter): the stepper's state, its Bη history and the
+  // snapshot of the last Evaluate (at θ0) move along their sensitivities, s(θ) ≈ s(θ0) + Δθ ∂s/∂θ
+  // (first order, as the step itself)
+  PetscErrorCode ShiftLinearised(const std::vector<PetscReal> &theta)
+  {
+    PetscFunctionBeginUser;
+    PetscCheck(NumParameters() == 1 && theta.size() == 1 && lastTheta_.size() == 1, PETSC_COMM_SELF, PETSC_ERR_SUP, "a linearised step moves one parameter");
+    const PetscReal dth = theta[0] - lastTheta_[0];
+    PetscCall(fs_.st.AXPY(dth, sens_[0]));
+    PetscCall(VecAXPY(bEta_.cur, dth, bsEta_[0].cur));
+    PetscCall(VecAXPY(bEta_.prev, dth, bsEta_[0].prev));
+    if (snapTaken_ && snapTheta_ == lastTheta_) {
+      PetscCall(snap_.st.AXPY(dth, snapSens_));
+      PetscCall(VecAXPY(snap_.bEta.cur, dth, snapBsEta_.cur));
+      PetscCall(VecAXPY(snap_.bEta.prev, dth, snapBsEta_.prev));
+      snapTheta_ = theta;
+    }
+    lastTheta_ = theta;
+    PetscFunctionReturn(0);
+  }
+
   // the snapshot of the last Evaluate, if it passed nAt at θ: into s and, keepTangent, as the
   // inherited tangent of the next window's start (KeepTangent(false) at that step); false: none
   PetscErrorCode TakeSnapshot(const std::vector<PetscReal> &theta, WindowStart &s, bool keepTangent, bool *taken)
@@ -187,7 +208,7 @@ public:
     FsiState      &st  = fs_.st;
     PetscFunctionBeginUser;
     ev = WindowEval();
-    ev.theta = x;
+    ev.theta = x, lastTheta_ = x;
     ev.g.assign(m, 0.0);
     ev.H.assign(m * m, 0.0);
     PetscCall(st.CopyFrom(start_));
@@ -420,6 +441,7 @@ private:
   FsiState                snapSens_;
   ObservedDisplacement    snapBsEta_;
   std::vector<PetscReal>  snapTheta_;
+  std::vector<PetscReal>  lastTheta_; // θ of the last Evaluate (ShiftLinearised moves it)
   ObservedDisplacement    bInh_, bInhStart_;
   VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
