@@ -67,6 +67,7 @@ PetscErrorCode ReadPhysics(MPI_Comm comm, Physics &ph)
   PetscCheck(ph.membrane_thickness > 0 && std::isfinite(ph.membrane_thickness), comm, PETSC_ERR_USER_INPUT, "-membrane_thickness must be positive");
   PetscCheck(ph.membrane_slip_penalty >= 0 && std::isfinite(ph.membrane_slip_penalty), comm, PETSC_ERR_USER_INPUT, "-membrane_slip_penalty must be >= 0");
   PetscCheck(!ph.wall_geometric || (!ph.axisymmetric && !ph.membrane()), comm, PETSC_ERR_USER_INPUT, "-wall_geometric_stiffness has the thick wall's plane and 3D forms only (not -axisymmetric, not -wall_model membrane)");
+  PetscCheck(!ph.wall_geometric || ph.moving_mesh, comm, PETSC_ERR_USER_INPUT, "-wall_geometric_stiffness balances the load on the moved wall: without -moving_mesh there is none (and no moved geometry to take its stress from)");
   PetscCheck(!(ph.axisymmetric && ph.ring_radius > 0), comm, PETSC_ERR_USER_INPUT, "-ring_radius is the plane model's stand-in for the hoop strain, which -axisymmetric has itself: set -ring_radius 0");
   PetscFunctionReturn(0);
 }

@@ -149,6 +149,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(init.CopyFrom(fs.st));
       EstimateOptions weo = eo;
       weo.mode = "window", weo.windowInstants = 0, weo.instantState = "carried";
+      weo.warmTheta.clear(), weo.linearisedStep = false; // (per-instant starts are not the window's)
       std::vector<EstimateRecord>         wrec;
       std::vector<double>                 wfit, wtimes;
       std::vector<std::vector<PetscReal>> whist;
@@ -276,7 +277,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       std::ostringstream label;
       label << "  Gauss-Newton at t = " << std::fixed << std::setprecision(5) << meas.times[k]; // (not "instant t =": the record's line)
       ctl.maxIt = 50, ctl.gatol = userGatol ? 0 : eo.gatolRel * (dataNorm + si.reg.weight()), ctl.xtol = eo.xtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
-      ctl.reg = &si.reg, ctl.label = label.str(), ctl.history = si.history, ctl.start = first && si.ev.theta == theta ? &si.ev : nullptr;
+      ctl.reg = &si.reg, ctl.label = label.str(), ctl.history = si.history, ctl.start = first && !eo.taylor && si.ev.theta == theta ? &si.ev : nullptr; // (a Taylor test left the stepper off θ)
       ctl.linearisedStep = eo.linearisedStep && m == 1;
       prob.SetTangentActive(tangentInFit);
       PetscCall(lsq::BoundedFit(comm, prob, n1, vars, std::vector<bool>(m, true), theta, ctl, res));
@@ -287,13 +288,13 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       std::vector<PetscReal> x0;
       for (PetscReal t : theta) x0.push_back(eo.ToX(t));
       PetscCall(SetX(x, x0));
+      prob.SetTangentActive(false); // the fit itself needs no inherited tangent
       if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
         if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
         si.primed = true;
         PetscCall(SetX(h0diag, GaussNewtonDiagonal(eo, si.ev.H, si.ev.g, si.ev.J, x0)));
       }
       si.stop.Reset();
-      prob.SetTangentActive(false); // the fit itself needs no inherited tangent
       PetscCall(TaoSolve(tao));
       PetscCall(TaoGetSolutionStatus(tao, &its, NULL, NULL, NULL, NULL, NULL));
       std::vector<PetscReal> xs, sol;

@@ -304,6 +304,7 @@ PetscErrorCode FsiStepper::Setup(FsiCase &c)
   PetscCall(CreateParameterization(c.disc, &par));
   std::vector<std::string> names;
   PetscCall(ReadEffectList(PetscObjectComm((PetscObject)c.disc.dm.get()), &names));
+  PetscCheck(!c.ph.wall_geometric || par.kind != "cells", PetscObjectComm((PetscObject)c.disc.dm.get()), PETSC_ERR_USER_INPUT, "-wall_geometric_stiffness cannot be combined with -E_param cells (its cell-wise gradient has no geometric term)");
   PetscCheck(names.empty() || par.kind != "cells", PetscObjectComm((PetscObject)c.disc.dm.get()), PETSC_ERR_SUP, "-effects cannot be combined with -E_param cells");
   effects.resize(names.size());
   for (size_t i = 0; i < names.size(); ++i) PetscCall(CreateEffect(c.disc, names[i], &effects[i]));
