@@ -45,10 +45,10 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
       for (PetscReal v : r.theta) warm += (warm.empty() ? "" : ",") + Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, v)));
     PetscCall(ov.Set("-E0_per_instant", warm));
     if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
+    // per instant: a step whose second-order error is below the stop rule is taken unevaluated
+    // (-error_check_iterate: the refits evaluate it, one more evaluation per instant)
+    else if (o.eo.method == "gn" && !o.eo.errorCheckIterate) PetscCall(ov.Set("-estimate_linearised_step", "1"));
   }
-  // per instant: one Gauss–Newton step from the fit's E, not evaluated (the second step is below
-  // the stop rule; -error_check_iterate: the refits iterate to it, one more evaluation per instant)
-  if (o.eo.mode != "window" && o.eo.method == "gn" && o.skipped == 0 && !o.results.empty() && !o.eo.errorCheckIterate) PetscCall(ov.Set("-estimate_linearised_step", "1"));
   PetscCall(ov.Set("-error_check", "0"));
   PetscCall(ov.Set("-per_instant_chi2_warn", "0")); // the check judges the fit's spread, below
   PetscCall(ov.Set("-taylor_test", "0"));

@@ -48,7 +48,7 @@ struct EstimateOptions {
   PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
   PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
-  bool                   linearisedStep = false; // -estimate_linearised_step: per-instant GN, one step from warmTheta, unevaluated (the state moved along its sensitivity)
+  PetscBool              linearisedStep = PETSC_FALSE; // -estimate_linearised_step: per-instant GN from warmTheta, a step below the stop rule's second-order bound unevaluated (the state moved along its sensitivity)
   std::vector<PetscReal> warmTheta; // -E0_per_instant: θ to start each instant's (window's) fit from, K·m values (-error_check's refits: the fit's own)
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
   std::string method   = "gn"; // gn: Gauss–Newton (the least-squares layer) per instant; blmvm, sd, bfgs-log: TAO

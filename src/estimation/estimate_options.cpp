@@ -142,11 +142,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
   PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
-  {
-    PetscBool lin = eo.linearisedStep ? PETSC_TRUE : PETSC_FALSE;
-    PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton from -E0_per_instant: one step per instant, not evaluated; the state moves along its sensitivity (the -error_check refits: their optimum is a discretisation change away)", "", lin, &lin, NULL));
-    eo.linearisedStep = lin;
-  }
+  PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton from -E0_per_instant: a step whose estimated second-order error is below the stop rule is not evaluated; the state moves along its sensitivity (the -error_check refits: their optimum is a discretisation change away)", "", eo.linearisedStep, &eo.linearisedStep, NULL));
   PetscCall(PetscOptionsReal("-estimate_stop_std", "every mode: stop when the Gauss-Newton step is below this fraction of the Laplace std in every parameter (0: off)", "", eo.stopStd, &eo.stopStd, NULL));
   {
     std::vector<PetscReal> w(1 << 16);
@@ -163,7 +159,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-reg_morozov", "tau > 0: scale the regularisation weights at each instant so that 2J = tau n_obs (Morozov's discrepancy principle; data with sigma)", "", eo.morozovTau, &eo.morozovTau, NULL));
   PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
   PetscCall(PetscOptionsBool("-error_check", "refit with dt/2 (and h/2, see -error_check_h) from the estimate and report the change of E beside the noise std: the discretisation error bar", "", eo.errorCheck, &eo.errorCheck, NULL));
-  PetscCall(PetscOptionsBool("-error_check_iterate", "with -error_check: the per-instant Gauss-Newton refits iterate to the stop rule (default: one step from the fit's E per instant, linearised: -estimate_linearised_step)", "", eo.errorCheckIterate, &eo.errorCheckIterate, NULL));
+  PetscCall(PetscOptionsBool("-error_check_iterate", "with -error_check: the per-instant Gauss-Newton refits evaluate every step (default: a step below the stop rule's second-order bound is linearised: -estimate_linearised_step)", "", eo.errorCheckIterate, &eo.errorCheckIterate, NULL));
   PetscCall(PetscOptionsBool("-error_check_h", "with -error_check: also refit on the mesh refined once (-dm_refine + 1; 4x the unknowns in 2D, 8x in 3D) and, when the mesh is itself refined (-dm_refine >= 1), on the coarser level: an observed order in h and a Richardson estimate", "", eo.errorCheckH, &eo.errorCheckH, NULL));
   PetscCall(PetscOptionsBool("-restart", "resume an interrupted estimation from <output_dir>/estimate.partial.json (its estimates are replayed, not refitted)", "", eo.restart, &eo.restart, NULL));
   PetscCall(PetscOptionsInt("-checkpoint_every", "write <output_dir>/estimate.partial.json every k estimates, for -restart (0: only on a failure)", "", eo.checkpointEvery, &eo.checkpointEvery, NULL));

@@ -149,7 +149,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(init.CopyFrom(fs.st));
       EstimateOptions weo = eo;
       weo.mode = "window", weo.windowInstants = 0, weo.instantState = "carried";
-      weo.warmTheta.clear(), weo.linearisedStep = false; // (per-instant starts are not the window's)
+      weo.warmTheta.clear(), weo.linearisedStep = PETSC_FALSE; // (per-instant starts are not the window's)
       std::vector<EstimateRecord>         wrec;
       std::vector<double>                 wfit, wtimes;
       std::vector<std::vector<PetscReal>> whist;

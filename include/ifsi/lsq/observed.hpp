@@ -53,6 +53,13 @@ struct ObservedDisplacement {
     PetscCall(VecCopy(o.prev, prev));
     PetscFunctionReturn(0);
   }
+  PetscErrorCode AXPY(PetscReal a, const ObservedDisplacement &o) // this += a·o (a sum of tangents, a linearised shift)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(VecAXPY(cur, a, o.cur));
+    PetscCall(VecAXPY(prev, a, o.prev));
+    PetscFunctionReturn(0);
+  }
   // of an instant inside step n (t^n → t^{n+1})
   PetscReal Coefficient(PetscReal alpha, PetscInt n) const { return alpha * ph.dt / ph.StepBdf(n).a0; }
   // out = (1 − α)Bη^n + α Bη_hist (backward Euler: Bη^n, copied exactly)

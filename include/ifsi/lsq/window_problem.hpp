@@ -101,17 +101,7 @@ public:
 
   // the current state (the stepper's, after an Evaluate: at its n1) into s, for a later
   // BeginWindowFrom (a moving horizon restarts from an older instant's state)
-  PetscErrorCode Snapshot(WindowStart &s)
-  {
-    PetscFunctionBeginUser;
-    if (!s.st.w) {
-      PetscCall(s.st.Setup(fc_.disc, fc_.ph));
-      PetscCall(s.bEta.Setup(base_, fc_.ph));
-    }
-    PetscCall(s.st.CopyFrom(fs_.st));
-    PetscCall(s.bEta.CopyFrom(bEta_));
-    PetscFunctionReturn(0);
-  }
+  PetscErrorCode Snapshot(WindowStart &s) { return CopyStart(fs_.st, bEta_, s); }
   // the next window (steps n0 → ...) starts from a snapshot taken at n0
   PetscErrorCode BeginWindowFrom(const WindowStart &s, PetscInt n0)
   {
@@ -135,12 +125,10 @@ public:
     PetscCheck(NumParameters() == 1 && theta.size() == 1 && lastTheta_.size() == 1, PETSC_COMM_SELF, PETSC_ERR_SUP, "a linearised step moves one parameter");
     const PetscReal dth = theta[0] - lastTheta_[0];
     PetscCall(fs_.st.AXPY(dth, sens_[0]));
-    PetscCall(VecAXPY(bEta_.cur, dth, bsEta_[0].cur));
-    PetscCall(VecAXPY(bEta_.prev, dth, bsEta_[0].prev));
+    PetscCall(bEta_.AXPY(dth, bsEta_[0]));
     if (snapTaken_ && snapTheta_ == lastTheta_) {
-      PetscCall(snap_.st.AXPY(dth, snapSens_));
-      PetscCall(VecAXPY(snap_.bEta.cur, dth, snapBsEta_.cur));
-      PetscCall(VecAXPY(snap_.bEta.prev, dth, snapBsEta_.prev));
+      PetscCall(snap_.st.AXPY(dth, snapTangent_.st));
+      PetscCall(snap_.bEta.AXPY(dth, snapTangent_.bEta));
       snapTheta_ = theta;
     }
     lastTheta_ = theta;
@@ -154,17 +142,8 @@ public:
     PetscFunctionBeginUser;
     *taken = snapTaken_ && snapTheta_ == theta && (!keepTangent || NumParameters() > 0);
     if (!*taken) PetscFunctionReturn(0);
-    if (!s.st.w) {
-      PetscCall(s.st.Setup(fc_.disc, fc_.ph));
-      PetscCall(s.bEta.Setup(base_, fc_.ph));
-    }
-    PetscCall(s.st.CopyFrom(snap_.st));
-    PetscCall(s.bEta.CopyFrom(snap_.bEta));
-    if (keepTangent) {
-      PetscCall(inhStart_.CopyFrom(snapSens_));
-      PetscCall(bInhStart_.CopyFrom(snapBsEta_));
-      inherit_ = true;
-    }
+    PetscCall(CopyStart(snap_.st, snap_.bEta, s));
+    if (keepTangent) PetscCall(InheritTangent(snapTangent_.st, snapTangent_.bEta));
     PetscFunctionReturn(0);
   }
 
@@ -178,14 +157,11 @@ public:
   {
     PetscFunctionBeginUser;
     PetscCheck(NumParameters() > 0, PETSC_COMM_SELF, PETSC_ERR_PLIB, "no parameter to take a tangent along");
-    PetscCall(inhStart_.CopyFrom(sens_[0]));
-    PetscCall(bInhStart_.CopyFrom(bsEta_[0]));
+    PetscCall(InheritTangent(sens_[0], bsEta_[0]));
     if (total && usedTangent_) {
       PetscCall(inhStart_.AXPY(1.0, inh_));
-      PetscCall(VecAXPY(bInhStart_.cur, 1.0, bInh_.cur));
-      PetscCall(VecAXPY(bInhStart_.prev, 1.0, bInh_.prev));
+      PetscCall(bInhStart_.AXPY(1.0, bInh_));
     }
-    inherit_ = true;
     PetscFunctionReturn(0);
   }
   void DropTangent() { inherit_ = false; }
@@ -334,23 +310,33 @@ private:
     PetscFunctionReturn(0);
   }
 
+  // a window start (state and Bη history) into s, set up on first use
+  PetscErrorCode CopyStart(const FsiState &st, const ObservedDisplacement &b, WindowStart &s)
+  {
+    PetscFunctionBeginUser;
+    if (!s.st.w) {
+      PetscCall(s.st.Setup(fc_.disc, fc_.ph));
+      PetscCall(s.bEta.Setup(base_, fc_.ph));
+    }
+    PetscCall(s.st.CopyFrom(st));
+    PetscCall(s.bEta.CopyFrom(b));
+    PetscFunctionReturn(0);
+  }
+  // the next window's start carries the tangent t (and its Bη)
+  PetscErrorCode InheritTangent(const FsiState &t, const ObservedDisplacement &bt)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(inhStart_.CopyFrom(t));
+    PetscCall(bInhStart_.CopyFrom(bt));
+    inherit_ = true;
+    PetscFunctionReturn(0);
+  }
+  // SnapshotAt's step reached: the state, its Bη and ∂s/∂θ_0 there (a start and its tangent)
   PetscErrorCode KeepSnapshot(const std::vector<PetscReal> &x)
   {
     PetscFunctionBeginUser;
-    if (!snap_.st.w) {
-      PetscCall(snap_.st.Setup(fc_.disc, fc_.ph));
-      PetscCall(snap_.bEta.Setup(base_, fc_.ph));
-      if (NumParameters() > 0) {
-        PetscCall(snapSens_.Setup(fc_.disc, fc_.ph));
-        PetscCall(snapBsEta_.Setup(base_, fc_.ph));
-      }
-    }
-    PetscCall(snap_.st.CopyFrom(fs_.st));
-    PetscCall(snap_.bEta.CopyFrom(bEta_));
-    if (NumParameters() > 0) {
-      PetscCall(snapSens_.CopyFrom(sens_[0]));
-      PetscCall(snapBsEta_.CopyFrom(bsEta_[0]));
-    }
+    PetscCall(Snapshot(snap_));
+    if (NumParameters() > 0) PetscCall(CopyStart(sens_[0], bsEta_[0], snapTangent_));
     snapTheta_ = x, snapTaken_ = true;
     PetscFunctionReturn(0);
   }
@@ -437,9 +423,7 @@ private:
   FsiState                inh_, inhStart_;
   PetscInt                snapAt_ = -1; // SnapshotAt: the step, the state and ∂s/∂θ_0 there, at θ
   bool                    snapTaken_ = false;
-  WindowStart             snap_;
-  FsiState                snapSens_;
-  ObservedDisplacement    snapBsEta_;
+  WindowStart             snap_, snapTangent_; // snapTangent_: ∂s/∂θ_0 and its Bη there
   std::vector<PetscReal>  snapTheta_;
   std::vector<PetscReal>  lastTheta_; // θ of the last Evaluate (ShiftLinearised moves it)
   ObservedDisplacement    bInh_, bInhStart_;
