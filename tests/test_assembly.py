@@ -1,10 +1,10 @@
 #!/usr/bin/python3
-"""The cell assembler (the default volume assembly, src/fsi/cell_assembler.cpp) against the
+"""The cell assembler (the default volume and face assembly, src/mesh/cell_assembler.cpp) against the
 PetscFE reference path (DMPlexSNESComputeJacobianFEM/ResidualFEM with the same kernels), on 1
 and 2 ranks, backward Euler and BDF2, with every effect of the diagnosis library switched on
 (tissue support on wall_outer, wall viscosity, inlet-pressure scale, stiffness segments, outlet
-resistance), both physics modules (fluid, thick wall) in plane and axisymmetric form, the open-boundary stabilisations, and the
-3D tube: at every step, M0, r0 and every piece M_i, r_i (and the outlet flux functional) agree to
+resistance), both physics modules (fluid, thick wall) in plane and axisymmetric form, the open-boundary stabilisations, the
+3D tube (with a tissue support on its outer wall), the 3D membrane and an RCR outlet: at every step, M0, r0 and every piece M_i, r_i (and the outlet flux functional) agree to
 round-off (-check_assembly prints the largest relative difference of the matrices and vectors).
 """
 import re
@@ -32,7 +32,12 @@ cases.append(("pipe, gradient backflow at both ends", PIPE + ["-bc_inlet_backflo
 # the axisymmetric forms (r weight, hoop terms, their own modules) with every effect
 cases.append(("axisymmetric tube, all effects", ["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo",
                                                  "-mesh_h", 0.2, "-T", 5e-4] + EFFECTS, 2))
-cases.append(("tube3d", ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-T", 2e-4, "-dt", 1e-4], 2))
+# 3D with a tissue support on the outer wall (the carotid's face terms), the 3D membrane (its
+# Robin kernel on the interface), and an RCR outlet (its flux functional and impedance)
+cases.append(("tube3d, tissue support", ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-T", 2e-4, "-dt", 1e-4,
+                                         "-effects", "tissue_stiffness,tissue_damping", "-tissue_stiffness", 1e6, "-tissue_damping", 200], 2))
+cases.append(("tube3d membrane", ["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-T", 2e-3], 2))
+cases.append(("channel, RCR outlet", ["-options_file", f"{OPTIONS}/channel2d-rcr.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-T", 0.1], 1))
 
 for name, args, ranks in cases:
     _, so, _ = run(args + ["-check_assembly", "-output_fields", 0, "-output_dir", outdir("assembly")], ranks=ranks)

@@ -8,9 +8,15 @@
 // Lagrange basis function has one nonzero component, and the Jacobian and residual in one pass.
 // The PetscFE path (DMPlexSNESComputeJacobianFEM/ResidualFEM with the χ-dispatching kernels) is
 // the reference it is tested against (-check_assembly).
+// The natural boundaries' face integrals the same way (SetupFaces/AssembleFaces): the kernels of
+// the DS's weak forms, PETSc's face quadrature and face tabulation, the face geometry (PETSc's
+// DMFieldCreateFEGeom) and the support cell's closure cached once. PETSc's own face path
+// (DMPlexComputeBdJacobianSingle) rebuilds all of that on every call: it was 40-70 % of a 3D
+// step's assembly with a tissue support on the outer wall (docs/benchmarks.md).
 #include <petscdmplex.h>
 #include <petscds.h>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -52,6 +58,13 @@ public:
   // one flag per local cell): only the flagged cells, for a term known to vanish elsewhere (a
   // stiffness piece is zero where its map is).
   PetscErrorCode Assemble(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc, const std::vector<char> *cells = nullptr);
+  // The face terms of every natural (non-essential) boundary of dm's DS, after Setup. gates: per
+  // boundary name, kernel constants one of which every term of that boundary is proportional to
+  // (AssembleFaces skips the boundary when all are zero: a parameter piece or a flux functional
+  // that does not involve it); a boundary without an entry is always integrated.
+  PetscErrorCode SetupFaces(DM dm, DM dmAux, const std::map<std::string, std::vector<PetscInt>> &gates);
+  // J += the face Jacobians and fLoc += the face residuals (either may be NULL), as Assemble
+  PetscErrorCode AssembleFaces(Vec xLoc, Vec auxLoc, PetscInt nc, const PetscScalar c[], Mat J, Vec fLoc);
 
 private:
   // A field's basis: component comp[b] and scalar node node[b] of each basis function b (a
@@ -66,12 +79,32 @@ private:
     std::vector<PetscReal> B, D; // [q][n] values, [q][n][dim] reference derivatives
     PetscInt               dpOff = 0; // its physical derivatives in Dp_
   };
-  PetscErrorCode TabulateFields(PetscDS ds, std::vector<Basis> &out);
+  // the fields of a DS tabulated at point set r of T (the cell's quadrature: r = 0; a face's: its
+  // local face number), their scalar tabulations added to sets
+  PetscErrorCode TabulateFields(PetscDS ds, PetscTabulation *T, PetscInt r, std::vector<ScalarSet> &sets, std::vector<Basis> &out);
+  // Dp_ = the physical derivatives of every scalar basis of sets at point q (cell map invJ)
+  void PhysicalDerivatives(const std::vector<ScalarSet> &sets, PetscInt q, const PetscReal invJ[]);
   // Fe_, Ke_ += the contributions of point q (weight wq) of the cell whose jets are loaded
   void AddResidualAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[]);
   void AddJacobianAt(PetscInt q, PetscReal wq, const PetscReal xq[], const VolumeModule &mod, PetscInt nc, const PetscScalar c[]);
-  // values (and, where wanted, gradients) of the fields at point q
-  void Jets(PetscInt q, const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, unsigned gradMask, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) const;
+  // Fe_ += f0_, f1_ tested by field fi's basis at point q of sets; Ke_ += g0..g3 (NULL: no term)
+  // of the pair (fi, fj)
+  void ContractResidual(const std::vector<ScalarSet> &sets, const std::vector<Basis> &bases, PetscInt q, PetscReal wq, PetscInt fi);
+  void ContractJacobian(const std::vector<ScalarSet> &sets, const std::vector<Basis> &bases, PetscInt q, PetscReal wq, PetscInt fi, PetscInt fj, const PetscScalar *g0, const PetscScalar *g1, const PetscScalar *g2, const PetscScalar *g3);
+  // values (and, where wanted, gradients) of the fields at point q of sets
+  void Jets(const std::vector<ScalarSet> &sets, PetscInt q, const std::vector<Basis> &bases, const std::vector<PetscScalar> &coef, const std::vector<PetscInt> &off, unsigned gradMask, std::vector<PetscScalar> &val, std::vector<PetscScalar> &grad) const;
+
+  // the faces of one natural boundary: its kernels (test field `field`), gates, and per face
+  // the support cell (local index), its local face number, the normal, and per point the
+  // physical point and weight
+  struct FaceSet {
+    std::string            name;
+    PetscInt               field = 0;
+    PetscBdPointFunc       f0 = nullptr, f1 = nullptr;
+    PetscBdPointJac        g[2][4] = {};
+    std::vector<PetscInt>  gates, cell, face;
+    std::vector<PetscReal> n, x, w, invJ;
+  };
 
   PetscInt               dim_ = 0, Nq_ = 0, totDim_ = 0, totDimAux_ = 0;
   std::vector<PetscReal> qpts_, qw_;
@@ -83,6 +116,11 @@ private:
   std::vector<PetscInt>  module_, lidx_, gidx_, aidx_;
   std::vector<PetscReal> geom_; // v0[dim], J[dim²], invJ[dim²], detJ
   PetscInt               geomSize_ = 0;
+  // faces: the fields tabulated at the face quadrature of each local face number r
+  PetscInt                            Nqf_ = 0;
+  std::vector<std::vector<ScalarSet>> faceSets_;
+  std::vector<std::vector<Basis>>     faceFields_, faceAux_;
+  std::vector<FaceSet>                faces_;
   // work
   std::vector<PetscScalar> coef_, coefA_, u_, ux_, a_, ax_, Ke_, Fe_, f0_, f1_, g_[4], H_;
   std::vector<PetscReal>   Dp_; // [set][node][dim] physical derivatives at the current point

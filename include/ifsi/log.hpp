@@ -4,7 +4,7 @@
 //   Step aux       loading the auxiliary fields                 Step solve   numeric LU + solve (MatLUFactorNum, MatSolve inside)
 //   Step ALE       harmonic extension of the wall motion        Observation  recording the interface motion
 // and the events of the two assembly paths (IfsiCellAsm: the cell assembler, IfsiPetscFEAsm: the
-// PetscFE reference).
+// PetscFE reference; IfsiBdTerms: the natural boundaries' face integrals, inside IfsiCellAsm).
 #include <petscsys.h>
 #include <petsclog.h>
 
@@ -12,7 +12,7 @@ namespace ifsi {
 
 struct LogStages {
   PetscLogStage assembly = -1, pieces = -1, aux = -1, solve = -1, ale = -1, observe = -1;
-  PetscLogEvent cellAssembly = -1, refAssembly = -1;
+  PetscLogEvent cellAssembly = -1, refAssembly = -1, boundaryTerms = -1;
 };
 
 // The stages and events, registered at the first call (after PetscInitialize).

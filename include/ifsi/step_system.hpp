@@ -95,11 +95,10 @@ private:
   PetscErrorCode ComputeJacobian(Mat J, const std::vector<char> *cells = nullptr);
   PetscErrorCode ComputeResidual(Vec r, const std::vector<char> *cells = nullptr);
   // J (if not NULL) and r (if not NULL) at xbcLoc_ and the current constants and aux fields, in one
-  // pass: the cell assembler and the DS's boundary terms, or PetscFE's path (reference = true);
+  // pass: the cell assembler's volume and face terms, or PetscFE's path (reference = true);
   // cells: the cell assembler's volume terms on these cells only (a piece's support)
   PetscErrorCode AssembleTerms(Mat J, Vec r, bool reference, const std::vector<char> *cells = nullptr);
   const std::vector<char> *Support(size_t i) const { return support_[i].empty() ? nullptr : &support_[i]; }
-  PetscErrorCode AddBoundaryTerms(Mat J, Vec fLoc);
   PetscErrorCode SetCellStiffness(const std::vector<PetscReal> &theta);
   PetscErrorCode SetCombinedStiffness(const std::vector<PetscReal> &theta); // map Σ θ_i φ_i
   PetscErrorCode CacheStiffnessMaps();                                      // φ_i at the AUX_E offsets, once

@@ -18,6 +18,7 @@ PetscErrorCode GetLogStages(const LogStages **s)
     PetscCall(PetscClassIdRegister("ifsi", &id));
     PetscCall(PetscLogEventRegister("IfsiCellAsm", id, &st.cellAssembly));
     PetscCall(PetscLogEventRegister("IfsiPetscFEAsm", id, &st.refAssembly));
+    PetscCall(PetscLogEventRegister("IfsiBdTerms", id, &st.boundaryTerms));
     done = true;
   }
   *s = &st;

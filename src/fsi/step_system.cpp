@@ -56,32 +56,6 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal t, const std::
 
 // The natural-boundary terms of the DS (open boundaries, effect boundaries) at xbcLoc_: the
 // PetscFE face integrals, as DMPlexSNESCompute*FEM does them after the cells.
-PetscErrorCode StepSystem::AddBoundaryTerms(Mat J, Vec fLoc)
-{
-  PetscDS  ds;
-  PetscInt nb;
-  PetscFunctionBeginUser;
-  PetscCall(DMGetDS(disc_->dm, &ds));
-  PetscCall(PetscDSGetNumBoundary(ds, &nb));
-  for (PetscInt b = 0; b < nb; ++b) {
-    PetscWeakForm           wf;
-    DMBoundaryConditionType type;
-    DMLabel                 label;
-    const PetscInt         *values;
-    PetscInt                field, nv;
-    PetscCall(PetscDSGetBoundary(ds, b, &wf, &type, NULL, &label, &nv, &values, &field, NULL, NULL, NULL, NULL, NULL));
-    if (type & DM_BC_ESSENTIAL) continue;
-    if (J) PetscCall(DMPlexComputeBdJacobianSingle(disc_->dm, 0.0, wf, label, nv, values, field, xbcLoc_, NULL, 0.0, J, J));
-    if (fLoc)
-      for (PetscInt v = 0; v < nv; ++v) {
-        PetscFormKey key;
-        key.label = label, key.value = values[v], key.field = field, key.part = 0;
-        PetscCall(DMPlexComputeBdResidualSingle(disc_->dm, 0.0, wf, key, xbcLoc_, NULL, fLoc));
-      }
-  }
-  PetscFunctionReturn(0);
-}
-
 PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference, const std::vector<char> *cells)
 {
   PetscFunctionBeginUser;
@@ -98,7 +72,9 @@ PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference, const std
     PetscCall(DMGetDS(disc_->dm, &ds));
     PetscCall(PetscDSGetConstants(ds, &nc, &c));
     PetscCall(cells_.Assemble(xbcLoc_, disc_->auxLoc, nc, c, J, r ? fLoc_.get() : NULL, cells));
-    PetscCall(AddBoundaryTerms(J, r ? fLoc_.get() : NULL));
+    PetscCall(PetscLogEventBegin(log_->boundaryTerms, 0, 0, 0, 0));
+    PetscCall(cells_.AssembleFaces(xbcLoc_, disc_->auxLoc, nc, c, J, r ? fLoc_.get() : NULL));
+    PetscCall(PetscLogEventEnd(log_->boundaryTerms, 0, 0, 0, 0));
     if (J) {
       PetscCall(MatAssemblyBegin(J, MAT_FINAL_ASSEMBLY));
       PetscCall(MatAssemblyEnd(J, MAT_FINAL_ASSEMBLY));
@@ -150,6 +126,14 @@ PetscErrorCode StepSystem::SetupCellAssembler(Discretization &disc)
     moduleOf.push_back(vf == disc.fluid.value ? 0 : 1);
   }
   PetscCall(cells_.Setup(disc.dm, disc.dmAux, std::move(modules), std::move(moduleOf)));
+  // the natural boundaries' face terms, each skipped when the constants it is proportional to
+  // are zero (kernels/fsi.hpp): an open boundary's load and stabilisation (C_BASE, its pressure
+  // scale and unit normal load), the tissue support (k_s, c_s), the membrane (C_BASE, E, E_v)
+  std::map<std::string, std::vector<PetscInt>> gates;
+  for (const PressureBC &pb : disc.bcs.pressure) gates[pb.name] = {kernels::C_BASE, kernels::C_PSCALE0 + pb.slot, kernels::C_NLOAD0 + pb.slot};
+  gates["tissue"]   = {kernels::C_KS, kernels::C_CS};
+  gates["membrane"] = {kernels::C_BASE, kernels::C_EW, kernels::C_EV};
+  PetscCall(cells_.SetupFaces(disc.dm, disc.dmAux, gates));
   PetscFunctionReturn(0);
 }
 
