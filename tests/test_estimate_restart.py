@@ -33,6 +33,10 @@ for q, T in ((5, 0.05), (1, 0.01)):
 # TAO's fits stopped tight (the default relative decrease of J, 1e-12, leaves θ uncertain to
 # ≈ 1e-6: a round-off change of the start then moves the estimate by that much)
 est = case + ["-E0", 2e7, "-E_min", 1e5, "-E_max", 1e9, "-estimate_ftol", 0, "-estimate_xtol", 1e-12]
+# and, for the BLMVM paths, the statistical rule off: it stops anywhere within 10 % of the std of
+# the optimum, and two runs whose line searches take one decision differently at round-off then
+# stop at points apart by more than the check (2.8e-4 std, seen once on a loaded machine)
+tight = ["-estimate_stop_std", 0]
 
 
 def records(d, name="estimate.json"):
@@ -57,7 +61,7 @@ def compare(ref, res, what):
 
 
 # 1. the stepped path with the moving horizon of 3 instants (the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
-opts = est + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2, "-per_instant_horizon", 3]
+opts = est + tight + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2, "-per_instant_horizon", 3]
 ref, part = outdir("ref"), outdir("killed")
 run(opts + ["-output_dir", ref], ranks=2, command="estimate")
 cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(x) for x in opts + ["-output_dir", part]]
@@ -100,7 +104,7 @@ def cut_and_resume(extra, what, data_file):
 
 
 cut_and_resume(["-estimate_mode", "window", "-window_instants", 1], "per-instant Gauss-Newton (window mode, 1 instant per window)", f"{data}/meas_q5.h5")
-one = ["-per_instant_horizon", 1]  # the one-step adjoint path: each instant alone (the default)
+one = ["-per_instant_horizon", 1] + tight  # the one-step adjoint path: each instant alone (the default)
 res = cut_and_resume(one, "per-instant, one step per instant", f"{data}/meas_q1.h5")
 
 # a run killed after its fit (during its -error_check refits) has only estimate.json: -restart
