@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """The history of a forward run from its log: each Windkessel outlet's flux Q and pressure P
-(the `rcr` lines), and max|η| per step (the `step` lines).
+(the `rcr` lines), and max|η| per step (the `step` lines); a resumed run's log (the steps after
+its last checkpoint written twice) is read with the resumed run's lines.
 
     scripts/plot_outlets.py forward.log -o outlets.png [--flow-file options/carotid-flow.dat [--periodic]]
 
@@ -31,10 +32,17 @@ try:
     text = open(a.log, errors="replace").read()
 except OSError as e:
     sys.exit(f"plot_outlets.py: {e}")
-out = {}
+# a log of a run resumed with -restart has the steps between its last checkpoint and the kill
+# twice: the later line of a step (the resumed run's) replaces the earlier
+rcr, stp = {}, {}
 for m in RCR.finditer(text):
-    out.setdefault(m[3], []).append((float(m[2]), float(m[4]), float(m[6])))
-steps = np.array([(float(m[2]), float(m[3])) for m in STEP.finditer(text)]).reshape(-1, 2)
+    rcr[(m[3], int(m[1]))] = (float(m[2]), float(m[4]), float(m[6]))
+for m in STEP.finditer(text):
+    stp[int(m[1])] = (float(m[2]), float(m[3]))
+out = {}
+for (name, n) in sorted(rcr, key=lambda k: k[1]):
+    out.setdefault(name, []).append(rcr[(name, n)])
+steps = np.array([stp[n] for n in sorted(stp)]).reshape(-1, 2)
 if not out and not len(steps):
     sys.exit(f"plot_outlets.py: {a.log} has no 'rcr' or 'step' lines (is it the stdout of ifsi forward?)")
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
