@@ -37,6 +37,7 @@ cases = [
     ("mesh lacks a physical group", ["-label_wall", "vessel_wall"], "no physical group 'vessel_wall'"),
     ("boundary group not in mesh", ["-bc_list", "inlet,outlet1", "-bc_outlet1_type", "free"], "no physical group 'outlet1'"),
     ("unknown boundary condition kind", ["-bc_inlet_type", "suction"], "unknown boundary condition kind 'suction'"),
+    ("boundary listed twice", ["-bc_list", "inlet,outlet,inlet"], "boundary 'inlet' is listed twice in -bc_list"),
     ("zero time step", ["-dt", 0], "-dt must be positive"),
     ("negative time step", ["-dt", -1e-3], "-dt must be positive"),
     ("final time shorter than a step", ["-T", 1e-4, "-dt", 1e-3], "is shorter than half a step"),

@@ -163,6 +163,7 @@ PetscErrorCode CellAssembler::Setup(DM dm, DM dmAux, std::vector<VolumeModule> m
   modules_ = std::move(modules);
   module_  = std::move(moduleOf);
   sets_.clear();
+  faces_.clear(); // (SetupFaces after this Setup: the faces refer to its cells)
   PetscCall(DMGetDimension(dm, &dim_));
   PetscCall(DMGetDS(dm, &ds));
   PetscCall(DMGetDS(dmAux, &dsAux));
