@@ -3,7 +3,8 @@
 velocity block split into wall and fluid dofs) on the 3D tube, 2 ranks, against the default
 MUMPS LU of the whole step system:
 - forward: the same wall motion (to the Krylov tolerance, 1e-10 relative residual), with a
-  bounded number of outer iterations per step;
+  bounded number of outer iterations per step; and with the wall's LU kept across steps
+  (-fwd_wall_refactor_growth), the same motion with fewer factorisations;
 - the adjoint through the assembled transpose (3.18's Schur fieldsplit has no transpose apply):
   the per-instant estimate's Taylor remainders are O(h²), and its estimates from noisy data are
   the LU's (with noise the gradient at the optimum is not zero: solving with M instead of Mᵀ for
@@ -20,14 +21,34 @@ iterative = ["-options_file", f"{OPTIONS}/solver-fieldsplit.opts", "-fwd_ksp_con
 
 lu_dir, it_dir = outdir("lu"), outdir("fieldsplit")
 run(case + ["-output_fields", 0, "-output_dir", lu_dir, "-synthetic_data", f"{lu_dir}/noisy.h5", "-noise_level", 0.05], ranks=2)
-_, so, _ = run(case + iterative + ["-output_fields", 0, "-output_dir", it_dir], ranks=2)
-its = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so)]
+_, so_ref, _ = run(case + iterative + ["-output_fields", 0, "-output_dir", it_dir, "-log_view"], ranks=2)
+its = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so_ref)]
 D_lu = read_interface(f"{lu_dir}/interface.h5")["displacement"]
 D_it = read_interface(f"{it_dir}/interface.h5")["displacement"]
 diff = np.abs(D_it - D_lu).max() / np.abs(D_lu).max()
 print(f"outer iterations per step {its}; max |d_fieldsplit - d_LU| / max |d_LU| = {diff:.2e}")
 check(len(its) == 3 and max(its) <= 40, "fieldsplit: every step converges in <= 40 outer iterations")
 check(diff < 1e-7, "fieldsplit: the wall motion of the LU solve (relative 1e-7)")
+
+# the wall split's LU kept across steps (-fwd_wall_refactor_growth): a preconditioner inside
+# FGMRES, so the same motion to the Krylov tolerance, with fewer numeric factorisations
+def factorisations(so):
+    """MatLUFactorNum calls in the step solve's -log_view stage (the wall's LU and the fluid's ILU)"""
+    stage = so.split("--- Event Stage 4: Step solve")[1].split("--- Event Stage 5")[0]
+    m = re.search(r"^MatLUFactorNum\s+(\d+)", stage, re.M)
+    return int(m.group(1)) if m else -1
+
+
+lag_dir = outdir("fieldsplit-lag")
+_, so_lag, _ = run(case + iterative + ["-fwd_wall_refactor_growth", 1.2, "-output_fields", 0, "-output_dir", lag_dir, "-log_view"], ranks=2)
+its_lag = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so_lag)]
+D_lag = read_interface(f"{lag_dir}/interface.h5")["displacement"]
+diff_lag = np.abs(D_lag - D_it).max() / np.abs(D_it).max()
+n_ref, n_lag = factorisations(so_ref), factorisations(so_lag)
+print(f"wall LU kept across steps: outer iterations {its_lag} (refactored every step: {its}); numeric factorisations {n_lag} against {n_ref}; "
+      f"max |d_lag - d| / max |d| = {diff_lag:.2e}")
+check(0 < n_lag < n_ref and len(its_lag) == 3 and max(its_lag) <= 1.2 * max(its) + 1 and diff_lag < 1e-8,
+      "fieldsplit, wall LU kept across steps: fewer factorisations, the same motion (relative 1e-8)")
 
 
 def estimate(extra):

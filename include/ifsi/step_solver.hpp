@@ -13,6 +13,10 @@ namespace ifsi {
 // nothing for other solvers. The operators' nonzero pattern must not change afterwards.
 PetscErrorCode ConfigureVelocitySplit(KSP ksp, const Discretization &disc);
 
+// The inner split "wall" of ConfigureVelocitySplit's velocity block (its KSP), or NULL when the
+// solver has none or its velocity block has not been set up yet (that happens at the first solve).
+PetscErrorCode GetWallSplitKSP(KSP ksp, KSP *wall);
+
 // Whether KSPSolveTranspose cannot be used with this solver: PETSc 3.18's PCFIELDSPLIT applies
 // its transpose for additive and multiplicative splits but not for the Schur factorisation.
 PetscErrorCode SolverNeedsExplicitTranspose(KSP ksp, PetscBool *explicitTranspose);

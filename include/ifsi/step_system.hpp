@@ -159,6 +159,12 @@ private:
   PetscReal                   tNext_ = 0;
   PetscReal                   miScale_ = 1; // this step's C_DT over the C_DT = Δt of the M_i
   PetscInt                    lastIts_ = 0;
+  // -fwd_wall_refactor_growth g (> 0): the wall split's factorisation is kept across solves and
+  // refreshed when a solve's outer iterations exceed g times those of the solve that made it, or
+  // when the parameters differ from that solve's (a fit's new E changes the wall block most)
+  PetscReal                   wallGrowth_ = 0;
+  PetscInt                    wallBaseIts_ = -1; // that solve's iterations (−1: refresh at the next solve)
+  std::vector<PetscReal>      wallTheta_;        // and its parameters
   PetscReal                   lastRes_ = 0;
   // cell-wise field
   PetscInt                    nCells_ = 0;

@@ -2,6 +2,7 @@
 
 #include "ifsi/petsc_handle.hpp"
 
+#include <string>
 #include <vector>
 
 namespace ifsi {
@@ -71,6 +72,35 @@ PetscErrorCode ConfigureVelocitySplit(KSP ksp, const Discretization &disc)
   PetscCall(PCFieldSplitSetIS(pcV, "fluid", isF));
   PetscCall(ISDestroy(&isW));
   PetscCall(ISDestroy(&isF));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode GetWallSplitKSP(KSP ksp, KSP *wall)
+{
+  PC          pc, pcV;
+  PetscBool   fs;
+  KSP        *sub, *subV;
+  PetscInt    nsub, nsubV;
+  IS          isV;
+  const char *prefix;
+  PetscFunctionBeginUser;
+  *wall = NULL;
+  PetscCall(KSPGetPC(ksp, &pc));
+  PetscCall(PetscObjectTypeCompare((PetscObject)pc, PCFIELDSPLIT, &fs));
+  if (!fs) PetscFunctionReturn(0);
+  PetscCall(PCFieldSplitGetIS(pc, "velocity", &isV));
+  if (!isV) PetscFunctionReturn(0);
+  PetscCall(PCFieldSplitGetSubKSP(pc, &nsub, &sub));
+  PetscCall(KSPGetPC(sub[0], &pcV));
+  PetscCall(PetscFree(sub));
+  PetscCall(PetscObjectTypeCompare((PetscObject)pcV, PCFIELDSPLIT, &fs));
+  if (!fs) PetscFunctionReturn(0);
+  PetscCall(PCFieldSplitGetSubKSP(pcV, &nsubV, &subV)); // (the splits ConfigureVelocitySplit set)
+  if (nsubV > 0) {
+    PetscCall(KSPGetOptionsPrefix(subV[0], &prefix));
+    if (prefix && std::string(prefix).find("fieldsplit_wall_") != std::string::npos) *wall = subV[0];
+  }
+  PetscCall(PetscFree(subV));
   PetscFunctionReturn(0);
 }
 

@@ -194,6 +194,10 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   // operators are ours, not computed through the DM
   PetscCall(KSPSetDM(ksp_, disc.dm));
   PetscCall(KSPSetDMActive(ksp_, PETSC_FALSE));
+  PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step solver", "ifsi");
+  PetscCall(PetscOptionsReal("-fwd_wall_refactor_growth", "iterative step solver: keep the wall split's LU across solves, refreshed when the outer iterations exceed this factor times those after the last refresh (0: refactor every solve)", "", wallGrowth_, &wallGrowth_, NULL));
+  PetscOptionsEnd();
+  PetscCheck(wallGrowth_ == 0 || wallGrowth_ >= 1, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "-fwd_wall_refactor_growth must be 0 (off) or >= 1");
   PetscFunctionReturn(0);
 }
 
@@ -529,10 +533,20 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
       PetscCall(ConfigureVelocitySplit(ksp_, *disc_));
       solverConfigured_ = true;
     }
+    KSP wallKsp = NULL;
+    if (wallGrowth_ > 0) { // the wall's LU lagged: a preconditioner inside FGMRES, the answer is the same to the tolerance
+      PetscCall(GetWallSplitKSP(ksp_, &wallKsp));
+      if (theta != wallTheta_) wallBaseIts_ = -1;
+      if (wallKsp) PetscCall(KSPSetReusePreconditioner(wallKsp, wallBaseIts_ >= 0 ? PETSC_TRUE : PETSC_FALSE));
+    }
     PetscCall(KSPSolve(ksp_, rhs_, w));
     PetscCall(KSPGetConvergedReason(ksp_, &reason));
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
     PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
+    if (wallKsp) {
+      if (wallBaseIts_ < 0) wallBaseIts_ = lastIts_, wallTheta_ = theta; // this solve refactored
+      else if (lastIts_ > wallGrowth_ * wallBaseIts_) wallBaseIts_ = -1; // refresh at the next
+    }
     PetscCall(MatMult(M_, w, tmp_));
     PetscCall(VecAXPY(tmp_, -1.0, rhs_));
     PetscCall(VecNorm(tmp_, NORM_2, &en));
