@@ -161,10 +161,12 @@ private:
   PetscInt                    lastIts_ = 0;
   // -fwd_wall_refactor_growth g (> 0): the wall split's factorisation is kept across solves and
   // refreshed when a solve's outer iterations exceed g times those of the solve that made it, or
-  // when the parameters differ from that solve's (a fit's new E changes the wall block most)
+  // when the parameters or the step's Δt/a0 differ from that solve's (a fit's new E, the steady
+  // start's pseudo-steps: they change the wall block by its whole stiffness)
   PetscReal                   wallGrowth_ = 0;
   PetscInt                    wallBaseIts_ = -1; // that solve's iterations (−1: refresh at the next solve)
-  std::vector<PetscReal>      wallTheta_;        // and its parameters
+  std::vector<PetscReal>      wallTheta_;        // its parameters
+  PetscReal                   wallDt_ = 0;       // and its C_DT = Δt/a0
   PetscReal                   lastRes_ = 0;
   // cell-wise field
   PetscInt                    nCells_ = 0;

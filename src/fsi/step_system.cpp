@@ -533,10 +533,17 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
       PetscCall(ConfigureVelocitySplit(ksp_, *disc_));
       solverConfigured_ = true;
     }
-    KSP wallKsp = NULL;
+    KSP       wallKsp = NULL;
+    PetscReal dtNow   = 0;
     if (wallGrowth_ > 0) { // the wall's LU lagged: a preconditioner inside FGMRES, the answer is the same to the tolerance
+      PetscDS            ds;
+      PetscInt           nc;
+      const PetscScalar *c;
+      PetscCall(DMGetDS(disc_->dm, &ds));
+      PetscCall(PetscDSGetConstants(ds, &nc, &c)); // this step's (Assemble set them)
+      dtNow = PetscRealPart(c[kernels::C_DT]);
       PetscCall(GetWallSplitKSP(ksp_, &wallKsp));
-      if (theta != wallTheta_) wallBaseIts_ = -1;
+      if (theta != wallTheta_ || dtNow != wallDt_) wallBaseIts_ = -1;
       if (wallKsp) PetscCall(KSPSetReusePreconditioner(wallKsp, wallBaseIts_ >= 0 ? PETSC_TRUE : PETSC_FALSE));
     }
     PetscCall(KSPSolve(ksp_, rhs_, w));
@@ -544,8 +551,8 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
     PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
     if (wallKsp) {
-      if (wallBaseIts_ < 0) wallBaseIts_ = lastIts_, wallTheta_ = theta; // this solve refactored
-      else if (lastIts_ > wallGrowth_ * wallBaseIts_) wallBaseIts_ = -1; // refresh at the next
+      if (wallBaseIts_ < 0) wallBaseIts_ = lastIts_, wallTheta_ = theta, wallDt_ = dtNow; // this solve refactored
+      else if (lastIts_ > wallGrowth_ * wallBaseIts_) wallBaseIts_ = -1;               // refresh at the next
     }
     PetscCall(MatMult(M_, w, tmp_));
     PetscCall(VecAXPY(tmp_, -1.0, rhs_));
