@@ -21,7 +21,7 @@ iterative = ["-options_file", f"{OPTIONS}/solver-fieldsplit.opts", "-fwd_ksp_con
 
 lu_dir, it_dir = outdir("lu"), outdir("fieldsplit")
 run(case + ["-output_fields", 0, "-output_dir", lu_dir, "-synthetic_data", f"{lu_dir}/noisy.h5", "-noise_level", 0.05], ranks=2)
-_, so_ref, _ = run(case + iterative + ["-output_fields", 0, "-output_dir", it_dir, "-log_view"], ranks=2)
+_, so_ref, _ = run(case + iterative + ["-fwd_wall_refactor_growth", 0, "-output_fields", 0, "-output_dir", it_dir, "-log_view"], ranks=2)
 its = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so_ref)]
 D_lu = read_interface(f"{lu_dir}/interface.h5")["displacement"]
 D_it = read_interface(f"{it_dir}/interface.h5")["displacement"]
@@ -30,8 +30,9 @@ print(f"outer iterations per step {its}; max |d_fieldsplit - d_LU| / max |d_LU| 
 check(len(its) == 3 and max(its) <= 40, "fieldsplit: every step converges in <= 40 outer iterations")
 check(diff < 1e-7, "fieldsplit: the wall motion of the LU solve (relative 1e-7)")
 
-# the wall split's LU kept across steps (-fwd_wall_refactor_growth): a preconditioner inside
-# FGMRES, so the same motion to the Krylov tolerance, with fewer numeric factorisations
+# the wall split's LU kept across steps (-fwd_wall_refactor_growth, 1.2 in solver-fieldsplit.opts;
+# the runs above refactor every step): a preconditioner inside FGMRES, so the same motion to the
+# Krylov tolerance, with fewer numeric factorisations
 def factorisations(so):
     """MatLUFactorNum calls in the step solve's -log_view stage (the wall's LU and the fluid's ILU)"""
     stage = so.split("--- Event Stage 4: Step solve")[1].split("--- Event Stage 5")[0]
@@ -40,7 +41,7 @@ def factorisations(so):
 
 
 lag_dir = outdir("fieldsplit-lag")
-_, so_lag, _ = run(case + iterative + ["-fwd_wall_refactor_growth", 1.2, "-output_fields", 0, "-output_dir", lag_dir, "-log_view"], ranks=2)
+_, so_lag, _ = run(case + iterative + ["-output_fields", 0, "-output_dir", lag_dir, "-log_view"], ranks=2)
 its_lag = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so_lag)]
 D_lag = read_interface(f"{lag_dir}/interface.h5")["displacement"]
 diff_lag = np.abs(D_lag - D_it).max() / np.abs(D_it).max()
