@@ -34,6 +34,10 @@
 
 namespace ifsi {
 
+// The names of the natural boundaries ifsi adds itself (DMAddBoundary), beside the -bc_list ones:
+// the step system finds each boundary's face terms by its name, so -bc_list may not use them
+inline constexpr const char *kTissueBoundary = "tissue", *kMembraneBoundary = "membrane";
+
 struct VelocityBC {
   std::string             name;
   std::vector<Expression> u; // one per component

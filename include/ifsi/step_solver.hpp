@@ -14,7 +14,7 @@ namespace ifsi {
 PetscErrorCode ConfigureVelocitySplit(KSP ksp, const Discretization &disc);
 
 // The inner split "wall" of ConfigureVelocitySplit's velocity block (its KSP), or NULL when the
-// solver has none or its velocity block has not been set up yet (that happens at the first solve).
+// solver has none. Call after ConfigureVelocitySplit.
 PetscErrorCode GetWallSplitKSP(KSP ksp, KSP *wall);
 
 // Whether KSPSolveTranspose cannot be used with this solver: PETSc 3.18's PCFIELDSPLIT applies

@@ -64,7 +64,7 @@ PetscErrorCode SetupTissueBoundary(Discretization &disc)
   PetscFunctionBeginUser;
   PetscCall(GetStringOption("-tissue_boundary", &group));
   PetscCall(GetRequiredLabel(disc.dm, group, "-tissue_boundary (the tissue effects' surface)", &lab));
-  PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, "tissue", lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
+  PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, kTissueBoundary, lab.label, 1, &lab.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
   PetscCall(DMGetDS(disc.dm, &ds));
   PetscCall(PetscDSGetBoundary(ds, bd, &wf, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL));
   PetscCall(PetscWeakFormSetIndexBdResidual(wf, lab.label, lab.value, 0, 0, 0, kernels::f0_tissue_bd, 0, NULL));

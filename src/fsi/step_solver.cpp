@@ -23,14 +23,34 @@ PetscErrorCode IsSchurFieldSplit(PC pc, PetscBool *schur)
   PetscFunctionReturn(0);
 }
 
+// The velocity block's PC of a fieldsplit solver split by the DM's fields, with that block's IS,
+// when it is itself a fieldsplit (NULL otherwise: another solver, or splits of the user's own).
+// The outer PC must have been set up (its sub-KSPs exist from then on).
+PetscErrorCode VelocitySplitPC(KSP ksp, PC *pcV, IS *isV)
+{
+  PC        pc;
+  PetscBool fs;
+  KSP      *sub;
+  PetscInt  nsub;
+  PetscFunctionBeginUser;
+  *pcV = NULL;
+  PetscCall(KSPGetPC(ksp, &pc));
+  PetscCall(PCFieldSplitGetIS(pc, "velocity", isV));
+  if (!*isV) PetscFunctionReturn(0);
+  PetscCall(PCFieldSplitGetSubKSP(pc, &nsub, &sub));
+  PetscCall(KSPGetPC(sub[0], pcV));
+  PetscCall(PetscFree(sub));
+  PetscCall(PetscObjectTypeCompare((PetscObject)*pcV, PCFIELDSPLIT, &fs));
+  if (!fs) *pcV = NULL;
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode ConfigureVelocitySplit(KSP ksp, const Discretization &disc)
 {
   PC        pc, pcV;
   PetscBool fs;
-  KSP      *sub;
-  PetscInt  nsub;
   IS        isV;
   PetscFunctionBeginUser;
   PetscCall(KSPGetPC(ksp, &pc));
@@ -39,13 +59,8 @@ PetscErrorCode ConfigureVelocitySplit(KSP ksp, const Discretization &disc)
   // the outer setup makes the sub-KSPs and reads their options; their PCs are set up at their
   // first apply, so the inner splits can still be given here
   PetscCall(KSPSetUp(ksp));
-  PetscCall(PCFieldSplitGetIS(pc, "velocity", &isV));
-  if (!isV) PetscFunctionReturn(0); // splits not by the DM's fields: the user's own
-  PetscCall(PCFieldSplitGetSubKSP(pc, &nsub, &sub));
-  PetscCall(KSPGetPC(sub[0], &pcV));
-  PetscCall(PetscFree(sub));
-  PetscCall(PetscObjectTypeCompare((PetscObject)pcV, PCFIELDSPLIT, &fs));
-  if (!fs) PetscFunctionReturn(0);
+  PetscCall(VelocitySplitPC(ksp, &pcV, &isV));
+  if (!pcV) PetscFunctionReturn(0);
 
   VecHandle          mark;
   const PetscInt    *gidx;
@@ -79,8 +94,8 @@ PetscErrorCode GetWallSplitKSP(KSP ksp, KSP *wall)
 {
   PC          pc, pcV;
   PetscBool   fs;
-  KSP        *sub, *subV;
-  PetscInt    nsub, nsubV;
+  KSP        *subV;
+  PetscInt    nsubV;
   IS          isV;
   const char *prefix;
   PetscFunctionBeginUser;
@@ -88,13 +103,8 @@ PetscErrorCode GetWallSplitKSP(KSP ksp, KSP *wall)
   PetscCall(KSPGetPC(ksp, &pc));
   PetscCall(PetscObjectTypeCompare((PetscObject)pc, PCFIELDSPLIT, &fs));
   if (!fs) PetscFunctionReturn(0);
-  PetscCall(PCFieldSplitGetIS(pc, "velocity", &isV));
-  if (!isV) PetscFunctionReturn(0);
-  PetscCall(PCFieldSplitGetSubKSP(pc, &nsub, &sub));
-  PetscCall(KSPGetPC(sub[0], &pcV));
-  PetscCall(PetscFree(sub));
-  PetscCall(PetscObjectTypeCompare((PetscObject)pcV, PCFIELDSPLIT, &fs));
-  if (!fs) PetscFunctionReturn(0);
+  PetscCall(VelocitySplitPC(ksp, &pcV, &isV));
+  if (!pcV) PetscFunctionReturn(0);
   PetscCall(PCFieldSplitGetSubKSP(pcV, &nsubV, &subV)); // (the splits ConfigureVelocitySplit set)
   if (nsubV > 0) {
     PetscCall(KSPGetOptionsPrefix(subV[0], &prefix));

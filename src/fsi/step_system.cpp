@@ -54,8 +54,6 @@ PetscErrorCode StepSystem::SetConstants(PetscReal base, PetscReal t, const std::
   PetscFunctionReturn(0);
 }
 
-// The natural-boundary terms of the DS (open boundaries, effect boundaries) at xbcLoc_: the
-// PetscFE face integrals, as DMPlexSNESCompute*FEM does them after the cells.
 PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference, const std::vector<char> *cells)
 {
   PetscFunctionBeginUser;
@@ -131,8 +129,8 @@ PetscErrorCode StepSystem::SetupCellAssembler(Discretization &disc)
   // scale and unit normal load), the tissue support (k_s, c_s), the membrane (C_BASE, E, E_v)
   std::map<std::string, std::vector<PetscInt>> gates;
   for (const PressureBC &pb : disc.bcs.pressure) gates[pb.name] = {kernels::C_BASE, kernels::C_PSCALE0 + pb.slot, kernels::C_NLOAD0 + pb.slot};
-  gates["tissue"]   = {kernels::C_KS, kernels::C_CS};
-  gates["membrane"] = {kernels::C_BASE, kernels::C_EW, kernels::C_EV};
+  gates[kTissueBoundary]   = {kernels::C_KS, kernels::C_CS};
+  gates[kMembraneBoundary] = {kernels::C_BASE, kernels::C_EW, kernels::C_EV};
   PetscCall(cells_.SetupFaces(disc.dm, disc.dmAux, gates));
   PetscFunctionReturn(0);
 }

@@ -122,10 +122,9 @@ PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axis
   PetscCall(GetStringOption("-bc_list", &list, &set));
   const std::vector<std::string> names = SplitList(list);
   for (size_t i = 0; i < names.size(); ++i) {
-    // (the step system finds each boundary's face terms by its name: one entry per name, and not
-    // the names of the boundaries ifsi adds itself)
+    // (the step system finds each boundary's face terms by its name: one entry per name)
     PetscCheck(std::find(names.begin(), names.begin() + i, names[i]) == names.begin() + i, comm, PETSC_ERR_USER_INPUT, "boundary '%s' is listed twice in -bc_list", names[i].c_str());
-    PetscCheck(names[i] != "tissue" && names[i] != "membrane", comm, PETSC_ERR_USER_INPUT, "-bc_list: '%s' is the name of ifsi's own boundary term (rename the group)", names[i].c_str());
+    PetscCheck(names[i] != kTissueBoundary && names[i] != kMembraneBoundary, comm, PETSC_ERR_USER_INPUT, "-bc_list: '%s' is the name of ifsi's own boundary term (rename the group)", names[i].c_str());
   }
   for (const std::string &name : names) {
     const std::string pre = "-bc_" + name + "_";

@@ -1,5 +1,6 @@
 #include "ifsi/cell_assembler.hpp"
 
+#include "ifsi/mesh.hpp"
 #include "ifsi/petsc_handle.hpp"
 
 #include <petscdmfield.h>
@@ -373,7 +374,7 @@ PetscErrorCode CellAssembler::SetupFaces(DM dm, DM dmAux, const std::map<std::st
   PetscDS          ds, dsAux;
   PetscTabulation *Tf, *TfA;
   DMField          coordField;
-  PetscInt         Nf, nb, fStart, fEnd, cStart, cEnd;
+  PetscInt         Nf, nb, cStart, cEnd;
   PetscFunctionBeginUser;
   PetscCheck(totDim_ > 0, PETSC_COMM_SELF, PETSC_ERR_ORDER, "SetupFaces after Setup");
   faces_.clear();
@@ -381,7 +382,6 @@ PetscErrorCode CellAssembler::SetupFaces(DM dm, DM dmAux, const std::map<std::st
   PetscCall(DMGetDS(dmAux, &dsAux));
   PetscCall(PetscDSGetNumFields(ds, &Nf));
   PetscCall(PetscDSGetNumBoundary(ds, &nb));
-  PetscCall(DMPlexGetHeightStratum(dm, 1, &fStart, &fEnd));
   PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
   PetscCall(DMGetCoordinateField(dm, &coordField));
   bool tabulated = false;
@@ -436,28 +436,20 @@ PetscErrorCode CellAssembler::SetupFaces(DM dm, DM dmAux, const std::map<std::st
           }
         }
       }
-      // the boundary's faces (the label's points of height 1), as PETSc's face loop has them
-      std::vector<PetscInt> pts;
-      {
-        IS              is;
-        const PetscInt *p;
-        PetscInt        np;
-        PetscCall(DMLabelGetStratumIS(label, values[v], &is));
-        if (!is) continue;
-        PetscCall(ISGetLocalSize(is, &np));
-        PetscCall(ISGetIndices(is, &p));
-        for (PetscInt i = 0; i < np; ++i)
-          if (p[i] >= fStart && p[i] < fEnd) pts.push_back(p[i]);
-        PetscCall(ISRestoreIndices(is, &p));
-        PetscCall(ISDestroy(&is));
-      }
-      if (pts.empty()) continue;
+      // the boundary's faces (the label's points of height 1), as PETSc's face loop has them, and
       // their geometry from PETSc (the outward normal of the support cell, the face Jacobian)
       IS              faceIS;
+      const PetscInt *pts;
+      PetscInt        nFaces;
+      PetscCall(GetLabelFaces(dm, LabelRef{label, values[v]}, &faceIS));
+      PetscCall(ISGetLocalSize(faceIS, &nFaces));
+      if (nFaces == 0) {
+        PetscCall(ISDestroy(&faceIS));
+        continue;
+      }
       PetscQuadrature qGeom = NULL;
       PetscFEGeom    *fg;
       PetscInt        maxDegree;
-      PetscCall(ISCreateGeneral(PETSC_COMM_SELF, (PetscInt)pts.size(), pts.data(), PETSC_USE_POINTER, &faceIS));
       PetscCall(DMFieldGetDegree(coordField, faceIS, NULL, &maxDegree));
       if (maxDegree <= 1) PetscCall(DMFieldCreateDefaultQuadrature(coordField, faceIS, &qGeom));
       if (!qGeom) {
@@ -468,7 +460,8 @@ PetscErrorCode CellAssembler::SetupFaces(DM dm, DM dmAux, const std::map<std::st
       PetscCheck(fg->isAffine, PETSC_COMM_SELF, PETSC_ERR_SUP, "boundary '%s': the face assembler needs affine faces", bname);
       const PetscInt Np = fg->numPoints, dE = fg->dimEmbed;
       PetscCheck(dE == dim_, PETSC_COMM_SELF, PETSC_ERR_SUP, "boundary '%s': embedded in %dD, the cells are %dD", bname, (int)dE, (int)dim_);
-      for (size_t e = 0; e < pts.size(); ++e) {
+      PetscCall(ISGetIndices(faceIS, &pts));
+      for (PetscInt e = 0; e < nFaces; ++e) {
         const PetscInt *supp;
         PetscCall(DMPlexGetSupport(dm, pts[e], &supp));
         PetscCheck(supp[0] >= cStart && supp[0] < cEnd, PETSC_COMM_SELF, PETSC_ERR_PLIB, "boundary '%s': face %d has no local cell", bname, (int)pts[e]);
@@ -486,6 +479,7 @@ PetscErrorCode CellAssembler::SetupFaces(DM dm, DM dmAux, const std::map<std::st
           fs.w.push_back(fg->detJ[e * Np] * fwts[q]);
         }
       }
+      PetscCall(ISRestoreIndices(faceIS, &pts));
       PetscCall(PetscFEGeomDestroy(&fg));
       PetscCall(PetscQuadratureDestroy(&qGeom));
       PetscCall(ISDestroy(&faceIS));

@@ -333,7 +333,7 @@ static PetscErrorCode SetupMembraneBoundary(Discretization &disc)
   PetscWeakForm wf;
   PetscDS       ds;
   PetscFunctionBeginUser;
-  PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, "membrane", disc.interface.label, 1, &disc.interface.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
+  PetscCall(DMAddBoundary(disc.dm, DM_BC_NATURAL, kMembraneBoundary, disc.interface.label, 1, &disc.interface.value, 0, 0, NULL, NULL, NULL, NULL, &bd));
   PetscCall(DMGetDS(disc.dm, &ds));
   PetscCall(PetscDSGetBoundary(ds, bd, &wf, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL));
   PetscCall(PetscWeakFormSetIndexBdResidual(wf, disc.interface.label, disc.interface.value, 0, 0, 0, kernels::f0_membrane_bd, 0, NULL));
