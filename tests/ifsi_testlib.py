@@ -25,6 +25,7 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
 ENV.setdefault("IFSI_MESH_CACHE", os.path.join(tempfile.gettempdir(), "ifsi-test-meshes"))
 
 _failures = []
+_outdirs = []  # removed by finish() when every check passed (a failed test keeps its output)
 
 
 def run(args, ranks=1, cwd=None, check=True, command="forward"):
@@ -49,7 +50,10 @@ def run(args, ranks=1, cwd=None, check=True, command="forward"):
 
 
 def outdir(name):
+    """a fresh output directory; finish() removes it when the test passes (IFSI_KEEP_TEST_OUTPUT=1
+    keeps it), so repeated ctest runs do not fill the temporary directory"""
     d = tempfile.mkdtemp(prefix="ifsi-%s-" % name)
+    _outdirs.append(d)
     return d
 
 
@@ -107,4 +111,10 @@ def rate(errors, hs):
 def finish():
     n_fail = len(_failures)
     print("%d failed" % n_fail if n_fail else "all checks passed")
+    if n_fail:
+        print("output kept in: %s" % " ".join(_outdirs))
+    elif not os.environ.get("IFSI_KEEP_TEST_OUTPUT"):
+        import shutil
+        for d in _outdirs:
+            shutil.rmtree(d, ignore_errors=True)
     sys.exit(1 if n_fail else 0)
