@@ -261,6 +261,13 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
       PetscCall(DMPlexDistributeSetDefault(*dm, PETSC_FALSE));
     }
   }
+  { // point location by PETSc's grid hash (the observation operator locates every data point: by
+    // testing every cell without it, 2.3 s for 1922 points on the README job's fit mesh); kept by
+    // -dm_refine's meshes; -dm_plex_hash_location 0 tests every cell
+    PetscBool has;
+    PetscCall(PetscOptionsHasName(NULL, NULL, "-dm_plex_hash_location", &has));
+    if (!has) PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_hash_location", "1"));
+  }
   PetscCall(DMSetFromOptions(*dm));
   {
     PetscInt overlap;
