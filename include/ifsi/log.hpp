@@ -3,6 +3,8 @@
 //   Step assembly  M0 and r0 (one pass), the M_i at setup      Step pieces  the r_i, flux terms
 //   Step aux       loading the auxiliary fields                 Step solve   numeric LU + solve (MatLUFactorNum, MatSolve inside)
 //   Step ALE       harmonic extension of the wall motion        Observation  recording the interface motion
+//   Sensitivities  the inverse's tangents in a step: their right-hand sides (the geometric term by
+//                  two residuals each), back-substitutions and commits (their ALE solves: Step ALE)
 // and the events of the two assembly paths (IfsiCellAsm: the cell assembler, IfsiPetscFEAsm: the
 // PetscFE reference; IfsiBdTerms: the natural boundaries' face integrals, inside IfsiCellAsm).
 #include <petscsys.h>
@@ -11,7 +13,7 @@
 namespace ifsi {
 
 struct LogStages {
-  PetscLogStage assembly = -1, pieces = -1, aux = -1, solve = -1, ale = -1, observe = -1;
+  PetscLogStage assembly = -1, pieces = -1, aux = -1, solve = -1, ale = -1, observe = -1, sensitivities = -1;
   PetscLogEvent cellAssembly = -1, refAssembly = -1, boundaryTerms = -1;
 };
 

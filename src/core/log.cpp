@@ -15,6 +15,7 @@ PetscErrorCode GetLogStages(const LogStages **s)
     PetscCall(PetscLogStageRegister("Step solve", &st.solve));
     PetscCall(PetscLogStageRegister("Step ALE", &st.ale));
     PetscCall(PetscLogStageRegister("Observation", &st.observe));
+    PetscCall(PetscLogStageRegister("Sensitivities", &st.sensitivities));
     PetscCall(PetscClassIdRegister("ifsi", &id));
     PetscCall(PetscLogEventRegister("IfsiCellAsm", id, &st.cellAssembly));
     PetscCall(PetscLogEventRegister("IfsiPetscFEAsm", id, &st.refAssembly));
