@@ -4,8 +4,9 @@
 uninterrupted run's estimates, in each of the three fitting paths:
   - per-instant with instants 10 steps apart (the stepped path; the aneurysm case's), killed by
     SIGKILL after a checkpoint: a real kill;
-  - per-instant Gauss–Newton (window mode, one instant per window) and per-instant with one step
-    per instant (the one-step adjoint), resumed from a summary cut after 4 estimates.
+  - per-instant Gauss–Newton (window mode, one instant per window), the stepped path with its
+    statistical stop and linearised steps, and per-instant with one step per instant (the
+    one-step adjoint), resumed from a summary cut after 4 estimates.
 The resumed run replays the restored estimates through the state (no refit) and fits on; its
 state differs from the uninterrupted run's by the direct solver's round-off only (its MUMPS
 analysis is made on another matrix), and two uninterrupted runs on 2 ranks already differ by
@@ -88,8 +89,8 @@ check(not os.path.exists(f"{part}/estimate.partial.json"), "the partial summary 
 
 
 # 2, 3. resumed from the uninterrupted run's summary cut after 4 estimates
-def cut_and_resume(extra, what, data_file):
-    opts = est + ["-data", data_file] + extra
+def cut_and_resume(extra, what, data_file, base=None):
+    opts = (base or est) + ["-data", data_file] + extra
     ref, res = outdir("ref"), outdir("cut")
     run(opts + ["-output_dir", ref], ranks=2, command="estimate")
     j, recs = records(ref)
@@ -104,6 +105,16 @@ def cut_and_resume(extra, what, data_file):
 
 
 cut_and_resume(["-estimate_mode", "window", "-window_instants", 1], "per-instant Gauss-Newton (window mode, 1 instant per window)", f"{data}/meas_q5.h5")
+# the stepped path with the statistical rule and its linearised steps (the default): a record whose
+# step was not evaluated is replayed from where it was (linearised_from), then moved as in the run.
+# A linearised step moves one parameter: one E over the wall (the case file without its hat profile)
+const = os.path.join(data, "constant-E.opts")
+with open(f"{OPTIONS}/aneurysm2d-membrane.opts") as src, open(const, "w") as dst:
+    dst.writelines(l for l in src if not l.startswith(("-E_param", "-E_hat", "-E_values")))
+res = cut_and_resume([], "stepped per-instant Gauss-Newton (one E), linearised steps", f"{data}/meas_q5.h5", base=["-options_file", const] + est[2:])
+_, recs = records(res)
+nlin = sum("linearised_from" in r for r in recs[:4])
+check(nlin >= 1, f"{nlin} of the 4 replayed records were linearised steps (the replay of one is tested)")
 one = ["-per_instant_horizon", 1] + tight  # the one-step adjoint path: each instant alone (the default)
 res = cut_and_resume(one, "per-instant, one step per instant", f"{data}/meas_q1.h5")
 

@@ -47,10 +47,11 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
     if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
     // per instant: a step whose second-order error is below the stop rule is taken unevaluated
     // (-error_check_iterate: the refits evaluate it, one more evaluation per instant)
-    else if (o.eo.method == "gn" && !o.eo.errorCheckIterate) PetscCall(ov.Set("-estimate_linearised_step", "1"));
+    else if (o.eo.method == "gn") PetscCall(ov.Set("-estimate_linearised_step", o.eo.errorCheckIterate ? "0" : "1"));
   }
   PetscCall(ov.Set("-error_check", "0"));
   PetscCall(ov.Set("-per_instant_chi2_warn", "0")); // the check judges the fit's spread, below
+  PetscCall(ov.Set("-per_instant_inherited_std", "0")); // only the refits' E enter the bar (their total stds would cost a tangent per step)
   PetscCall(ov.Set("-taylor_test", "0"));
   // a resumed run resumes its refits too, where they left something (else they start afresh)
   PetscCall(ov.Set("-restart", o.eo.restart && (FileExists(comm, dir + "/estimate.partial.json") || FileExists(comm, dir + "/estimate.json")) ? "1" : "0"));

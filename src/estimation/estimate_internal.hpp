@@ -44,11 +44,13 @@ struct EstimateOptions {
   std::string instantState = "carried";
   PetscReal   stateE       = 0;
   PetscReal   penalty      = 0; // per-instant: c > 0 adds c/2 ((E_k − E_{k−1})/s_{k−1})² (s: the previous estimate's Laplace std)
+  PetscBool   inheritedStd = PETSC_TRUE; // -per_instant_inherited_std: carry the inherited tangent for the total std (one parameter; the -error_check refits need E only)
   PetscInt    horizon      = 3; // per-instant: instants per fit (a moving horizon from the state horizon instants back; 1: the paper's; 3 the default, docs/inverse.md "Per-instant mode under model error")
   PetscBool   horizonSet   = PETSC_FALSE; // given on the command line (else the one-step features fall back to 1)
   PetscReal   sequenceChi2Warn = 4; // warn when the sequence's χ² per instant exceeds this (spread > 2 stds)
   PetscReal   E0 = 1e5, Emin = 1e3, Emax = 1e9, Eref = -1;
-  PetscBool              linearisedStep = PETSC_FALSE; // -estimate_linearised_step: per-instant GN from warmTheta, a step below the stop rule's second-order bound unevaluated (the state moved along its sensitivity)
+  PetscBool              linearisedStep = PETSC_TRUE; // -estimate_linearised_step: per-instant GN, a step below the stop rule's second-order bound unevaluated (the state moved along its sensitivity); on by default there
+  PetscBool              linearisedStepSet = PETSC_FALSE;
   std::vector<PetscReal> warmTheta; // -E0_per_instant: θ to start each instant's (window's) fit from, K·m values (-error_check's refits: the fit's own)
   std::string variable = "log"; // log: x = log(E/E_ref) (paper Remark 3); scaled: x = E/E_ref
   std::string method   = "gn"; // gn: Gauss–Newton (the least-squares layer) per instant; blmvm, sd, bfgs-log: TAO
@@ -150,6 +152,9 @@ struct EstimateRecord {
   // (the earlier instants' estimates, or the reference trajectory's E), and the gain dE_k/dE_start
   // of the linearised fit (NaN: not computed, e.g. the one-step path)
   PetscReal              stdTotal = NAN, gain = NAN;
+  // a linearised Gauss–Newton step (-estimate_linearised_step): the θ the state was evaluated at and
+  // moved from along its sensitivity (a resumed run replays it so); empty: evaluated at θ
+  std::vector<PetscReal> thetaEvaluated = {};
 };
 
 // Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records

@@ -58,7 +58,8 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.xtol) && eo.xtol >= 0 && std::isfinite(eo.ftol) && eo.ftol >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_xtol and -estimate_ftol must be >= 0");
   PetscCheck(std::isfinite(eo.stopStd) && eo.stopStd >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_stop_std must be >= 0");
-  PetscCheck(!eo.linearisedStep || (!eo.warmTheta.empty() && eo.mode != "window" && eo.method == "gn"), comm, PETSC_ERR_USER_INPUT, "-estimate_linearised_step is a per-instant Gauss-Newton refit from -E0_per_instant");
+  PetscCheck(!(eo.linearisedStep && eo.linearisedStepSet) || (eo.mode != "window" && eo.method == "gn"), comm, PETSC_ERR_USER_INPUT, "-estimate_linearised_step is for the per-instant Gauss-Newton fit (-estimate_mode per-instant -estimate_method gn)");
+  if (eo.mode == "window" || eo.method != "gn") eo.linearisedStep = PETSC_FALSE; // (the default applies to per-instant Gauss-Newton only)
   for (PetscReal v : eo.warmTheta) PetscCheck(v >= eo.Emin && v <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g lies outside [-E_min, -E_max] = [%g, %g]", (double)v, (double)eo.Emin, (double)eo.Emax);
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
@@ -133,6 +134,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-per_instant_state_E", "per-instant mode, a study: each instant's fit starts from the trajectory of this fixed E (e.g. the true one; 0: off)", "", eo.stateE, &eo.stateE, NULL));
   PetscCall(PetscOptionsInt("-per_instant_horizon", "per-instant mode: each instant's E is fitted to the last m instants, from the state m instants back (a moving horizon, 3 by default; 1: the instant alone, the paper's Problem 2)", "", eo.horizon, &eo.horizon, &eo.horizonSet));
   PetscCall(PetscOptionsReal("-per_instant_penalty", "per-instant mode: c > 0 adds c/2 ((E_k - E_{k-1})/s_{k-1})^2 to each instant's misfit (s: the previous estimate's Laplace std; one parameter, no other regularisation)", "", eo.penalty, &eo.penalty, NULL));
+  PetscCall(PetscOptionsBool("-per_instant_inherited_std", "per-instant mode, one parameter, instants several steps apart: the std with the uncertainty inherited from the start state (carries a tangent: one more back-substitution and two residuals per step; 0: the Laplace std only, as the -error_check refits, whose E alone enters the bar)", "", eo.inheritedStd, &eo.inheritedStd, NULL));
   PetscCall(PetscOptionsReal("-per_instant_chi2_warn", "per-instant mode: warn when the chi^2 per instant of the sequence's spread against its stds exceeds this (<= 0: no warning)", "", eo.sequenceChi2Warn, &eo.sequenceChi2Warn, NULL));
   PetscCall(PetscOptionsReal("-E_min", "lower bound of E", "", eo.Emin, &eo.Emin, NULL));
   PetscCall(PetscOptionsReal("-E_max", "upper bound of E", "", eo.Emax, &eo.Emax, NULL));
@@ -142,7 +144,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
   PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
-  PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton from -E0_per_instant: a step whose estimated second-order error is below the stop rule is not evaluated; the state moves along its sensitivity (the -error_check refits: their optimum is a discretisation change away)", "", eo.linearisedStep, &eo.linearisedStep, NULL));
+  PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton: a step whose estimated second-order error is below the stop rule is not evaluated; the state, the fit and the misfit move along their sensitivities (0: every step evaluated)", "", eo.linearisedStep, &eo.linearisedStep, &eo.linearisedStepSet));
   PetscCall(PetscOptionsReal("-estimate_stop_std", "every mode: stop when the Gauss-Newton step is below this fraction of the Laplace std in every parameter (0: off)", "", eo.stopStd, &eo.stopStd, NULL));
   {
     std::vector<PetscReal> w(1 << 16);

@@ -69,7 +69,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
   j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);
   if (!window) { // the sequence's spread against its stds (χ² per instant ≈ 1 when the stds explain it)
     j["per_instant_state"] = eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState;
-    j["per_instant_horizon"] = eo.horizon, j["per_instant_penalty"] = eo.penalty;
+    j["per_instant_horizon"] = eo.horizon, j["per_instant_penalty"] = eo.penalty, j["estimate_linearised_step"] = (bool)eo.linearisedStep, j["per_instant_inherited_std"] = (bool)eo.inheritedStd;
     const SequenceSpread sp = o.haveSigma ? SequenceChi2(res) : SequenceSpread(); // (without σ from the data the stds are the residual's: at round-off for noise-free data)
     io::Json             q;
     q["chi2_per_instant"] = io::Number(sp.chi2), q["spread_over_std"] = io::Number(std::sqrt(sp.chi2)), q["n"] = sp.n;
@@ -96,6 +96,7 @@ io::Json SummaryJson(const EstimateOutcome &o)
     e["converged"] = r.converged, e["stop"] = r.stop;
     e["E"] = io::Number(r.theta[0]), e["laplace_std"] = io::Number(r.std[0]), e["std_total"] = io::Number(r.stdTotal), e["inherited_gain"] = io::Number(r.gain), e["theta"] = io::NumberList(r.theta), e["theta_std"] = io::NumberList(r.std);
     e["J"] = r.J, e["n_obs"] = r.nObs, e["chi2_per_datum"] = o.haveSigma && r.nObs > 0 ? io::Number(2 * r.J / r.nObs) : io::Json(nullptr);
+    if (!r.thetaEvaluated.empty()) e["linearised_from"] = io::NumberList(r.thetaEvaluated);
     e["gradient_norm"] = r.gnorm, e["iterations"] = r.its, e["state_solves"] = r.stateSolves, e["adjoint_solves"] = r.adjointSolves, e["sensitivity_solves"] = r.sensitivitySolves, e["reg_scale"] = r.regScale;
     list.push_back(e);
   }
@@ -164,6 +165,8 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
   if (differ.empty() && j.value("reg_log_p", 0.0) != eo.pLog) differ = "reg_log_p";
   if (differ.empty() && !window && j.value("per_instant_horizon", (PetscInt)1) != eo.horizon) differ = "per_instant_horizon";
   if (differ.empty() && !window && j.value("per_instant_penalty", 0.0) != eo.penalty) differ = "per_instant_penalty";
+  if (differ.empty() && !window && j.value("estimate_linearised_step", false) != (bool)eo.linearisedStep) differ = "estimate_linearised_step";
+  if (differ.empty() && !window && j.value("per_instant_inherited_std", true) != (bool)eo.inheritedStd) differ = "per_instant_inherited_std";
   if (differ.empty() && !window && j.value("per_instant_state", std::string("carried")) != (eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState)) differ = "per_instant_state";
   if (differ.empty() && window && !same("window_instants", eo.windowInstants)) differ = "window_instants";
   if (differ.empty() && !j.contains(over)) differ = over;
@@ -179,7 +182,9 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       r.its = e.at("iterations"), r.stateSolves = e.at("state_solves"), r.adjointSolves = e.at("adjoint_solves"), r.sensitivitySolves = e.at("sensitivity_solves");
       r.nInstants = window ? e.at("n_instants").get<PetscInt>() : 1;
       r.stdTotal = e.contains("std_total") ? Real(e.at("std_total")) : NAN, r.gain = e.contains("inherited_gain") ? Real(e.at("inherited_gain")) : NAN;
+      if (e.contains("linearised_from")) r.thetaEvaluated = Reals(e.at("linearised_from"));
       r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
+      if (!r.thetaEvaluated.empty() && r.thetaEvaluated.size() != r.theta.size()) throw std::runtime_error("a record's linearised_from has " + std::to_string(r.thetaEvaluated.size()) + " values");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
       for (PetscReal th : r.theta)
         if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's parameter " + std::to_string(th) + " is not within [E_min, E_max]");

@@ -89,6 +89,19 @@ lsq::Variables OptimiserVariables(const EstimateOptions &eo, const std::vector<s
 // A moving horizon's next start: the state at step nAt with the accepted θ (and, honest, its
 // ∂/∂E as the tangent the next fit inherits). The fit's last evaluation, at θ from this
 // horizon's start, passed nAt and kept it (WindowProblem::SnapshotAt); else it is re-run to nAt.
+// a replayed record's evaluation: at its θ, or (a linearised step) where the fit evaluated it and
+// moved from there, as the interrupted run did
+PetscErrorCode ReplayEvaluate(WindowProblem &prob, const EstimateRecord &r, PetscInt n1, WindowEval &ev)
+{
+  PetscFunctionBeginUser;
+  if (r.thetaEvaluated.empty()) PetscCall(prob.Evaluate(r.theta, n1, ev));
+  else {
+    PetscCall(prob.Evaluate(r.thetaEvaluated, n1, ev));
+    PetscCall(prob.ShiftLinearised(r.theta, &ev));
+  }
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode NextHorizonStart(WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt nAt, bool honest, lsq::WindowStart &start)
 {
   bool taken;
@@ -159,7 +172,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(fs.st.CopyFrom(init));
     }
   }
-  const bool     honest = m == 1; // the inherited std along the one parameter (not for several)
+  const bool     honest = m == 1 && eo.inheritedStd; // the inherited std along the one parameter (not for several; off: -per_instant_inherited_std 0)
   PetscReal      varPrev = NAN;   // carried: the total variance of the previous estimate
   WindowEval     evRef;
   // after instant k's fit: the tangent and variance the next instant inherits, and this instant's
@@ -220,7 +233,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
       prob.SetTangentActive(false);
-      PetscCall(prob.Evaluate(theta, n1, si.ev));
+      PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
       const size_t block = si.ev.fit.size() / si.ev.fitTimes.size();
       fit.insert(fit.end(), si.ev.fit.end() - block, si.ev.fit.end());
       fitTimes.push_back(si.ev.fitTimes.back());
@@ -235,7 +248,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
     if (replay) {
       prob.SetTangentActive(!reference);
-      if (!first || honest) PetscCall(prob.Evaluate(theta, n1, si.ev));
+      if (!first || honest || !records[index].thetaEvaluated.empty()) PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
       AppendFit(si.ev, fit, fitTimes);
       if (reference) {
         prob.SetTangentActive(true);
@@ -268,6 +281,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     PetscInt       its;
     InstantOutcome outcome;
     bool           linearised = false; // -estimate_linearised_step: the state was moved, not re-run
+    std::vector<PetscReal> thetaEvaluated; // a linearised step's θ0, where the state was evaluated (the record's, for a replay)
     // the inherited tangent is needed at the accepted θ only; Gauss–Newton's last evaluation is
     // there, so it carries the tangent (a back-substitution per step) instead of a re-evaluation
     const bool tangentInFit = gn && honest && !reference && !first;
@@ -283,7 +297,10 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(lsq::BoundedFit(comm, prob, n1, vars, std::vector<bool>(m, true), theta, ctl, res));
       its = res.its, si.ev = res.ev;
       outcome = {res.converged, res.why, res.theta, res.pgnorm};
-      if ((linearised = res.linearised)) PetscCall(prob.ShiftLinearised(res.theta)); // J, g, std and the fit stay θ0's
+      if ((linearised = res.linearised)) { // the state, its evaluation's fit and misfit move to θ along the linearisation; the std stays θ0's
+        thetaEvaluated = si.ev.theta;
+        PetscCall(prob.ShiftLinearised(res.theta, &si.ev));
+      }
     } else {
       std::vector<PetscReal> x0;
       for (PetscReal t : theta) x0.push_back(eo.ToX(t));
@@ -329,7 +346,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       starts.erase(starts.begin(), starts.find(jNext)); // older starts are no longer needed
     }
     records.push_back({meas.times[k], meas.times[k], Jk, gnk, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, nObsk, outcome.converged, outcome.stop});
-    records.back().stdTotal = stdTotal, records.back().gain = gain;
+    records.back().stdTotal = stdTotal, records.back().gain = gain, records.back().thetaEvaluated = thetaEvaluated;
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);

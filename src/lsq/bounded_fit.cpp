@@ -92,7 +92,9 @@ Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md
 
 // A linearised step is taken when its own error is below the stop rule: the next Gauss–Newton
 // step after it, estimated for a response η ∝ 1/θ (the wall's, to first order) as Δθ²/θ
-// (log variable: Δx² in x), below stdFraction of the Laplace std; one free parameter only
+// (log variable: Δx² in x), below stdFraction of the Laplace std; one free parameter only, and
+// σ from the data (a std scaled by the residual at θ0 holds θ0's own misfit, not the noise: with
+// noise-free data it would allow a step whose error is far above the fit's tolerance)
 bool SecondOrderSmall(const Variables &v, const std::vector<int> &F, const std::vector<PetscReal> &theta, const std::vector<PetscReal> &thetaT, const std::vector<bool> &held, const std::vector<double> &sx, double stdFraction)
 {
   if (F.size() != 1 || held[0] || !(std::isfinite(sx[0]) && sx[0] > 0)) return false;
@@ -167,7 +169,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         lambda *= 4;
         continue;
       }
-      if (ctl.linearisedStep && lastEvaluated == theta && SecondOrderSmall(v, F, theta, thetaT, held, sx, ctl.stdFraction)) { // the step is the answer; the stepper stays at θ (its sensitivity moves it)
+      if (ctl.linearisedStep && ctl.haveSigma && lastEvaluated == theta && SecondOrderSmall(v, F, theta, thetaT, held, sx, ctl.stdFraction)) { // the step is the answer; the stepper stays at θ (its sensitivity moves it)
         theta = thetaT, out.linearised = true;
         if (ctl.history) ctl.history->push_back(theta);
         break;

@@ -47,8 +47,9 @@ struct FitControl {
   // a Gauss–Newton step from the last evaluated iterate returned without evaluating it
   // (FitResult::linearised; the caller moves the state along its sensitivity,
   // WindowProblem::ShiftLinearised) when its estimated second-order error (Δθ²/θ, as for
-  // η ∝ 1/θ; one free parameter) is below stdFraction of the Laplace std: a refit whose optimum
-  // is a small change away (-error_check); a larger step is evaluated as usual
+  // η ∝ 1/θ; one free parameter; σ from the data) is below stdFraction of the Laplace std: a
+  // refit whose optimum is a small change away (-error_check), a per-instant fit from the last
+  // instant's E; a larger step is evaluated as usual
   bool linearisedStep = false;
 };
 

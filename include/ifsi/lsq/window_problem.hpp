@@ -17,6 +17,7 @@
 // direction c in θ-space (θ = θ_pieces + Σ_e x_e c_e): a run of stiffness patches with one value
 // (diagnose's located effect). Its sensitivity is one solve, with ∂F/∂x_e = Σ_p c_ep ∂F/∂θ_p.
 #include "ifsi/fsi_state.hpp"
+#include "ifsi/log.hpp"
 #include "ifsi/lsq/observed.hpp"
 
 #include <vector>
@@ -31,6 +32,7 @@ struct WindowEval {
   std::vector<PetscReal> g, H;         // dJ/dθ, SᵀWS (θ-space)
   PetscInt               nObs = 0;
   std::vector<double>    fit;          // B η at the window's instants (rank 0)
+  std::vector<double>    sFit;         // ∂(B η)/∂θ_0 there, the layout of fit (a linearised step moves fit along it)
   std::vector<double>    fitTimes;
   std::vector<PetscReal> theta;
   std::vector<PetscReal> gInst, hInst; // per instant: its part of g_0 and H_00 (the first parameter)
@@ -118,12 +120,22 @@ public:
   void SnapshotAt(PetscInt nAt) { snapAt_ = nAt, snapTaken_ = false; }
   // A linearised step θ0 → θ (one parameter): the stepper's state, its Bη history and the
   // snapshot of the last Evaluate (at θ0) move along their sensitivities, s(θ) ≈ s(θ0) + Δθ ∂s/∂θ
-  // (first order, as the step itself)
-  PetscErrorCode ShiftLinearised(const std::vector<PetscReal> &theta)
+  // (first order, as the step itself); so does ev, that evaluation (its fit by ∂Bη/∂θ, its misfit,
+  // gradient and per-instant parts by the Gauss–Newton model, exact for the linearised trajectory;
+  // H, the std and the inherited cross terms stay θ0's, the same to first order)
+  PetscErrorCode ShiftLinearised(const std::vector<PetscReal> &theta, WindowEval *ev = nullptr)
   {
     PetscFunctionBeginUser;
     PetscCheck(NumParameters() == 1 && theta.size() == 1 && lastTheta_.size() == 1, PETSC_COMM_SELF, PETSC_ERR_SUP, "a linearised step moves one parameter");
     const PetscReal dth = theta[0] - lastTheta_[0];
+    if (ev) {
+      PetscCheck(ev->theta == lastTheta_ && ev->sFit.size() == ev->fit.size() && ev->gInst.size() == ev->hInst.size(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "a linearised step moves the last evaluation only");
+      ev->J += dth * ev->g[0] + 0.5 * dth * dth * ev->H[0];
+      ev->g[0] += dth * ev->H[0];
+      for (size_t k = 0; k < ev->gInst.size(); ++k) ev->gInst[k] += dth * ev->hInst[k];
+      for (size_t j = 0; j < ev->fit.size(); ++j) ev->fit[j] += dth * ev->sFit[j];
+      ev->theta = theta;
+    }
     PetscCall(fs_.st.AXPY(dth, sens_[0]));
     PetscCall(bEta_.AXPY(dth, bsEta_[0]));
     if (snapTaken_ && snapTheta_ == lastTheta_) {
@@ -194,6 +206,8 @@ public:
       PetscCall(sens_[i].Zero());
       PetscCall(bsEta_[i].Zero());
     }
+    const LogStages *stages;
+    PetscCall(GetLogStages(&stages));
     const bool useTangent = inherit_ && tangentOn_;
     ev.inherited = usedTangent_ = useTangent;
     if (useTangent) {
@@ -208,6 +222,7 @@ public:
       PetscCall(sys.ToLocal(st.w, wNewLoc_));
       PetscReal stateMax;
       PetscCall(st.MaxAbs(&stateMax));
+      PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i) {
         if (!Active(i)) continue;
         // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
@@ -260,6 +275,7 @@ public:
         PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "inherited-tangent solve failed: %s", KSPConvergedReasons[reason]);
         ++sensitivitySolves;
       }
+      PetscCall(PetscLogStagePop());
       if (m > 0) PetscCall(st.LoadAux(fc_.disc, n)); // the perturbations changed the aux fields
       auto it = instants_.find(n + 1);
       if (it != instants_.end()) PetscCall(AddInstant(it->second, n, ev));
@@ -274,9 +290,11 @@ public:
         PetscCall(bInh_.Advance(inc_, n));
       }
       PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
+      PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i)
         if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
       if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
+      PetscCall(PetscLogStagePop());
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
     }
     PetscFunctionReturn(0);
@@ -388,6 +406,14 @@ private:
       }
     }
     if (m > 0) { // the first parameter's share from this instant (the drift of a per-instant E)
+      {
+        const PetscScalar *b;
+        PetscInt           nb;
+        PetscCall(VecGetLocalSize(Sk_[0], &nb));
+        PetscCall(VecGetArrayRead(Sk_[0], &b));
+        for (PetscInt jj = 0; jj < nb; ++jj) ev.sFit.push_back(PetscRealPart(b[jj]));
+        PetscCall(VecRestoreArrayRead(Sk_[0], &b));
+      }
       PetscCall(VecDot(Sk_[0], wres_, &j));
       ev.gInst.push_back(PetscRealPart(j));
       PetscCall(VecPointwiseMult(inc_, weightK_, Sk_[0]));
