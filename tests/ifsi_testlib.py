@@ -113,7 +113,7 @@ def finish():
     print("%d failed" % n_fail if n_fail else "all checks passed")
     if n_fail:
         print("output kept in: %s" % " ".join(_outdirs))
-    elif not os.environ.get("IFSI_KEEP_TEST_OUTPUT"):
+    elif os.environ.get("IFSI_KEEP_TEST_OUTPUT", "0") in ("", "0"):
         import shutil
         for d in _outdirs:
             shutil.rmtree(d, ignore_errors=True)

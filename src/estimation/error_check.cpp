@@ -45,9 +45,14 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
       for (PetscReal v : r.theta) warm += (warm.empty() ? "" : ",") + Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, v)));
     PetscCall(ov.Set("-E0_per_instant", warm));
     if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
-    // per instant: a step whose second-order error is below the stop rule is taken unevaluated
-    // (-error_check_iterate: the refits evaluate it, one more evaluation per instant)
-    else if (o.eo.method == "gn") PetscCall(ov.Set("-estimate_linearised_step", o.eo.errorCheckIterate ? "0" : "1"));
+  }
+  // per instant: a step whose second-order error is below the stop rule is taken unevaluated, when
+  // the refit starts from the fit's own E per instant with the fit's Gauss–Newton (set either way:
+  // a refit from a mean E, or where the fit's method was BLMVM, evaluates every step;
+  // -error_check_iterate: always)
+  if (o.eo.mode != "window") {
+    const bool linearised = o.skipped == 0 && !o.results.empty() && o.eo.method == "gn" && !o.eo.errorCheckIterate;
+    PetscCall(ov.Set("-estimate_linearised_step", linearised ? "1" : "0"));
   }
   PetscCall(ov.Set("-error_check", "0"));
   PetscCall(ov.Set("-per_instant_chi2_warn", "0")); // the check judges the fit's spread, below

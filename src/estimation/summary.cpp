@@ -165,8 +165,8 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
   if (differ.empty() && j.value("reg_log_p", 0.0) != eo.pLog) differ = "reg_log_p";
   if (differ.empty() && !window && j.value("per_instant_horizon", (PetscInt)1) != eo.horizon) differ = "per_instant_horizon";
   if (differ.empty() && !window && j.value("per_instant_penalty", 0.0) != eo.penalty) differ = "per_instant_penalty";
-  if (differ.empty() && !window && j.value("estimate_linearised_step", false) != (bool)eo.linearisedStep) differ = "estimate_linearised_step";
-  if (differ.empty() && !window && j.value("per_instant_inherited_std", true) != (bool)eo.inheritedStd) differ = "per_instant_inherited_std";
+  // (-estimate_linearised_step and -per_instant_inherited_std are not compared: the replay follows
+  // each record as it was made, linearised_from or not, and the inherited std changes no estimate)
   if (differ.empty() && !window && j.value("per_instant_state", std::string("carried")) != (eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState)) differ = "per_instant_state";
   if (differ.empty() && window && !same("window_instants", eo.windowInstants)) differ = "window_instants";
   if (differ.empty() && !j.contains(over)) differ = over;
@@ -185,6 +185,8 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       if (e.contains("linearised_from")) r.thetaEvaluated = Reals(e.at("linearised_from"));
       r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
       if (!r.thetaEvaluated.empty() && r.thetaEvaluated.size() != r.theta.size()) throw std::runtime_error("a record's linearised_from has " + std::to_string(r.thetaEvaluated.size()) + " values");
+      for (PetscReal th : r.thetaEvaluated)
+        if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's linearised_from " + std::to_string(th) + " is not within [E_min, E_max]");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
       for (PetscReal th : r.theta)
         if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's parameter " + std::to_string(th) + " is not within [E_min, E_max]");

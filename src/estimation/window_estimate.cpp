@@ -86,10 +86,7 @@ lsq::Variables OptimiserVariables(const EstimateOptions &eo, const std::vector<s
   return v;
 }
 
-// A moving horizon's next start: the state at step nAt with the accepted θ (and, honest, its
-// ∂/∂E as the tangent the next fit inherits). The fit's last evaluation, at θ from this
-// horizon's start, passed nAt and kept it (WindowProblem::SnapshotAt); else it is re-run to nAt.
-// a replayed record's evaluation: at its θ, or (a linearised step) where the fit evaluated it and
+// A replayed record's evaluation: at its θ, or (a linearised step) where the fit evaluated it and
 // moved from there, as the interrupted run did
 PetscErrorCode ReplayEvaluate(WindowProblem &prob, const EstimateRecord &r, PetscInt n1, WindowEval &ev)
 {
@@ -102,6 +99,9 @@ PetscErrorCode ReplayEvaluate(WindowProblem &prob, const EstimateRecord &r, Pets
   PetscFunctionReturn(0);
 }
 
+// A moving horizon's next start: the state at step nAt with the accepted θ (and, honest, its
+// ∂/∂E as the tangent the next fit inherits). The fit's last evaluation, at θ from this
+// horizon's start, passed nAt and kept it (WindowProblem::SnapshotAt); else it is re-run to nAt.
 PetscErrorCode NextHorizonStart(WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt nAt, bool honest, lsq::WindowStart &start)
 {
   bool taken;

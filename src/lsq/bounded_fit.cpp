@@ -90,7 +90,8 @@ Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md
   return tr;
 }
 
-// A linearised step is taken when its own error is below the stop rule: the next Gauss–Newton
+// A linearised step (an undamped one: a heavily damped step is small for another reason) is taken
+// when its own error is below the stop rule: the next Gauss–Newton
 // step after it, estimated for a response η ∝ 1/θ (the wall's, to first order) as Δθ²/θ
 // (log variable: Δx² in x), below stdFraction of the Laplace std; one free parameter only, and
 // σ from the data (a std scaled by the residual at θ0 holds θ0's own misfit, not the noise: with
@@ -169,7 +170,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         lambda *= 4;
         continue;
       }
-      if (ctl.linearisedStep && ctl.haveSigma && lastEvaluated == theta && SecondOrderSmall(v, F, theta, thetaT, held, sx, ctl.stdFraction)) { // the step is the answer; the stepper stays at θ (its sensitivity moves it)
+      if (ctl.linearisedStep && ctl.haveSigma && lambda <= 1e-2 && lastEvaluated == theta && SecondOrderSmall(v, F, theta, thetaT, held, sx, ctl.stdFraction)) { // the step is the answer; the stepper stays at θ (its sensitivity moves it)
         theta = thetaT, out.linearised = true;
         if (ctl.history) ctl.history->push_back(theta);
         break;

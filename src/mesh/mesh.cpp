@@ -264,9 +264,14 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
   { // point location by PETSc's grid hash (the observation operator locates every data point: by
     // testing every cell without it, 2.3 s for 1922 points on the README job's fit mesh); kept by
     // -dm_refine's meshes; -dm_plex_hash_location 0 tests every cell
+    // (PETSc 3.18's grid hash reads a rank's first vertex: not on a rank without cells)
     PetscBool has;
+    PetscInt  vStart, vEnd, nLocal, nMin;
+    PetscCall(DMPlexGetDepthStratum(*dm, 0, &vStart, &vEnd));
+    nLocal = vEnd - vStart;
+    PetscCall(MPIU_Allreduce(&nLocal, &nMin, 1, MPIU_INT, MPI_MIN, comm));
     PetscCall(PetscOptionsHasName(NULL, NULL, "-dm_plex_hash_location", &has));
-    if (!has) PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_hash_location", "1"));
+    if (!has && nMin > 0) PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_hash_location", "1"));
   }
   PetscCall(DMSetFromOptions(*dm));
   {
