@@ -185,11 +185,10 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       if (e.contains("linearised_from")) r.thetaEvaluated = Reals(e.at("linearised_from"));
       r.regScale = Real(e.at("reg_scale")), r.nObs = e.at("n_obs"), r.converged = e.at("converged"), r.stop = e.at("stop");
       if (!r.thetaEvaluated.empty() && r.thetaEvaluated.size() != r.theta.size()) throw std::runtime_error("a record's linearised_from has " + std::to_string(r.thetaEvaluated.size()) + " values");
-      for (PetscReal th : r.thetaEvaluated)
-        if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's linearised_from " + std::to_string(th) + " is not within [E_min, E_max]");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
-      for (PetscReal th : r.theta)
-        if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error("a record's parameter " + std::to_string(th) + " is not within [E_min, E_max]");
+      for (const auto &[values, what] : {std::pair{&r.theta, "parameter"}, std::pair{&r.thetaEvaluated, "linearised_from"}})
+        for (PetscReal th : *values)
+          if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error(std::string("a record's ") + what + " " + std::to_string(th) + " is not within [E_min, E_max]");
       o.results.push_back(r);
     }
     const std::string hkey = std::string("first_") + (window ? "window" : "instant") + "_history";

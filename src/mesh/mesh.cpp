@@ -271,9 +271,11 @@ PetscErrorCode CreateMesh(MPI_Comm comm, const MeshOptions &opt, DM *dm)
     nLocal = vEnd - vStart;
     PetscCall(MPIU_Allreduce(&nLocal, &nMin, 1, MPIU_INT, MPI_MIN, comm));
     PetscCall(PetscOptionsHasName(NULL, NULL, "-dm_plex_hash_location", &has));
-    if (!has && nMin > 0) PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_hash_location", "1"));
+    const bool ours = !has && nMin > 0; // (set for this mesh only, so the check holds for every mesh)
+    if (ours) PetscCall(PetscOptionsSetValue(NULL, "-dm_plex_hash_location", "1"));
+    PetscCall(DMSetFromOptions(*dm));
+    if (ours) PetscCall(PetscOptionsClearValue(NULL, "-dm_plex_hash_location"));
   }
-  PetscCall(DMSetFromOptions(*dm));
   {
     PetscInt overlap;
     PetscCall(DMPlexGetOverlap(*dm, &overlap));

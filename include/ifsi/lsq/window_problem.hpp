@@ -359,6 +359,19 @@ private:
     PetscFunctionReturn(0);
   }
 
+  // v's local entries appended to out (an instant's block of WindowEval::fit, sFit)
+  static PetscErrorCode AppendLocal(Vec v, std::vector<double> &out)
+  {
+    const PetscScalar *b;
+    PetscInt           nb;
+    PetscFunctionBeginUser;
+    PetscCall(VecGetLocalSize(v, &nb));
+    PetscCall(VecGetArrayRead(v, &b));
+    for (PetscInt j = 0; j < nb; ++j) out.push_back(PetscRealPart(b[j]));
+    PetscCall(VecRestoreArrayRead(v, &b));
+    PetscFunctionReturn(0);
+  }
+
   // residual and sensitivity rows of one instant: Bη = Base(α) + Coefficient(α) B_w w, S_i likewise
   PetscErrorCode AddInstant(const Instant &ins, PetscInt n, WindowEval &ev)
   {
@@ -372,14 +385,7 @@ private:
     PetscCall(MatMult(Bw_, fs_.st.w, res_));
     PetscCall(bEta_.Base(ins.alpha, n, base_));
     PetscCall(VecAYPX(res_, ad, base_));
-    {
-      const PetscScalar *b;
-      PetscInt           nb;
-      PetscCall(VecGetLocalSize(res_, &nb));
-      PetscCall(VecGetArrayRead(res_, &b));
-      for (PetscInt j = 0; j < nb; ++j) ev.fit.push_back(PetscRealPart(b[j]));
-      PetscCall(VecRestoreArrayRead(res_, &b));
-    }
+    PetscCall(AppendLocal(res_, ev.fit));
     ev.fitTimes.push_back(meas_.times[ins.k]);
     PetscCall(VecAXPY(res_, -1.0, dataK_));
     PetscCall(VecPointwiseMult(wres_, weightK_, res_));
@@ -406,14 +412,7 @@ private:
       }
     }
     if (m > 0) { // the first parameter's share from this instant (the drift of a per-instant E)
-      {
-        const PetscScalar *b;
-        PetscInt           nb;
-        PetscCall(VecGetLocalSize(Sk_[0], &nb));
-        PetscCall(VecGetArrayRead(Sk_[0], &b));
-        for (PetscInt jj = 0; jj < nb; ++jj) ev.sFit.push_back(PetscRealPart(b[jj]));
-        PetscCall(VecRestoreArrayRead(Sk_[0], &b));
-      }
+      PetscCall(AppendLocal(Sk_[0], ev.sFit));
       PetscCall(VecDot(Sk_[0], wres_, &j));
       ev.gInst.push_back(PetscRealPart(j));
       PetscCall(VecPointwiseMult(inc_, weightK_, Sk_[0]));
