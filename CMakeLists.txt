@@ -38,6 +38,7 @@ add_library(ifsi_core
   src/core/expression.cpp
   src/core/options.cpp
   src/core/log.cpp
+  src/core/womersley.cpp
   src/mesh/mesh.cpp
   src/mesh/discretization.cpp
   src/mesh/surface_curvature.cpp

@@ -65,6 +65,8 @@ cases = [
     ("flow-rate times not increasing", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["unsorted"]], "unsorted.dat:3: times must increase strictly"),
     ("flow rate not a number", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["nan"]], "nan.dat:2: value is not finite"),
     ("periodic flow rate that does not close", ["-bc_inlet_type", "flow", "-bc_inlet_flow_file", bad_flow["open"], "-bc_inlet_flow_periodic"], "its last Q (2) must repeat its first (1)"),
+    ("Womersley profile without a periodic file", ["-bc_inlet_type", "flow", "-bc_inlet_flow_value", "1", "-bc_inlet_flow_profile", "womersley"], "-bc_inlet_flow_profile womersley needs a periodic waveform"),
+    ("unknown inflow profile", ["-bc_inlet_type", "flow", "-bc_inlet_flow_value", "1", "-bc_inlet_flow_profile", "plug"], "unknown -bc_inlet_flow_profile 'plug' (poiseuille|womersley)"),
 ]
 # lumen surfaces scripts/mesh-vessel must refuse (and ifsi with -mesh FILE.stl)
 surf = outdir("surfaces")

@@ -7,9 +7,22 @@ step system's flux functional Q = ∫ u_h·n ds (2π ∫ u_h·n r dr), 2 ranks, 
    profile vanishes on the rim's nodes, so the order of the two essential conditions does not
    matter; before the rim was zeroed, the rim's edge midpoints carried 0.6 % of the flux, which
    the interface's no-slip removed).
+   With Womersley's profile (a periodic file, α₁ = 27): the outlet's flux is Q(t) to round-off (the
+   profile's harmonic corrections carry no discrete flux).
 2. Axisymmetric tube (meshes/tube2d-axisymmetric.geo, L = 1, h = 0.1): Q to round-off, the
    velocity is Poiseuille's 2Q/(πR²)(1 − r²/R²) and the pressure falls by 8μLQ/(πR⁴) from the
    Windkessel's P at the outlet (the physical flux 2π ∫ u r dr, not ∫ u r dr).
+3. Womersley's profile (-bc_inlet_flow_profile womersley) on the axisymmetric rigid tube, Navier–
+   Stokes (ρ = 1, ν = 0.15, period 1: α₁ = 3.2, α₂ = 4.6), Q(t) = Q̄ (1 + 0.8 sin ωt + 0.3 cos 2ωt)
+   from a periodic file of 401 rows, BDF2, Δt = T/100, three periods from rest: in the third (the
+   start's transient has decayed by e^{−5.78 ν t/R²} ≈ 1e-3) every fluid node's axial velocity is
+   within 1 % of the amplitude of the exact Womersley solution of the analytic Q (fully developed:
+   the imposed profile must be the Navier–Stokes solution, or the flow would re-develop from the
+   inlet), the radial velocity is nil, and the pressure drop over the tube is the exact
+   −∂p/∂z = ρ Re Σ i n ω Q̂_n e^{inωt}/(πR² w̄_n) + 8μQ̄/(πR⁴) within 1 % of its amplitude; the
+   reference is computed here with SciPy's Bessel functions, not ifsi's. The same run with
+   Poiseuille's profile must miss the exact solution by more than 5× the tolerance (the test sees
+   the difference).
 """
 import re
 
@@ -24,9 +37,9 @@ common = ["-rho_f", 1e-3, "-mu", mu, "-convection", 0, "-moving_mesh", 0, "-time
           "-bc_outlet_rcr_Rd", 100, "-bc_outlet_backflow", "none", "-output_every", 100, "-allow_unused_options"]
 
 
-def forward(opts):
+def forward(opts, after=()):
     out = outdir("flow-inlet")
-    _, so, _ = run(opts + common + ["-output_dir", out], ranks=2)
+    _, so, _ = run(opts + common + list(after) + ["-output_dir", out], ranks=2)
     return out, np.array([[float(x) for x in m[1:]] for m in RCR.findall(so)])
 
 
@@ -35,6 +48,20 @@ for order in ("inlet,outlet,interface,wall_ends", "interface,wall_ends,inlet,out
     e = np.max(np.abs(h[:, 1] - Q0)) / Q0 if len(h) == 2 else np.inf
     print(f"3D tube, -bc_list {order}: outlet flux {', '.join(f'{q:.12f}' for q in h[:, 1])} (Q = {Q0}), relative error {e:.1e}")
     check(e < 1e-10, f"3D, -bc_list {order}: the imposed flux Q reaches the outlet to round-off")
+
+# Womersley's profile in 3D: its corrections carry no discrete flux, so the outlet sees the file's
+# Q(t) itself (ρ = 1, μ = 0.01, period 0.2: α₁ = 0.489 √(2π/0.2/0.01) = 27 on the faceted section's
+# R = √(A/π) = 0.489, α₁₀ = 87: the Hankel branch of its Bessel functions)
+wdir = outdir("flow-inlet-3d-womersley")
+tq = np.linspace(0, 0.2, 41)
+np.savetxt(f"{wdir}/Q.dat", np.column_stack([tq, Q0 * (1 + 0.5 * np.sin(2 * np.pi * tq / 0.2))]))
+_, h = forward(["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-bc_list", "inlet,outlet,interface,wall_ends"],
+               ["-bc_inlet_flow_value", "", "-bc_inlet_flow_file", f"{wdir}/Q.dat", "-bc_inlet_flow_periodic", "-bc_inlet_flow_profile", "womersley",
+                "-rho_f", 1.0, "-mu", 0.01])
+qt = np.interp(h[:, 0], tq, Q0 * (1 + 0.5 * np.sin(2 * np.pi * tq / 0.2))) if len(h) == 2 else np.full(2, np.inf)
+e = np.max(np.abs(h[:, 1] - qt)) / Q0 if len(h) == 2 else np.inf
+print(f"3D tube, Womersley profile: outlet flux {', '.join(f'{q:.12f}' for q in h[:, 1])} against Q(t) {', '.join(f'{q:.12f}' for q in qt)}, relative error {e:.1e}")
+check(e < 1e-10, "3D, Womersley profile: the imposed flux is Q(t) to round-off")
 
 R, L = 0.5, 1.0
 out, h = forward(["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_h", 0.1,
@@ -52,4 +79,69 @@ eu = np.max(np.abs(u[fl, 0] - umax * (1 - X[fl, 1] ** 2 / R**2))) / umax
 print(f"axisymmetric tube: outlet flux error {e:.1e}; pressure against P + Poiseuille drop {ep:.1e}; velocity against Poiseuille {eu:.1e}")
 check(e < 1e-10, "axisymmetric: the imposed flux 2 pi int u r dr = Q reaches the outlet to round-off")
 check(ep < 1e-6 and eu < 1e-6, "axisymmetric: Poiseuille velocity and pressure drop 8 mu L Q/(pi R^4) from the Windkessel's P")
+
+
+def womersley(profile, periods, h, steps):
+    """errors of the axisymmetric run against the exact Womersley solution over its last period (or
+    half period): the axial velocity at every fluid node and at the inlet's, the radial velocity, the
+    pressure drop"""
+    import h5py
+    from scipy.special import jv
+
+    rho, nu, period, Qm = 1.0, 0.15, 1.0, 0.7
+    w = 2 * np.pi / period
+    Qhat = {1: -0.8j * Qm, 2: 0.3 * Qm}  # Q = Qm + Re Σ Qhat_n e^{i n w t}
+    out = outdir("flow-inlet-womersley")
+    tf = np.linspace(0, period, 401)
+    np.savetxt(f"{out}/Q.dat", np.column_stack([tf, Qm * (1 + 0.8 * np.sin(w * tf) + 0.3 * np.cos(2 * w * tf))]), header="t Q (cm^3/s)")
+    opts = ["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-mesh_h", h,
+            "-mesh_geo_set", f"L={L}", "-bc_list", "axis,inlet,outlet,interface", "-rho_f", rho, "-mu", rho * nu, "-convection", 1,
+            "-moving_mesh", 0, "-time_scheme", "bdf2", "-dt", period / steps, "-T", periods * period, "-bc_inlet_type", "flow",
+            "-bc_inlet_flow_file", f"{out}/Q.dat", "-bc_inlet_flow_periodic", "-bc_inlet_value", "",
+            "-bc_inlet_backflow", "none", "-bc_interface_type", "noslip", "-bc_outlet_type", "pressure", "-bc_outlet_value", 0,
+            "-bc_outlet_backflow", "none", "-bc_outlet_fix_components", 1, "-output_every", max(1, steps // 20), "-output_dir", out,
+            "-allow_unused_options"]
+    if profile != "poiseuille":
+        opts += ["-bc_inlet_flow_profile", profile]
+    run(opts, ranks=2)
+    with h5py.File(f"{out}/fields.h5", "r") as f:
+        times = f["time"][...].ravel()
+    Lam = {n: (1j) ** 1.5 * R * np.sqrt(n * w / nu) for n in Qhat}
+    mean = {n: 1 - 2 * jv(1, Lam[n]) / (Lam[n] * jv(0, Lam[n])) for n in Qhat}
+    eu = ei = er = ep = Gamp = 0.0
+    uamp = 2 * Qm * 2.1 / (np.pi * R**2)  # the centreline speed's scale (peak Q ≈ 2.1 Qm)
+    for k, t in enumerate(times):
+        if t < (periods - 1 if periods > 1 else periods / 2) * period - 1e-9:
+            continue
+        fk = read_fields(f"{out}/fields.h5", step=k)
+        X, u, p = fk["X"], fk["velocity_vector"], fk["pressure_scalar"]
+        fl = X[:, 1] <= R + 1e-12
+        xi = X[fl, 1] / R
+        ue = 2 * Qm / (np.pi * R**2) * (1 - xi**2)
+        G = 8 * rho * nu * Qm / (np.pi * R**4)
+        for n, q in Qhat.items():
+            e = np.exp(1j * n * w * t)
+            ue = ue + np.real(q * e * (1 - jv(0, Lam[n] * xi) / jv(0, Lam[n])) / (np.pi * R**2 * mean[n]))
+            G = G + np.real(rho * 1j * n * w * q * e / (np.pi * R**2 * mean[n]))
+        Gamp = max(Gamp, abs(G))
+        eu = max(eu, np.max(np.abs(u[fl, 0] - ue)) / uamp)
+        atinl = np.abs(X[fl, 0]) < 1e-9
+        ei = max(ei, np.max(np.abs(u[fl, 0][atinl] - ue[atinl])) / uamp)
+        er = max(er, np.max(np.abs(u[fl, 1])) / uamp)
+        inl, outl = fl & (np.abs(X[:, 0]) < 1e-9), fl & (np.abs(X[:, 0] - L) < 1e-9)
+        ep = max(ep, abs(np.mean(p[inl]) - np.mean(p[outl]) - G * L))
+    return eu, ei, er, ep / (Gamp * L)
+
+
+import sys
+h, steps = float(sys.argv[1]) if len(sys.argv) > 1 else 0.1, int(sys.argv[2]) if len(sys.argv) > 2 else 100
+eu, ei, er, ep = womersley("womersley", 3, h, steps)
+print(f"axisymmetric tube, Womersley inlet profile, h = {h}, dt = T/{steps}, against the exact Womersley flow (third period): axial velocity "
+      f"{eu:.2e} (at the inlet's nodes {ei:.2e}), radial {er:.2e} of the amplitude; pressure drop {ep:.2e} of its amplitude")
+tol_u, tol_p = 5e-3, 1e-2
+check(eu < tol_u and er < tol_u and ep < tol_p, "Womersley inlet: the flow is Womersley's exact solution (velocity within 0.5 %, pressure drop 1 %)")
+check(ei < 1e-4, "Womersley inlet: the imposed profile is the exact one (SciPy's Bessel functions) within 1e-4 (the file's 401 samples)")
+eu, ei, er, ep = womersley("poiseuille", 0.5, h, steps)
+print(f"axisymmetric tube, Poiseuille inlet profile, first half period: at the inlet's nodes {ei:.2e} of the amplitude from Womersley's")
+check(ei > 5 * tol_u, "Poiseuille inlet: misses Womersley's profile by more than 5x the velocity tolerance (the test can see a wrong profile)")
 finish()

@@ -14,7 +14,9 @@
 //                   physical flux (2π ∫ u·n r dr under -axisymmetric, per unit depth in plane 2D)
 //   flow: a flow-rate inlet, the Dirichlet Poiseuille profile carrying Q(t) into the domain
 //                   (include/ifsi/flow_inlet.hpp): -bc_<name>_flow_file FILE (two columns t Q) or
-//                   -bc_<name>_flow_value "expr(t)", -bc_<name>_flow_periodic, -bc_<name>_flow_scale s
+//                   -bc_<name>_flow_value "expr(t)", -bc_<name>_flow_periodic, -bc_<name>_flow_scale s,
+//                   -bc_<name>_flow_profile poiseuille|womersley (default poiseuille; womersley: a
+//                   periodic file, ν from -mu/-rho_f), -bc_<name>_flow_harmonics N (default 10)
 //   -bc_<name>_backflow none|velocity|tangential|gradient   open boundaries: backflow stabilisation
 //                   (default velocity); -bc_<name>_backflow_beta β its coefficient (default -backflow_beta);
 //                   -bc_<name>_backflow_normal_beta β_n: tangential also penalises the normal part (default 0)
@@ -71,7 +73,7 @@ struct BoundaryConditions {
 // Register essential and natural conditions on the FSI DM (field 0 = velocity). Call before
 // DMCreateDS; the natural-condition kernels are attached afterwards by AttachPressureKernels.
 // axisymmetric: fluxes of flow-rate inlets and Windkessel outlets are 2π ∫ · r dr.
-PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axisymmetric = false);
+PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axisymmetric = false, PetscReal kinematicViscosity = 0);
 PetscErrorCode AttachPressureKernels(DM dm, const BoundaryConditions &bcs);
 
 } // namespace ifsi

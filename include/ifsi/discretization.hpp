@@ -29,6 +29,7 @@ struct Discretization {
   // Robin condition of paper eq. 6.1 on the interface faces, η lives on the interface nodes
   bool                   membrane = false;
   bool                   axisymmetric = false; // -axisymmetric (set before CreateDiscretization)
+  PetscReal              kinematicViscosity = 0; // μ/ρ_f (set before CreateDiscretization): Womersley inflow profiles
   // the cells that carry the stiffness map e(x) (per local cell: index of its point, −1 if none)
   // and the points where e is evaluated (3 per carrier): the wall cells at their centroids, or
   // for the membrane the fluid cells beside Σ at their face's centroid

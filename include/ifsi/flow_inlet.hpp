@@ -8,8 +8,15 @@
 // exactly), so that the imposed flux ∫ u_h·(−n) ω ds equals Q(t) to round-off on the reference section.
 // Q(t) from a two-column file (t, Q; -bc_<name>_flow_file, optionally periodic) or an expression
 // of t (-bc_<name>_flow_value), times -bc_<name>_flow_scale.
+// Womersley's profile (-bc_<name>_flow_profile womersley, a periodic file; docs/theory.md §2.8):
+//   u = −[Q(t) κ s(x) + Re Σ_{n=1..N} Q̂_n e^{i n ω (t − t0)} (κ_n w_n(ξ) − κ s(x))] n,
+// Q̂_n the exact Fourier coefficients of the file's piecewise-linear Q (Q ≈ Q̄ + Re Σ Q̂_n e^{…}),
+// w_n Womersley's shape of harmonic n at ξ = ρ/R (include/ifsi/womersley.hpp; α_n = R √(n ω/ν)),
+// κ_n = 1/∫ (w_n)_h ω ds its discrete normalisation: each correction carries no discrete flux, so
+// the imposed flux is Q(t) itself, as with Poiseuille's profile, whatever N (-bc_<name>_flow_harmonics).
 #include "ifsi/expression.hpp"
 #include "ifsi/mesh.hpp"
+#include "ifsi/womersley.hpp"
 
 #include <array>
 #include <string>
@@ -45,13 +52,31 @@ struct FlowInletBC {
   // face only), where s = 0 whatever the circle's R: the profile meets the wall's no-slip there
   // whichever of the two conditions is inserted last, and κ counts exactly the imposed values
   std::vector<std::array<PetscReal, 3>> rim;
-  PetscReal    Shape(const PetscReal x[]) const;             // s(x)
+  // Womersley's profile: the harmonics n = 1..N of Q (none: Poiseuille's profile)
+  struct Harmonic {
+    Complex Qhat, kappa; // Q̂_n and κ_n
+    double  alpha;       // α_n
+  };
+  std::vector<Harmonic> harmonics;
+  PetscReal             omega = 0, t0 = 0;     // 2π/period, the waveform's first time
+  PetscReal             kinematicViscosity = 0; // ν = μ/ρ_f (Womersley's α)
+  // ξ = ρ/R of x in the section; false on the rim (every shape is 0 there)
+  bool      SectionRadius(const PetscReal x[], PetscReal *xi) const;
+  PetscReal Shape(const PetscReal x[]) const; // s(x)
+  // the imposed speed along −n: Q(t) κ s(x) (+ Womersley's corrections); throws as Q does
+  PetscReal Speed(const PetscReal x[], PetscReal time) const;
 };
+
 
 // The section's geometry and κ from the faces of `label` (reference coordinates; collective): the
 // area-weighted mean outward normal and centroid (a section that is not planar is taken in the
 // plane of that normal). Errors if the section is empty.
 PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC &bc);
+
+// Womersley's profile for a periodic waveform file: its exact Fourier coefficients n = 1..N and
+// each harmonic's discrete κ_n (after SetupFlowInletGeometry; collective). Prints α_1 and how far the
+// truncated series is from Q(t) (only the profile's shape is truncated, not its flux).
+PetscErrorCode SetupWomersleyProfile(DM dm, const LabelRef &label, PetscInt N, FlowInletBC &bc);
 
 // The DMAddBoundary callback of the velocity field (ctx: a FlowInletBC).
 PetscErrorCode FlowInletValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx);

@@ -293,6 +293,7 @@ PetscErrorCode FsiCase::Create(MPI_Comm comm)
   PetscCall(CreateMesh(comm, mo, mesh.out()));
   disc.membrane     = ph.membrane();
   disc.axisymmetric = ph.axisymmetric;
+  disc.kinematicViscosity = ph.rho_f > 0 ? ph.mu / ph.rho_f : 0;
   PetscCall(CreateDiscretization(mesh, lb, disc, SetupEffectBoundaries));
   if (disc.membrane) PetscCall(SetMembraneCurvature(disc, ph));
   PetscFunctionReturn(0);

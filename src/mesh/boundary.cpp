@@ -83,8 +83,9 @@ static PetscErrorCode ReadWindkessel(MPI_Comm comm, const std::string &pre, Wind
   PetscFunctionReturn(0);
 }
 
-// -<pre>flow_file FILE [-<pre>flow_periodic] | -<pre>flow_value "expr(t)", -<pre>flow_scale s
-static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &name, const std::string &pre, const LabelRef &lab, bool axisymmetric, FlowInletBC &fb)
+// -<pre>flow_file FILE [-<pre>flow_periodic] | -<pre>flow_value "expr(t)", -<pre>flow_scale s,
+// -<pre>flow_profile poiseuille|womersley [-<pre>flow_harmonics N]
+static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &name, const std::string &pre, const LabelRef &lab, bool axisymmetric, PetscReal nu, FlowInletBC &fb)
 {
   std::string file, text;
   PetscBool   hasFile, hasValue, periodic = PETSC_FALSE, set;
@@ -105,13 +106,23 @@ static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &nam
   }
   PetscCall(PetscOptionsGetReal(NULL, NULL, (pre + "flow_scale").c_str(), &fb.Q.scale, &set));
   PetscCheck(std::isfinite(fb.Q.scale), comm, PETSC_ERR_USER_INPUT, "%sflow_scale must be finite", pre.c_str());
+  std::string profile = "poiseuille";
+  PetscInt    harmonics = 10;
+  PetscCall(GetStringOption(pre + "flow_profile", &profile, &set));
+  PetscCheck(profile == "poiseuille" || profile == "womersley", comm, PETSC_ERR_USER_INPUT, "unknown %sflow_profile '%s' (poiseuille|womersley)", pre.c_str(), profile.c_str());
+  PetscCall(PetscOptionsGetInt(NULL, NULL, (pre + "flow_harmonics").c_str(), &harmonics, &set));
+  PetscCheck(!set || profile == "womersley", comm, PETSC_ERR_USER_INPUT, "%sflow_harmonics applies to %sflow_profile womersley", pre.c_str(), pre.c_str());
   PetscCall(SetupFlowInletGeometry(dm, lab, fb));
   PetscCall(PetscPrintf(comm, "ifsi: flow-rate inlet '%s': area %g, Poiseuille radius %g, centre (%g, %g, %g), inflow along (%g, %g, %g)\n", name.c_str(), (double)fb.area, (double)fb.radius, (double)fb.centre[0],
                         (double)fb.centre[1], (double)fb.centre[2], -(double)fb.normal[0], -(double)fb.normal[1], -(double)fb.normal[2]));
+  if (profile == "womersley") {
+    fb.kinematicViscosity = nu;
+    PetscCall(SetupWomersleyProfile(dm, lab, harmonics, fb));
+  }
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axisymmetric)
+PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axisymmetric, PetscReal kinematicViscosity)
 {
   MPI_Comm    comm = PetscObjectComm((PetscObject)dm);
   PetscInt    dim;
@@ -137,7 +148,7 @@ PetscErrorCode SetupBoundaryConditions(DM dm, BoundaryConditions &bcs, bool axis
     PetscCall(GetRequiredLabel(dm, name, pre + "type " + type, &lab));
     if (type == "flow") { // flow-rate inlet: every velocity component from the profile
       auto fb = std::make_unique<FlowInletBC>();
-      PetscCall(ReadFlowInlet(comm, dm, name, pre, lab, axisymmetric, *fb));
+      PetscCall(ReadFlowInlet(comm, dm, name, pre, lab, axisymmetric, kinematicViscosity, *fb));
       PetscInt comps[3] = {0, 1, 2};
       PetscCall(DMAddBoundary(dm, DM_BC_ESSENTIAL, name.c_str(), lab.label, 1, &lab.value, 0, dim, comps, (void (*)(void))FlowInletValue, NULL, fb.get(), NULL));
       bcs.flow.push_back(std::move(fb));

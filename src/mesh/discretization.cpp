@@ -615,7 +615,7 @@ PetscErrorCode CreateDiscretization(DM mesh, const Labels &labels, Discretizatio
   PetscCall(DMCreateDS(disc.dm));
   PetscCall(MakeCoordinateField(disc.dm));
   PetscCall(AddWallPressureConstraint(disc.dm, fluidMark, wallMark));
-  PetscCall(SetupBoundaryConditions(disc.dm, disc.bcs, disc.axisymmetric));
+  PetscCall(SetupBoundaryConditions(disc.dm, disc.bcs, disc.axisymmetric, disc.kinematicViscosity));
   {
     PetscDS ds;
     PetscCall(DMGetDS(disc.dm, &ds));

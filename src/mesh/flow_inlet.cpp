@@ -95,7 +95,7 @@ PetscErrorCode ReadFlowWaveform(MPI_Comm comm, const std::string &path, const st
   PetscFunctionReturn(0);
 }
 
-PetscReal FlowInletBC::Shape(const PetscReal x[]) const
+bool FlowInletBC::SectionRadius(const PetscReal x[], PetscReal *xi) const
 {
   PetscReal r2 = 0, dn = 0;
   for (PetscInt c = 0; c < dim; ++c) {
@@ -105,8 +105,31 @@ PetscReal FlowInletBC::Shape(const PetscReal x[]) const
   r2 -= dn * dn; // distance² from the centroid within the section's plane
   const PetscReal tol = 1e-9 * radius;
   for (const auto &p : rim)
-    if (std::abs(p[0] - x[0]) <= tol && std::abs(p[1] - x[1]) <= tol && (dim < 3 || std::abs(p[2] - x[2]) <= tol)) return 0.0;
-  return std::max((PetscReal)0.0, 1 - r2 / (radius * radius));
+    if (std::abs(p[0] - x[0]) <= tol && std::abs(p[1] - x[1]) <= tol && (dim < 3 || std::abs(p[2] - x[2]) <= tol)) return false;
+  *xi = std::sqrt(std::max((PetscReal)0.0, r2)) / radius;
+  return true;
+}
+
+PetscReal FlowInletBC::Shape(const PetscReal x[]) const
+{
+  PetscReal xi;
+  if (!SectionRadius(x, &xi)) return 0.0;
+  return std::max((PetscReal)0.0, 1 - xi * xi);
+}
+
+PetscReal FlowInletBC::Speed(const PetscReal x[], PetscReal time) const
+{
+  PetscReal xi;
+  if (!SectionRadius(x, &xi)) return 0.0;
+  const PetscReal s = std::max((PetscReal)0.0, 1 - xi * xi);
+  PetscReal       v = Q(time) * kappa * s;
+  const bool      plane = dim == 2 && !axisymmetric;
+  for (size_t n = 0; n < harmonics.size(); ++n) {
+    const Harmonic &h = harmonics[n];
+    const Complex   e = std::polar(1.0, (double)((n + 1) * omega * (time - t0)));
+    v += std::real(h.Qhat * e * (h.kappa * WomersleyShape(h.alpha, xi, plane) - Complex(kappa * s)));
+  }
+  return v;
 }
 
 namespace {
@@ -156,6 +179,68 @@ PetscErrorCode FaceVertices(DM dm, PetscInt f, PetscInt dim, std::array<std::arr
   if (s < 0)
     for (PetscInt k = 0; k < dim; ++k) n[k] = -n[k];
   PetscFunctionReturn(0);
+}
+
+// ∫ f_h ω ds over the section, f_h the P2 interpolant of f (values at vertices and edge midpoints):
+// on a segment Simpson's rule (exact for f_h ω, cubic at most), on a triangle the edge-midpoint
+// rule (the P2 vertex functions integrate to zero there, the edge ones to A/3); collective
+template <class Shape>
+PetscErrorCode DiscreteFlux(DM dm, const LabelRef &label, const FlowInletBC &bc, Shape f, Complex *flux)
+{
+  const PetscInt dim = bc.dim;
+  Complex        F   = 0;
+  PetscFunctionBeginUser;
+  PetscCall(ForEachLabelFace(dm, label, [&](PetscInt face) -> PetscErrorCode {
+    std::array<std::array<PetscReal, 3>, 3> X;
+    PetscReal                               n[3], a = 0;
+    PetscFunctionBeginUser;
+    PetscCall(FaceVertices(dm, face, dim, X, n));
+    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
+    a = std::sqrt(a);
+    auto om = [&](const PetscReal *x) { return bc.axisymmetric ? 2 * PETSC_PI * x[1] : 1.0; };
+    if (dim == 2) {
+      PetscReal m[3];
+      for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[0][k] + X[1][k]);
+      F += a / 6 * (f(X[0].data()) * om(X[0].data()) + 4.0 * f(m) * om(m) + f(X[1].data()) * om(X[1].data()));
+    } else
+      for (int e = 0; e < 3; ++e) {
+        PetscReal m[3];
+        for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[e][k] + X[(e + 1) % 3][k]);
+        F += a / 3 * f(m);
+      }
+    PetscFunctionReturn(0);
+  }));
+  double loc[2] = {F.real(), F.imag()}, glob[2];
+  PetscCallMPI(MPIU_Allreduce(loc, glob, 2, MPI_DOUBLE, MPI_SUM, PetscObjectComm((PetscObject)dm)));
+  *flux = Complex(glob[0], glob[1]);
+  PetscFunctionReturn(0);
+}
+
+// (1/T) ∫_{t0}^{t0+T} Q(t) e^{−i k (t − t0)} dt of the piecewise-linear periodic waveform, exactly:
+// on a segment [a, b] of length h, with θ = k h and E = e^{−i k (a − t0)},
+//   ∫ Q e^{…} dt = E h [Q_a f0(θ) + (Q_b − Q_a) f1(θ)],  f0 = ∫₀¹ e^{−iθs} ds,  f1 = ∫₀¹ s e^{−iθs} ds
+// (their series below |θ| = 1, where the closed forms lose digits)
+Complex FourierCoefficient(const FlowWaveform &w, double k)
+{
+  const double T = w.t.back() - w.t.front();
+  Complex      sum = 0;
+  for (size_t j = 0; j + 1 < w.t.size(); ++j) {
+    const double  h = w.t[j + 1] - w.t[j], th = k * h;
+    const Complex mi(0, -th); // −iθ
+    Complex       f0 = 0, f1 = 0;
+    if (std::abs(th) < 1) {
+      Complex p = 1; // (−iθ)^m/m!
+      for (int m = 0; m < 25; ++m) {
+        f0 += p / double(m + 1), f1 += p / double(m + 2);
+        p *= mi / double(m + 1);
+      }
+    } else {
+      const Complex e = std::exp(mi);
+      f0 = (1.0 - e) / Complex(0, th), f1 = (f0 - e) / Complex(0, th);
+    }
+    sum += std::polar(1.0, -k * (w.t[j] - w.t.front())) * h * (w.Q[j] * f0 + (w.Q[j + 1] - w.Q[j]) * f1);
+  }
+  return w.scale * sum / T;
 }
 
 } // namespace
@@ -241,47 +326,63 @@ PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC 
     std::sort(bc.rim.begin(), bc.rim.end());
     bc.rim.erase(std::unique(bc.rim.begin(), bc.rim.end()), bc.rim.end());
   }
-  // 4. κ = 1/∫ s_h ω ds, s_h the P2 interpolant of s (values at vertices and edge midpoints):
-  //    on a segment Simpson's rule (exact for s_h ω, cubic at most), on a triangle the edge-midpoint
-  //    rule (the P2 vertex functions integrate to zero there, the edge ones to A/3)
-  PetscReal F = 0, Fg;
-  PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
-    std::array<std::array<PetscReal, 3>, 3> X;
-    PetscReal                               n[3], a = 0;
-    PetscFunctionBeginUser;
-    PetscCall(FaceVertices(dm, f, dim, X, n));
-    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
-    a = std::sqrt(a);
-    auto om = [&](const PetscReal *x) { return bc.axisymmetric ? 2 * PETSC_PI * x[1] : 1.0; };
-    if (dim == 2) {
-      PetscReal m[3];
-      for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[0][k] + X[1][k]);
-      F += a / 6 * (bc.Shape(X[0].data()) * om(X[0].data()) + 4 * bc.Shape(m) * om(m) + bc.Shape(X[1].data()) * om(X[1].data()));
-    } else
-      for (int e = 0; e < 3; ++e) {
-        PetscReal m[3];
-        for (int k = 0; k < 3; ++k) m[k] = 0.5 * (X[e][k] + X[(e + 1) % 3][k]);
-        F += a / 3 * bc.Shape(m);
-      }
-    PetscFunctionReturn(0);
-  }));
-  PetscCall(MPIU_Allreduce(&F, &Fg, 1, MPIU_REAL, MPIU_SUM, comm));
-  PetscCheck(Fg > 0, comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s': the profile has no flux", bc.name.c_str());
-  bc.kappa = 1 / Fg;
+  // 4. κ = 1/∫ s_h ω ds
+  Complex F;
+  PetscCall(DiscreteFlux(dm, label, bc, [&](const PetscReal *x) { return Complex(bc.Shape(x)); }, &F));
+  PetscCheck(F.real() > 0, comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s': the profile has no flux", bc.name.c_str());
+  bc.kappa = 1 / F.real();
   bc.area  = bc.axisymmetric ? PETSC_PI * bc.radius * bc.radius : g[0];
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode SetupWomersleyProfile(DM dm, const LabelRef &label, PetscInt N, FlowInletBC &bc)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)dm);
+  PetscFunctionBeginUser;
+  PetscCheck(bc.Q.fromFile && bc.Q.periodic, comm, PETSC_ERR_USER_INPUT, "-bc_%s_flow_profile womersley needs a periodic waveform: -bc_%s_flow_file FILE -bc_%s_flow_periodic", bc.name.c_str(), bc.name.c_str(), bc.name.c_str());
+  PetscCheck(N >= 1, comm, PETSC_ERR_USER_INPUT, "-bc_%s_flow_harmonics must be at least 1 (got %" PetscInt_FMT ")", bc.name.c_str(), N);
+  PetscCheck(bc.kinematicViscosity > 0 && std::isfinite(bc.kinematicViscosity), comm, PETSC_ERR_USER_INPUT, "-bc_%s_flow_profile womersley needs a fluid with mu > 0 and rho_f > 0 (its alpha = R sqrt(omega/nu))", bc.name.c_str());
+  const bool plane = bc.dim == 2 && !bc.axisymmetric;
+  bc.t0            = bc.Q.t.front();
+  bc.omega         = 2 * PETSC_PI / (bc.Q.t.back() - bc.Q.t.front());
+  bc.harmonics.assign(N, {});
+  for (PetscInt n = 1; n <= N; ++n) {
+    FlowInletBC::Harmonic &h = bc.harmonics[n - 1];
+    h.Qhat                   = 2.0 * FourierCoefficient(bc.Q, n * bc.omega);
+    h.alpha                  = bc.radius * std::sqrt(n * bc.omega / bc.kinematicViscosity);
+    PetscCheck(h.alpha < 900, comm, PETSC_ERR_USER_INPUT, "-bc_%s_flow_harmonics %" PetscInt_FMT ": harmonic %" PetscInt_FMT " has Womersley number %g, beyond what its Bessel functions can represent (use fewer harmonics)", bc.name.c_str(), N, n, h.alpha);
+    Complex F;
+    PetscCall(DiscreteFlux(dm, label, bc, [&](const PetscReal *x) {
+      PetscReal xi;
+      return bc.SectionRadius(x, &xi) ? WomersleyShape(h.alpha, xi, plane) : Complex(0);
+    }, &F));
+    PetscCheck(std::abs(F) > 0, comm, PETSC_ERR_USER_INPUT, "flow-rate inlet '%s': Womersley's harmonic %" PetscInt_FMT " has no flux", bc.name.c_str(), n);
+    h.kappa = 1.0 / F;
+  }
+  // how well N harmonics represent Q (the shape's truncation; the flux is Q itself)
+  const double T = bc.Q.t.back() - bc.Q.t.front();
+  double       worst = 0, qmax = 0;
+  const Complex mean = FourierCoefficient(bc.Q, 0);
+  for (int j = 0; j < 2000; ++j) {
+    const double t = bc.t0 + T * j / 2000.0;
+    Complex      q = mean;
+    for (PetscInt n = 1; n <= N; ++n) q += bc.harmonics[n - 1].Qhat * std::polar(1.0, n * bc.omega * (t - bc.t0));
+    worst = std::max(worst, std::abs(q.real() - bc.Q(t))), qmax = std::max(qmax, std::abs(bc.Q(t)));
+  }
+  PetscCall(PetscPrintf(comm, "ifsi: flow-rate inlet '%s': Womersley profile, period %g, nu %g, alpha_1 = %g, %" PetscInt_FMT " harmonics (alpha_%" PetscInt_FMT " = %g); their series is within %.2g of max|Q| of Q(t) (the imposed flux is Q(t))\n", bc.name.c_str(), T,
+                        (double)bc.kinematicViscosity, bc.harmonics[0].alpha, N, N, bc.harmonics[N - 1].alpha, qmax > 0 ? worst / qmax : 0.0));
   PetscFunctionReturn(0);
 }
 
 PetscErrorCode FlowInletValue(PetscInt dim, PetscReal time, const PetscReal x[], PetscInt Nc, PetscScalar *u, void *ctx)
 {
   const auto *bc = static_cast<const FlowInletBC *>(ctx);
-  PetscReal   q;
+  PetscReal   v;
   try { // no exception may unwind through PETSc's C code
-    q = bc->Q(time);
+    v = -bc->Speed(x, time);
   } catch (const std::exception &e) {
     return PetscError(PETSC_COMM_SELF, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_USER_INPUT, PETSC_ERROR_INITIAL, "boundary '%s': %s", bc->name.c_str(), e.what());
   }
-  const PetscReal v = -q * bc->kappa * bc->Shape(x);
   for (PetscInt c = 0; c < Nc; ++c) u[c] = c < dim ? v * bc->normal[c] : 0.0;
   return 0;
 }

@@ -73,8 +73,11 @@ PetscErrorCode MeshFromGeo(MPI_Comm comm, const MeshOptions &opt, std::string *m
   std::string dir   = cache ? cache : "ifsi-meshes";
   *msh              = dir + "/" + base + tag.str() + ".msh";
   int failed        = 0;
-  struct stat sg, sm;
-  const bool  stale = stat(opt.file.c_str(), &sg) == 0 && stat(msh->c_str(), &sm) == 0 && sg.st_mtime > sm.st_mtime;
+  // stale: the input (or, for a surface, mesh-vessel itself) is newer than the cached mesh
+  struct stat sg, sm, ss;
+  const bool  haveMesh = stat(msh->c_str(), &sm) == 0;
+  const bool  stale    = haveMesh && ((stat(opt.file.c_str(), &sg) == 0 && sg.st_mtime > sm.st_mtime) ||
+                                  (surface && stat(IFSI_SCRIPTS_DIR "/mesh-vessel", &ss) == 0 && ss.st_mtime > sm.st_mtime));
   std::string log = *msh + ".log";
   if (!rank && surface && (!FileExists(*msh) || stale)) {
     std::ostringstream cmd, hs;
@@ -219,11 +222,11 @@ PetscErrorCode ReadMeshOptions(MPI_Comm comm, MeshOptions &opt)
   PetscCall(PetscOptionsString("-mesh", "gmsh mesh (.msh), geometry (.geo) or lumen surface (.stl, .vtp, .vtu, .ply, .obj; scripts/mesh-vessel), meshed on first use", "", file, file, sizeof(file), &set));
   PetscCall(PetscOptionsString("-mesh_vessel_set", "scripts/mesh-vessel options for a lumen surface, NAME=VALUE[,NAME=VALUE] (e.g. bl-layers=3,wall-thickness=0.06; -mesh_h gives h)", "", vset, vset, sizeof(vset), NULL));
   PetscCall(PetscOptionsString("-mesh_vessel_names", "names of a lumen surface's open ends in decreasing order of area (mesh-vessel --names)", "", vnames, vnames, sizeof(vnames), NULL));
-  PetscCall(PetscOptionsReal("-mesh_h", "mesh size passed to gmsh for a .geo", "", opt.h, &opt.h, NULL));
+  PetscCall(PetscOptionsReal("-mesh_h", "mesh size: gmsh's for a .geo, mesh-vessel's --h for a surface (.stl, .vtu, ...)", "", opt.h, &opt.h, NULL));
   PetscCall(PetscOptionsString("-mesh_geo_set", "gmsh parameters for a .geo, NAME=VALUE[,NAME=VALUE] (e.g. L=30)", "", args, args, sizeof(args), NULL));
   PetscCall(PetscOptionsString("-mesh_partitioner", "metis (libmetis on the cell graph) or petsc (-petscpartitioner_type)", "", part, part, sizeof(part), NULL));
   PetscOptionsEnd();
-  PetscCheck(set && file[0], comm, PETSC_ERR_USER_INPUT, "no mesh given: use -mesh FILE.msh or -mesh FILE.geo");
+  PetscCheck(set && file[0], comm, PETSC_ERR_USER_INPUT, "no mesh given: use -mesh FILE.msh, -mesh FILE.geo or -mesh FILE.stl (a lumen surface)");
   opt.file        = file;
   PetscCall(NameValueArgs(comm, "-mesh_geo_set", args, " -setnumber ", &opt.geoArgs)); // → gmsh -setnumber NAME VALUE ...
   PetscCall(NameValueArgs(comm, "-mesh_vessel_set", vset, " --", &opt.vesselArgs));  // → mesh-vessel --NAME VALUE ...
