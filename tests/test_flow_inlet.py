@@ -48,6 +48,18 @@ for order in ("inlet,outlet,interface,wall_ends", "interface,wall_ends,inlet,out
     e = np.max(np.abs(h[:, 1] - Q0)) / Q0 if len(h) == 2 else np.inf
     print(f"3D tube, -bc_list {order}: outlet flux {', '.join(f'{q:.12f}' for q in h[:, 1])} (Q = {Q0}), relative error {e:.1e}")
     check(e < 1e-10, f"3D, -bc_list {order}: the imposed flux Q reaches the outlet to round-off")
+# the Windkessel in 3D: its P_c is the backward Euler of C dP_c/dt = Q − P_c/R_d (P_d = P_c(0) = 0) with
+# the measured Q (to the 11 digits of the rcr lines) and P = P_c + R_p Q: the 3D flux functional and the
+# implicit coupling give the ODE's own discretisation (its convergence to the exact response is
+# rcr_outlet's, in 2D). (The fluid's pressure on this coarse tube's outlet, h = 0.3 for R = 0.5, is not
+# P: 18.4 on average against 13.5, the profile re-developing on the faceted section; not checked here.)
+Rp, C, Rd, dt = 10.0, 0.01, 100.0, 0.05
+pc, er = 0.0, 0.0
+for t, q, Pc, P in h:
+    pc = (pc + dt * q / C) / (1 + dt / (Rd * C))
+    er = max(er, abs(Pc - pc) / pc, abs(P - (Pc + Rp * q)) / P)
+print(f"3D tube, RCR outlet: P_c and P against backward Euler of the Windkessel's ODE with the measured Q: {er:.1e}")
+check(er < 1e-9, "3D: the Windkessel's response is the backward Euler of its ODE")
 
 # Womersley's profile in 3D: its corrections carry no discrete flux, so the outlet sees the file's
 # Q(t) itself (ρ = 1, μ = 0.01, period 0.2: α₁ = 0.489 √(2π/0.2/0.01) = 27 on the faceted section's
