@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """A vessel from a surface (issue 28, item 1): scripts/mesh-vessel on lumen surfaces made with
-numpy (a straight tube, open or capped, either orientation, binary or ASCII STL) and on the
+numpy (a straight tube, open or capped, either orientation, binary or ASCII STL, VTP, VTU) and on the
 shipped carotid (scripts/make-carotid), checked against the exact geometry; and the mesh reader:
 a 3D .geo whose name lacks "3d" is meshed in 3D, negatively oriented cells are reoriented on
 read (the same solution as the positively oriented mesh, 2D and 3D)."""
@@ -156,6 +156,38 @@ p = mesh_vessel([stl_cap, "-o", out_cap] + opts)
 gc = groups_of(out_cap) if p.returncode == 0 else {}
 check(p.returncode == 0 and abs(gc["interface"][1] / g["interface"][1] - 1) < 1e-3 and abs(gc["inlet"][1] / g["inlet"][1] - 1) < 1e-3,
       "a capped (closed) ASCII STL gives the same interface and inlet: its flat caps removed")
+
+# the same tube as VTP (SimVascular's surface format, read through VTK: Debian's python3-vtk9) and as
+# VTU (through meshio): the same interface and inlet as from the STL (to 1e-3, as the capped tube: the
+# points come in another order, so gmsh's remeshing of the facets differs; measured 1.5e-4, inlet 2e-8)
+soup = vs.tube(R, L, nth, 16)
+pts, inv = np.unique(soup.reshape(-1, 3).round(12), axis=0, return_inverse=True)
+tris = inv.reshape(-1, 3)
+import vtk  # noqa: E402
+from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray  # noqa: E402
+
+pd = vtk.vtkPolyData()
+vp = vtk.vtkPoints()
+vp.SetData(numpy_to_vtk(pts, deep=True))
+pd.SetPoints(vp)
+ca = vtk.vtkCellArray()
+ca.SetCells(len(tris), numpy_to_vtkIdTypeArray(np.column_stack([np.full(len(tris), 3), tris]).ravel().astype(np.int64), deep=True))
+pd.SetPolys(ca)
+vtp = os.path.join(work, "tube.vtp")
+w = vtk.vtkXMLPolyDataWriter()
+w.SetFileName(vtp)
+w.SetInputData(pd)
+w.Write()
+import meshio  # noqa: E402
+
+vtu = os.path.join(work, "tube.vtu")
+meshio.write(vtu, meshio.Mesh(pts, [("triangle", tris)]))
+for path in (vtp, vtu):
+    m = path[:-4] + "_" + path[-3:] + ".msh"
+    p = mesh_vessel([path, "-o", m] + opts)
+    gx = groups_of(m) if p.returncode == 0 else {}
+    check(p.returncode == 0 and abs(gx["interface"][1] / g["interface"][1] - 1) < 1e-3 and abs(gx["inlet"][1] / g["inlet"][1] - 1) < 1e-3,
+          f"a {path[-3:].upper()} surface gives the STL's interface and inlet" + (f" ({gx['interface'][1]:.6f}, {gx['inlet'][1]:.6f} against {g['interface'][1]:.6f}, {g['inlet'][1]:.6f})" if gx else ""))
 
 # radius-based sizing (--h-radius F: size min(h, F R)): a tube tapering from R = 0.3 to 0.15,
 # whose interface edges at --h 0.15 are uniform without it and follow F R(x) with it (gmsh's
