@@ -118,6 +118,16 @@ def womersley(profile, periods, h, steps):
     run(opts, ranks=2)
     with h5py.File(f"{out}/fields.h5", "r") as f:
         times = f["time"][...].ravel()
+    # ParaView's entry: the XDMF time series (PETSc's petsc_gen_xdmf.py) has one grid per output
+    # step with the fields a user looks at
+    import xml.etree.ElementTree as ET
+    try:
+        grids = [g for g in ET.parse(f"{out}/fields.xmf").getroot().iter("Grid") if g.attrib.get("GridType") == "Uniform"]
+    except (OSError, ET.ParseError):
+        grids = []
+    names = {a.attrib.get("Name") for g in grids for a in g.findall("Attribute")}
+    check(len(grids) == len(times) and {"velocity_vector", "pressure_scalar", "wall_shear_stress_vector"} <= names,
+          f"fields.xmf: {len(grids)} time grids for {len(times)} output steps, with velocity, pressure and wall shear stress")
     Lam = {n: (1j) ** 1.5 * R * np.sqrt(n * w / nu) for n in Qhat}
     mean = {n: 1 - 2 * jv(1, Lam[n]) / (Lam[n] * jv(0, Lam[n])) for n in Qhat}
     eu = ei = er = ep = Gamp = 0.0
