@@ -134,8 +134,9 @@ PetscReal FlowInletBC::Speed(const PetscReal x[], PetscReal time) const
 
 namespace {
 
-// vertex coordinates of a simplex face (dim vertices) and whether it is oriented away from its cell
-PetscErrorCode FaceVertices(DM dm, PetscInt f, PetscInt dim, std::array<std::array<PetscReal, 3>, 3> &X, PetscReal n[3])
+// vertex coordinates of a simplex face (dim vertices), its area-scaled normal n oriented away from
+// its cell and, if asked, its measure |n|
+PetscErrorCode FaceVertices(DM dm, PetscInt f, PetscInt dim, std::array<std::array<PetscReal, 3>, 3> &X, PetscReal n[3], PetscReal *measure = nullptr)
 {
   Vec                cLoc;
   PetscSection       cs;
@@ -178,6 +179,11 @@ PetscErrorCode FaceVertices(DM dm, PetscInt f, PetscInt dim, std::array<std::arr
   for (PetscInt k = 0; k < dim; ++k) s += n[k] * (X[0][k] - cc[k]);
   if (s < 0)
     for (PetscInt k = 0; k < dim; ++k) n[k] = -n[k];
+  if (measure) {
+    *measure = 0;
+    for (PetscInt k = 0; k < dim; ++k) *measure += n[k] * n[k];
+    *measure = std::sqrt(*measure);
+  }
   PetscFunctionReturn(0);
 }
 
@@ -192,11 +198,9 @@ PetscErrorCode DiscreteFlux(DM dm, const LabelRef &label, const FlowInletBC &bc,
   PetscFunctionBeginUser;
   PetscCall(ForEachLabelFace(dm, label, [&](PetscInt face) -> PetscErrorCode {
     std::array<std::array<PetscReal, 3>, 3> X;
-    PetscReal                               n[3], a = 0;
+    PetscReal                               n[3], a;
     PetscFunctionBeginUser;
-    PetscCall(FaceVertices(dm, face, dim, X, n));
-    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
-    a = std::sqrt(a);
+    PetscCall(FaceVertices(dm, face, dim, X, n, &a));
     auto om = [&](const PetscReal *x) { return bc.axisymmetric ? 2 * PETSC_PI * x[1] : 1.0; };
     if (dim == 2) {
       PetscReal m[3];
@@ -256,11 +260,9 @@ PetscErrorCode SetupFlowInletGeometry(DM dm, const LabelRef &label, FlowInletBC 
   // 1. area, centroid, mean outward normal (plain measure: the section's geometry)
   PetscCall(ForEachLabelFace(dm, label, [&](PetscInt f) -> PetscErrorCode {
     std::array<std::array<PetscReal, 3>, 3> X;
-    PetscReal                               n[3], a = 0;
+    PetscReal                               n[3], a;
     PetscFunctionBeginUser;
-    PetscCall(FaceVertices(dm, f, dim, X, n));
-    for (PetscInt k = 0; k < dim; ++k) a += n[k] * n[k];
-    a = std::sqrt(a);
+    PetscCall(FaceVertices(dm, f, dim, X, n, &a));
     sums[0] += a;
     for (PetscInt k = 0; k < dim; ++k) {
       PetscReal xc = 0;
