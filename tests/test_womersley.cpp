@@ -7,7 +7,8 @@
 //    central differences, and w(1) = 0, for α in both regimes;
 // 3. the mean is the section's quadrature of the shape (composite Simpson), in both regimes;
 // 4. as α → 0, w/w̄ tends to Poiseuille's 2(1 − ξ²) (circle) and 3/2 (1 − ξ²) (channel), with the
-//    leading term w ≈ i α² (1 − ξ²)/4 (circle) kept to its digits at α = 1e-4.
+//    leading term w ≈ i α² (1 − ξ²)/4 (circle) kept to its digits at α = 1e-6 (where the naive
+//    1 − J0(Λξ)/J0(Λ) keeps 3 of them: the series of the difference is what the check sees).
 #include "ifsi/womersley.hpp"
 
 #include <algorithm>
@@ -78,12 +79,12 @@ int main()
     }
   // 4. the small-α limit
   {
-    const double a = 1e-4, xi = 0.3;
+    const double a = 1e-6, xi = 0.3; // the naive 1 − J0(Λξ)/J0(Λ) is off by 4e-4 here, the series by 3e-14
     const Complex w = ifsi::WomersleyShape(a, xi, false), lead(0, a * a * (1 - xi * xi) / 4);
-    check(std::abs(w - lead) < 1e-6 * std::abs(lead), "circle, alpha = 1e-4: w = i alpha^2 (1 - xi^2)/4 to its digits", std::abs(w - lead) / std::abs(lead));
+    check(std::abs(w - lead) < 1e-10 * std::abs(lead), "circle, alpha = 1e-6: w = i alpha^2 (1 - xi^2)/4 to its digits", std::abs(w - lead) / std::abs(lead));
     const double ec = std::abs(w / ifsi::WomersleyMean(a, false) - 2 * (1 - xi * xi));
     const double ep = std::abs(ifsi::WomersleyShape(a, xi, true) / ifsi::WomersleyMean(a, true) - 1.5 * (1 - xi * xi));
-    check(ec < 1e-7 && ep < 1e-7, "alpha = 1e-4: w/mean is Poiseuille's profile (circle 2(1 - xi^2), channel 3/2 (1 - xi^2))", std::max(ec, ep));
+    check(ec < 1e-10 && ep < 1e-10, "alpha = 1e-6: w/mean is Poiseuille's profile (circle 2(1 - xi^2), channel 3/2 (1 - xi^2))", std::max(ec, ep));
   }
   std::printf("%s\n", failures ? "FAILED" : "all passed");
   return failures != 0;

@@ -14,8 +14,9 @@ namespace ifsi {
 using Complex = std::complex<double>;
 
 // Bessel functions of the first kind of complex argument: the power series for |z| ≤ 22, Hankel's
-// asymptotic expansion beyond; on the profile's ray arg z = 3π/4 both are good to ≈ 1e-13
-// relative at the switch (src/core/womersley.cpp), better away from it; |Im z| must stay below
+// asymptotic expansion beyond; made for the profile's ray arg z = 3π/4, where both are good to
+// 6e-14 relative or better (src/core/womersley.cpp). Off that ray the series loses up to e^{|z|}
+// ulps to cancellation (1.2e-8 relative at z = 21.9 on the real axis); |Im z| must stay below
 // ≈ 700 (overflow).
 Complex BesselJ0(Complex z);
 Complex BesselJ1(Complex z);

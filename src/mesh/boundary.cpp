@@ -109,6 +109,7 @@ static PetscErrorCode ReadFlowInlet(MPI_Comm comm, DM dm, const std::string &nam
   std::string profile = "poiseuille";
   PetscInt    harmonics = 10;
   PetscCall(GetStringOption(pre + "flow_profile", &profile, &set));
+  if (profile.empty()) profile = "poiseuille"; // an empty value clears an options file's setting
   PetscCheck(profile == "poiseuille" || profile == "womersley", comm, PETSC_ERR_USER_INPUT, "unknown %sflow_profile '%s' (poiseuille|womersley)", pre.c_str(), profile.c_str());
   PetscCall(PetscOptionsGetInt(NULL, NULL, (pre + "flow_harmonics").c_str(), &harmonics, &set));
   PetscCheck(!set || profile == "womersley", comm, PETSC_ERR_USER_INPUT, "%sflow_harmonics applies to %sflow_profile womersley", pre.c_str(), pre.c_str());

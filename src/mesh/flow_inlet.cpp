@@ -124,9 +124,11 @@ PetscReal FlowInletBC::Speed(const PetscReal x[], PetscReal time) const
   const PetscReal s = std::max((PetscReal)0.0, 1 - xi * xi);
   PetscReal       v = Q(time) * kappa * s;
   const bool      plane = dim == 2 && !axisymmetric;
-  for (size_t n = 0; n < harmonics.size(); ++n) {
-    const Harmonic &h = harmonics[n];
-    const Complex   e = std::polar(1.0, (double)((n + 1) * omega * (time - t0)));
+  const Complex   e1    = std::polar(1.0, (double)(omega * (time - t0)));
+  Complex         e     = 1.0; // e^{i n ω (t − t0)}
+  // (per node and insertion N shapes of ≈ 40 series terms each: negligible against a step's solve)
+  for (const Harmonic &h : harmonics) {
+    e *= e1;
     v += std::real(h.Qhat * e * (h.kappa * WomersleyShape(h.alpha, xi, plane) - Complex(kappa * s)));
   }
   return v;
