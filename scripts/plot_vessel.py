@@ -165,7 +165,8 @@ def draw_instant(args, xyz, groups, plt, Poly3DCollection):
         ax.view_init(elev=35, azim=-60)
         sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
         fig.colorbar(sm, ax=ax, shrink=0.6, label=label)
-        ax.set_title(f"{label.split(' [')[0]} at t = {1e3 * t:g} ms" + (f" (shape ×{args.scale:g})" if args.scale != 1 else ""))
+        when = f"t = {1e3 * t:g} ms" if np.isfinite(t) else f"output step {args.step}"  # a running run's file has no /time yet
+        ax.set_title(f"{label.split(' [')[0]} at {when}" + (f" (shape ×{args.scale:g})" if args.scale != 1 else ""))
     fig.tight_layout()
     fig.savefig(args.output, dpi=130)
     print(f"plot_vessel: wrote {args.output}")
