@@ -1,14 +1,30 @@
 #pragma once
-// Measurements of the wall displacement (DESIGN.md §3) and the observation operator.
+// Measurements of the wall (DESIGN.md §3, docs/inverse.md "Observation kinds") and the
+// observation operator. One HDF5 file per data set, its kind told by the dataset it holds:
+//   displacement  `points` (Np×d, reference coordinates on Σ or in the wall), `displacement`
+//                 (Nt×Np×d): the wall's displacement at material points (registration, the
+//                 paper's synthetic data);
+//   normal        `points`, `normals` (Np×d, unit), `normal_displacement` (Nt×Np): its component
+//                 along the given normals only (or -obs_component normal on a displacement file
+//                 with normals);
+//   surface       `surface_points` (N×d), `frame` (N, the frame of each point), `times` one per
+//                 frame: segmented lumen surfaces, positions that are not material points; each is
+//                 fitted by its signed distance to the model's deformed interface (linearised);
+//   diameter      `station_points` (Ns×d, a point on each station's line across the lumen),
+//                 `station_axes` (Ns×d, the line's direction), `diameter` (Nt×Ns, the lumen's
+//                 width along the line, absolute).
+// All kinds: `times` (Nt), optional `mask` and `sigma` (per datum: Nt×Np, Nt×Ns; a surface's
+// `sigma` is N, one per point). Read on rank 0, validated, broadcast.
 //
-// File (HDF5): `points` (Np×d, reference coordinates on Σ or in the wall), `times` (Nt),
-// `displacement` (Nt×Np×d), optional `mask` (Nt×Np; 1 observed, 0 missing) and `sigma`
-// (Nt×Np; standard deviation per point). Read on rank 0, validated, broadcast.
-//
-// Observation operator: B_w maps the step velocity w (global vector of the FSI DM) to the
-// displacement increment at the points, restricted to wall dofs, so that
+// In the inverse every kind is values v (Nt × Np × ncomp, ncomp = d for displacement, 1 for the
+// others) with weights (Nt × Np) and one row of the observation operator per value: B_w maps the
+// step velocity w (global vector of the FSI DM) to the increment of the observed quantity,
+// restricted to wall dofs, so that
 //   B η^{n} = B η^{n−1} + Δt B_w w^{n}.
-// Rows (point i, component c) → i·d + c live on rank 0; columns follow the FSI DM.
+// Rows live on rank 0; columns follow the FSI DM. Where the values depend on the model's
+// reference geometry (a surface point's distance to Σ, a station's diameter at rest), Setup
+// computes them on its mesh from what was read (a surface's points are Np points observed at one
+// frame each: weight 0 at the other frames).
 #include "ifsi/discretization.hpp"
 
 #include <string>
@@ -17,19 +33,30 @@
 namespace ifsi {
 
 struct Measurements {
-  PetscInt            dim = 0, np = 0, nt = 0;
-  std::vector<double> points, normals, times, disp, weight; // normals: optional (plots) // weight = mask / sigma² (Nt×Np), 1 by default
+  std::string         kind = "displacement"; // displacement | normal | surface | diameter
+  PetscInt            dim = 0, np = 0, nt = 0, ncomp = 0; // ncomp: values per point and instant
+  std::vector<double> points, normals, times, disp, weight; // normals: optional for displacement (plots); weight = mask / sigma² (Nt×Np), 1 by default
+  std::vector<double> axes;     // diameter: unit direction of each station's line (Np×d)
+  std::vector<double> diameter; // diameter: the measured width (Nt×Np), as read (disp = diameter − the model's width at rest)
+  std::vector<PetscInt> frame;  // surface: the frame (instant) of each point
   std::string         path;
   bool                hasSigma = false; // weights include 1/σ² from the file
+  bool                meshDependent() const { return kind == "surface" || kind == "diameter"; }
 };
 
-// Read and validate (dimension, shapes, NaN/Inf, mask/sigma values, times within (0, T]).
+// Read and validate (kind, dimension, shapes, NaN/Inf, mask/sigma values, times within (0, T]);
+// -obs_component normal turns a displacement file with normals into the normal kind.
 PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt dim, PetscReal T, Measurements *m);
+
+// The interface's normals at the points of the mesh: on every copy of a point, the sum of the unit
+// normals (fluid → wall) of the interface faces around it; onIface flags the points of Σ.
+PetscErrorCode InterfacePointNormals(DM dm, const Discretization &disc, std::vector<PetscReal> &nrm, std::vector<char> &onIface);
 
 class ObservationOperator {
 public:
-  // Locate the points; error if one is outside the mesh or not on the wall.
-  PetscErrorCode Setup(Discretization &disc, const Measurements &m);
+  // Locate the points (project them onto Σ where the kind asks); error if one is outside the
+  // mesh or off the wall by more than the tolerance. Fills m->disp for the mesh-dependent kinds.
+  PetscErrorCode Setup(Discretization &disc, Measurements &m);
   Mat            Bw() const { return Bw_; }
   // vectors with the row layout (all entries on rank 0)
   PetscErrorCode CreateObservationVec(Vec *v) const;

@@ -174,7 +174,7 @@ PetscErrorCode ResidualMap(MPI_Comm comm, const Measurements &meas, const Window
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   rs.file = path.substr(path.find_last_of('/') + 1);
   if (rank) PetscFunctionReturn(0);
-  const PetscInt      np = meas.np, dim = meas.dim, nk = (PetscInt)ev.fitTimes.size();
+  const PetscInt      np = meas.np, dim = meas.ncomp, nk = (PetscInt)ev.fitTimes.size(); // dim: values per point
   std::vector<double> r(nk * np * dim, 0.0), perT(nk, 0.0), perP(np, 0.0);
   for (PetscInt k = 0; k < nk; ++k) {
     const PetscInt kd = DataInstant(meas, ev.fitTimes[k]);
@@ -191,7 +191,7 @@ PetscErrorCode ResidualMap(MPI_Comm comm, const Measurements &meas, const Window
   for (double v : perT) total += v;
   const size_t kMax = std::max_element(perT.begin(), perT.end()) - perT.begin(), iMax = std::max_element(perP.begin(), perP.end()) - perP.begin();
   rs.worstTime = nk ? ev.fitTimes[kMax] : 0, rs.worstTimeShare = total > 0 ? perT[kMax] / total : 0;
-  rs.worstPoint.assign(meas.points.begin() + iMax * dim, meas.points.begin() + (iMax + 1) * dim);
+  rs.worstPoint.assign(meas.points.begin() + iMax * meas.dim, meas.points.begin() + (iMax + 1) * meas.dim);
   rs.timeProfile.assign(perT.begin(), perT.end());
   for (double &v : rs.timeProfile) v /= std::max<PetscInt>(1, np * dim);
   // the share of the misfit in the worst tenth of the points (1/10 for a uniform residual)
@@ -200,7 +200,7 @@ PetscErrorCode ResidualMap(MPI_Comm comm, const Measurements &meas, const Window
   double top = 0;
   for (size_t i = 0; i < std::max<size_t>(1, sorted.size() / 10); ++i) top += sorted[i];
   rs.worstTenthShare = total > 0 ? top / total : 0;
-  PetscCall(WriteObservationFile(path, dim, meas.points, meas.normals, ev.fitTimes, r, {{"normalised_residual", 1.0}}));
+  PetscCall(WriteObservationFile(path, meas.dim, meas.points, meas.normals, ev.fitTimes, r, {{"normalised_residual", 1.0}}, nullptr, meas.kind));
   PetscFunctionReturn(0);
 }
 
@@ -231,6 +231,7 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
     FsiCase             fc;
     FsiStepper          fs;
     ObservationOperator obs;
+    Measurements        fm(meas); // its values on the refined model's geometry (surface, diameter)
     InstantMap          instants;
     PetscInt            offGrid, skipped;
     VecHandle           tmpl;
@@ -239,14 +240,14 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       PetscFunctionBeginUser;
       PetscCall(fc.Create(comm));
       PetscCall(fs.Setup(fc));
-      PetscCall(obs.Setup(fc.disc, meas));
+      PetscCall(obs.Setup(fc.disc, fm));
       BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
       // the coarse fit's instants only (at Δt/2 data sampled finer than Δt give more of them)
       for (auto it = instants.begin(); it != instants.end();)
         it = std::find(coarse.fitTimes.begin(), coarse.fitTimes.end(), meas.times[it->second.k]) == coarse.fitTimes.end() ? instants.erase(it) : std::next(it);
       PetscCheck(!instants.empty(), comm, PETSC_ERR_PLIB, "refined model: none of the fitted instants");
       PetscCall(obs.CreateObservationVec(tmpl.out()));
-      WindowProblem fine(fc, fs, obs.Bw(), meas, instants, combined); // the same pieces (effects, patches by position)
+      WindowProblem fine(fc, fs, obs.Bw(), fm, instants, combined); // the same pieces (effects, patches by position)
       PetscCall(fine.Setup(tmpl));
       PetscCall(fine.BeginWindow(0));
       fine.SetActive(std::vector<bool>(theta.size(), false));
@@ -258,6 +259,13 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
       if (MPI_Allreduce(&bad, &anyBad, 1, MPI_INT, MPI_MAX, comm)) ierr = ierr ? ierr : PETSC_ERR_MPI;
       if (!ierr && anyBad) ierr = PetscError(comm, __LINE__, PETSC_FUNCTION_NAME, __FILE__, PETSC_ERR_PLIB, PETSC_ERROR_INITIAL, "refined model: %d fitted values at %d instants, expected %d at %d (or it failed on another rank)", (int)ev.fit.size(), (int)ev.fitTimes.size(), (int)coarse.fit.size(), (int)coarse.fitTimes.size());
       for (size_t i = 0; !ierr && i < defect.size(); ++i) defect[i] = ev.fit[i] - coarse.fit[i];
+      // where the values depend on the geometry, the refined model sees other data: its residual,
+      // not only its prediction, is what the coarse data are corrected to
+      const size_t nv = (size_t)meas.np * meas.ncomp;
+      for (size_t k = 0; !ierr && meas.meshDependent() && k < coarse.fitTimes.size(); ++k) {
+        const PetscInt kd = DataInstant(meas, coarse.fitTimes[k]);
+        for (size_t j = 0; kd < meas.nt && j < nv && (k + 1) * nv <= defect.size(); ++j) defect[k * nv + j] -= fm.disp[kd * nv + j] - meas.disp[kd * nv + j];
+      }
     }
   }
   PetscCall(ov.Restore());
@@ -269,7 +277,7 @@ PetscErrorCode DiscretisationDefect(MPI_Comm comm, const Physics &ph, const Meas
 Measurements CorrectedData(const Measurements &meas, const WindowEval &ev, const std::vector<double> &defect)
 {
   Measurements   c(meas);
-  const PetscInt np = meas.np, dim = meas.dim;
+  const PetscInt np = meas.np, dim = meas.ncomp; // values per point
   for (size_t k = 0; k < ev.fitTimes.size(); ++k) {
     const PetscInt kd = DataInstant(meas, ev.fitTimes[k]);
     for (PetscInt j = 0; j < np * dim && kd < meas.nt && (k + 1) * np * dim <= defect.size(); ++j) c.disp[kd * np * dim + j] -= defect[k * np * dim + j];
@@ -414,7 +422,7 @@ PetscErrorCode SummariseFit(MPI_Comm comm, const Measurements &data, const Diagn
 PetscErrorCode DefectSize(MPI_Comm comm, const Measurements &meas, const WindowEval &ev, const std::vector<double> &defect, double *rms)
 {
   double         s[2] = {0, 0};
-  const PetscInt np = meas.np, dim = meas.dim;
+  const PetscInt np = meas.np, dim = meas.ncomp; // values per point
   PetscFunctionBeginUser;
   for (size_t k = 0; k < ev.fitTimes.size() && (k + 1) * np * dim <= defect.size(); ++k) {
     const PetscInt kd = DataInstant(meas, ev.fitTimes[k]);

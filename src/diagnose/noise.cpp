@@ -10,7 +10,7 @@ namespace ifsi::diagnose {
 
 double NoiseFromRoughness(const Measurements &meas)
 {
-  const PetscInt np = meas.np, dim = meas.dim;
+  const PetscInt np = meas.np, dim = meas.dim, nc = meas.ncomp; // nc values per point
   double         sum = 0;
   long           count = 0;
   auto           X = [&](PetscInt i, PetscInt c) { return meas.points[i * dim + c]; };
@@ -53,9 +53,9 @@ double NoiseFromRoughness(const Measurements &meas)
       bool ok = meas.weight[k * np + j] > 0;
       for (int q = 0; q < 4; ++q) ok = ok && meas.weight[k * np + nb[q + 1]] > 0;
       if (!ok) continue;
-      for (PetscInt c = 0; c < dim; ++c) {
-        double e = meas.disp[(k * np + j) * dim + c];
-        for (int q = 0; q < 4; ++q) e -= cw[q] * meas.disp[(k * np + nb[q + 1]) * dim + c];
+      for (PetscInt c = 0; c < nc; ++c) {
+        double e = meas.disp[(k * np + j) * nc + c];
+        for (int q = 0; q < 4; ++q) e -= cw[q] * meas.disp[(k * np + nb[q + 1]) * nc + c];
         sum += e * e / factor, ++count;
       }
     }

@@ -90,7 +90,7 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // reported once, below
-  if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}) != 0;
+  if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}, nullptr, meas.kind) != 0;
   if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out, false) != 0);
   if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // a failed earlier run's partial results
   if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results) != 0);

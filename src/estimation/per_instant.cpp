@@ -253,7 +253,7 @@ struct PerInstantRun {
     PetscCall(VecFromArray(dataK, dk.data()));
     PetscCall(VecFromArray(weightK, wk.data()));
     nObs = 0;
-    for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[ins.k * meas.np + i] > 0 ? meas.dim : 0;
+    for (PetscInt i = 0; i < meas.np; ++i) nObs += meas.weight[ins.k * meas.np + i] > 0 ? meas.ncomp : 0;
     prob.nObs = nObs;
     dataScale = lsq::DataNorm(meas, ins.k);
     PetscFunctionReturn(0);

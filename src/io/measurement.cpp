@@ -6,6 +6,8 @@
 #include <petscsf.h>
 
 #include <cmath>
+#include <cstdarg>
+#include <cstring>
 
 namespace ifsi {
 
@@ -19,8 +21,9 @@ PetscReal Distance(const PetscReal *a, const PetscReal *b, PetscInt dim)
 }
 
 // the closest point y to p of the segment (nv = 2) or triangle (nv = 3) V (Ericson, Real-Time
-// Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face)
-void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y)
+// Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face), y = V0 + uv[0]
+// (V1 − V0) + uv[1] (V2 − V0)
+void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y, PetscReal uv[2])
 {
   auto dot = [&](const PetscReal *u, const PetscReal *v) {
     PetscReal s = 0;
@@ -30,6 +33,7 @@ void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, 
   PetscReal ab[3], ac[3], ap[3];
   for (PetscInt d = 0; d < dim; ++d) ab[d] = V[1][d] - V[0][d], ap[d] = p[d] - V[0][d];
   auto set = [&](PetscReal u, PetscReal v) { // y = a + u ab + v ac
+    uv[0] = u, uv[1] = nv == 3 ? v : 0;
     for (PetscInt d = 0; d < dim; ++d) y[d] = V[0][d] + u * ab[d] + v * (nv == 3 ? ac[d] : 0);
   };
   if (nv == 2) {
@@ -83,82 +87,212 @@ int ReadDataset(hid_t f, const char *name, int rank, std::vector<hsize_t> &dims,
 
 } // namespace
 
+namespace {
+// what the reader found, before the broadcast
+struct Found {
+  char msg[512] = "";
+  void Fail(const char *fmt, ...) __attribute__((format(printf, 2, 3)))
+  {
+    if (msg[0]) return; // the first error only
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof(msg), fmt, ap);
+    va_end(ap);
+  }
+};
+
+// the weights mask/σ² of an Nt × Np table (mask, sigma optional); masked values are set to 0 so
+// that they cannot reach the misfit (0·NaN); `values` holds `per` values per datum
+void TableWeights(Found &f, const char *path, const char *what, PetscInt nt, PetscInt np, PetscInt per, const std::vector<double> &mask, const std::vector<double> &sigma, std::vector<double> &values, std::vector<double> &weight)
+{
+  weight.assign(nt * np, 1.0);
+  for (PetscInt k = 0; k < nt && !f.msg[0]; ++k)
+    for (PetscInt i = 0; i < np && !f.msg[0]; ++i) {
+      const size_t ki = k * np + i;
+      if (!mask.empty()) {
+        if (!(mask[ki] == 0 || mask[ki] == 1)) f.Fail("%s: mask[%d][%d] = %g (must be 0 or 1)", path, (int)k, (int)i, mask[ki]);
+        weight[ki] = mask[ki];
+      }
+      if (!sigma.empty() && weight[ki] > 0) {
+        if (!(std::isfinite(sigma[ki]) && sigma[ki] > 0)) f.Fail("%s: sigma[%d][%d] = %g (must be positive)", path, (int)k, (int)i, sigma[ki]);
+        else weight[ki] /= sigma[ki] * sigma[ki];
+      }
+      for (PetscInt c = 0; c < per && !f.msg[0] && weight[ki] > 0; ++c)
+        if (!std::isfinite(values[ki * per + c])) f.Fail("%s: %s[%d][%d] is not finite (NaN/Inf; mask it out instead)", path, what, (int)k, (int)i);
+      if (weight[ki] == 0)
+        for (PetscInt c = 0; c < per; ++c) values[ki * per + c] = 0.0;
+    }
+}
+
+// unit vectors, one per row of an n × dim table
+void Normalise(Found &f, const char *path, const char *what, PetscInt dim, std::vector<double> &v)
+{
+  for (size_t i = 0; i * dim < v.size() && !f.msg[0]; ++i) {
+    double s = 0;
+    for (PetscInt c = 0; c < dim; ++c) s += v[i * dim + c] * v[i * dim + c];
+    if (!(std::isfinite(s) && s > 0)) f.Fail("%s: %s[%d] is not a direction (zero or not finite)", path, what, (int)i);
+    else
+      for (PetscInt c = 0; c < dim; ++c) v[i * dim + c] /= std::sqrt(s);
+  }
+}
+
+void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::string &component, Measurements *m, Found &f)
+{
+  const char *P = path.c_str();
+  H5Eset_auto2(H5E_DEFAULT, NULL, NULL); // our own messages, not HDF5's stack dump
+  hid_t file = H5Fopen(P, H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (file < 0) return f.Fail("cannot open measurement file %s", P);
+  auto has = [&](const char *name) { return H5Lexists(file, name, H5P_DEFAULT) > 0; };
+  const int nkinds = has("displacement") + has("normal_displacement") + has("surface_points") + has("diameter");
+  m->kind = has("surface_points") ? "surface" : has("diameter") ? "diameter" : has("normal_displacement") ? "normal" : "displacement";
+  // read a dataset of the given rank; false (and the error) if missing, of another rank or unreadable
+  auto need = [&](const char *name, int rank, std::vector<hsize_t> &dims, std::vector<double> &data) {
+    const int st = ReadDataset(file, name, rank, dims, data);
+    if (st == 1) f.Fail("%s: %s data need a dataset '%s' (%d-D)", P, m->kind.c_str(), name, rank);
+    else if (st == 2) f.Fail("%s: '%s' must be %d-D", P, name, rank);
+    else if (st == 3) f.Fail("%s: '%s' must be a numeric dataset", P, name);
+    return st == 0;
+  };
+  auto optional = [&](const char *name, int rank, std::vector<hsize_t> &dims, std::vector<double> &data) {
+    const int st = ReadDataset(file, name, rank, dims, data);
+    if (st == 2) f.Fail("%s: '%s' must be %d-D", P, name, rank);
+    else if (st == 3) f.Fail("%s: '%s' must be a numeric dataset", P, name);
+    return st == 0;
+  };
+  std::vector<hsize_t> dp, dt, dd, dn, dmk, dsg, da, df;
+  std::vector<double>  mask, sigma, frame;
+  if (nkinds > 1) f.Fail("%s: holds more than one kind of data (displacement, normal_displacement, surface_points, diameter): one kind per file", P);
+  else if (nkinds == 0) f.Fail("%s: no data: need 'displacement' (points), 'normal_displacement' (normal components), 'surface_points' (segmented surfaces) or 'diameter' (stations)", P);
+  else if (need("times", 1, dt, m->times)) {
+    m->nt = (PetscInt)dt[0];
+    const PetscInt nt = m->nt;
+    if (m->kind == "displacement" || m->kind == "normal") {
+      const bool vec = m->kind == "displacement";
+      if (need("points", 2, dp, m->points) && need(vec ? "displacement" : "normal_displacement", vec ? 3 : 2, dd, m->disp)) {
+        m->np = (PetscInt)dp[0];
+        const bool hasN = optional("normals", 2, dn, m->normals) && dn[0] == dp[0] && dn[1] == dp[1];
+        if (!hasN) m->normals.clear();
+        if ((PetscInt)dp[1] != dim) f.Fail("%s: points are %d-D, the mesh is %d-D", P, (int)dp[1], (int)dim);
+        else if (vec && (dd[0] != dt[0] || dd[1] != dp[0] || (PetscInt)dd[2] != dim))
+          f.Fail("%s: displacement is %dx%dx%d, expected %dx%dx%d (times x points x dim)", P, (int)dd[0], (int)dd[1], (int)dd[2], (int)nt, (int)m->np, (int)dim);
+        else if (!vec && (dd[0] != dt[0] || dd[1] != dp[0])) f.Fail("%s: normal_displacement is %dx%d, expected %dx%d (times x points)", P, (int)dd[0], (int)dd[1], (int)nt, (int)m->np);
+        else if (!vec && !hasN) f.Fail("%s: normal_displacement needs the normals it is the component along ('normals', Np x d)", P);
+        m->ncomp = vec ? dim : 1;
+      }
+    } else if (m->kind == "surface") {
+      if (need("surface_points", 2, dp, m->points) && need("frame", 1, df, frame)) {
+        m->np = (PetscInt)dp[0];
+        if ((PetscInt)dp[1] != dim) f.Fail("%s: surface_points are %d-D, the mesh is %d-D", P, (int)dp[1], (int)dim);
+        else if (df[0] != dp[0]) f.Fail("%s: frame has %d entries, surface_points %d (one frame index per point)", P, (int)df[0], (int)dp[0]);
+        m->ncomp = 1;
+      }
+    } else { // diameter
+      if (need("station_points", 2, dp, m->points) && need("station_axes", 2, da, m->axes) && need("diameter", 2, dd, m->diameter)) {
+        m->np = (PetscInt)dp[0];
+        if ((PetscInt)dp[1] != dim || da[0] != dp[0] || (PetscInt)da[1] != dim) f.Fail("%s: station_points and station_axes must be Ns x %d (the mesh's dimension)", P, (int)dim);
+        else if (dd[0] != dt[0] || dd[1] != dp[0]) f.Fail("%s: diameter is %dx%d, expected %dx%d (times x stations)", P, (int)dd[0], (int)dd[1], (int)nt, (int)m->np);
+        m->ncomp = 1;
+      }
+    }
+    const bool perPoint = m->kind == "surface"; // a surface's sigma: one per point
+    if (!f.msg[0]) {
+      if (optional("mask", 2, dmk, mask) && (dmk[0] != dt[0] || (PetscInt)dmk[1] != m->np)) f.Fail("%s: mask must be Nt x Np (%d x %d)", P, (int)nt, (int)m->np);
+      if (perPoint && !mask.empty()) f.Fail("%s: a surface's points are observed at their own frame only: no mask", P);
+      m->hasSigma = optional("sigma", perPoint ? 1 : 2, dsg, sigma);
+      if (m->hasSigma && (perPoint ? dsg[0] != dp[0] : (dsg[0] != dt[0] || (PetscInt)dsg[1] != m->np)))
+        f.Fail(perPoint ? "%s: sigma must have one entry per surface point (%d)" : "%s: sigma must be Nt x Np (%d x %d)", P, perPoint ? (int)m->np : (int)nt, (int)m->np);
+    }
+  }
+  H5Fclose(file);
+  if (f.msg[0]) return;
+  const PetscInt np = m->np, nt = m->nt;
+  if (np == 0 || nt == 0) return f.Fail("%s: no points or no times", P);
+  for (size_t i = 0; i < m->points.size() && !f.msg[0]; ++i)
+    if (!std::isfinite(m->points[i])) {
+      if (m->kind == "surface" && std::isfinite(frame[i / dim])) f.Fail("%s: frame %g: surface_points[%d] is not finite", P, frame[i / dim], (int)(i / dim));
+      else f.Fail("%s: points[%d] is not finite", P, (int)(i / dim));
+    }
+  for (PetscInt k = 0; k < nt && !f.msg[0]; ++k) {
+    if (!std::isfinite(m->times[k])) f.Fail("%s: times[%d] is not finite", P, (int)k);
+    else if (m->times[k] <= 0 || m->times[k] > T * (1 + 1e-12)) f.Fail("%s: times[%d] = %g lies outside the run (0, T = %g]", P, (int)k, m->times[k], (double)T);
+    else if (k && m->times[k] <= m->times[k - 1]) f.Fail("%s: times must increase (times[%d] = %g after %g: frames out of order?)", P, (int)k, m->times[k], m->times[k - 1]);
+  }
+  if (f.msg[0]) return;
+  if (m->kind == "displacement" || m->kind == "normal") {
+    if (!m->normals.empty()) Normalise(f, P, "normals", dim, m->normals);
+    if (m->kind == "displacement" && component == "normal") { // the file's normal components
+      if (m->normals.empty()) return f.Fail("%s: -obs_component normal needs the file's normals ('normals', Np x d)", P);
+      std::vector<double> un(nt * np);
+      for (PetscInt k = 0; k < nt; ++k)
+        for (PetscInt i = 0; i < np; ++i) {
+          double s = 0;
+          for (PetscInt c = 0; c < dim; ++c) s += m->normals[i * dim + c] * m->disp[(k * np + i) * dim + c];
+          un[k * np + i] = s;
+        }
+      m->disp.swap(un), m->kind = "normal", m->ncomp = 1;
+    }
+    TableWeights(f, P, m->kind == "normal" ? "normal_displacement" : "displacement", nt, np, m->ncomp, mask, sigma, m->disp, m->weight);
+  } else if (m->kind == "surface") {
+    m->frame.resize(np);
+    std::vector<PetscInt> count(nt, 0);
+    for (PetscInt j = 0; j < np && !f.msg[0]; ++j) {
+      const double fr = frame[j];
+      if (!(std::isfinite(fr) && fr == std::floor(fr) && fr >= 0 && fr < nt)) f.Fail("%s: frame[%d] = %g is not a frame index (0 .. %d)", P, (int)j, fr, (int)nt - 1);
+      else m->frame[j] = (PetscInt)fr, ++count[(PetscInt)fr];
+      if (m->hasSigma && !f.msg[0] && !(std::isfinite(sigma[j]) && sigma[j] > 0)) f.Fail("%s: frame %d: sigma[%d] = %g (must be positive)", P, (int)fr, (int)j, sigma[j]);
+    }
+    for (PetscInt k = 0; k < nt && !f.msg[0]; ++k)
+      if (!count[k]) f.Fail("%s: frame %d (t = %g) has no points (an empty segmentation?)", P, (int)k, m->times[k]);
+    if (f.msg[0]) return;
+    m->weight.assign(nt * np, 0.0);
+    m->disp.assign(nt * np, 0.0); // the distances to Σ: ObservationOperator::Setup
+    for (PetscInt j = 0; j < np; ++j) m->weight[m->frame[j] * np + j] = m->hasSigma ? 1 / (sigma[j] * sigma[j]) : 1.0;
+  } else {
+    Normalise(f, P, "station_axes", dim, m->axes);
+    std::vector<double> d(m->diameter);
+    TableWeights(f, P, "diameter", nt, np, 1, mask, sigma, d, m->weight);
+    for (size_t i = 0; i < d.size() && !f.msg[0]; ++i)
+      if (m->weight[i] > 0 && !(d[i] > 0)) f.Fail("%s: diameter[%d][%d] = %g (must be positive)", P, (int)(i / np), (int)(i % np), d[i]);
+    m->diameter.swap(d);
+    m->disp.assign(nt * np, 0.0); // the width against the model's at rest: ObservationOperator::Setup
+  }
+}
+
+template <class T>
+PetscErrorCode Broadcast(MPI_Comm comm, std::vector<T> &v)
+{
+  unsigned long long n = v.size();
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Bcast(&n, 1, MPI_UNSIGNED_LONG_LONG, 0, comm));
+  v.resize(n);
+  if (n) PetscCallMPI(MPI_Bcast(v.data(), (int)(n * sizeof(T)), MPI_BYTE, 0, comm));
+  PetscFunctionReturn(0);
+}
+} // namespace
+
 PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt dim, PetscReal T, Measurements *m)
 {
   PetscMPIInt rank;
-  char        msg[512] = "";
+  Found       f;
+  char        component[32] = "all";
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCall(PetscOptionsGetString(NULL, NULL, "-obs_component", component, sizeof(component), NULL));
+  PetscCheck(!strcmp(component, "all") || !strcmp(component, "normal"), comm, PETSC_ERR_USER_INPUT, "-obs_component must be all or normal (got %s)", component);
   m->path = path;
   m->dim  = dim;
-  if (!rank) {
-    H5Eset_auto2(H5E_DEFAULT, NULL, NULL); // our own messages, not HDF5's stack dump
-    hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-    if (f < 0) snprintf(msg, sizeof(msg), "cannot open measurement file %s", path.c_str());
-    else {
-      std::vector<hsize_t> dp, dt, dd, dmk, dsg;
-      std::vector<double>  mask, sigma;
-      int                  sp = ReadDataset(f, "points", 2, dp, m->points), st = ReadDataset(f, "times", 1, dt, m->times), sd = ReadDataset(f, "displacement", 3, dd, m->disp);
-      int                  smk = ReadDataset(f, "mask", 2, dmk, mask), ssg = ReadDataset(f, "sigma", 2, dsg, sigma);
-      std::vector<hsize_t> dn;
-      if (sp != 0 || ReadDataset(f, "normals", 2, dn, m->normals) != 0 || dn[0] != dp[0] || dn[1] != dp[1]) m->normals.clear();
-      m->hasSigma              = ssg == 0;
-      H5Fclose(f);
-      if (sp == 3 || st == 3 || sd == 3) snprintf(msg, sizeof(msg), "%s: points, times and displacement must be numeric datasets", path.c_str());
-      else if (sp || st || sd)
-        snprintf(msg, sizeof(msg), "%s: need datasets points (Np x d), times (Nt), displacement (Nt x Np x d)%s%s%s", path.c_str(), sp ? " [points missing or not 2-D]" : "", st ? " [times missing or not 1-D]" : "",
-                 sd ? " [displacement missing or not 3-D]" : "");
-      else {
-        m->np = (PetscInt)dp[0];
-        m->nt = (PetscInt)dt[0];
-        if ((PetscInt)dp[1] != dim) snprintf(msg, sizeof(msg), "%s: points are %d-D, the mesh is %d-D", path.c_str(), (int)dp[1], (int)dim);
-        else if (dd[0] != dt[0] || dd[1] != dp[0] || (PetscInt)dd[2] != dim)
-          snprintf(msg, sizeof(msg), "%s: displacement is %dx%dx%d, expected %dx%dx%d (times x points x dim)", path.c_str(), (int)dd[0], (int)dd[1], (int)dd[2], (int)m->nt, (int)m->np, (int)dim);
-        else if (m->np == 0 || m->nt == 0) snprintf(msg, sizeof(msg), "%s: no points or no times", path.c_str());
-        else if ((smk != 1 && (smk || dmk[0] != dt[0] || dmk[1] != dp[0])) || (ssg != 1 && (ssg || dsg[0] != dt[0] || dsg[1] != dp[0])))
-          snprintf(msg, sizeof(msg), "%s: mask and sigma must be Nt x Np (%d x %d)", path.c_str(), (int)m->nt, (int)m->np);
-        else {
-          for (size_t i = 0; i < m->points.size() && !msg[0]; ++i)
-            if (!std::isfinite(m->points[i])) snprintf(msg, sizeof(msg), "%s: points[%d] is not finite", path.c_str(), (int)(i / dim));
-          for (PetscInt k = 0; k < m->nt && !msg[0]; ++k) {
-            if (!std::isfinite(m->times[k])) snprintf(msg, sizeof(msg), "%s: times[%d] is not finite", path.c_str(), (int)k);
-            else if (m->times[k] <= 0 || m->times[k] > T * (1 + 1e-12)) snprintf(msg, sizeof(msg), "%s: times[%d] = %g lies outside the run (0, T = %g]", path.c_str(), (int)k, m->times[k], (double)T);
-            else if (k && m->times[k] <= m->times[k - 1]) snprintf(msg, sizeof(msg), "%s: times must increase (times[%d] = %g)", path.c_str(), (int)k, m->times[k]);
-          }
-          m->weight.assign(m->nt * m->np, 1.0);
-          for (PetscInt k = 0; k < m->nt && !msg[0]; ++k)
-            for (PetscInt i = 0; i < m->np && !msg[0]; ++i) {
-              const size_t ki = k * m->np + i;
-              if (!mask.empty()) {
-                if (!(mask[ki] == 0 || mask[ki] == 1)) snprintf(msg, sizeof(msg), "%s: mask[%d][%d] = %g (must be 0 or 1)", path.c_str(), (int)k, (int)i, mask[ki]);
-                m->weight[ki] = mask[ki];
-              }
-              if (!sigma.empty() && m->weight[ki] > 0) {
-                if (!(std::isfinite(sigma[ki]) && sigma[ki] > 0)) snprintf(msg, sizeof(msg), "%s: sigma[%d][%d] = %g (must be positive)", path.c_str(), (int)k, (int)i, sigma[ki]);
-                else m->weight[ki] /= sigma[ki] * sigma[ki];
-              }
-              for (PetscInt c = 0; c < dim && !msg[0] && m->weight[ki] > 0; ++c)
-                if (!std::isfinite(m->disp[ki * dim + c])) snprintf(msg, sizeof(msg), "%s: displacement[%d][%d] is not finite (NaN/Inf; mask it out instead)", path.c_str(), (int)k, (int)i);
-              if (m->weight[ki] == 0)
-                for (PetscInt c = 0; c < dim; ++c) m->disp[ki * dim + c] = 0.0; // masked: its value must not reach the misfit (0·NaN)
-            }
-        }
-      }
-    }
-  }
-  PetscCallMPI(MPI_Bcast(msg, sizeof(msg), MPI_CHAR, 0, comm));
-  PetscCheck(!msg[0], comm, PETSC_ERR_USER_INPUT, "%s", msg);
-  PetscInt sz[3] = {m->np, m->nt, m->hasSigma ? 1 : 0};
-  PetscCallMPI(MPI_Bcast(sz, 3, MPIU_INT, 0, comm));
-  m->np = sz[0], m->nt = sz[1], m->hasSigma = sz[2] != 0;
-  m->points.resize(m->np * dim);
-  m->times.resize(m->nt);
-  m->disp.resize(m->nt * m->np * dim);
-  m->weight.resize(m->nt * m->np);
-  PetscCallMPI(MPI_Bcast(m->points.data(), (int)m->points.size(), MPI_DOUBLE, 0, comm));
-  PetscCallMPI(MPI_Bcast(m->times.data(), (int)m->times.size(), MPI_DOUBLE, 0, comm));
-  PetscCallMPI(MPI_Bcast(m->disp.data(), (int)m->disp.size(), MPI_DOUBLE, 0, comm));
-  PetscCallMPI(MPI_Bcast(m->weight.data(), (int)m->weight.size(), MPI_DOUBLE, 0, comm));
+  if (!rank) ReadFile(path, dim, T, component, m, f);
+  PetscCallMPI(MPI_Bcast(f.msg, sizeof(f.msg), MPI_CHAR, 0, comm));
+  PetscCheck(!f.msg[0], comm, PETSC_ERR_USER_INPUT, "%s", f.msg);
+  const char *kinds[] = {"displacement", "normal", "surface", "diameter"};
+  PetscInt    sz[4]   = {m->np, m->nt, m->hasSigma ? 1 : 0, m->ncomp}, code = 0;
+  while (!rank && m->kind != kinds[code]) ++code;
+  PetscCallMPI(MPI_Bcast(sz, 4, MPIU_INT, 0, comm));
+  PetscCallMPI(MPI_Bcast(&code, 1, MPIU_INT, 0, comm));
+  m->np = sz[0], m->nt = sz[1], m->hasSigma = sz[2] != 0, m->ncomp = sz[3], m->kind = kinds[code];
+  PetscCheck(!strcmp(component, "all") || m->kind == "normal", comm, PETSC_ERR_USER_INPUT, "%s: -obs_component normal applies to displacement data, not to %s data", path.c_str(), m->kind.c_str());
+  for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->diameter}) PetscCall(Broadcast(comm, *v));
+  PetscCall(Broadcast(comm, m->frame));
   PetscFunctionReturn(0);
 }
 
@@ -169,52 +303,253 @@ PetscErrorCode ObservationOperator::CreateObservationVec(Vec *v) const
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measurements &m)
+
+PetscErrorCode InterfacePointNormals(DM dm, const Discretization &disc, std::vector<PetscReal> &nrm, std::vector<char> &onIface)
 {
-  DM           dm  = disc.dm;
-  MPI_Comm     comm = PetscObjectComm((PetscObject)dm);
-  const PetscInt dim = disc.dim, np = m.np;
-  PetscMPIInt  rank;
+  const PetscInt dim = disc.dim;
+  PetscInt       pStart, pEnd;
+  PetscSF        sf;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
+  PetscCall(DMGetPointSF(dm, &sf));
+  nrm.assign((pEnd - pStart) * dim, 0.0);
+  onIface.assign(pEnd - pStart, 0);
+  PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
+    PetscReal       area, fc[3], n[3], cc[3], cvol;
+    const PetscInt *supp;
+    PetscInt        ns, fluidCell = -1;
+    PetscFunctionBeginUser;
+    PetscCall(DMPlexComputeCellGeometryFVM(dm, f, &area, fc, n));
+    PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+    PetscCall(DMPlexGetSupport(dm, f, &supp));
+    for (PetscInt k = 0; k < ns; ++k) {
+      PetscInt v;
+      PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
+      if (v == disc.fluid.value) fluidCell = supp[k];
+    }
+    // each face counts once, on the rank holding its fluid cell (overlap 0), oriented away from it
+    if (fluidCell < 0) PetscFunctionReturn(0);
+    PetscReal nn = 0, dot = 0;
+    for (PetscInt d = 0; d < dim; ++d) nn += n[d] * n[d];
+    nn = std::sqrt(nn);
+    PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
+    for (PetscInt d = 0; d < dim; ++d) dot += n[d] * (fc[d] - cc[d]);
+    const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
+    PetscInt       *cl  = NULL, ncl;
+    PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt j = 0; j < ncl; ++j) {
+      const PetscInt p = cl[2 * j] - pStart;
+      onIface[p]       = 1;
+      for (PetscInt d = 0; d < dim; ++d) nrm[p * dim + d] += sgn * n[d] / nn;
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    PetscFunctionReturn(0);
+  }));
+  // the sum over the copies of each point on its root, then on every copy
+  MPI_Datatype           vt;
+  std::vector<PetscReal> root(nrm);
+  std::vector<PetscInt>  fl(onIface.begin(), onIface.end()), flRoot(fl);
+  PetscCallMPI(MPI_Type_contiguous((int)dim, MPIU_REAL, &vt));
+  PetscCallMPI(MPI_Type_commit(&vt));
+  PetscCall(PetscSFReduceBegin(sf, vt, nrm.data(), root.data(), MPI_SUM));
+  PetscCall(PetscSFReduceEnd(sf, vt, nrm.data(), root.data(), MPI_SUM));
+  PetscCall(PetscSFReduceBegin(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
+  PetscCall(PetscSFReduceEnd(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
+  nrm = root, fl = flRoot;
+  PetscCall(PetscSFBcastBegin(sf, vt, root.data(), nrm.data(), MPI_REPLACE));
+  PetscCall(PetscSFBcastEnd(sf, vt, root.data(), nrm.data(), MPI_REPLACE));
+  PetscCall(PetscSFBcastBegin(sf, MPIU_INT, flRoot.data(), fl.data(), MPI_REPLACE));
+  PetscCall(PetscSFBcastEnd(sf, MPIU_INT, flRoot.data(), fl.data(), MPI_REPLACE));
+  PetscCallMPI(MPI_Type_free(&vt));
+  for (size_t i = 0; i < fl.size(); ++i) onIface[i] = (char)fl[i];
+  PetscFunctionReturn(0);
+}
+
+namespace {
+
+// an interface facet on this rank: vertices, their normals (InterfacePointNormals), longest edge,
+// a cell of its support
+struct Facet {
+  PetscReal V[3][3] = {{0}}, N[3][3] = {{0}}, size = 0;
+  PetscInt  cell = -1;
+  int       nv   = 0;
+  // the unit normal at V0 + u (V1 − V0) + v (V2 − V0), linear between the vertices' normals
+  void NormalAt(PetscInt dim, PetscReal u, PetscReal v, PetscReal *n) const
+  {
+    PetscReal s = 0;
+    for (PetscInt d = 0; d < dim; ++d) n[d] = (1 - u - v) * N[0][d] + u * N[1][d] + (nv == 3 ? v * N[2][d] : 0), s += n[d] * n[d];
+    s = s > 0 ? std::sqrt(s) : 1;
+    for (PetscInt d = 0; d < dim; ++d) n[d] /= s;
+  }
+};
+
+PetscErrorCode InterfaceFacets(DM dm, const Discretization &disc, std::vector<Facet> &facets)
+{
+  const PetscInt         dim = disc.dim;
+  std::vector<PetscReal> nrm;
+  std::vector<char>      onIface;
+  DM                     cdm;
+  PetscSection           csec;
+  Vec                    coords;
+  const PetscScalar     *xc;
+  PetscInt               vStart, vEnd, pStart, pEnd;
+  PetscFunctionBeginUser;
+  PetscCall(InterfacePointNormals(dm, disc, nrm, onIface));
+  PetscCall(DMPlexGetChart(dm, &pStart, &pEnd));
+  PetscCall(DMGetCoordinateDM(dm, &cdm));
+  PetscCall(DMGetLocalSection(cdm, &csec));
+  PetscCall(DMGetCoordinatesLocal(dm, &coords));
+  PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
+  PetscCall(VecGetArrayRead(coords, &xc));
+  facets.clear();
+  PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
+    PetscInt       *cl = NULL, ncl, ns;
+    const PetscInt *supp;
+    Facet           F;
+    PetscFunctionBeginUser;
+    PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt j = 0; j < ncl && F.nv < 3; ++j) {
+      const PetscInt p = cl[2 * j];
+      if (p < vStart || p >= vEnd) continue;
+      PetscInt coff;
+      PetscCall(PetscSectionGetOffset(csec, p, &coff));
+      for (PetscInt d = 0; d < dim; ++d) F.V[F.nv][d] = PetscRealPart(xc[coff + d]), F.N[F.nv][d] = nrm[(p - pStart) * dim + d];
+      ++F.nv;
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
+    PetscCall(DMPlexGetSupportSize(dm, f, &ns));
+    PetscCall(DMPlexGetSupport(dm, f, &supp));
+    if (ns < 1 || F.nv != dim) PetscFunctionReturn(0);
+    for (int a = 0; a < F.nv; ++a)
+      for (int b = a + 1; b < F.nv; ++b) F.size = PetscMax(F.size, Distance(F.V[a], F.V[b], dim));
+    F.cell = supp[0];
+    facets.push_back(F);
+    PetscFunctionReturn(0);
+  }));
+  PetscCall(VecRestoreArrayRead(coords, &xc));
+  PetscFunctionReturn(0);
+}
+
+// where the model's velocity is evaluated: on its owner rank, a cell and a position in it, and
+// (for points on Σ found by projection or by a ray) the interface's normal there
+struct Probe {
+  PetscMPIInt owner = PETSC_MPI_INT_MAX;
+  PetscInt    cell  = -1;
+  PetscReal   x[3] = {0, 0, 0}, n[3] = {0, 0, 0};
+};
+
+// the P2 velocity basis at x in the cell, wall dofs only: (component, global column, value), and
+// the fraction of the basis's weight on wall dofs (1: the point moves with the wall)
+struct BasisEntry {
+  PetscInt  comp, col;
+  PetscReal v;
+};
+struct BasisContext {
+  DM                 dm;
+  PetscSection       ls, gs, vs;
+  PetscFE            fe;
+  PetscInt           Nb, dim;
+  const PetscScalar *wm;
+};
+
+PetscErrorCode BasisAt(const BasisContext &bc, PetscInt cell, const PetscReal *x, std::vector<BasisEntry> &entries, PetscReal *wallFraction)
+{
+  DM              dm = bc.dm;
+  PetscReal       ref[3];
+  PetscTabulation T;
+  PetscInt       *idx = NULL, nidx, offsets[3];
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, x, ref));
+  PetscCall(PetscFECreateTabulation(bc.fe, 1, 1, ref, 0, &T));
+  PetscCall(DMPlexGetClosureIndices(dm, bc.ls, bc.gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
+  // wall flag per closure dof of field 0, in closure order
+  std::vector<char> wallDof;
+  {
+    PetscInt *cl = NULL, ncl;
+    PetscCall(DMPlexGetTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
+    for (PetscInt j = 0; j < ncl; ++j) {
+      PetscInt dof, off;
+      PetscCall(PetscSectionGetFieldDof(bc.ls, cl[2 * j], 0, &dof));
+      PetscCall(PetscSectionGetOffset(bc.vs, cl[2 * j], &off));
+      for (PetscInt k = 0; k < dof; ++k) wallDof.push_back(PetscRealPart(bc.wm[off]) > 0.5);
+    }
+    PetscCall(DMPlexRestoreTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
+  }
+  PetscCheck((PetscInt)wallDof.size() == bc.Nb && offsets[1] - offsets[0] == bc.Nb, PETSC_COMM_SELF, PETSC_ERR_PLIB, "closure layout mismatch");
+  PetscReal onWall = 0, total = 0;
+  entries.clear();
+  for (PetscInt c = 0; c < bc.dim; ++c)
+    for (PetscInt b = 0; b < bc.Nb; ++b) {
+      const PetscReal v = T->T[0][b * bc.dim + c];
+      total += PetscAbsReal(v);
+      if (!wallDof[b]) continue;
+      onWall += PetscAbsReal(v);
+      const PetscInt col = idx[offsets[0] + b];
+      if (col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
+      entries.push_back({c, col, v});
+    }
+  *wallFraction = total > 0 ? onWall / total : 0;
+  PetscCall(DMPlexRestoreClosureIndices(dm, bc.ls, bc.gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
+  PetscCall(PetscTabulationDestroy(&T));
+  PetscFunctionReturn(0);
+}
+
+struct DistRank {
+  double v;
+  int    r;
+};
+
+// The data points as probes. A point in the lumen or just outside the mesh (a segmented or image
+// point scatters about Σ; a chord of a coarser Σ passes inside a finer one's vertex), and every
+// point of a segmented surface (`projectAll`: not a material point), is observed at its nearest
+// point of Σ, if that is within -obs_projection_tol times the nearest interface facet's size (0:
+// refuse points off the wall); farther, it is refused with its distance (wrong units or
+// registration). The others are observed where they are.
+PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measurements &m, const std::vector<Facet> &facets, PetscReal tol, bool projectAll, std::vector<Probe> &probes, PetscReal *worstOff, PetscInt *nOff)
+{
+  DM             dm  = bc.dm;
+  const PetscInt dim = m.dim, np = m.np;
+  PetscMPIInt    rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  // locate all points among the local cells
-  std::vector<PetscInt> cellOf(np, -1);
-  {
-    Vec          pv;
-    PetscSF      cellSF = NULL;
-    PetscScalar *a;
-    PetscCall(VecCreateSeq(PETSC_COMM_SELF, np * dim, &pv));
-    PetscCall(VecSetBlockSize(pv, dim));
-    PetscCall(VecGetArray(pv, &a));
-    for (PetscInt i = 0; i < np * dim; ++i) a[i] = m.points[i];
-    PetscCall(VecRestoreArray(pv, &a));
-    PetscCall(DMLocatePoints(dm, pv, DM_POINTLOCATION_REMOVE, &cellSF)); // leaves = found points only
-    const PetscSFNode *cells;
-    const PetscInt    *found;
-    PetscInt           nfound;
-    PetscCall(PetscSFGetGraph(cellSF, NULL, &nfound, &found, &cells));
-    for (PetscInt j = 0; j < nfound; ++j) {
-      const PetscInt i = found ? found[j] : j;
-      if (cells[j].index >= 0) cellOf[i] = cells[j].index;
+  probes.assign(np, Probe());
+  for (PetscInt i = 0; i < np; ++i)
+    for (PetscInt d = 0; d < dim; ++d) probes[i].x[d] = m.points[i * dim + d];
+  std::vector<int> off(np, projectAll ? 1 : 0), offAll(np, projectAll ? 1 : 0);
+  if (!projectAll) {
+    std::vector<PetscInt> cellOf(np, -1);
+    {
+      Vec          pv;
+      PetscSF      cellSF = NULL;
+      PetscScalar *a;
+      PetscCall(VecCreateSeq(PETSC_COMM_SELF, np * dim, &pv));
+      PetscCall(VecSetBlockSize(pv, dim));
+      PetscCall(VecGetArray(pv, &a));
+      for (PetscInt i = 0; i < np * dim; ++i) a[i] = m.points[i];
+      PetscCall(VecRestoreArray(pv, &a));
+      PetscCall(DMLocatePoints(dm, pv, DM_POINTLOCATION_REMOVE, &cellSF)); // leaves = found points only
+      const PetscSFNode *cells;
+      const PetscInt    *found;
+      PetscInt           nfound;
+      PetscCall(PetscSFGetGraph(cellSF, NULL, &nfound, &found, &cells));
+      for (PetscInt j = 0; j < nfound; ++j) {
+        const PetscInt i = found ? found[j] : j;
+        if (cells[j].index >= 0) cellOf[i] = cells[j].index;
+      }
+      PetscCall(PetscSFDestroy(&cellSF));
+      PetscCall(VecDestroy(&pv));
     }
-    PetscCall(PetscSFDestroy(&cellSF));
-    PetscCall(VecDestroy(&pv));
-  }
-  // each point is owned by the lowest rank that found it
-  std::vector<PetscMPIInt> mine(np), owner(np);
-  for (PetscInt i = 0; i < np; ++i) mine[i] = cellOf[i] >= 0 ? rank : PETSC_MPI_INT_MAX;
-  PetscCallMPI(MPIU_Allreduce(mine.data(), owner.data(), (PetscMPIInt)np, MPI_INT, MPI_MIN, comm));
-  // points on a face between ranks can be missed by both (rounding in the inside test): take the
-  // local cell with the smallest barycentric violation, the best over ranks, if it is ~0
-  {
+    // each point is owned by the lowest rank that found it
+    std::vector<PetscMPIInt> mine(np), owner(np);
+    for (PetscInt i = 0; i < np; ++i) mine[i] = cellOf[i] >= 0 ? rank : PETSC_MPI_INT_MAX;
+    PetscCallMPI(MPIU_Allreduce(mine.data(), owner.data(), (PetscMPIInt)np, MPI_INT, MPI_MIN, comm));
+    // points on a face between ranks can be missed by both (rounding in the inside test): take the
+    // local cell with the smallest barycentric violation, the best over ranks, if it is ~0
     PetscInt cStart, cEnd;
     PetscCall(DMPlexGetHeightStratum(dm, 0, &cStart, &cEnd));
     for (PetscInt i = 0; i < np; ++i) {
       if (owner[i] != PETSC_MPI_INT_MAX) continue;
-      struct {
-        double v;
-        int    r;
-      } best = {1e300, rank}, gbest;
+      DistRank best = {1e300, rank}, gbest;
       PetscInt bestCell = -1;
       for (PetscInt c = cStart; c < cEnd; ++c) {
         PetscReal ref[3], lam0 = 1, viol = 0;
@@ -233,8 +568,193 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
         if (gbest.r == rank) cellOf[i] = bestCell;
       }
     }
+    std::vector<BasisEntry> entries;
+    for (PetscInt i = 0; i < np; ++i) {
+      PetscReal frac = 0;
+      probes[i].owner = owner[i], probes[i].cell = owner[i] == rank ? cellOf[i] : -1;
+      if (owner[i] == rank) PetscCall(BasisAt(bc, cellOf[i], probes[i].x, entries, &frac));
+      off[i] = owner[i] == PETSC_MPI_INT_MAX || (owner[i] == rank && frac < 1 - 1e-6);
+    }
+    PetscCallMPI(MPIU_Allreduce(off.data(), offAll.data(), (PetscMPIInt)np, MPI_INT, MPI_MAX, comm));
   }
-  // B_w: P2 basis of the velocity at the point, wall dofs only
+  std::vector<PetscInt> offPts;
+  for (PetscInt i = 0; i < np; ++i)
+    if (offAll[i]) offPts.push_back(i);
+  *nOff = (PetscInt)offPts.size(), *worstOff = 0;
+  if (offPts.empty()) PetscFunctionReturn(0);
+  // the nearest point on this rank's Σ facets, then the nearest over the ranks
+  const size_t           K = offPts.size();
+  std::vector<DistRank>  loc(K, {PETSC_MAX_REAL, (int)rank}), glob(K);
+  std::vector<PetscReal> size(K, 0), gsizes(K);
+  std::vector<Probe>     best(K);
+  for (size_t q = 0; q < K; ++q) {
+    const PetscReal *p = &m.points[offPts[q] * dim];
+    for (const Facet &F : facets) {
+      PetscReal y[3], uv[2];
+      ClosestPointOnSimplex(p, F.V, F.nv, dim, y, uv);
+      const PetscReal d = Distance(p, y, dim);
+      if (d < loc[q].v) {
+        loc[q].v = d, size[q] = F.size, best[q].cell = F.cell;
+        for (PetscInt c = 0; c < dim; ++c) best[q].x[c] = y[c];
+        F.NormalAt(dim, uv[0], uv[1], best[q].n);
+      }
+    }
+  }
+  PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+  for (size_t q = 0; q < K; ++q) size[q] = glob[q].r == rank ? size[q] : 0;
+  PetscCallMPI(MPIU_Allreduce(size.data(), gsizes.data(), (PetscMPIInt)K, MPIU_REAL, MPI_MAX, comm));
+  for (size_t q = 0; q < K; ++q) {
+    const PetscInt i = offPts[q];
+    if (!(glob[q].v <= tol * gsizes[q])) {
+      char where[160] = "";
+      if (m.kind == "surface") snprintf(where, sizeof(where), "frame %d (t = %g): surface ", (int)m.frame[i], m.times[m.frame[i]]);
+      SETERRQ(comm, PETSC_ERR_USER_INPUT, "%s: %spoint %d (%g, %g%s) is not on the wall: %g from the interface (more than -obs_projection_tol %g x its facet size %g: wrong units or registration?)", m.path.c_str(), where, (int)i, m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "", glob[q].v, (double)tol, (double)gsizes[q]);
+    }
+    probes[i]       = glob[q].r == rank ? best[q] : Probe();
+    probes[i].owner = glob[q].r;
+    *worstOff       = PetscMax(*worstOff, (PetscReal)glob[q].v);
+  }
+  PetscFunctionReturn(0);
+}
+
+// Each station's line c + t e meets Σ at t_B > 0 (the nearest crossing ahead) and t_A < 0 (the
+// nearest behind): probes 2s (A) and 2s + 1 (B), width at rest t_B − t_A. On the axis of an
+// axisymmetric model the line meets the wall once: A is B's mirror image (owner none).
+PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const Measurements &m, const std::vector<Facet> &facets, std::vector<Probe> &probes, std::vector<PetscReal> &width)
+{
+  const PetscInt dim = m.dim, ns = m.np;
+  PetscMPIInt    rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  probes.assign(2 * ns, Probe());
+  width.assign(ns, 0);
+  std::vector<DistRank> loc(2 * ns, {PETSC_MAX_REAL, (int)rank}), glob(2 * ns);
+  std::vector<Probe>    hit(2 * ns);
+  for (PetscInt s = 0; s < ns; ++s) {
+    const PetscReal *c = &m.points[s * dim], *e = &m.axes[s * dim];
+    for (const Facet &F : facets) {
+      PetscReal t, u, v = 0; // c + t e = V0 + u (V1 − V0) + v (V2 − V0)
+      PetscReal a[3], b[3], w[3];
+      for (PetscInt d = 0; d < dim; ++d) a[d] = F.V[1][d] - F.V[0][d], b[d] = dim == 3 ? F.V[2][d] - F.V[0][d] : 0, w[d] = c[d] - F.V[0][d];
+      const PetscReal eps = 1e-10;
+      if (dim == 2) {
+        const PetscReal det = -e[0] * a[1] + e[1] * a[0];
+        if (std::abs(det) < 1e-12 * F.size) continue;
+        t = (w[0] * a[1] - a[0] * w[1]) / det, u = (w[0] * e[1] - e[0] * w[1]) / det;
+        if (u < -eps || u > 1 + eps) continue;
+      } else { // Möller–Trumbore
+        const PetscReal h[3] = {e[1] * b[2] - e[2] * b[1], e[2] * b[0] - e[0] * b[2], e[0] * b[1] - e[1] * b[0]};
+        const PetscReal det  = a[0] * h[0] + a[1] * h[1] + a[2] * h[2];
+        if (std::abs(det) < 1e-12 * F.size * F.size) continue;
+        const PetscReal q[3] = {w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2], w[0] * a[1] - w[1] * a[0]};
+        u = (w[0] * h[0] + w[1] * h[1] + w[2] * h[2]) / det, v = (e[0] * q[0] + e[1] * q[1] + e[2] * q[2]) / det, t = (b[0] * q[0] + b[1] * q[1] + b[2] * q[2]) / det;
+        if (u < -eps || v < -eps || u + v > 1 + eps) continue;
+      }
+      const int side = t > 0; // 0: A (behind), 1: B (ahead)
+      if (std::abs(t) < loc[2 * s + side].v) {
+        Probe &P = hit[2 * s + side];
+        loc[2 * s + side].v = std::abs(t), P.cell = F.cell;
+        for (PetscInt d = 0; d < dim; ++d) P.x[d] = c[d] + t * e[d];
+        F.NormalAt(dim, u, v, P.n);
+      }
+    }
+  }
+  PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)(2 * ns), MPI_DOUBLE_INT, MPI_MINLOC, comm));
+  for (PetscInt s = 0; s < ns; ++s) {
+    const bool      mirror = disc.axisymmetric && glob[2 * s].v == PETSC_MAX_REAL && std::abs(m.points[s * dim]) < 1e-12;
+    const PetscReal *c     = &m.points[s * dim];
+    PetscCheck(glob[2 * s + 1].v < PETSC_MAX_REAL && (glob[2 * s].v < PETSC_MAX_REAL || mirror), comm, PETSC_ERR_USER_INPUT,
+               "%s: station %d (%g, %g%s): its line along station_axes does not cross the wall on both sides (is the point inside the lumen?%s)", m.path.c_str(), (int)s, c[0], c[1], dim > 2 ? ", ..." : "",
+               disc.axisymmetric ? " an axisymmetric station on the axis, r = 0, needs only one crossing" : "");
+    width[s] = glob[2 * s + 1].v + (mirror ? glob[2 * s + 1].v : glob[2 * s].v);
+    for (int side = 0; side < 2; ++side) {
+      if (side == 0 && mirror) continue;
+      Probe &P = probes[2 * s + side];
+      P        = glob[2 * s + side].r == rank ? hit[2 * s + side] : Probe();
+      P.owner  = glob[2 * s + side].r;
+    }
+  }
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
+{
+  DM             dm   = disc.dm;
+  MPI_Comm       comm = PetscObjectComm((PetscObject)dm);
+  const PetscInt dim = disc.dim, np = m.np, ncomp = m.ncomp;
+  PetscMPIInt    rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscReal tol = 0.5;
+  PetscCall(PetscOptionsGetReal(NULL, NULL, "-obs_projection_tol", &tol, NULL));
+  PetscCheck(tol >= 0 && std::isfinite(tol), comm, PETSC_ERR_USER_INPUT, "-obs_projection_tol must be >= 0 (a fraction of the interface facet size; 0: refuse points off the wall), got %g", (double)tol);
+  BasisContext bc;
+  bc.dm = dm, bc.dim = dim;
+  PetscCall(DMGetLocalSection(dm, &bc.ls));
+  PetscCall(DMGetGlobalSection(dm, &bc.gs));
+  PetscCall(DMGetLocalSection(disc.dmVec, &bc.vs));
+  PetscCall(DMGetField(dm, 0, NULL, (PetscObject *)&bc.fe));
+  PetscCall(PetscFEGetDimension(bc.fe, &bc.Nb));
+  std::vector<Facet> facets;
+  PetscCall(InterfaceFacets(dm, disc, facets));
+
+  // the probes, and each row of B as a sum of terms: a direction times the velocity at a probe
+  struct Term {
+    PetscInt  row, probe;
+    PetscReal dir[3];
+  };
+  std::vector<Probe> probes;
+  std::vector<Term>  terms;
+  std::vector<PetscReal> value(m.kind == "surface" ? np : 0, 0.0), width;
+  PetscCall(VecGetArrayRead(disc.wallMaskLoc, &bc.wm));
+  if (m.kind == "diameter") {
+    double grazing = -1, anyGrazing;
+    PetscCall(CastStationRays(comm, disc, m, facets, probes, width));
+    // the crossing of the fixed line moves by n·η/(n·e) at each end (B ahead, A behind)
+    for (PetscInt s = 0; s < np; ++s)
+      for (int side = 0; side < 2; ++side) {
+        const Probe &P = probes[2 * s + side];
+        if (P.owner != rank) continue;
+        const PetscReal *e = &m.axes[s * dim];
+        PetscReal        ne = 0;
+        for (PetscInt d = 0; d < dim; ++d) ne += P.n[d] * e[d];
+        if (std::abs(ne) <= 0.1) grazing = PetscMax(grazing, (double)s + 0.5 * std::acos(std::min(1.0, std::abs((double)ne))) / M_PI); // s + angle/180°
+        const bool mirrored = side == 1 && probes[2 * s].owner == PETSC_MPI_INT_MAX;
+        Term       t{s, 2 * s + side, {0, 0, 0}};
+        for (PetscInt d = 0; d < dim; ++d) t.dir[d] = (side ? 1.0 : -1.0) * (mirrored ? 2.0 : 1.0) * P.n[d] / ne;
+        terms.push_back(t);
+      }
+    PetscCallMPI(MPIU_Allreduce(&grazing, &anyGrazing, 1, MPI_DOUBLE, MPI_MAX, comm));
+    PetscCheck(anyGrazing < 0, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its line meets the wall at %.0f degrees from the wall's normal: choose a line across the lumen", m.path.c_str(), (int)anyGrazing, (anyGrazing - std::floor(anyGrazing)) * 180);
+  } else {
+    PetscReal worst;
+    PetscInt  nOff;
+    PetscCall(LocateProbes(comm, bc, m, facets, tol, m.kind == "surface", probes, &worst, &nOff));
+    if (m.kind == "surface") {
+      PetscReal s2[2] = {0, 0}, g2[2];
+      for (PetscInt j = 0; j < np; ++j) {
+        if (probes[j].owner != rank) continue;
+        for (PetscInt d = 0; d < dim; ++d) value[j] += probes[j].n[d] * (m.points[j * dim + d] - probes[j].x[d]);
+        s2[0] += value[j] * value[j], s2[1] = PetscMax(s2[1], PetscAbsReal(value[j]));
+      }
+      PetscCallMPI(MPIU_Allreduce(s2, g2, 1, MPIU_REAL, MPI_SUM, comm));
+      PetscCallMPI(MPIU_Allreduce(&s2[1], &g2[1], 1, MPIU_REAL, MPI_MAX, comm));
+      PetscCall(PetscPrintf(comm, "ifsi: %s: %d surface points in %d frames, their distance to the model's wall at rest: rms %.3g, largest %.3g\n", m.path.c_str(), (int)np, (int)m.nt, (double)std::sqrt(g2[0] / np), (double)g2[1]));
+    } else if (nOff)
+      PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)nOff, (int)np, (double)worst));
+    for (PetscInt i = 0; i < np; ++i) {
+      if (probes[i].owner != rank) continue;
+      for (PetscInt c = 0; c < ncomp; ++c) {
+        Term t{i * ncomp + c, i, {0, 0, 0}};
+        for (PetscInt d = 0; d < dim; ++d) t.dir[d] = m.kind == "displacement" ? (d == c) : m.kind == "normal" ? m.normals[i * dim + d] : probes[i].n[d];
+        terms.push_back(t);
+      }
+    }
+  }
+
+  // B_w
   PetscInt nLoc;
   {
     Vec g;
@@ -242,176 +762,46 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, const Measuremen
     PetscCall(VecGetLocalSize(g, &nLoc));
     PetscCall(DMRestoreGlobalVector(dm, &g));
   }
-  PetscCall(MatCreateAIJ(comm, rank ? 0 : np * dim, nLoc, np * dim, PETSC_DETERMINE, 0, NULL, 0, NULL, Bw_.out()));
+  PetscCall(MatCreateAIJ(comm, rank ? 0 : np * ncomp, nLoc, np * ncomp, PETSC_DETERMINE, 0, NULL, 0, NULL, Bw_.out()));
   PetscCall(MatSetOption(Bw_, MAT_NEW_NONZERO_ALLOCATION_ERR, PETSC_FALSE));
   PetscCall(MatSetUp(Bw_));
-  PetscSection ls, gs, vs;
-  PetscFE      fe;
-  PetscInt     Nb;
-  PetscCall(DMGetLocalSection(dm, &ls));
-  PetscCall(DMGetGlobalSection(dm, &gs));
-  PetscCall(DMGetLocalSection(disc.dmVec, &vs));
-  PetscCall(DMGetField(dm, 0, NULL, (PetscObject *)&fe));
-  PetscCall(PetscFEGetDimension(fe, &Nb));
-  const PetscScalar *wm;
-  PetscCall(VecGetArrayRead(disc.wallMaskLoc, &wm));
-  // the basis at x in the cell: its wall entries of row block i of B_w, and the fraction of its
-  // weight on wall dofs (1: the point moves with the wall)
-  struct Entry {
-    PetscInt  row, col;
-    PetscReal v;
-  };
-  auto basisAt = [&](PetscInt i, PetscInt cell, const PetscReal *x, std::vector<Entry> &entries, PetscReal *wallFraction) -> PetscErrorCode {
-    PetscReal       ref[3];
-    PetscTabulation T;
-    PetscInt       *idx = NULL, nidx, offsets[3];
-    PetscFunctionBeginUser;
-    PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, x, ref));
-    PetscCall(PetscFECreateTabulation(fe, 1, 1, ref, 0, &T));
-    PetscCall(DMPlexGetClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
-    // wall flag per closure dof of field 0, in closure order
-    std::vector<char> wallDof;
-    {
-      PetscInt *cl = NULL, ncl;
-      PetscCall(DMPlexGetTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
-      for (PetscInt j = 0; j < ncl; ++j) {
-        PetscInt dof, off;
-        PetscCall(PetscSectionGetFieldDof(ls, cl[2 * j], 0, &dof));
-        PetscCall(PetscSectionGetOffset(vs, cl[2 * j], &off));
-        for (PetscInt k = 0; k < dof; ++k) wallDof.push_back(PetscRealPart(wm[off]) > 0.5);
-      }
-      PetscCall(DMPlexRestoreTransitiveClosure(dm, cell, PETSC_TRUE, &ncl, &cl));
+  std::vector<BasisEntry> entries;
+  PetscInt                lastProbe = -1;
+  int                     badLocal = -1, bad; // (checked on every rank before the collective assembly)
+  std::stable_sort(terms.begin(), terms.end(), [](const Term &a, const Term &b) { return a.probe < b.probe; });
+  for (const Term &t : terms) {
+    if (t.probe != lastProbe) {
+      PetscReal frac;
+      PetscCall(BasisAt(bc, probes[t.probe].cell, probes[t.probe].x, entries, &frac));
+      if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)t.probe;
+      lastProbe = t.probe;
     }
-    PetscCheck((PetscInt)wallDof.size() == Nb && offsets[1] - offsets[0] == Nb, PETSC_COMM_SELF, PETSC_ERR_PLIB, "closure layout mismatch");
-    PetscReal onWall = 0, total = 0;
-    entries.clear();
-    for (PetscInt c = 0; c < dim; ++c) {
-      const PetscInt row = i * dim + c;
-      for (PetscInt b = 0; b < Nb; ++b) {
-        const PetscReal v = T->T[0][b * dim + c];
-        total += PetscAbsReal(v);
-        if (!wallDof[b]) continue;
-        onWall += PetscAbsReal(v);
-        const PetscInt col = idx[offsets[0] + b];
-        if (col < 0 || v == 0.0) continue; // constrained (clamped: zero velocity)
-        entries.push_back({row, col, v});
-      }
-    }
-    *wallFraction = total > 0 ? onWall / total : 0;
-    PetscCall(DMPlexRestoreClosureIndices(dm, ls, gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
-    PetscCall(PetscTabulationDestroy(&T));
-    PetscFunctionReturn(0);
-  };
-  // A point in the lumen or just outside the mesh (a segmented or image point scatters about Σ;
-  // a chord of a coarser Σ passes inside a finer one's vertex) is observed at its nearest point
-  // of Σ, if that is within -obs_projection_tol times the nearest interface facet's size (0: refuse
-  // it, as before); farther, it is refused with its distance (wrong units or registration).
-  PetscReal tol = 0.5;
-  PetscCall(PetscOptionsGetReal(NULL, NULL, "-obs_projection_tol", &tol, NULL));
-  PetscCheck(tol >= 0 && std::isfinite(tol), comm, PETSC_ERR_USER_INPUT, "-obs_projection_tol must be >= 0 (a fraction of the interface facet size; 0: refuse points off the wall), got %g", (double)tol);
-  std::vector<PetscReal> x(m.points.begin(), m.points.end()); // where each point is observed
-  std::vector<int>       off(np, 0), offAll(np);
-  std::vector<Entry>     entries;
-  auto insert = [&]() -> PetscErrorCode {
-    PetscFunctionBeginUser;
-    for (const Entry &e : entries) PetscCall(MatSetValue(Bw_, e.row, e.col, e.v, ADD_VALUES));
-    PetscFunctionReturn(0);
-  };
-  for (PetscInt i = 0; i < np; ++i) { // the points on the wall go in now, the others after their projection
-    PetscReal frac = 0;
-    if (owner[i] == rank) PetscCall(basisAt(i, cellOf[i], &x[i * dim], entries, &frac));
-    off[i] = owner[i] == PETSC_MPI_INT_MAX || (owner[i] == rank && frac < 1 - 1e-6);
-    if (owner[i] == rank && !off[i]) PetscCall(insert());
+    for (const BasisEntry &e : entries)
+      if (t.dir[e.comp] != 0) PetscCall(MatSetValue(Bw_, t.row, e.col, t.dir[e.comp] * e.v, ADD_VALUES));
   }
-  PetscCallMPI(MPIU_Allreduce(off.data(), offAll.data(), (PetscMPIInt)np, MPI_INT, MPI_MAX, comm));
-  std::vector<PetscInt> offPts;
-  for (PetscInt i = 0; i < np; ++i)
-    if (offAll[i]) offPts.push_back(i);
-  if (!offPts.empty()) {
-    // the nearest point on this rank's Σ facets (closest point of a segment or triangle)
-    const size_t           K = offPts.size();
-    std::vector<PetscReal> bestD(K, PETSC_MAX_REAL), bestX(K * dim), bestSize(K, 0);
-    std::vector<PetscInt>  bestCell(K, -1);
-    DM                 cdm;
-    PetscSection       csec;
-    Vec                coords;
-    const PetscScalar *xc;
-    PetscInt           vStart, vEnd;
-    PetscCall(DMGetCoordinateDM(dm, &cdm));
-    PetscCall(DMGetLocalSection(cdm, &csec));
-    PetscCall(DMGetCoordinatesLocal(dm, &coords));
-    PetscCall(DMPlexGetDepthStratum(dm, 0, &vStart, &vEnd));
-    PetscCall(VecGetArrayRead(coords, &xc));
-    PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
-      PetscInt *cl = NULL, ncl, ns;
-      PetscReal V[3][3] = {{0}}, size = 0;
-      int       nv = 0;
-      const PetscInt *supp;
-      PetscFunctionBeginUser;
-      PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
-      for (PetscInt j = 0; j < ncl && nv < 3; ++j) {
-        const PetscInt p = cl[2 * j];
-        if (p < vStart || p >= vEnd) continue;
-        PetscInt coff;
-        PetscCall(PetscSectionGetOffset(csec, p, &coff));
-        for (PetscInt d = 0; d < dim; ++d) V[nv][d] = PetscRealPart(xc[coff + d]);
-        ++nv;
-      }
-      PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
-      PetscCall(DMPlexGetSupportSize(dm, f, &ns));
-      PetscCall(DMPlexGetSupport(dm, f, &supp));
-      if (ns < 1 || nv != dim) PetscFunctionReturn(0);
-      for (int a = 0; a < nv; ++a)
-        for (int b = a + 1; b < nv; ++b) size = PetscMax(size, Distance(V[a], V[b], dim));
-      for (size_t q = 0; q < K; ++q) {
-        PetscReal y[3];
-        ClosestPointOnSimplex(&x[offPts[q] * dim], V, nv, dim, y);
-        const PetscReal d = Distance(&x[offPts[q] * dim], y, dim);
-        if (d < bestD[q]) {
-          bestD[q] = d, bestSize[q] = size, bestCell[q] = supp[0];
-          for (PetscInt c = 0; c < dim; ++c) bestX[q * dim + c] = y[c];
-        }
-      }
-      PetscFunctionReturn(0);
-    }));
-    PetscCall(VecRestoreArrayRead(coords, &xc));
-    struct DistRank {
-      double v;
-      int    r;
-    };
-    std::vector<DistRank> loc(K), glob(K);
-    for (size_t q = 0; q < K; ++q) loc[q] = {(double)bestD[q], (int)rank};
-    PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
-    std::vector<PetscReal> size(K), gsizes(K);
-    for (size_t q = 0; q < K; ++q) size[q] = glob[q].r == rank ? bestSize[q] : 0;
-    PetscCallMPI(MPIU_Allreduce(size.data(), gsizes.data(), (PetscMPIInt)K, MPIU_REAL, MPI_MAX, comm));
-    PetscReal worst = 0;
-    for (size_t q = 0; q < K; ++q) {
-      const PetscInt  i = offPts[q];
-      const DistRank  g = glob[q];
-      const PetscReal gsize = gsizes[q];
-      PetscCheck(g.v <= tol * gsize, comm, PETSC_ERR_USER_INPUT, "%s: point %d (%g, %g%s) is not on the wall: %g from the interface (more than -obs_projection_tol %g x its facet size %g: wrong units or registration?)", m.path.c_str(), (int)i,
-                 m.points[i * dim], m.points[i * dim + 1], dim > 2 ? ", ..." : "", g.v, (double)tol, (double)gsize);
-      owner[i] = g.r, cellOf[i] = g.r == rank ? bestCell[q] : -1;
-      if (g.r == rank)
-        for (PetscInt c = 0; c < dim; ++c) x[i * dim + c] = bestX[q * dim + c];
-      worst = PetscMax(worst, (PetscReal)g.v);
-    }
-    PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)K, (int)np, (double)worst));
-  }
-  int badLocal = -1, bad; // (checked on every rank before the collective assembly)
-  for (PetscInt i = 0; i < np; ++i) {
-    if (!offAll[i] || owner[i] != rank) continue;
-    PetscReal frac;
-    PetscCall(basisAt(i, cellOf[i], &x[i * dim], entries, &frac));
-    if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)i;
-    PetscCall(insert());
-  }
-  PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &wm));
+  PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &bc.wm));
   PetscCallMPI(MPIU_Allreduce(&badLocal, &bad, 1, MPI_INT, MPI_MAX, comm));
-  PetscCheck(bad < 0, comm, PETSC_ERR_USER_INPUT, "%s: point %d: its nearest interface facet is not in the wall's closure (a mislabelled interface?)", m.path.c_str(), bad);
+  PetscCheck(bad < 0, comm, PETSC_ERR_USER_INPUT, "%s: observation point %d: its nearest interface facet is not in the wall's closure (a mislabelled interface?)", m.path.c_str(), bad);
   PetscCall(MatAssemblyBegin(Bw_, MAT_FINAL_ASSEMBLY));
   PetscCall(MatAssemblyEnd(Bw_, MAT_FINAL_ASSEMBLY));
+
+  // the values that depend on the model's reference geometry
+  if (m.kind == "surface") {
+    std::vector<PetscReal> all(np);
+    PetscCallMPI(MPIU_Allreduce(value.data(), all.data(), (PetscMPIInt)np, MPIU_REAL, MPI_SUM, comm));
+    m.disp.assign(m.nt * np, 0.0);
+    for (PetscInt j = 0; j < np; ++j) m.disp[m.frame[j] * np + j] = all[j];
+  } else if (m.kind == "diameter") {
+    m.disp.assign(m.nt * np, 0.0);
+    for (PetscInt k = 0; k < m.nt; ++k)
+      for (PetscInt s = 0; s < np; ++s)
+        if (m.weight[k * np + s] > 0) m.disp[k * np + s] = m.diameter[k * np + s] - width[s];
+    for (PetscInt s = 0; s < np; ++s) {
+      PetscInt k = 0;
+      while (k < m.nt - 1 && m.weight[k * np + s] == 0) ++k;
+      PetscCall(PetscPrintf(comm, "ifsi: %s: station %d: the model's width at rest %.6g, the data's at t = %g: %.6g\n", m.path.c_str(), (int)s, (double)width[s], m.times[k], m.diameter[k * np + s]));
+    }
+  }
   PetscFunctionReturn(0);
 }
 

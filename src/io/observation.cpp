@@ -1,5 +1,7 @@
 #include "ifsi/observation.hpp"
 
+#include "ifsi/measurement.hpp"
+
 #include "ifsi/io/files.hpp"
 #include "ifsi/log.hpp"
 
@@ -51,54 +53,10 @@ PetscErrorCode InterfaceRecorder::Setup(Discretization &disc)
   std::vector<char> ghost(pEnd - pStart, 0);
   for (PetscInt i = 0; i < nleaves; ++i) ghost[(leaves ? leaves[i] : i) - pStart] = 1;
 
-  // accumulate fluid→wall unit normals of interface faces on their closure points
-  std::vector<PetscReal> nrm((pEnd - pStart) * dim_, 0.0), nrmRoot;
-  std::vector<char>      onIface(pEnd - pStart, 0);
-  PetscCall(ForEachLabelFace(dm, disc.interface, [&](PetscInt f) -> PetscErrorCode {
-    PetscReal       area, fc[3], n[3], cc[3], cvol;
-    const PetscInt *supp;
-    PetscInt        ns, fluidCell = -1;
-    PetscCall(DMPlexComputeCellGeometryFVM(dm, f, &area, fc, n));
-    PetscCall(DMPlexGetSupportSize(dm, f, &ns));
-    PetscCall(DMPlexGetSupport(dm, f, &supp));
-    for (PetscInt k = 0; k < ns; ++k) {
-      PetscInt v;
-      PetscCall(DMLabelGetValue(disc.fluid.label, supp[k], &v));
-      if (v == disc.fluid.value) fluidCell = supp[k];
-    }
-    // each face counts once, on the rank holding its fluid cell (overlap 0), oriented away from it
-    if (fluidCell < 0) return 0;
-    PetscReal nn = 0, dot = 0;
-    for (PetscInt d = 0; d < dim_; ++d) nn += n[d] * n[d];
-    nn = std::sqrt(nn);
-    PetscCall(DMPlexComputeCellGeometryFVM(dm, fluidCell, &cvol, cc, NULL));
-    for (PetscInt d = 0; d < dim_; ++d) dot += n[d] * (fc[d] - cc[d]);
-    const PetscReal sgn = dot >= 0 ? 1.0 : -1.0;
-    PetscInt *cl = NULL, ncl;
-    PetscCall(DMPlexGetTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
-    for (PetscInt j = 0; j < ncl; ++j) {
-      const PetscInt p = cl[2 * j] - pStart;
-      onIface[p]       = 1;
-      for (PetscInt d = 0; d < dim_; ++d) nrm[p * dim_ + d] += sgn * n[d] / nn;
-    }
-    PetscCall(DMPlexRestoreTransitiveClosure(dm, f, PETSC_TRUE, &ncl, &cl));
-    return 0;
-  }));
-  // sum over copies of each point
-  {
-    MPI_Datatype vt;
-    std::vector<PetscReal> root(nrm);
-    std::vector<PetscInt>  fl(onIface.begin(), onIface.end()), flRoot(fl);
-    PetscCallMPI(MPI_Type_contiguous((int)dim_, MPIU_REAL, &vt));
-    PetscCallMPI(MPI_Type_commit(&vt));
-    PetscCall(PetscSFReduceBegin(sf, vt, nrm.data(), root.data(), MPI_SUM));
-    PetscCall(PetscSFReduceEnd(sf, vt, nrm.data(), root.data(), MPI_SUM));
-    PetscCall(PetscSFReduceBegin(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
-    PetscCall(PetscSFReduceEnd(sf, MPIU_INT, fl.data(), flRoot.data(), MPI_MAX));
-    PetscCallMPI(MPI_Type_free(&vt));
-    nrm = root;
-    for (size_t i = 0; i < fl.size(); ++i) onIface[i] = (char)flRoot[i];
-  }
+  // fluid→wall unit normals of the interface faces, summed on their closure points
+  std::vector<PetscReal> nrm;
+  std::vector<char>      onIface;
+  PetscCall(InterfacePointNormals(dm, disc, nrm, onIface));
 
   Vec                coords;
   PetscSection       cs;
@@ -492,7 +450,7 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
 }
 
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
-                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma)
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma, const std::string &kind)
 {
   const unsigned long long np = points.size() / dim, nt = times.size(), D = dim;
   io::Hdf5Writer           h5;
@@ -501,7 +459,9 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   h5.Dataset("points", {np, D}, points.data());
   if (!normals.empty()) h5.Dataset("normals", {np, D}, normals.data());
   h5.Dataset("times", {nt}, times.data());
-  h5.Dataset("displacement", {nt, np, D}, disp.data());
+  // one value per point for the scalar kinds (measurement.hpp), named as their data files name it
+  if (kind == "displacement") h5.Dataset("displacement", {nt, np, D}, disp.data());
+  else h5.Dataset(kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", {nt, np}, disp.data());
   if (sigma) h5.Dataset("sigma", {nt, np}, sigma->data());
   for (const auto &a : attrs) h5.Attribute(a.first.c_str(), a.second);
   PetscCall(h5.Close());

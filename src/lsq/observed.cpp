@@ -18,10 +18,10 @@ PetscErrorCode VecFromArray(Vec v, const double *a)
 
 void InstantData(const Measurements &meas, PetscInt k, std::vector<double> &d, std::vector<double> &w)
 {
-  d.assign(meas.disp.begin() + k * meas.np * meas.dim, meas.disp.begin() + (k + 1) * meas.np * meas.dim);
-  w.resize(meas.np * meas.dim);
+  d.assign(meas.disp.begin() + k * meas.np * meas.ncomp, meas.disp.begin() + (k + 1) * meas.np * meas.ncomp);
+  w.resize(meas.np * meas.ncomp);
   for (PetscInt i = 0; i < meas.np; ++i)
-    for (PetscInt c = 0; c < meas.dim; ++c) w[i * meas.dim + c] = meas.weight[k * meas.np + i];
+    for (PetscInt c = 0; c < meas.ncomp; ++c) w[i * meas.ncomp + c] = meas.weight[k * meas.np + i];
 }
 
 PetscReal DataNorm(const Measurements &meas, PetscInt k)

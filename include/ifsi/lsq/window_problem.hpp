@@ -392,7 +392,7 @@ private:
     PetscScalar j;
     PetscCall(VecDot(res_, wres_, &j));
     ev.J += 0.5 * PetscRealPart(j);
-    for (PetscInt i = 0; i < meas_.np; ++i) ev.nObs += meas_.weight[ins.k * meas_.np + i] > 0 ? meas_.dim : 0;
+    for (PetscInt i = 0; i < meas_.np; ++i) ev.nObs += meas_.weight[ins.k * meas_.np + i] > 0 ? meas_.ncomp : 0;
     for (PetscInt i = 0; i < m; ++i) {
       if (!Active(i)) {
         PetscCall(VecZeroEntries(Sk_[i]));

@@ -1,0 +1,176 @@
+#!/usr/bin/python3
+"""Observation kinds (issue 30; docs/inverse.md "Observation kinds") on the 2D pipe, 2 ranks, the
+paper's case (options/pipe2d-paper.opts) fitted on its default mesh (h = 0.1):
+- normal components (`normal_displacement` along the file's normals), segmented surfaces
+  (`surface_points` per frame, fitted by their signed distance to the model's wall) and diameters
+  (`diameter` along fixed lines across the lumen), each Taylor-tested (the adjoint gradient
+  through its observation operator: remainder O(h²));
+- same-mesh, noise-free data of each kind made through its linearised observation of the model's
+  motion (consistency): E to 1e-6 at every instant, and `-obs_component normal` on the
+  displacement file the same E as the normal_displacement file to 1e-9;
+- surfaces and diameters of the walls' deformed positions (the full motion, as an image shows
+  it: the measured points are not material points): the linearised distance leaves a term of
+  second order in the motion (the tangential motion times the slope of the normal one), so E's
+  error is of first order in the motion's size: halved with the inlet pressure (ratio 1.7–2.3);
+- data of another, finer mesh (h = 0.05: an independent triangulation of the wall): its motion as
+  normal components at its nodes, as surfaces re-triangulated (points midway between the deformed
+  nodes) and as diameters of the deformed lumen (the exact crossings of each station's line),
+  fitted in window mode with σ = 2 % of the largest displacement: the surface's E and the
+  diameters' E equal the normal components' E within the noise std of the less informative of
+  the two (the issue's target: the same motion gives the same E whatever the kind)."""
+import json
+
+import h5py
+import numpy as np
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+
+E_true = 1.3e6
+base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
+bounds = ["-E_min", 1e3, "-E_max", 1e8]
+
+
+def forward(h, name, extra=()):
+    d = outdir(name)
+    run(base + ["-mesh_h", h, "-output_fields", 0, "-checkpoint_every", 0, "-output_dir", d, *extra], ranks=2)
+    with h5py.File(f"{d}/interface.h5") as f:
+        return {k: f[k][...] for k in ("points", "normals", "times", "displacement")}, d
+
+
+def estimate(data, extra=()):
+    d = outdir("est")
+    _, so, _ = run(base + ["-data", data, "-E0", 1e5, *bounds, "-checkpoint_every", 0, "-output_dir", d, *extra], ranks=2, command="estimate")
+    if "-taylor_test" in extra:
+        return so
+    with open(f"{d}/estimate.json") as f:
+        return json.load(f)
+
+
+def rates(so):
+    return [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+
+
+def write(path, **datasets):
+    with h5py.File(path, "w") as f:
+        for k, v in datasets.items():
+            f[k] = v
+    return path
+
+
+def normal_file(path, D, sigma=None):
+    un = np.einsum("tpd,pd->tp", D["displacement"], D["normals"])
+    extra = {} if sigma is None else {"sigma": np.full(un.shape, sigma)}
+    return write(path, points=D["points"], normals=D["normals"], times=D["times"], normal_displacement=un, **extra)
+
+
+def walls(D):
+    """each wall's nodes in axial order: (indices, side +1 top / -1 bottom)"""
+    P = D["points"]
+    for side in (1, -1):
+        idx = np.where(np.sign(P[:, 1]) == side)[0]
+        yield idx[np.argsort(P[idx, 0])], side
+
+
+def normal_part(D):
+    """the motion along the wall's normals only (what the linearised distance sees)"""
+    un = np.einsum("tpd,pd->tp", D["displacement"], D["normals"])
+    return dict(D, displacement=un[:, :, None] * D["normals"][None])
+
+
+def deformed_surface(D, midway, sigma=None):
+    """per frame, the deformed wall's points: the nodes themselves, or points midway between
+    consecutive deformed nodes (another triangulation of the same curve)"""
+    pts, frame = [], []
+    for k in range(len(D["times"])):
+        for idx, _ in walls(D):
+            Y = D["points"][idx] + D["displacement"][k, idx]
+            if midway:
+                Y = 0.5 * (Y[1:] + Y[:-1])
+            pts.append(Y)
+            frame.append(np.full(len(Y), k))
+    pts, frame = np.concatenate(pts), np.concatenate(frame)
+    extra = {} if sigma is None else {"sigma": np.full(len(pts), sigma)}
+    return dict(surface_points=pts, frame=frame.astype(float), times=D["times"], **extra)
+
+
+def diameters(D, xs):
+    """the deformed lumen's width along the vertical lines x = xs (exact crossings of the deformed
+    walls, linear between their nodes)"""
+    out = np.zeros((len(D["times"]), len(xs)))
+    for k in range(len(D["times"])):
+        y = {}
+        for idx, side in walls(D):
+            Y = D["points"][idx] + D["displacement"][k, idx]
+            y[side] = np.interp(xs, Y[:, 0], Y[:, 1])
+        out[k] = y[1] - y[-1]
+    return out
+
+
+def stations(xs):
+    return dict(station_points=np.column_stack([xs, np.zeros_like(xs)]), station_axes=np.tile([0.0, 1.0], (len(xs), 1)))
+
+
+# same-mesh data: consistency
+same, dsame = forward(0.1, "same")
+xs_nodes = np.array([1.0, 2.0, 3.0, 4.0, 5.0])  # nodes of the h = 0.1 walls
+lin = normal_part(same)
+files = {  # the model's own motion as each kind, through the linearised observation (exact data)
+    "normal": normal_file(f"{dsame}/normal.h5", same),
+    "surface": write(f"{dsame}/surface.h5", **deformed_surface(lin, midway=False)),
+    "diameter": write(f"{dsame}/diameter.h5", times=same["times"], diameter=diameters(lin, xs_nodes), **stations(xs_nodes)),
+}
+# ... and as an image shows it: the walls' deformed positions, tangential motion included
+full = {
+    "surface": write(f"{dsame}/surface_full.h5", **deformed_surface(same, midway=False)),
+    "diameter": write(f"{dsame}/diameter_full.h5", times=same["times"], diameter=diameters(same, xs_nodes), **stations(xs_nodes)),
+}
+for kind, path in files.items():
+    r = rates(estimate(path, ["-taylor_test"]))
+    print(f"{kind}: Taylor remainder rates {' '.join(f'{v:.3f}' for v in r)}")
+    check(len(r) >= 3 and min(r) > 1.9, f"{kind} data: adjoint gradient through the observation operator, Taylor remainder O(h^2)")
+
+
+def max_err(path, extra=()):
+    E = [i["E"] for i in estimate(path, extra)["instants"]]
+    return max(abs(e / E_true - 1) for e in E), E, len(E)
+
+
+err, E, n = {}, {}, {}
+for kind, path in list(files.items()) + [(k + " (full motion)", p) for k, p in full.items()]:
+    err[kind], E[kind], n[kind] = max_err(path)
+    print(f"{kind}, same-mesh noise-free: max rel. error {err[kind]:.2e} over {n[kind]} instants")
+E_comp = max_err(f"{dsame}/interface.h5", ["-obs_component", "normal"])[1]
+for kind in files:
+    check(n[kind] == 10 and err[kind] < 1e-6, f"{kind}, same-mesh noise-free, the linearised observation of the model's motion: E to 1e-6 at every instant")
+check(max(abs(a / b - 1) for a, b in zip(E_comp, E["normal"])) < 1e-9, "-obs_component normal on the displacement file: the same E as the normal_displacement file")
+# the full motion's data depart from the linearised observation by a term of second order in the
+# motion (the tangential motion times the slope of the normal one): E's error is of first order
+# in the motion's size, halved when the inlet pressure is (a wrong sign or normal gives O(1))
+half_p = ["-bc_inlet_value", "1e4*(t<=0.005)"]
+half, dhalf = forward(0.1, "half", half_p)
+for kind in full:
+    err_half = max_err(write(f"{dhalf}/{kind}_full.h5", **(deformed_surface(half, midway=False) if kind == "surface" else
+                                                          dict(times=half["times"], diameter=diameters(half, xs_nodes), **stations(xs_nodes)))), half_p)[0]
+    ratio = err[kind + " (full motion)"] / err_half
+    print(f"{kind} of the full motion: E error {err[kind + ' (full motion)']:.2e}, at half the pressure {err_half:.2e}: ratio {ratio:.2f} (first order: 2)")
+    check(1.7 < ratio < 2.3, f"{kind} of the full motion (tangential included): E's error of first order in the motion's size (the linearised distance's second-order term)")
+
+# another mesh's motion, as each kind, one window fit each
+fine, dfine = forward(0.05, "fine")
+sigma = 0.02 * np.abs(fine["displacement"]).max()
+xs = np.array([1.25, 2.15, 3.05, 3.95, 4.85])  # not nodes of either mesh
+D_fine = diameters(fine, xs)
+other = {
+    "normal": normal_file(f"{dfine}/normal.h5", fine, sigma),
+    "surface": write(f"{dfine}/surface.h5", **deformed_surface(fine, midway=True, sigma=sigma)),
+    "diameter": write(f"{dfine}/diameter.h5", times=fine["times"], diameter=D_fine, sigma=np.full(D_fine.shape, sigma), **stations(xs)),
+}
+W = {}
+for kind, path in other.items():
+    w = estimate(path, ["-estimate_mode", "window"])["windows"][0]
+    W[kind] = (w["E"], w["laplace_std"])
+    print(f"{kind}, h = 0.05 data on the h = 0.1 fit, window: E = {w['E']:.6e} ({100 * (w['E'] / E_true - 1):+.3f} % against the truth), Laplace std {w['laplace_std']:.3g} at 2 % noise")
+for kind in ("surface", "diameter"):  # against the noise std of the less informative of the two
+    d, std = abs(W[kind][0] - W["normal"][0]), max(W[kind][1], W["normal"][1])
+    print(f"{kind} vs normal components: |dE| = {d:.3g} = {d / std:.3f} x the noise std ({std:.3g})")
+    check(d < std, f"{kind} data of an independent triangulation give the normal components' E within the noise std")
+finish()
