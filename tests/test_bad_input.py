@@ -114,6 +114,48 @@ for ranks in (1, 2):
         if ranks == 1:
             ok = ok and len([l for l in se.splitlines() if l.strip()]) == 1
         check(ok, f"[{ranks} rank(s)] {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
+# data files of each observation kind with an error each (ifsi estimate refuses them before fitting)
+import h5py  # noqa: E402
+
+with h5py.File(os.path.join(good, "interface.h5")) as f:
+    P, N, T, U = (f[k][...] for k in ("points", "normals", "times", "displacement"))
+bad_data = os.path.join(os.path.dirname(nested), "data")
+os.makedirs(bad_data)
+
+
+def data_file(name, **ds):
+    path = os.path.join(bad_data, name)
+    with h5py.File(path, "w") as f:
+        for k, v in ds.items():
+            f[k] = v
+    return path
+
+
+Y = np.concatenate([P + U[k] for k in range(len(T))])
+fr = np.repeat(np.arange(len(T), dtype=float), len(P))
+Ynan = Y.copy()
+Ynan[len(P) + 3, 1] = np.nan
+st = dict(station_points=[[3.0, 0.0]], station_axes=[[0.0, 1.0]], diameter=np.ones((len(T), 1)))
+data_cases = [
+    ("surface in millimetres", data_file("mm.h5", surface_points=10 * Y, frame=fr, times=T), "frame 0 (t = 0.001): surface point 0 (", "wrong units or registration?"),
+    ("surface frames out of order", data_file("order.h5", surface_points=Y, frame=fr, times=T[::-1]), "times must increase (times[1] = 0.001 after 0.002: frames out of order?)", ""),
+    ("surface point not a number", data_file("nan.h5", surface_points=Ynan, frame=fr, times=T), f"frame 1: surface_points[{len(P) + 3}] is not finite", ""),
+    ("empty surface frame", data_file("empty.h5", surface_points=Y[:len(P)], frame=fr[:len(P)], times=T), "frame 1 (t = 0.002) has no points (an empty segmentation?)", ""),
+    ("surface frame index out of range", data_file("frame.h5", surface_points=Y, frame=fr + 1, times=T), f"frame[{len(P)}] = 2 is not a frame index (0 .. 1)", ""),
+    ("two kinds in one file", data_file("two.h5", points=P, displacement=U, times=T, surface_points=Y, frame=fr), "holds more than one kind of data", ""),
+    ("normal components without normals", data_file("nonormals.h5", points=P, normal_displacement=U[:, :, 1], times=T), "normal_displacement needs the normals", ""),
+    ("diameter station outside the lumen", data_file("station.h5", times=T, **dict(st, station_points=[[3.0, 5.0]])), "station 0 (3., 5.): its line along station_axes does not cross the wall on both sides", ""),
+    ("diameter line along the wall", data_file("grazing.h5", times=T, **dict(st, station_axes=[[1.0, 0.0]])), "does not cross the wall on both sides", ""),
+    ("unknown observation component", os.path.join(good, "interface.h5"), "-obs_component must be all or normal (got tangential)", "", ["-obs_component", "tangential"]),
+]
+for ranks in (1, 2):
+    for what, path, msg, msg2, *extra in data_cases:
+        args = base + ["-data", path, "-E_min", 1e4, "-E_max", 1e7, "-output_dir", good] + (extra[0] if extra else [])
+        rc, so, se = run(args, ranks=ranks, check=False, command="estimate")
+        lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+        crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
+        ok = rc != 0 and len(lines) == 1 and msg in lines[0] and msg2 in lines[0] and not crashed
+        check(ok, f"[{ranks} rank(s)] estimate, {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
 after = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
 check(after == before, "earlier results untouched by the failed runs (no partial files left)")
 shutil.rmtree(good, ignore_errors=True)
