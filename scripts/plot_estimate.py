@@ -69,6 +69,8 @@ def read_obs(path):
 
 def residual_plot(data_path, fit_path, out):
     d, f = read_obs(data_path), read_obs(fit_path)
+    if "displacement" not in d or "displacement" not in f:  # docs/inverse.md "Observation kinds"
+        sys.exit(f"plot_estimate.py: the residual plot draws displacement data; {data_path} holds another kind (normal components, surfaces or diameters)")
     if d["points"].shape != f["points"].shape or np.max(np.abs(d["points"] - f["points"])) > 1e-9 * max(1.0, np.max(np.abs(d["points"]))):
         sys.exit(f"plot_estimate.py: {data_path} and {fit_path} are not on the same points")
     ks = [int(np.argmin(np.abs(f["times"] - t))) for t in d["times"]]

@@ -654,9 +654,9 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   PetscCall(ReadDiagnoseOptions(comm, fc.ph.E, o));
   Measurements meas;
   PetscCall(ReadMeasurements(comm, o.data, fc.disc.dim, fc.ph.T, &meas));
-  PetscCall(SetNoiseWeights(comm, o.noiseStd, meas, rep.noise));
   ObservationOperator obs;
-  PetscCall(obs.Setup(fc.disc, meas));
+  PetscCall(obs.Setup(fc.disc, meas)); // (first: a surface's values are its distances to the model's wall)
+  PetscCall(SetNoiseWeights(comm, o.noiseStd, meas, rep.noise));
   PetscCall(MakeOutputDirectory(comm, o.dir));
   FsiStepper fs;
   PetscCall(fs.Setup(fc));

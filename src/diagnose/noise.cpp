@@ -14,16 +14,25 @@ double NoiseFromRoughness(const Measurements &meas)
   double         sum = 0;
   long           count = 0;
   auto           X = [&](PetscInt i, PetscInt c) { return meas.points[i * dim + c]; };
+  if (np < 5) return 0;
+  // a surface's points are observed at their own frame: its neighbours are of the same frame
+  const bool            byFrame = meas.kind == "surface";
+  std::vector<PetscInt> nb;
   for (PetscInt j = 0; j < np; ++j) {
-    std::vector<PetscInt> nb(np);
-    std::iota(nb.begin(), nb.end(), 0);
+    nb.clear();
+    for (PetscInt i = 0; i < np; ++i)
+      if (!byFrame || meas.frame[i] == meas.frame[j]) nb.push_back(i);
+    if (nb.size() < 5) continue;
     auto dist2 = [&](PetscInt i) {
       double s = 0;
       for (PetscInt c = 0; c < dim; ++c) s += (X(i, c) - X(j, c)) * (X(i, c) - X(j, c));
       return s;
     };
-    std::sort(nb.begin(), nb.end(), [&](PetscInt a, PetscInt b) { return dist2(a) < dist2(b); });
-    if (np < 5) return 0;
+    std::partial_sort(nb.begin(), nb.begin() + 5, nb.end(), [&](PetscInt a, PetscInt b) { // ties by index: the same neighbours on any machine
+      const double da = dist2(a), db = dist2(b);
+      return da < db || (da == db && a < b);
+    });
+    if (nb[0] != j) continue; // another point at j's place
     // local coordinate s along the direction to the nearest neighbour; quadratic p(s) by least
     // squares through the four neighbours, residual e = d_j − p(0) = d_j − Σ c_i d_i
     double t[3] = {0, 0, 0}, tn = 0, s[4];
