@@ -156,6 +156,25 @@ for ranks in (1, 2):
         crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
         ok = rc != 0 and len(lines) == 1 and msg in lines[0] and msg2 in lines[0] and not crashed
         check(ok, f"[{ranks} rank(s)] estimate, {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
+# scripts/surface-frames refuses bad frames in one line, leaving an earlier output untouched
+prev = data_file("frames.h5", times=T)
+np.savetxt(os.path.join(bad_data, "f0.csv"), P, delimiter=",")
+Pn = P.copy()
+Pn[2, 0] = np.nan
+np.savetxt(os.path.join(bad_data, "nan.csv"), Pn, delimiter=",")
+open(os.path.join(bad_data, "empty.csv"), "w").close()
+f0 = os.path.join(bad_data, "f0.csv")
+for what, frames, extra, msg in (
+        ("a frame with NaN", [f0, os.path.join(bad_data, "nan.csv")], ["--dt", "0.001"], "non-finite (NaN or inf) coordinates at point 2"),
+        ("an empty frame", [f0, os.path.join(bad_data, "empty.csv")], ["--dt", "0.001"], "an empty frame"),
+        ("a missing frame", [f0, "/nonexistent/f1.vtp"], ["--dt", "0.001"], "/nonexistent/f1.vtp: no such file"),
+        ("times out of order", [f0, f0], ["--times", "0.002,0.001"], "the times must be finite and increase"),
+        ("fewer times than frames", [f0, f0], ["--times", "0.001"], "1 times for 2 frames")):
+    p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/surface-frames", *frames, "-o", prev, "--dim", "2", *extra], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = [l for l in p.stderr.splitlines() if l.strip()]
+    check(p.returncode == 2 and len(lines) == 1 and lines[0].startswith("surface-frames: error:") and msg in lines[0], f"surface-frames, {what}: " + (lines[0] if lines else f"rc={p.returncode}"))
+with h5py.File(prev) as f:
+    check(list(f.keys()) == ["times"], "surface-frames: an earlier output of the same name is untouched by the refused frames")
 after = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
 check(after == before, "earlier results untouched by the failed runs (no partial files left)")
 shutil.rmtree(good, ignore_errors=True)

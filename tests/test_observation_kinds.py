@@ -17,12 +17,20 @@ paper's case (options/pipe2d-paper.opts) fitted on its default mesh (h = 0.1):
   nodes) and as diameters of the deformed lumen (the exact crossings of each station's line),
   fitted in window mode with σ = 2 % of the largest displacement: the surface's E and the
   diameters' E equal the normal components' E within the noise std of the less informative of
-  the two (the issue's target: the same motion gives the same E whatever the kind)."""
+  the two (the issue's target: the same motion gives the same E whatever the kind);
+- scripts/surface-frames: per-frame contour files (CSV) give the same file as written directly;
+  STL frames give their vertices."""
 import json
+import os
+import subprocess
+import sys
 
 import h5py
 import numpy as np
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, ROOT, check, finish, outdir, run
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import vessel_surfaces as vs  # noqa: E402
 
 E_true = 1.3e6
 base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
@@ -123,6 +131,26 @@ full = {
     "surface": write(f"{dsame}/surface_full.h5", **deformed_surface(same, midway=False)),
     "diameter": write(f"{dsame}/diameter_full.h5", times=same["times"], diameter=diameters(same, xs_nodes), **stations(xs_nodes)),
 }
+# the same surfaces as one contour file per frame, through scripts/surface-frames (--dim 2)
+with h5py.File(files["surface"]) as f:
+    Ys, frs, ts = f["surface_points"][...], f["frame"][...], f["times"][...]
+csvs = []
+for k in range(len(ts)):
+    csvs.append(f"{dsame}/frame{k:02d}.csv")
+    np.savetxt(csvs[-1], Ys[frs == k], delimiter=",", fmt="%.17g")
+conv = f"{dsame}/surface_frames.h5"
+p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/surface-frames", *csvs, "-o", conv, "--dim", "2", "--times", ",".join(f"{t:.17g}" for t in ts)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+with h5py.File(conv) as f:
+    same_file = p.returncode == 0 and np.array_equal(f["surface_points"][...], Ys) and np.array_equal(f["frame"][...], frs) and np.array_equal(f["times"][...], ts)
+check(same_file, "scripts/surface-frames: one CSV contour per frame gives the surface file written directly (points, frames, times)")
+# ... and reads a 3D frame as a surface's vertices (an STL tube of 24 x 13 vertices)
+stl = f"{dsame}/tube.stl"
+vs.write_stl(stl, vs.tube(0.3, 2.0, 24, 12))
+p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/surface-frames", stl, stl, "-o", f"{dsame}/tube.h5", "--dt", "0.01", "--sigma", "0.002"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+with h5py.File(f"{dsame}/tube.h5") as f:
+    ok = p.returncode == 0 and f["surface_points"].shape == (2 * 24 * 13, 3) and list(f["times"][...]) == [0.01, 0.02] and np.all(f["sigma"][...] == 0.002)
+check(ok, "scripts/surface-frames: STL frames become their vertices, times from --dt, sigma per point")
+
 for kind, path in files.items():
     r = rates(estimate(path, ["-taylor_test"]))
     print(f"{kind}: Taylor remainder rates {' '.join(f'{v:.3f}' for v in r)}")
