@@ -5,9 +5,11 @@
 #include <hdf5.h>
 #include <petscsf.h>
 
+#include <array>
 #include <cmath>
 #include <cstdarg>
 #include <cstring>
+#include <unordered_map>
 
 namespace ifsi {
 
@@ -430,6 +432,46 @@ PetscErrorCode InterfaceFacets(DM dm, const Discretization &disc, std::vector<Fa
   PetscFunctionReturn(0);
 }
 
+// the facets whose distance to a point may be within `reach`: a uniform grid (hashed) of cells of
+// about a facet's size, each facet listed in the cells its bounding box grown by reach overlaps
+class FacetGrid {
+public:
+  FacetGrid(const std::vector<Facet> &facets, PetscInt dim, PetscReal reach) : dim_(dim)
+  {
+    PetscReal mean = 0;
+    for (const Facet &F : facets) mean += F.size;
+    h_ = facets.empty() ? 1 : PetscMax(mean / facets.size(), reach);
+    if (!(h_ > 0)) h_ = 1;
+    for (size_t f = 0; f < facets.size(); ++f) {
+      long lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
+      for (PetscInt d = 0; d < dim; ++d) {
+        PetscReal a = PETSC_MAX_REAL, b = -PETSC_MAX_REAL;
+        for (int v = 0; v < facets[f].nv; ++v) a = PetscMin(a, facets[f].V[v][d]), b = PetscMax(b, facets[f].V[v][d]);
+        lo[d] = Index(a - reach), hi[d] = Index(b + reach);
+      }
+      for (long i = lo[0]; i <= hi[0]; ++i)
+        for (long j = lo[1]; j <= hi[1]; ++j)
+          for (long k = lo[2]; k <= hi[2]; ++k) cells_[{i, j, k}].push_back((int)f);
+    }
+  }
+  const std::vector<int> &Near(const PetscReal *x, const std::vector<int> &none) const
+  {
+    std::array<long, 3> key = {0, 0, 0};
+    for (PetscInt d = 0; d < dim_; ++d) key[d] = Index(x[d]);
+    const auto it = cells_.find(key);
+    return it == cells_.end() ? none : it->second;
+  }
+
+private:
+  struct Hash {
+    size_t operator()(const std::array<long, 3> &k) const { return (size_t)(k[0] * 73856093L) ^ (size_t)(k[1] * 19349663L) ^ (size_t)(k[2] * 83492791L); }
+  };
+  long      Index(PetscReal x) const { return (long)std::floor(x / h_); }
+  PetscInt  dim_;
+  PetscReal h_ = 1;
+  std::unordered_map<std::array<long, 3>, std::vector<int>, Hash> cells_;
+};
+
 // where the model's velocity is evaluated: on its owner rank, a cell and a position in it, and
 // (for points on Σ found by projection or by a ray) the interface's normal there
 struct Probe {
@@ -582,25 +624,43 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
     if (offAll[i]) offPts.push_back(i);
   *nOff = (PetscInt)offPts.size(), *worstOff = 0;
   if (offPts.empty()) PetscFunctionReturn(0);
-  // the nearest point on this rank's Σ facets, then the nearest over the ranks
+  // the nearest point on this rank's Σ facets, then the nearest over the ranks. A point is
+  // accepted within tol × its facet's size ≤ reach = tol × the largest facet: a grid of the facets
+  // within reach finds it among a few candidates; a point with none within reach on any rank is
+  // refused, after a search over all facets for the distance its error line gives
   const size_t           K = offPts.size();
   std::vector<DistRank>  loc(K, {PETSC_MAX_REAL, (int)rank}), glob(K);
   std::vector<PetscReal> size(K, 0), gsizes(K);
   std::vector<Probe>     best(K);
-  for (size_t q = 0; q < K; ++q) {
+  PetscReal              maxSize = 0, reach;
+  for (const Facet &F : facets) maxSize = PetscMax(maxSize, F.size);
+  PetscCallMPI(MPIU_Allreduce(&maxSize, &reach, 1, MPIU_REAL, MPI_MAX, comm));
+  reach *= tol;
+  const FacetGrid grid(facets, dim, reach);
+  auto nearest = [&](size_t q, const std::vector<int> *cand) {
     const PetscReal *p = &m.points[offPts[q] * dim];
-    for (const Facet &F : facets) {
-      PetscReal y[3], uv[2];
+    const size_t     n = cand ? cand->size() : facets.size();
+    for (size_t a = 0; a < n; ++a) {
+      const Facet &F = facets[cand ? (*cand)[a] : a];
+      PetscReal    y[3], uv[2];
       ClosestPointOnSimplex(p, F.V, F.nv, dim, y, uv);
       const PetscReal d = Distance(p, y, dim);
-      if (d < loc[q].v) {
+      if (d < loc[q].v && (cand == nullptr || d <= reach)) {
         loc[q].v = d, size[q] = F.size, best[q].cell = F.cell;
         for (PetscInt c = 0; c < dim; ++c) best[q].x[c] = y[c];
         F.NormalAt(dim, uv[0], uv[1], best[q].n);
       }
     }
-  }
+  };
+  static const std::vector<int> none;
+  for (size_t q = 0; q < K; ++q) nearest(q, &grid.Near(&m.points[offPts[q] * dim], none));
   PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+  { // those none was found for: every facet, for their distance
+    int far = 0;
+    for (size_t q = 0; q < K; ++q)
+      if (glob[q].v == PETSC_MAX_REAL) nearest(q, nullptr), far = 1;
+    if (far) PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
+  }
   for (size_t q = 0; q < K; ++q) size[q] = glob[q].r == rank ? size[q] : 0;
   PetscCallMPI(MPIU_Allreduce(size.data(), gsizes.data(), (PetscMPIInt)K, MPIU_REAL, MPI_MAX, comm));
   for (size_t q = 0; q < K; ++q) {
