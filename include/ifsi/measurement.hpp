@@ -10,6 +10,8 @@
 //   surface       `surface_points` (N×d), `frame` (N, the frame of each point), `times` one per
 //                 frame: segmented lumen surfaces, positions that are not material points; each is
 //                 fitted by its signed distance to the model's deformed interface (linearised);
+//                 optional `reference_points` (Nr×d): the lumen at rest (the segmentation the mesh
+//                 was made from), whose distance to the model's wall at rest is subtracted;
 //   diameter      `station_points` (Ns×d, a point on each station's line across the lumen),
 //                 `station_axes` (Ns×d, the line's direction), `diameter` (Nt×Ns, the lumen's
 //                 width along the line, absolute).
@@ -39,6 +41,7 @@ struct Measurements {
   std::vector<double> axes;     // diameter: unit direction of each station's line (Np×d)
   std::vector<double> diameter; // diameter: the measured width (Nt×Np), as read (disp = diameter − the model's width at rest)
   std::vector<PetscInt> frame;  // surface: the frame (instant) of each point
+  std::vector<double> reference; // surface, optional: the lumen at rest (Nr×d), whose distance to Σ is subtracted
   std::string         path;
   bool                hasSigma = false; // weights include 1/σ² from the file
   bool                meshDependent() const { return kind == "surface" || kind == "diameter"; }

@@ -5,6 +5,7 @@
 #include <hdf5.h>
 #include <petscsf.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdarg>
@@ -23,9 +24,8 @@ PetscReal Distance(const PetscReal *a, const PetscReal *b, PetscInt dim)
 }
 
 // the closest point y to p of the segment (nv = 2) or triangle (nv = 3) V (Ericson, Real-Time
-// Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face), y = V0 + uv[0]
-// (V1 − V0) + uv[1] (V2 − V0)
-void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y, PetscReal uv[2])
+// Collision Detection §5.1.5: the Voronoi regions of the vertices, edges and face)
+void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, PetscInt dim, PetscReal *y)
 {
   auto dot = [&](const PetscReal *u, const PetscReal *v) {
     PetscReal s = 0;
@@ -35,7 +35,6 @@ void ClosestPointOnSimplex(const PetscReal *p, const PetscReal V[3][3], int nv, 
   PetscReal ab[3], ac[3], ap[3];
   for (PetscInt d = 0; d < dim; ++d) ab[d] = V[1][d] - V[0][d], ap[d] = p[d] - V[0][d];
   auto set = [&](PetscReal u, PetscReal v) { // y = a + u ab + v ac
-    uv[0] = u, uv[1] = nv == 3 ? v : 0;
     for (PetscInt d = 0; d < dim; ++d) y[d] = V[0][d] + u * ab[d] + v * (nv == 3 ? ac[d] : 0);
   };
   if (nv == 2) {
@@ -186,6 +185,10 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
         m->np = (PetscInt)dp[0];
         if ((PetscInt)dp[1] != dim) f.Fail("%s: surface_points are %d-D, the mesh is %d-D", P, (int)dp[1], (int)dim);
         else if (df[0] != dp[0]) f.Fail("%s: frame has %d entries, surface_points %d (one frame index per point)", P, (int)df[0], (int)dp[0]);
+        std::vector<hsize_t> dr;
+        if (optional("reference_points", 2, dr, m->reference) && (PetscInt)dr[1] != dim) f.Fail("%s: reference_points are %d-D, the mesh is %d-D", P, (int)dr[1], (int)dim);
+        for (size_t i = 0; i < m->reference.size() && !f.msg[0]; ++i)
+          if (!std::isfinite(m->reference[i])) f.Fail("%s: reference_points[%d] is not finite", P, (int)(i / dim));
         m->ncomp = 1;
       }
     } else { // diameter
@@ -293,7 +296,7 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
   PetscCallMPI(MPI_Bcast(&code, 1, MPIU_INT, 0, comm));
   m->np = sz[0], m->nt = sz[1], m->hasSigma = sz[2] != 0, m->ncomp = sz[3], m->kind = kinds[code];
   PetscCheck(!strcmp(component, "all") || m->kind == "normal", comm, PETSC_ERR_USER_INPUT, "%s: -obs_component normal applies to displacement data, not to %s data", path.c_str(), m->kind.c_str());
-  for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->diameter}) PetscCall(Broadcast(comm, *v));
+  for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->diameter, &m->reference}) PetscCall(Broadcast(comm, *v));
   PetscCall(Broadcast(comm, m->frame));
   PetscFunctionReturn(0);
 }
@@ -375,13 +378,26 @@ struct Facet {
   PetscReal V[3][3] = {{0}}, N[3][3] = {{0}}, size = 0;
   PetscInt  cell = -1;
   int       nv   = 0;
-  // the unit normal at V0 + u (V1 − V0) + v (V2 − V0), linear between the vertices' normals
-  void NormalAt(PetscInt dim, PetscReal u, PetscReal v, PetscReal *n) const
+  // the facet's unit normal, fluid → wall (the side its vertices' normals point to)
+  void Normal(PetscInt dim, PetscReal *n) const
   {
-    PetscReal s = 0;
-    for (PetscInt d = 0; d < dim; ++d) n[d] = (1 - u - v) * N[0][d] + u * N[1][d] + (nv == 3 ? v * N[2][d] : 0), s += n[d] * n[d];
-    s = s > 0 ? std::sqrt(s) : 1;
-    for (PetscInt d = 0; d < dim; ++d) n[d] /= s;
+    PetscReal a[3], b[3], s = 0, o = 0;
+    for (PetscInt d = 0; d < dim; ++d) a[d] = V[1][d] - V[0][d], b[d] = dim == 3 ? V[2][d] - V[0][d] : 0;
+    if (dim == 2) n[0] = a[1], n[1] = -a[0];
+    else n[0] = a[1] * b[2] - a[2] * b[1], n[1] = a[2] * b[0] - a[0] * b[2], n[2] = a[0] * b[1] - a[1] * b[0];
+    for (PetscInt d = 0; d < dim; ++d) s += n[d] * n[d], o += n[d] * (N[0][d] + N[1][d] + (nv == 3 ? N[2][d] : 0));
+    s = (o < 0 ? -1 : 1) / (s > 0 ? std::sqrt(s) : 1);
+    for (PetscInt d = 0; d < dim; ++d) n[d] *= s;
+  }
+  // the direction of growing distance from the facet at p, whose closest point on it is y at
+  // distance dist: (p − y)/dist, oriented fluid → wall (the facet's normal when p is on it)
+  void DistanceGradient(PetscInt dim, const PetscReal *p, const PetscReal *y, PetscReal dist, PetscReal *n) const
+  {
+    Normal(dim, n);
+    if (!(dist > 1e-12 * size)) return;
+    PetscReal o = 0;
+    for (PetscInt d = 0; d < dim; ++d) o += n[d] * (p[d] - y[d]);
+    for (PetscInt d = 0; d < dim; ++d) n[d] = (o < 0 ? -1 : 1) * (p[d] - y[d]) / dist;
   }
 };
 
@@ -642,13 +658,13 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
     const size_t     n = cand ? cand->size() : facets.size();
     for (size_t a = 0; a < n; ++a) {
       const Facet &F = facets[cand ? (*cand)[a] : a];
-      PetscReal    y[3], uv[2];
-      ClosestPointOnSimplex(p, F.V, F.nv, dim, y, uv);
+      PetscReal    y[3];
+      ClosestPointOnSimplex(p, F.V, F.nv, dim, y);
       const PetscReal d = Distance(p, y, dim);
       if (d < loc[q].v && (cand == nullptr || d <= reach)) {
         loc[q].v = d, size[q] = F.size, best[q].cell = F.cell;
         for (PetscInt c = 0; c < dim; ++c) best[q].x[c] = y[c];
-        F.NormalAt(dim, uv[0], uv[1], best[q].n);
+        F.DistanceGradient(dim, p, y, d, best[q].n);
       }
     }
   };
@@ -715,7 +731,7 @@ PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const 
         Probe &P = hit[2 * s + side];
         loc[2 * s + side].v = std::abs(t), P.cell = F.cell;
         for (PetscInt d = 0; d < dim; ++d) P.x[d] = c[d] + t * e[d];
-        F.NormalAt(dim, u, v, P.n);
+        F.Normal(dim, P.n);
       }
     }
   }
@@ -793,15 +809,52 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
     PetscInt  nOff;
     PetscCall(LocateProbes(comm, bc, m, facets, tol, m.kind == "surface", probes, &worst, &nOff));
     if (m.kind == "surface") {
-      PetscReal s2[2] = {0, 0}, g2[2];
+      // the lumen at rest, if given: its distance to Σ at each point's foot, from the k nearest
+      // feet of its own points, is the part of the distance that is not motion (the mesh's
+      // faceting, another segmentation of the same wall)
+      const PetscInt         nr = (PetscInt)(m.reference.size() / dim);
+      std::vector<PetscReal> refFoot(nr * dim, 0.0), refDist(nr, 0.0);
+      PetscInt               kNear = 1;
+      PetscCall(PetscOptionsGetInt(NULL, NULL, "-obs_reference_neighbours", &kNear, NULL));
+      PetscCheck(kNear >= 1, comm, PETSC_ERR_USER_INPUT, "-obs_reference_neighbours must be >= 1, got %d", (int)kNear);
+      if (nr) {
+        Measurements r;
+        r.kind = "reference", r.dim = dim, r.np = nr, r.points = m.reference, r.path = m.path + " (reference_points)";
+        std::vector<Probe> rp;
+        PetscReal          w;
+        PetscInt           no;
+        PetscCall(LocateProbes(comm, bc, r, facets, tol, true, rp, &w, &no));
+        std::vector<PetscReal> loc((dim + 1) * nr, 0.0), all((dim + 1) * nr);
+        for (PetscInt i = 0; i < nr; ++i) {
+          if (rp[i].owner != rank) continue;
+          for (PetscInt d = 0; d < dim; ++d) loc[i * (dim + 1) + d] = rp[i].x[d], loc[i * (dim + 1) + dim] += rp[i].n[d] * (m.reference[i * dim + d] - rp[i].x[d]);
+        }
+        PetscCallMPI(MPIU_Allreduce(loc.data(), all.data(), (PetscMPIInt)all.size(), MPIU_REAL, MPI_SUM, comm));
+        for (PetscInt i = 0; i < nr; ++i) {
+          for (PetscInt d = 0; d < dim; ++d) refFoot[i * dim + d] = all[i * (dim + 1) + d];
+          refDist[i] = all[i * (dim + 1) + dim];
+        }
+      }
+      PetscReal s2[3] = {0, 0, 0}, g2[3];
+      std::vector<std::pair<PetscReal, PetscInt>> near;
       for (PetscInt j = 0; j < np; ++j) {
         if (probes[j].owner != rank) continue;
         for (PetscInt d = 0; d < dim; ++d) value[j] += probes[j].n[d] * (m.points[j * dim + d] - probes[j].x[d]);
+        if (nr) {
+          near.clear();
+          for (PetscInt i = 0; i < nr; ++i) near.push_back({Distance(&refFoot[i * dim], probes[j].x, dim), i});
+          const PetscInt k = PetscMin(kNear, nr);
+          std::partial_sort(near.begin(), near.begin() + k, near.end());
+          PetscReal o = 0;
+          for (PetscInt q = 0; q < k; ++q) o += refDist[near[q].second] / k;
+          value[j] -= o, s2[2] = PetscMax(s2[2], PetscAbsReal(o));
+        }
         s2[0] += value[j] * value[j], s2[1] = PetscMax(s2[1], PetscAbsReal(value[j]));
       }
       PetscCallMPI(MPIU_Allreduce(s2, g2, 1, MPIU_REAL, MPI_SUM, comm));
-      PetscCallMPI(MPIU_Allreduce(&s2[1], &g2[1], 1, MPIU_REAL, MPI_MAX, comm));
-      PetscCall(PetscPrintf(comm, "ifsi: %s: %d surface points in %d frames, their distance to the model's wall at rest: rms %.3g, largest %.3g\n", m.path.c_str(), (int)np, (int)m.nt, (double)std::sqrt(g2[0] / np), (double)g2[1]));
+      PetscCallMPI(MPIU_Allreduce(&s2[1], &g2[1], 2, MPIU_REAL, MPI_MAX, comm));
+      PetscCall(PetscPrintf(comm, "ifsi: %s: %d surface points in %d frames, their distance to the model's wall at rest%s: rms %.3g, largest %.3g\n", m.path.c_str(), (int)np, (int)m.nt, nr ? " less the reference surface's" : "", (double)std::sqrt(g2[0] / np), (double)g2[1]));
+      if (nr) PetscCall(PetscPrintf(comm, "ifsi: %s: the reference surface (%d points) lies within %.3g of the model's wall at rest (subtracted, from the %d nearest of its points)\n", m.path.c_str(), (int)nr, (double)g2[2], (int)kNear));
     } else if (nOff)
       PetscCall(PetscPrintf(comm, "ifsi: %s: %d of %d observation points lie off the wall (in the lumen or outside the mesh) by at most %.3g: each is observed at its nearest point of the interface\n", m.path.c_str(), (int)nOff, (int)np, (double)worst));
     for (PetscInt i = 0; i < np; ++i) {
