@@ -18,6 +18,10 @@ paper's case (options/pipe2d-paper.opts) fitted on its default mesh (h = 0.1):
   fitted in window mode with σ = 2 % of the largest displacement: the surface's E and the
   diameters' E equal the normal components' E within the noise std of the less informative of
   the two (the issue's target: the same motion gives the same E whatever the kind);
+- a static offset between the data's wall at rest and the model's (30 % of the largest
+  displacement, varying along the pipe) leaves E within 0.1 noise std of the offset-free
+  surfaces' when the lumen at rest is given (`reference_points`), and moves it by more than 3
+  std when it is not;
 - scripts/surface-frames: per-frame contour files (CSV) give the same file as written directly;
   STL frames give their vertices."""
 import json
@@ -192,13 +196,27 @@ other = {
     "surface": write(f"{dfine}/surface.h5", **deformed_surface(fine, midway=True, sigma=sigma)),
     "diameter": write(f"{dfine}/diameter.h5", times=fine["times"], diameter=D_fine, sigma=np.full(D_fine.shape, sigma), **stations(xs)),
 }
+# a static offset between the data's wall at rest and the model's (another segmentation, the mesh's
+# faceting): 30 % of the largest displacement, outwards, varying along the pipe; given the lumen at
+# rest (reference_points, offset alike) it is subtracted, without it E takes it for motion
+bump = 0.3 * np.abs(fine["displacement"]).max()
+surf = deformed_surface(fine, midway=True, sigma=sigma)
+Yb = surf["surface_points"].copy()
+Yb[:, 1] += np.sign(Yb[:, 1]) * bump * (1 + np.sin(2 * np.pi * Yb[:, 0] / 6.0)) / 2
+Rb = fine["points"].copy()
+Rb[:, 1] += np.sign(Rb[:, 1]) * bump * (1 + np.sin(2 * np.pi * Rb[:, 0] / 6.0)) / 2
+other["surface, offset, with its reference"] = write(f"{dfine}/surface_ref.h5", **dict(surf, surface_points=Yb, reference_points=Rb))
+other["surface, offset"] = write(f"{dfine}/surface_off.h5", **dict(surf, surface_points=Yb))
 W = {}
 for kind, path in other.items():
-    w = estimate(path, ["-estimate_mode", "window"])["windows"][0]
+    w = estimate(path, ["-estimate_mode", "window"] + (["-obs_reference_neighbours", 2] if "reference" in kind else []))["windows"][0]
     W[kind] = (w["E"], w["laplace_std"])
     print(f"{kind}, h = 0.05 data on the h = 0.1 fit, window: E = {w['E']:.6e} ({100 * (w['E'] / E_true - 1):+.3f} % against the truth), Laplace std {w['laplace_std']:.3g} at 2 % noise")
 for kind in ("surface", "diameter"):  # against the noise std of the less informative of the two
     d, std = abs(W[kind][0] - W["normal"][0]), max(W[kind][1], W["normal"][1])
     print(f"{kind} vs normal components: |dE| = {d:.3g} = {d / std:.3f} x the noise std ({std:.3g})")
     check(d < std, f"{kind} data of an independent triangulation give the normal components' E within the noise std")
+d_ref, d_off = (abs(W[k][0] - W["surface"][0]) / W["surface"][1] for k in ("surface, offset, with its reference", "surface, offset"))
+print(f"a static offset of {bump:.3g}: E moves by {d_ref:.3f} noise std with the reference surface, by {d_off:.1f} without")
+check(d_ref < 0.1 and d_off > 3, "reference_points: a static offset of the data's wall is subtracted (E within 0.1 std of the offset-free surfaces'), and without them E takes it for motion (> 3 std)")
 finish()
