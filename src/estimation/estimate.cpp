@@ -39,7 +39,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
   bool     oneStepInstants = true;
   PetscInt nPrev           = 0;
   for (const auto &kv : instantOfStep) oneStepInstants = oneStepInstants && kv.first == nPrev + 1, nPrev = kv.first;
-  out.kind = fs.par.kind, out.names = fs.par.names;
+  out.kind = fs.par.kind, out.names = fs.ParameterNames();
   out.dt = ph.dt, out.dim = fc.disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
   {
     PetscBool set;
@@ -93,7 +93,7 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}, nullptr, meas.kind) != 0;
   if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out, false) != 0);
   if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // a failed earlier run's partial results
-  if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results) != 0);
+  if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results, out.names.size()) != 0);
   PetscCall(PetscPopErrorHandler());
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
   PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/%s", eo.dir.c_str(), failed == 1 ? "fit.h5" : failed == 2 ? "estimate.json" : "estimate.h5");
@@ -120,8 +120,10 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   FsiStepper fs;
   PetscCall(fs.Setup(fc));
   const Parameterization &par    = fs.par;
-  const PetscInt          nTheta = (PetscInt)par.size();
-  PetscCheck(fs.effects.empty(), comm, PETSC_ERR_USER_INPUT, "ifsi estimate fits the wall stiffness: -effects are for ifsi forward (making data) and ifsi diagnose (finding and fitting them)");
+  const PetscInt          nTheta = fs.sys.numParameters(); // the stiffness's, then the effects' (-effects)
+  // effects fitted with E (tissue support, wall viscosity, ...): one value for the whole window, as
+  // diagnose fits them; per instant they would swing with each instant's few data
+  PetscCheck(fs.effects.empty() || eo.mode == "window", comm, PETSC_ERR_USER_INPUT, "ifsi estimate fits -effects with E in window mode (-estimate_mode window): one value of each for the window");
   if (par.kind == "cells" && eo.mode == "per-instant") { // the one-step adjoint only: the instant alone
     PetscCheck(!eo.horizonSet || eo.horizon == 1, comm, PETSC_ERR_USER_INPUT, "-E_param cells fits one instant alone (the one-step adjoint): -per_instant_horizon 1");
     eo.horizon = 1;

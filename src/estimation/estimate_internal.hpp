@@ -239,7 +239,8 @@ PetscErrorCode WriteSummary(MPI_Comm comm, const std::string &path, const Estima
 // -restart) into o, on every rank; errors if it is not this run's (a setting of the fit differs:
 // mode, data, parameters, E0, bounds, variable, Δt, h, scheme, regularisation, cold start, window)
 PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, EstimateOutcome &o);
-PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res);
+// (nParameters values of θ per record: the stiffness's, then the effects')
+PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res, size_t nParameters);
 
 // The spread of a per-instant sequence against its stds (first parameter; the total std where
 // known, else the Laplace one): χ² per degree of freedom about the inverse-variance weighted

@@ -210,9 +210,9 @@ PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t
 
 // estimate.h5: the same records as estimate.json as arrays (n_est estimates × m parameters),
 // plus the parameter centroids of a cell-wise field. Rank 0, atomically.
-PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res)
+PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterization &par, PetscInt dim, const std::vector<EstimateRecord> &res, size_t nParameters)
 {
-  const unsigned long long ne = res.size(), m = par.size();
+  const unsigned long long ne = res.size(), m = nParameters;
   io::Hdf5Writer           h5;
   PetscFunctionBeginUser;
   PetscCall(h5.Open(path));
@@ -236,7 +236,7 @@ PetscErrorCode WriteEstimateTable(const std::string &path, const Parameterizatio
     for (unsigned long long i = 0; i < m; ++i) th.push_back(r.theta[i]), sd.push_back(std::isfinite(r.std[i]) ? r.std[i] : -1.0);
   h5.Dataset("theta", {ne, m}, th.data());
   h5.Dataset("theta_std", {ne, m}, sd.data()); // −1: not available
-  if (!par.centroids.empty()) h5.Dataset("parameter_centroids", {m, (unsigned long long)dim}, par.centroids.data());
+  if (!par.centroids.empty()) h5.Dataset("parameter_centroids", {(unsigned long long)par.size(), (unsigned long long)dim}, par.centroids.data());
   PetscCall(h5.Close());
   PetscFunctionReturn(0);
 }

@@ -25,7 +25,8 @@ namespace {
 
 // the sensitivity gradient SᵀW(Bη − d) against J over the steps up to n1: J(θ + hδ) − J(θ) −
 // h ∇J·δ = O(h²) along a fixed direction δ (relative to θ)
-PetscErrorCode SensitivityTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscInt nInstants, PetscReal E0)
+// (a parameter at 0, an effect's null value, moves by its scale)
+PetscErrorCode SensitivityTaylorTest(MPI_Comm comm, WindowProblem &prob, const std::vector<PetscReal> &theta, PetscInt n1, PetscInt nInstants, PetscReal E0, const std::vector<PetscReal> &scale)
 {
   const PetscInt         m = (PetscInt)theta.size();
   WindowEval             ev;
@@ -33,7 +34,7 @@ PetscErrorCode SensitivityTaylorTest(MPI_Comm comm, WindowProblem &prob, const s
   PetscReal              gd = 0;
   PetscFunctionBeginUser;
   PetscCall(prob.Evaluate(theta, n1, ev));
-  for (PetscInt i = 0; i < m; ++i) dir[i] = theta[i] * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
+  for (PetscInt i = 0; i < m; ++i) dir[i] = (theta[i] != 0 ? theta[i] : scale[i]) * (1.0 + 0.37 * i) / (1.0 + 0.37 * (m - 1)), gd += ev.g[i] * dir[i];
   PetscCall(PetscPrintf(comm, "taylor test at E0 = %g (%d parameters, window of %d instants): J = %.10e, dJ/dh along the test direction = %.10e\n", (double)E0, (int)m, (int)nInstants, (double)ev.J, (double)gd));
   PetscCall(WindowTaylorTest(comm, prob, theta, n1, ev.J, dir, gd));
   PetscFunctionReturn(0);
@@ -79,11 +80,33 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
 }
 
 // the least-squares layer's view of θ: x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
-lsq::Variables OptimiserVariables(const EstimateOptions &eo, const std::vector<std::string> &names, PetscInt m)
+lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &fs)
 {
   lsq::Variables v;
-  for (PetscInt i = 0; i < m; ++i) v.names.push_back(names[i]), v.scale.push_back(eo.Eref), v.lo.push_back(eo.Emin), v.hi.push_back(eo.Emax), v.logScale.push_back(eo.variable == "log");
+  for (const std::string &n : fs.par.names) v.names.push_back(n), v.scale.push_back(eo.Eref), v.lo.push_back(eo.Emin), v.hi.push_back(eo.Emax), v.logScale.push_back(eo.variable == "log");
+  for (const Effect &e : fs.effects) // an effect's own bounds and scale (docs/diagnose.md), linear: its null value 0 may be a bound
+    for (const std::string &n : e.names) {
+      v.names.push_back(n), v.scale.push_back(e.info.scale), v.logScale.push_back(false);
+      v.lo.push_back(e.info.relativeToE ? -0.9 * eo.E0 : e.info.lower), v.hi.push_back(e.info.relativeToE ? 10 * eo.E0 : e.info.upper);
+    }
   return v;
+}
+
+// the first θ: E0 for the stiffness, each effect from -<name>_0 v (default 0: the plain model)
+PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiStepper &fs, const lsq::Variables &vars, std::vector<PetscReal> *theta)
+{
+  PetscFunctionBeginUser;
+  theta->assign(fs.par.size(), eo.E0);
+  for (const Effect &e : fs.effects) {
+    PetscReal v = 0;
+    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, NULL));
+    for (size_t i = 0; i < e.names.size(); ++i) {
+      const size_t j = theta->size();
+      PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
+      theta->push_back(v);
+    }
+  }
+  PetscFunctionReturn(0);
 }
 
 // A replayed record's evaluation: at its θ, or (a linearised step) where the fit evaluated it and
@@ -137,7 +160,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   PetscCall(CreateInstantTao(comm, m, eo, SteppedObjectiveGradient, &si, &si.stop, tao.out(), x.out()));
   si.stop.haveSigma = meas.hasSigma;
   const bool gn     = eo.method == "gn"; // Gauss–Newton (lsq::BoundedFit) instead of TAO
-  const lsq::Variables vars = OptimiserVariables(eo, fs.par.names, m);
+  const lsq::Variables vars = OptimiserVariables(eo, fs);
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == instants.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)instants.size(), (int)m);
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
@@ -229,7 +252,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(prob.Evaluate(theta, n1, si.ev)); // every option is queried by now
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0, OptimiserVariables(eo, fs).scale));
     }
     if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
       prob.SetTangentActive(false);
@@ -381,7 +404,10 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
-  std::vector<PetscReal> theta(m, eo.E0);
+  const std::vector<std::string>           names   = fs.ParameterNames();
+  std::vector<PetscReal>                   theta, theta0;
+  PetscCall(InitialTheta(comm, eo, fs, OptimiserVariables(eo, fs), &theta0));
+  theta = theta0;
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == windows.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d windows x %d parameters", (int)eo.warmTheta.size(), (int)windows.size(), (int)m);
   PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
@@ -396,7 +422,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       PetscCall(prob.Evaluate(theta, win.front(), ev));
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, OptimiserVariables(eo, fs).scale));
     }
     if (replay) { // a window of the interrupted run: its θ through the window's steps
       WindowEval ev;
@@ -407,7 +433,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       n0 = n1;
       continue;
     }
-    if (eo.coldStart) theta.assign(m, eo.E0);
+    if (eo.coldStart) theta = theta0;
     if (!eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + wi * m, eo.warmTheta.begin() + (wi + 1) * m);
     // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
     // window is not convex far from the optimum (a soft initial wall swings out of phase with
@@ -418,7 +444,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     stages.push_back(win.size());
     lsq::FitResult  gn;
     PetscInt        its = 0;
-    const lsq::Variables vars = OptimiserVariables(eo, fs.par.names, m);
+    const lsq::Variables vars = OptimiserVariables(eo, fs);
     const Regularization reg  = eo.Reg();
     for (size_t stage : stages) {
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
@@ -443,7 +469,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     AppendFit(ev, fit, fitTimes);
     std::ostringstream est;
     est.precision(8);
-    for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
+    for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
     PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
                           (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), gn.why.c_str()));
     PetscCall(rs.Recorded(records.size()));
