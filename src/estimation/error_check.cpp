@@ -42,7 +42,8 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
   if (o.skipped == 0 && !o.results.empty()) {
     std::string warm;
     for (const auto &r : o.results)
-      for (PetscReal v : r.theta) warm += (warm.empty() ? "" : ",") + Format("%.17g", PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, v)));
+      for (size_t i = 0; i < r.theta.size(); ++i) // (an effect's value is within its own bounds already)
+        warm += (warm.empty() ? "" : ",") + Format("%.17g", i < o.nStiffness ? PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, r.theta[i])) : r.theta[i]);
     PetscCall(ov.Set("-E0_per_instant", warm));
     if (o.eo.mode == "window") PetscCall(ov.Set("-window_continuation", "0")); // the stages are for a far start
   }
@@ -76,6 +77,12 @@ io::Json RefitJson(const EstimateOutcome &o, const Refit &f, std::string &line)
   const PetscReal        E = o.ThetaMean()[0], Ef = f.r.ThetaMean()[0];
   io::Json j = {{"refit", f.what}, {"dt", f.r.dt}, {"dm_refine", f.r.refine}, {"E_mean", io::Number(Ef)}, {"theta_mean", io::NumberList(f.r.ThetaMean())}, {"change", io::Number(Ef - E)}, {"relative_change", io::Number((Ef - E) / E)}, {"output_dir", o.eo.dir + "/error_check_" + f.key}};
   line += "  " + f.what + ": " + Format("%+.3f %%", 100 * (Ef - E) / E);
+  { // the effects fitted with E (-effects): their changes too, in their units
+    const std::vector<PetscReal> th = o.ThetaMean(), thf = f.r.ThetaMean();
+    std::string eff;
+    for (size_t i = o.nStiffness; i < th.size() && i < thf.size(); ++i) eff += (eff.empty() ? "" : ", ") + o.names[i] + " " + Format("%+.4g", thf[i] - th[i]);
+    if (!eff.empty()) line += " [" + eff + "]";
+  }
   if (!f.perRecord.empty()) {
     size_t w = 0;
     for (size_t k = 0; k < f.perRecord.size(); ++k)

@@ -39,7 +39,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
   bool     oneStepInstants = true;
   PetscInt nPrev           = 0;
   for (const auto &kv : instantOfStep) oneStepInstants = oneStepInstants && kv.first == nPrev + 1, nPrev = kv.first;
-  out.kind = fs.par.kind, out.names = fs.ParameterNames();
+  out.kind = fs.par.kind, out.names = fs.ParameterNames(), out.nStiffness = fs.par.size();
   out.dt = ph.dt, out.dim = fc.disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
   {
     PetscBool set;

@@ -212,7 +212,8 @@ PetscErrorCode MorozovWeight(PetscReal target, const std::function<PetscErrorCod
 struct EstimateOutcome {
   EstimateOptions                     eo;
   std::string                         kind, timeScheme = "be";
-  std::vector<std::string>            names;
+  std::vector<std::string>            names;        // the stiffness's parameters, then the effects'
+  size_t                              nStiffness = 0; // of them the stiffness's (bounded by E_min, E_max)
   std::vector<EstimateRecord>         results;
   std::vector<std::vector<PetscReal>> history;
   std::vector<double>                 fit, fitTimes; // B η at the measurement instants (rank 0)
