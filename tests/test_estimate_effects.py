@@ -7,6 +7,10 @@ k_s = 4e5 dyn/cm³ on the wall's outer surface (-effects tissue_stiffness):
 - same-mesh, noise-free data: E and k_s recovered to 1e-6 from E0 = 1e5, k_s = 0;
 - the same with 5 % noise (σ in the file): E and k_s within 3 Laplace std of the truth, χ² near
   1, and the fit without k_s biased by many std (the support is taken for stiffness);
+- E in two named regions of the wall (-E_param regions: upstream and downstream of x = 3, 1.0e6
+  and 1.6e6) with k_s: Taylor test of the three, noise-free recovery to 1e-6, each within 3 std
+  at 5 % noise; a region without its expression, a region holding no cell and cells in no region
+  are refused in one line;
 - per-instant mode with -effects is refused in one line."""
 import json
 
@@ -50,6 +54,32 @@ check(chi2 is not None and 0.8 < chi2 < 1.25, "5 % noise: chi2 per datum near 1"
 w0 = estimate(f"{d}/noisy.h5", [])
 print(f"5 % noise, E alone: E = {w0['E']:.6e} +- {w0['laplace_std']:.3g} ({(w0['E'] - E_true) / w0['laplace_std']:+.1f} std)")
 check(abs(w0["E"] - E_true) > 10 * w0["laplace_std"], "the fit without k_s takes the support for stiffness (E biased by more than 10 std)")
+
+# regional E and k_s together (the issue's regional fit): the wall upstream of x = 3 and the rest,
+# E = 1.0e6 and 1.6e6, with k_s = 4e5
+regions = ["-E_param", "regions", "-E_regions", "upstream,downstream", "-E_region_upstream", "x<3", "-E_region_downstream", 1]
+truth = [1.0e6, 1.6e6, ks_true]
+dr = outdir("data_regions")
+run(base + regions + effect + ["-E_values", "1.0e6,1.6e6", "-tissue_stiffness", ks_true, "-output_fields", 0, "-checkpoint_every", 0, "-output_dir", dr, "-synthetic_data", f"{dr}/noisy.h5", "-noise_level", 0.05, "-noise_seed", 5], ranks=2)
+so = estimate(f"{dr}/interface.h5", regions + effect + ["-taylor_test", "-E0", 1.2e6, "-tissue_stiffness_0", 2e5])
+rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+print("(E_upstream, E_downstream, k_s) Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
+check(len(rates) >= 3 and min(rates) > 1.9 and "3 parameters" in so, "window sensitivities of two regional E and k_s: Taylor remainder O(h^2)")
+w = estimate(f"{dr}/interface.h5", regions + effect)
+err = [abs(v / t - 1) for v, t in zip(w["theta"], truth)]
+print("regions, noise-free:", ", ".join(f"{n} {v:.6e} ({e:.1e})" for n, v, e in zip(("E_upstream", "E_downstream", "k_s"), w["theta"], err)))
+check(max(err) < 1e-6, "regions and k_s, same-mesh noise-free: each recovered to 1e-6")
+w = estimate(f"{dr}/noisy.h5", regions + effect)
+z = [(v - t) / sd for v, t, sd in zip(w["theta"], truth, w["theta_std"])]
+print("regions, 5 % noise:", ", ".join(f"{n} {v:.5e} +- {sd:.3g} ({zz:+.2f} std)" for n, v, sd, zz in zip(("E_upstream", "E_downstream", "k_s"), w["theta"], w["theta_std"], z)), f"chi2 per datum {w['chi2_per_datum']:.3f}")
+check(max(abs(x) for x in z) < 3, "regions and k_s, 5 % noise: each within 3 Laplace std of the truth")
+for what, extra, msg in (
+        ("a region without its expression", ["-E_param", "regions", "-E_regions", "a,b", "-E_region_a", "x<3"], "-E_regions names b: give its region with -E_region_b"),
+        ("a region that holds no cell", ["-E_param", "regions", "-E_regions", "a,b", "-E_region_a", 1, "-E_region_b", "x<3"], "-E_region_b holds no wall cell"),
+        ("cells in no region", ["-E_param", "regions", "-E_regions", "a", "-E_region_a", "x<3"], "wall cells lie in none of the regions")):
+    rc, se = estimate(f"{d}/interface.h5", extra, check_rc=False)
+    lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    check(rc != 0 and len(lines) == 1 and msg in lines[0], f"-E_param regions, {what}: " + (lines[0] if lines else f"rc={rc}"))
 
 rc, se = estimate(f"{d}/interface.h5", effect + ["-estimate_mode", "per-instant"], check_rc=False)
 lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]

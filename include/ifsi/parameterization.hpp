@@ -3,6 +3,11 @@
 // (P0 auxiliary field) that the affine step system assembles into M_i, r_i:
 //   -E_param constant                     φ_1 = 1 on the wall (the paper's case)
 //   -E_param groups -E_groups a,b,...     φ_i = indicator of cell group i (must tile the wall)
+//   -E_param regions -E_regions a,b,... -E_region_a "r(x,y,z)" ...   φ_i = indicator of named region i:
+//                                         an expression of the wall cells' centroids (nonzero
+//                                         inside; a cell is in the first region holding it; "1"
+//                                         for the rest), e.g. the carotid's common, bulb, internal,
+//                                         external segments; thick wall and membrane
 //   -E_param hat -E_hat_axis 0 -E_hat_nodes x0,x1,...   piecewise-linear hat functions along an
 //                                         axis (paper §6.2.2), sampled at cell centroids
 //   -E_param cells                        one value per wall cell (φ_i = indicator of cell i),

@@ -88,15 +88,67 @@ PetscErrorCode CreateProfileParameterization(Discretization &disc, const std::st
   PetscFunctionReturn(0);
 }
 
+// one E per named region of the wall, each region an expression r(x, y, z) (nonzero: inside) of
+// the stiffness points (the wall cells' centroids); a point belongs to the first region that
+// holds it, every point must belong to one and every region hold one (a mis-typed region is an
+// error, not a parameter without data)
+PetscErrorCode CreateRegionParameterization(Discretization &disc, const std::string &list, Parameterization *par)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscInt cStart, cEnd;
+  PetscFunctionBeginUser;
+  const auto names = SplitList(list);
+  PetscCheck(!names.empty(), comm, PETSC_ERR_USER_INPUT, "-E_param regions needs -E_regions a,b,... and -E_region_<name> \"r(x,y,z)\" for each (nonzero inside)");
+  std::vector<std::shared_ptr<const Expression>> in;
+  for (const std::string &n : names) {
+    char        text[1024] = "";
+    PetscBool   set;
+    std::string why, opt = "-E_region_" + n;
+    PetscCall(PetscOptionsGetString(NULL, NULL, opt.c_str(), text, sizeof(text), &set));
+    PetscCheck(set && text[0], comm, PETSC_ERR_USER_INPUT, "-E_regions names %s: give its region with %s \"r(x,y,z)\" (nonzero inside; 1: the rest of the wall)", n.c_str(), opt.c_str());
+    try {
+      in.push_back(std::make_shared<const Expression>(Expression::parse(text, opt)));
+    } catch (const std::exception &e) {
+      why = e.what();
+    }
+    PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
+    PetscCheck(!in.back()->dependsOnTime(), comm, PETSC_ERR_USER_INPUT, "%s must not depend on t", opt.c_str());
+  }
+  auto region = [in](const PetscReal *x) {
+    for (size_t i = 0; i < in.size(); ++i)
+      if ((*in[i])(x[0], x[1], x[2], 0.0) != 0) return (int)i;
+    return -1;
+  };
+  std::vector<PetscInt> count(names.size() + 1, 0), gcount(names.size() + 1);
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    const PetscInt k = disc.stiffnessCarrier[c - cStart];
+    if (k < 0) continue;
+    const int r = region(&disc.stiffnessPoints[3 * k]);
+    ++count[r < 0 ? names.size() : (size_t)r];
+  }
+  PetscCallMPI(MPIU_Allreduce(count.data(), gcount.data(), (PetscMPIInt)count.size(), MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gcount[names.size()] == 0, comm, PETSC_ERR_USER_INPUT, "-E_regions: %d wall cells lie in none of the regions (end the list with a region \"1\" for the rest)", (int)gcount[names.size()]);
+  for (size_t i = 0; i < names.size(); ++i) PetscCheck(gcount[i] > 0, comm, PETSC_ERR_USER_INPUT, "-E_region_%s holds no wall cell (or only cells an earlier region holds)", names[i].c_str());
+  for (size_t i = 0; i < names.size(); ++i) {
+    par->names.push_back("E_" + names[i]);
+    par->basis.push_back([region, i](Discretization &d) { return SetStiffnessMap(d, [region, i](PetscInt, const PetscReal *cen) { return region(cen) == (int)i ? 1.0 : 0.0; }); });
+  }
+  PetscCall(PetscPrintf(comm, "ifsi: -E_param regions:"));
+  for (size_t i = 0; i < names.size(); ++i) PetscCall(PetscPrintf(comm, " %s %d cells%s", names[i].c_str(), (int)gcount[i], i + 1 < names.size() ? "," : "\n"));
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par)
 {
   MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
-  char     kind[32] = "constant", groups[1024] = "", profile[1024] = "";
+  char     kind[32] = "constant", groups[1024] = "", profile[1024] = "", regions[1024] = "";
   PetscFunctionBeginUser;
   PetscOptionsBegin(comm, "", "Parameterisation of E", "ifsi");
-  PetscCall(PetscOptionsString("-E_param", "constant, groups, hat, cells or profile", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_param", "constant, groups, regions, hat, cells or profile", "", kind, kind, sizeof(kind), NULL));
+  PetscCall(PetscOptionsString("-E_regions", "named wall regions with their own E, each -E_region_<name> \"r(x,y,z)\" (-E_param regions)", "", regions, regions, sizeof(regions), NULL));
   PetscCall(PetscOptionsString("-E_profile", "E(x) = E p(x): the profile p(x,y,z) (-E_param profile)", "", profile, profile, sizeof(profile), NULL));
   PetscCall(PetscOptionsString("-E_groups", "cell groups with their own E (-E_param groups)", "", groups, groups, sizeof(groups), NULL));
   PetscOptionsEnd();
@@ -166,7 +218,9 @@ PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *pa
     PetscCall(CreateCellParameterization(disc, par));
   } else if (par->kind == "profile") {
     PetscCall(CreateProfileParameterization(disc, profile, par));
-  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, hat, cells, profile)", kind);
+  } else if (par->kind == "regions") {
+    PetscCall(CreateRegionParameterization(disc, regions, par));
+  } else SETERRQ(comm, PETSC_ERR_USER_INPUT, "unknown -E_param '%s' (constant, groups, regions, hat, cells, profile)", kind);
   PetscFunctionReturn(0);
 }
 
