@@ -147,6 +147,8 @@ data_cases = [
     ("diameter station outside the lumen", data_file("station.h5", times=T, **dict(st, station_points=[[3.0, 5.0]])), "station 0 (3., 5.): its line along station_axes does not cross the wall on both sides", ""),
     ("diameter line along the wall", data_file("grazing.h5", times=T, **dict(st, station_axes=[[1.0, 0.0]])), "does not cross the wall on both sides", ""),
     ("unknown observation component", os.path.join(good, "interface.h5"), "-obs_component must be all or normal (got tangential)", "", ["-obs_component", "tangential"]),
+    ("re-linearising points", os.path.join(good, "interface.h5"), "-obs_relinearise re-linearises the distance of surface data", "", ["-obs_relinearise", 1]),
+    ("re-linearising per instant", data_file("surf.h5", surface_points=Y, frame=fr, times=T), "-obs_relinearise needs window mode with one window", "", ["-obs_relinearise", 1]),
 ]
 for ranks in (1, 2):
     for what, path, msg, msg2, *extra in data_cases:

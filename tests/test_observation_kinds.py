@@ -12,6 +12,7 @@ paper's case (options/pipe2d-paper.opts) fitted on its default mesh (h = 0.1):
   it: the measured points are not material points): the linearised distance leaves a term of
   second order in the motion (the tangential motion times the slope of the normal one), so E's
   error is of first order in the motion's size: halved with the inlet pressure (ratio 1.7–2.3);
+  in one window, re-linearised about the fit (the default there), it falls at least tenfold;
 - data of another, finer mesh (h = 0.05: an independent triangulation of the wall): its motion as
   normal components at its nodes, as surfaces re-triangulated (points midway between the deformed
   nodes) and as diameters of the deformed lumen (the exact crossings of each station's line),
@@ -185,6 +186,15 @@ for kind in full:
     ratio = err[kind + " (full motion)"] / err_half
     print(f"{kind} of the full motion: E error {err[kind + ' (full motion)']:.2e}, at half the pressure {err_half:.2e}: ratio {ratio:.2f} (first order: 2)")
     check(1.7 < ratio < 2.3, f"{kind} of the full motion (tangential included): E's error of first order in the motion's size (the linearised distance's second-order term)")
+
+# the same full-motion surfaces in one window, linearised about the wall at rest, then (the default
+# for surfaces in one window) re-linearised once about the fit: each point's foot moved by the
+# fitted tangential motion, which removes the first-order error
+W0 = estimate(full["surface"], ["-estimate_mode", "window", "-obs_relinearise", 0])["windows"][0]["E"]
+W1 = estimate(full["surface"], ["-estimate_mode", "window"])["windows"][0]["E"]
+e0, e1 = abs(W0 / E_true - 1), abs(W1 / E_true - 1)
+print(f"surface of the full motion, one window: E error {e0:.2e} linearised at rest, {e1:.2e} re-linearised about the fit (the default)")
+check(e1 < 0.1 * e0, "surfaces in one window: re-linearised about the fit, E's error of the linearised distance falls tenfold")
 
 # another mesh's motion, as each kind, one window fit each
 fine, dfine = forward(0.05, "fine")

@@ -42,6 +42,7 @@ struct Measurements {
   std::vector<double> diameter; // diameter: the measured width (Nt×Np), as read (disp = diameter − the model's width at rest)
   std::vector<PetscInt> frame;  // surface: the frame (instant) of each point
   std::vector<double> reference; // surface, optional: the lumen at rest (Nr×d), whose distance to Σ is subtracted
+  std::vector<double> shift;     // surface, optional: each point's tangential motion (N×d), undone before its foot on Σ is found (-obs_relinearise)
   std::string         path;
   bool                hasSigma = false; // weights include 1/σ² from the file
   bool                meshDependent() const { return kind == "surface" || kind == "diameter"; }
@@ -61,11 +62,15 @@ public:
   // mesh or off the wall by more than the tolerance. Fills m->disp for the mesh-dependent kinds.
   PetscErrorCode Setup(Discretization &disc, Measurements &m);
   Mat            Bw() const { return Bw_; }
+  // surface: each point's foot on Σ and the direction it is observed along (N×d, every rank)
+  const std::vector<PetscReal> &Feet() const { return feet_; }
+  const std::vector<PetscReal> &Directions() const { return directions_; }
   // vectors with the row layout (all entries on rank 0)
   PetscErrorCode CreateObservationVec(Vec *v) const;
 
 private:
-  MatHandle Bw_;
+  MatHandle              Bw_;
+  std::vector<PetscReal> feet_, directions_;
 };
 
 } // namespace ifsi

@@ -6,6 +6,7 @@
 #include "estimate_internal.hpp"
 
 #include "ifsi/fsi_state.hpp"
+#include "ifsi/lsq/window_problem.hpp"
 #include "ifsi/measurement.hpp"
 #include "ifsi/observation.hpp"
 #include "ifsi/parameterization.hpp"
@@ -100,6 +101,50 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   PetscFunctionReturn(0);
 }
 
+// -obs_relinearise: the fitted model's tangential motion at each surface point's foot, at the
+// point's frame (rank 0 evaluates, every rank gets it). A surface point is not a material point:
+// its foot on the wall at rest is the material point that moved there shifted by the wall's
+// tangential motion, which the linearised distance ignores (first order in the motion: docs/
+// inverse.md); undoing the fitted motion's tangential part before the foot is sought removes it.
+PetscErrorCode TangentialMotionAtFeet(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, const ObservationOperator &obs, const Measurements &meas, const InstantMap &instants, const std::vector<PetscReal> &theta, std::vector<double> &shift)
+{
+  const PetscInt np = meas.np, dim = meas.dim;
+  PetscMPIInt    rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  Measurements mv; // the displacement vector at the feet, observed at each point's frame
+  mv.kind = "displacement", mv.dim = dim, mv.np = np, mv.nt = meas.nt, mv.ncomp = dim, mv.path = meas.path + " (the surface points' feet)";
+  mv.points.assign(obs.Feet().begin(), obs.Feet().end()), mv.times = meas.times, mv.weight = meas.weight, mv.hasSigma = meas.hasSigma;
+  mv.disp.assign((size_t)meas.nt * np * dim, 0.0);
+  ObservationOperator ov;
+  VecHandle           tmpl;
+  lsq::WindowEval     ev;
+  PetscCall(ov.Setup(fc.disc, mv));
+  PetscCall(ov.CreateObservationVec(tmpl.out()));
+  lsq::WindowProblem wp(fc, fs, ov.Bw(), mv, instants);
+  PetscCall(wp.Setup(tmpl));
+  PetscCall(wp.BeginWindow(0));
+  wp.SetActive(std::vector<bool>(theta.size(), false));
+  PetscCall(wp.Evaluate(theta, instants.rbegin()->first, ev));
+  shift.assign((size_t)np * dim, 0.0);
+  if (!rank) {
+    const std::vector<PetscReal> &nrm = obs.Directions();
+    for (size_t k = 0; k < ev.fitTimes.size(); ++k) {
+      PetscInt kd = 0;
+      while (kd < meas.nt && std::abs(meas.times[kd] - ev.fitTimes[k]) > 1e-12 * std::max(1.0, std::abs(meas.times[kd]))) ++kd;
+      for (PetscInt j = 0; j < np && kd < meas.nt; ++j) {
+        if (meas.frame[j] != kd) continue;
+        const double *eta = &ev.fit[(k * np + j) * dim];
+        double        en  = 0;
+        for (PetscInt c = 0; c < dim; ++c) en += eta[c] * nrm[j * dim + c];
+        for (PetscInt c = 0; c < dim; ++c) shift[j * dim + c] = eta[c] - en * nrm[j * dim + c];
+      }
+    }
+  }
+  PetscCallMPI(MPI_Bcast(shift.data(), (int)shift.size(), MPI_DOUBLE, 0, comm));
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 // One estimation from the options database: fit, then fit.h5, estimate.json and estimate.h5.
@@ -145,7 +190,39 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable, %s mode\n",
                         eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str(), eo.mode.c_str()));
   out.skipped = skipped;
+  // surfaces in one window: re-linearised once by default (the tangential motion's first-order
+  // error removed: docs/inverse.md); elsewhere only when asked, and refused where not available
+  const bool oneWindow   = eo.mode == "window" && eo.windowInstants == 0 && !eo.restart;
+  PetscInt   relinearise = meas.kind == "surface" && oneWindow ? 1 : 0;
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-obs_relinearise", &relinearise, NULL));
+  PetscCheck(relinearise >= 0, comm, PETSC_ERR_USER_INPUT, "-obs_relinearise must be >= 0 (passes), got %d", (int)relinearise);
+  PetscCheck(relinearise == 0 || meas.kind == "surface", comm, PETSC_ERR_USER_INPUT, "-obs_relinearise re-linearises the distance of surface data; %s holds %s data", eo.data.c_str(), meas.kind.c_str());
+  PetscCheck(relinearise == 0 || oneWindow, comm, PETSC_ERR_USER_INPUT, "-obs_relinearise needs window mode with one window (-window_instants 0) and no -restart");
+  FsiState atRest; // the state every window starts from (a fit leaves the stepper at its last step)
+  if (relinearise > 0) {
+    PetscCall(atRest.Setup(disc, ph));
+    PetscCall(atRest.CopyFrom(fs.st));
+  }
   PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
+  for (PetscInt pass = 0; pass < relinearise && eo.gradientCheck == 0; ++pass) { // re-linearised about the fit, refitted from it
+    const std::vector<PetscReal> theta = out.results.at(0).theta;
+    std::vector<double>          shift;
+    PetscCall(fs.st.CopyFrom(atRest));
+    PetscCall(TangentialMotionAtFeet(comm, fc, fs, obs, meas, instantOfStep, theta, shift));
+    PetscCall(fs.st.CopyFrom(atRest));
+    double s2 = 0, smax = 0;
+    for (PetscInt j = 0; j < meas.np; ++j) {
+      double a = 0;
+      for (PetscInt c = 0; c < meas.dim; ++c) a += shift[j * meas.dim + c] * shift[j * meas.dim + c];
+      s2 += a, smax = std::max(smax, std::sqrt(a));
+    }
+    PetscCall(PetscPrintf(comm, "ifsi estimate: re-linearised the surfaces' distance about the fit (pass %d of %d): each point's foot moved by the fitted tangential motion, rms %.3g, largest %.3g\n", (int)pass + 1, (int)relinearise, std::sqrt(s2 / std::max<PetscInt>(1, meas.np)), smax));
+    meas.shift = shift;
+    PetscCall(obs.Setup(disc, meas));
+    out.eo.warmTheta = theta, out.eo.continuation = PETSC_FALSE;
+    out.results.clear(), out.fit.clear(), out.fitTimes.clear(), out.history.clear();
+    PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
+  }
   if (eo.gradientCheck > 0) {
     PetscCall(PetscPrintf(comm, "ifsi estimate: gradient check done (-gradient_check is a diagnostic: no estimate is made)\n"));
     PetscFunctionReturn(0);

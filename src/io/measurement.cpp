@@ -653,8 +653,12 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
   PetscCallMPI(MPIU_Allreduce(&maxSize, &reach, 1, MPIU_REAL, MPI_MAX, comm));
   reach *= tol;
   const FacetGrid grid(facets, dim, reach);
+  // where each point's foot is sought: the point, or (re-linearised) the point with the fitted
+  // model's tangential motion undone, so that its foot is the material point that moved there
+  std::vector<PetscReal> where(m.points.begin(), m.points.end());
+  for (size_t i = 0; i < m.shift.size() && i < where.size(); ++i) where[i] -= m.shift[i];
   auto nearest = [&](size_t q, const std::vector<int> *cand) {
-    const PetscReal *p = &m.points[offPts[q] * dim];
+    const PetscReal *p = &where[offPts[q] * dim];
     const size_t     n = cand ? cand->size() : facets.size();
     for (size_t a = 0; a < n; ++a) {
       const Facet &F = facets[cand ? (*cand)[a] : a];
@@ -669,7 +673,7 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
     }
   };
   static const std::vector<int> none;
-  for (size_t q = 0; q < K; ++q) nearest(q, &grid.Near(&m.points[offPts[q] * dim], none));
+  for (size_t q = 0; q < K; ++q) nearest(q, &grid.Near(&where[offPts[q] * dim], none));
   PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)K, MPI_DOUBLE_INT, MPI_MINLOC, comm));
   { // those none was found for: every facet, for their distance
     int far = 0;
@@ -900,8 +904,13 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
 
   // the values that depend on the model's reference geometry
   if (m.kind == "surface") {
-    std::vector<PetscReal> all(np);
+    std::vector<PetscReal> all(np), fd(2 * np * dim, 0.0);
     PetscCallMPI(MPIU_Allreduce(value.data(), all.data(), (PetscMPIInt)np, MPIU_REAL, MPI_SUM, comm));
+    for (PetscInt j = 0; j < np; ++j)
+      for (PetscInt d = 0; d < dim && probes[j].owner == rank; ++d) fd[j * dim + d] = probes[j].x[d], fd[(np + j) * dim + d] = probes[j].n[d];
+    feet_.resize(np * dim), directions_.resize(np * dim);
+    PetscCallMPI(MPIU_Allreduce(fd.data(), feet_.data(), (PetscMPIInt)(np * dim), MPIU_REAL, MPI_SUM, comm));
+    PetscCallMPI(MPIU_Allreduce(fd.data() + np * dim, directions_.data(), (PetscMPIInt)(np * dim), MPIU_REAL, MPI_SUM, comm));
     m.disp.assign(m.nt * np, 0.0);
     for (PetscInt j = 0; j < np; ++j) m.disp[m.frame[j] * np + j] = all[j];
   } else if (m.kind == "diameter") {
