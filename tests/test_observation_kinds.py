@@ -151,10 +151,10 @@ check(same_file, "scripts/surface-frames: one CSV contour per frame gives the su
 # ... and reads a 3D frame as a surface's vertices (an STL tube of 24 x 13 vertices)
 stl = f"{dsame}/tube.stl"
 vs.write_stl(stl, vs.tube(0.3, 2.0, 24, 12))
-p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/surface-frames", stl, stl, "-o", f"{dsame}/tube.h5", "--dt", "0.01", "--sigma", "0.002"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+p = subprocess.run(["/usr/bin/python3", f"{ROOT}/scripts/surface-frames", stl, stl, "-o", f"{dsame}/tube.h5", "--dt", "0.01", "--sigma", "0.002", "--reference", stl], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 with h5py.File(f"{dsame}/tube.h5") as f:
-    ok = p.returncode == 0 and f["surface_points"].shape == (2 * 24 * 13, 3) and list(f["times"][...]) == [0.01, 0.02] and np.all(f["sigma"][...] == 0.002)
-check(ok, "scripts/surface-frames: STL frames become their vertices, times from --dt, sigma per point")
+    ok = p.returncode == 0 and f["surface_points"].shape == (2 * 24 * 13, 3) and list(f["times"][...]) == [0.01, 0.02] and np.all(f["sigma"][...] == 0.002) and f["reference_points"].shape == (24 * 13, 3)
+check(ok, "scripts/surface-frames: STL frames become their vertices, times from --dt, sigma per point, --reference the lumen at rest")
 
 for kind, path in files.items():
     r = rates(estimate(path, ["-taylor_test"]))
