@@ -23,6 +23,8 @@ paper's case (options/pipe2d-paper.opts) fitted on its default mesh (h = 0.1):
   displacement, varying along the pipe) leaves E within 0.1 noise std of the offset-free
   surfaces' when the lumen at rest is given (`reference_points`), and moves it by more than 3
   std when it is not;
+- diameters of the axisymmetric tube from stations on its axis (one crossing, the line along +r or
+  −r): E to 1e-6;
 - scripts/surface-frames: per-frame contour files (CSV) give the same file as written directly;
   STL frames give their vertices."""
 import json
@@ -186,6 +188,23 @@ for kind in full:
     ratio = err[kind + " (full motion)"] / err_half
     print(f"{kind} of the full motion: E error {err[kind + ' (full motion)']:.2e}, at half the pressure {err_half:.2e}: ratio {ratio:.2f} (first order: 2)")
     check(1.7 < ratio < 2.3, f"{kind} of the full motion (tangential included): E's error of first order in the motion's size (the linearised distance's second-order term)")
+
+# diameters of an axisymmetric tube ((x, y) = (z, r)): a station on the axis meets the wall once,
+# its width twice that radius, its line along +r or -r (the model's own motion, linearised)
+axi = ["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo", "-T", 2.5e-3, "-checkpoint_every", 0]
+da = outdir("axi")
+run(axi + ["-output_fields", 0, "-output_dir", da], ranks=2)
+with h5py.File(f"{da}/interface.h5") as f:
+    Pa, Ua, Ta = f["points"][...], f["displacement"][...], f["times"][...]
+zs = np.array([1.5, 3.0, 4.5])  # (nodes; away from the inlet, where one radial datum at the first instants has a second, softer fit)
+ia = [int(np.argmin(np.abs(Pa[:, 0] - z) + np.abs(Pa[:, 1] - Pa[:, 1].max()))) for z in zs]
+Da = np.array([2 * (Pa[ia, 1] + Ua[k, ia, 1]) for k in range(len(Ta))])
+for sgn in (1, -1):
+    path = write(f"{da}/d{sgn:+d}.h5", station_points=np.column_stack([zs, 0 * zs]), station_axes=np.tile([0.0, float(sgn)], (len(zs), 1)), diameter=Da, times=Ta)
+    _, so, _ = run(axi + ["-data", path, "-E0", 1e6, *bounds, "-output_dir", outdir("est")], ranks=2, command="estimate")
+    Ea = float(so.split("estimates = ")[1].split(";")[0])
+    print(f"axisymmetric diameters, station axes along {'+' if sgn > 0 else '-'}r: mean E {Ea:.8e}")
+    check(abs(Ea / E_true - 1) < 1e-6, f"axisymmetric diameters on the axis (one crossing, axis along {'+' if sgn > 0 else '-'}r): E to 1e-6")
 
 # the same full-motion surfaces in one window, linearised about the wall at rest, then (the default
 # for surfaces in one window) re-linearised once about the fit: each point's foot moved by the

@@ -16,12 +16,12 @@ double NoiseFromRoughness(const Measurements &meas)
   auto           X = [&](PetscInt i, PetscInt c) { return meas.points[i * dim + c]; };
   if (np < 5) return 0;
   // a surface's points are observed at their own frame: its neighbours are of the same frame
-  const bool            byFrame = meas.kind == "surface";
+  const bool                         byFrame = meas.kind == "surface";
+  std::vector<std::vector<PetscInt>> members(byFrame ? meas.nt : 1);
+  for (PetscInt i = 0; i < np; ++i) members[byFrame ? meas.frame[i] : 0].push_back(i);
   std::vector<PetscInt> nb;
   for (PetscInt j = 0; j < np; ++j) {
-    nb.clear();
-    for (PetscInt i = 0; i < np; ++i)
-      if (!byFrame || meas.frame[i] == meas.frame[j]) nb.push_back(i);
+    nb = members[byFrame ? meas.frame[j] : 0];
     if (nb.size() < 5) continue;
     auto dist2 = [&](PetscInt i) {
       double s = 0;

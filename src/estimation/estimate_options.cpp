@@ -60,7 +60,6 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.stopStd) && eo.stopStd >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_stop_std must be >= 0");
   PetscCheck(!(eo.linearisedStep && eo.linearisedStepSet) || (eo.mode != "window" && eo.method == "gn"), comm, PETSC_ERR_USER_INPUT, "-estimate_linearised_step is for the per-instant Gauss-Newton fit (-estimate_mode per-instant -estimate_method gn)");
   if (eo.mode == "window" || eo.method != "gn") eo.linearisedStep = PETSC_FALSE; // (the default applies to per-instant Gauss-Newton only)
-  for (PetscReal v : eo.warmTheta) PetscCheck(v >= eo.Emin && v <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g lies outside [-E_min, -E_max] = [%g, %g]", (double)v, (double)eo.Emin, (double)eo.Emax);
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   if (eo.mode == "per-instant")

@@ -414,6 +414,7 @@ PetscErrorCode RunPerInstantMode(FsiCase &fc, FsiStepper &fs, ObservationOperato
   PetscCall(run.Setup(fs, ph));
   std::vector<PetscReal> theta(fs.par.size(), eo.E0);
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == (size_t)N * theta.size(), run.comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)N, (int)theta.size());
+  for (PetscReal v : eo.warmTheta) PetscCheck(v >= eo.Emin && v <= eo.Emax, run.comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g lies outside [-E_min, -E_max] = [%g, %g]", (double)v, (double)eo.Emin, (double)eo.Emax);
   Progress               progress(N);
   PetscInt               nFit0 = 0; // the step where fitting starts (after a replay)
   for (PetscInt n = 0; n < N; ++n) {

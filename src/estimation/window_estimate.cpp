@@ -92,6 +92,16 @@ lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &f
   return v;
 }
 
+// -E0_per_instant: each value within its parameter's bounds (E's, or an effect's own)
+PetscErrorCode CheckWarmTheta(MPI_Comm comm, const EstimateOptions &eo, const lsq::Variables &vars)
+{
+  PetscFunctionBeginUser;
+  const size_t m = vars.lo.size();
+  for (size_t i = 0; i < eo.warmTheta.size(); ++i)
+    PetscCheck(eo.warmTheta[i] >= vars.lo[i % m] && eo.warmTheta[i] <= vars.hi[i % m], comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g (%s) lies outside its bounds [%g, %g]", (double)eo.warmTheta[i], vars.names[i % m].c_str(), (double)vars.lo[i % m], (double)vars.hi[i % m]);
+  PetscFunctionReturn(0);
+}
+
 // the first θ: E0 for the stiffness, each effect from -<name>_0 v (default 0: the plain model)
 PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiStepper &fs, const lsq::Variables &vars, std::vector<PetscReal> *theta)
 {
@@ -162,6 +172,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
   const bool gn     = eo.method == "gn"; // Gauss–Newton (lsq::BoundedFit) instead of TAO
   const lsq::Variables vars = OptimiserVariables(eo, fs);
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == instants.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d instants x %d parameters", (int)eo.warmTheta.size(), (int)instants.size(), (int)m);
+  PetscCall(CheckWarmTheta(comm, eo, vars));
   PetscCall(TaoSetFromOptions(tao));
   // BLMVM's first step from the Gauss–Newton Hessian of each instant's starting point (the README
   // job's dt/2 refit, warm-started at the fitted E, stopped on a bound at t = 1 ms without it)
@@ -409,6 +420,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCall(InitialTheta(comm, eo, fs, OptimiserVariables(eo, fs), &theta0));
   theta = theta0;
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == windows.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d windows x %d parameters", (int)eo.warmTheta.size(), (int)windows.size(), (int)m);
+  PetscCall(CheckWarmTheta(comm, eo, OptimiserVariables(eo, fs)));
   PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
     const std::vector<PetscInt> &win = windows[wi];

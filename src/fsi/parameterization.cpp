@@ -116,18 +116,23 @@ PetscErrorCode CreateRegionParameterization(Discretization &disc, const std::str
   }
   auto region = [in](const PetscReal *x) {
     for (size_t i = 0; i < in.size(); ++i)
-      if ((*in[i])(x[0], x[1], x[2], 0.0) != 0) return (int)i;
+    {
+      const double v = (*in[i])(x[0], x[1], x[2], 0.0);
+      if (!std::isfinite(v)) return -2; // refused below
+      if (v != 0) return (int)i;
+    }
     return -1;
   };
-  std::vector<PetscInt> count(names.size() + 1, 0), gcount(names.size() + 1);
+  std::vector<PetscInt> count(names.size() + 2, 0), gcount(names.size() + 2); // ..., none, not finite
   PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
   for (PetscInt c = cStart; c < cEnd; ++c) {
     const PetscInt k = disc.stiffnessCarrier[c - cStart];
     if (k < 0) continue;
     const int r = region(&disc.stiffnessPoints[3 * k]);
-    ++count[r < 0 ? names.size() : (size_t)r];
+    ++count[r == -2 ? names.size() + 1 : r < 0 ? names.size() : (size_t)r];
   }
   PetscCallMPI(MPIU_Allreduce(count.data(), gcount.data(), (PetscMPIInt)count.size(), MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gcount[names.size() + 1] == 0, comm, PETSC_ERR_USER_INPUT, "-E_regions: a region's expression is not finite at %d wall cell centroids", (int)gcount[names.size() + 1]);
   PetscCheck(gcount[names.size()] == 0, comm, PETSC_ERR_USER_INPUT, "-E_regions: %d wall cells lie in none of the regions (end the list with a region \"1\" for the rest)", (int)gcount[names.size()]);
   for (size_t i = 0; i < names.size(); ++i) PetscCheck(gcount[i] > 0, comm, PETSC_ERR_USER_INPUT, "-E_region_%s holds no wall cell (or only cells an earlier region holds)", names[i].c_str());
   for (size_t i = 0; i < names.size(); ++i) {

@@ -171,7 +171,7 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
       const bool vec = m->kind == "displacement";
       if (need("points", 2, dp, m->points) && need(vec ? "displacement" : "normal_displacement", vec ? 3 : 2, dd, m->disp)) {
         m->np = (PetscInt)dp[0];
-        const bool hasN = optional("normals", 2, dn, m->normals) && dn[0] == dp[0] && dn[1] == dp[1];
+        const bool hasN = ReadDataset(file, "normals", 2, dn, m->normals) == 0 && dn[0] == dp[0] && dn[1] == dp[1]; // (for plots, unless normal components are fitted)
         if (!hasN) m->normals.clear();
         if ((PetscInt)dp[1] != dim) f.Fail("%s: points are %d-D, the mesh is %d-D", P, (int)dp[1], (int)dim);
         else if (vec && (dd[0] != dt[0] || dd[1] != dp[0] || (PetscInt)dd[2] != dim))
@@ -224,7 +224,7 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
   }
   if (f.msg[0]) return;
   if (m->kind == "displacement" || m->kind == "normal") {
-    if (!m->normals.empty()) Normalise(f, P, "normals", dim, m->normals);
+    if (!m->normals.empty() && (m->kind == "normal" || component == "normal")) Normalise(f, P, "normals", dim, m->normals);
     if (m->kind == "displacement" && component == "normal") { // the file's normal components
       if (m->normals.empty()) return f.Fail("%s: -obs_component normal needs the file's normals ('normals', Np x d)", P);
       std::vector<double> un(nt * np);
@@ -700,14 +700,15 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
 // Each station's line c + t e meets Σ at t_B > 0 (the nearest crossing ahead) and t_A < 0 (the
 // nearest behind): probes 2s (A) and 2s + 1 (B), width at rest t_B − t_A. On the axis of an
 // axisymmetric model the line meets the wall once: A is B's mirror image (owner none).
-PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const Measurements &m, const std::vector<Facet> &facets, std::vector<Probe> &probes, std::vector<PetscReal> &width)
+// (reversed[s]: the axis's single crossing was behind, so the line runs along −e for that station)
+PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const Measurements &m, const std::vector<Facet> &facets, std::vector<Probe> &probes, std::vector<PetscReal> &width, std::vector<char> &reversed)
 {
   const PetscInt dim = m.dim, ns = m.np;
   PetscMPIInt    rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   probes.assign(2 * ns, Probe());
-  width.assign(ns, 0);
+  width.assign(ns, 0), reversed.assign(ns, 0);
   std::vector<DistRank> loc(2 * ns, {PETSC_MAX_REAL, (int)rank}), glob(2 * ns);
   std::vector<Probe>    hit(2 * ns);
   for (PetscInt s = 0; s < ns; ++s) {
@@ -741,8 +742,10 @@ PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const 
   }
   PetscCallMPI(MPIU_Allreduce(loc.data(), glob.data(), (PetscMPIInt)(2 * ns), MPI_DOUBLE_INT, MPI_MINLOC, comm));
   for (PetscInt s = 0; s < ns; ++s) {
-    const bool      mirror = disc.axisymmetric && glob[2 * s].v == PETSC_MAX_REAL && std::abs(m.points[s * dim]) < 1e-12;
-    const PetscReal *c     = &m.points[s * dim];
+    const PetscReal *c = &m.points[s * dim];
+    // on the axis of an axisymmetric model the line meets the wall once, ahead or behind: B
+    const bool mirror = disc.axisymmetric && std::abs(c[1]) < 1e-12 && /* (x, y) = (z, r) */ (glob[2 * s].v == PETSC_MAX_REAL) != (glob[2 * s + 1].v == PETSC_MAX_REAL);
+    if (mirror && glob[2 * s + 1].v == PETSC_MAX_REAL) std::swap(glob[2 * s], glob[2 * s + 1]), std::swap(hit[2 * s], hit[2 * s + 1]), reversed[s] = 1;
     PetscCheck(glob[2 * s + 1].v < PETSC_MAX_REAL && (glob[2 * s].v < PETSC_MAX_REAL || mirror), comm, PETSC_ERR_USER_INPUT,
                "%s: station %d (%g, %g%s): its line along station_axes does not cross the wall on both sides (is the point inside the lumen?%s)", m.path.c_str(), (int)s, c[0], c[1], dim > 2 ? ", ..." : "",
                disc.axisymmetric ? " an axisymmetric station on the axis, r = 0, needs only one crossing" : "");
@@ -768,8 +771,13 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscReal tol = 0.5;
+  PetscInt  refine = 0;
   PetscCall(PetscOptionsGetReal(NULL, NULL, "-obs_projection_tol", &tol, NULL));
   PetscCheck(tol >= 0 && std::isfinite(tol), comm, PETSC_ERR_USER_INPUT, "-obs_projection_tol must be >= 0 (a fraction of the interface facet size; 0: refuse points off the wall), got %g", (double)tol);
+  // the facet size of the mesh before -dm_refine: a point accepted on a mesh stays accepted on its
+  // refinements (the h/2 refits of -error_check, diagnose's defect), whose facets are smaller
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &refine, NULL));
+  tol *= std::ldexp(1.0, (int)PetscMax(0, PetscMin(refine, 20)));
   BasisContext bc;
   bc.dm = dm, bc.dim = dim;
   PetscCall(DMGetLocalSection(dm, &bc.ls));
@@ -790,8 +798,9 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
   std::vector<PetscReal> value(m.kind == "surface" ? np : 0, 0.0), width;
   PetscCall(VecGetArrayRead(disc.wallMaskLoc, &bc.wm));
   if (m.kind == "diameter") {
-    double grazing = -1, anyGrazing;
-    PetscCall(CastStationRays(comm, disc, m, facets, probes, width));
+    double            grazing = -1, anyGrazing;
+    std::vector<char> reversed;
+    PetscCall(CastStationRays(comm, disc, m, facets, probes, width, reversed));
     // the crossing of the fixed line moves by n·η/(n·e) at each end (B ahead, A behind)
     for (PetscInt s = 0; s < np; ++s)
       for (int side = 0; side < 2; ++side) {
@@ -799,8 +808,8 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
         if (P.owner != rank) continue;
         const PetscReal *e = &m.axes[s * dim];
         PetscReal        ne = 0;
-        for (PetscInt d = 0; d < dim; ++d) ne += P.n[d] * e[d];
-        if (std::abs(ne) <= 0.1) grazing = PetscMax(grazing, (double)s + 0.5 * std::acos(std::min(1.0, std::abs((double)ne))) / M_PI); // s + angle/180°
+        for (PetscInt d = 0; d < dim; ++d) ne += (reversed[s] ? -1 : 1) * P.n[d] * e[d];
+        if (std::abs(ne) <= 0.1) grazing = PetscMax(grazing, (double)s + std::acos(std::min(1.0, std::abs((double)ne))) / M_PI); // s + angle/180° (< 0.5)
         const bool mirrored = side == 1 && probes[2 * s].owner == PETSC_MPI_INT_MAX;
         Term       t{s, 2 * s + side, {0, 0, 0}};
         for (PetscInt d = 0; d < dim; ++d) t.dir[d] = (side ? 1.0 : -1.0) * (mirrored ? 2.0 : 1.0) * P.n[d] / ne;
