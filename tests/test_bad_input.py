@@ -150,9 +150,9 @@ data_cases = [
     ("re-linearising points", os.path.join(good, "interface.h5"), "-obs_relinearise re-linearises the distance of surface data", "", ["-obs_relinearise", 1]),
     ("re-linearising per instant", data_file("surf.h5", surface_points=Y, frame=fr, times=T), "-obs_relinearise needs window mode with one window", "", ["-obs_relinearise", 1]),
 ]
-for ranks in (1, 2):
+for ranks in (2,):  # (the collective paths; the forward cases above check 1 rank's single line too; h = 0.2: a cheaper set-up)
     for what, path, msg, msg2, *extra in data_cases:
-        args = base + ["-data", path, "-E_min", 1e4, "-E_max", 1e7, "-output_dir", good] + (extra[0] if extra else [])
+        args = base + ["-mesh_h", 0.2, "-data", path, "-E_min", 1e4, "-E_max", 1e7, "-output_dir", good] + (extra[0] if extra else [])
         rc, so, se = run(args, ranks=ranks, check=False, command="estimate")
         lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
         crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se

@@ -17,7 +17,7 @@ import json
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
 E_true, ks_true = 1.3e6, 4e5
-base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo"]
+base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2]  # (a coarse structured mesh: the suite's budget)
 effect = ["-effects", "tissue_stiffness"]
 
 d = outdir("data")

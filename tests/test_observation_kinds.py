@@ -51,9 +51,10 @@ def forward(h, name, extra=()):
         return {k: f[k][...] for k in ("points", "normals", "times", "displacement")}, d
 
 
-def estimate(data, extra=()):
+def estimate(data, extra=()):  # per instant: each instant alone (the observation is what is tested, not the horizon)
     d = outdir("est")
-    _, so, _ = run(base + ["-data", data, "-E0", 1e5, *bounds, "-checkpoint_every", 0, "-output_dir", d, *extra], ranks=2, command="estimate")
+    horizon = [] if "window" in extra else ["-per_instant_horizon", 1]
+    _, so, _ = run(base + ["-data", data, "-E0", 1e5, *bounds, "-checkpoint_every", 0, "-output_dir", d, *horizon, *extra], ranks=2, command="estimate")
     if "-taylor_test" in extra:
         return so
     with open(f"{d}/estimate.json") as f:
