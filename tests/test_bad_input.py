@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from ifsi_testlib import ENV, MESHES, OPTIONS, ROOT, check, finish, outdir, run
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import vessel_surfaces as vs  # noqa: E402
 
-base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 0.002]
+base = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-T", 0.002]  # (h = 0.2: a cheaper set-up for ~90 runs)
 # an earlier good result in the output directory must survive every failed run
 good = outdir("good")
 run(base + ["-output_dir", good])
@@ -105,15 +106,17 @@ with open(good_msh) as f:
 cases.append(("lumen surface with a non-planar end", ["-mesh", os.path.join(surf, "nonplanar.stl"), "-mesh_vessel_names", "inlet,outlet"], "cannot mesh the surface"))
 cases.append(("bad -mesh_vessel_set", ["-mesh", os.path.join(surf, "nonplanar.stl"), "-mesh_vessel_set", "h"], "-mesh_vessel_set expects NAME=VALUE"))
 
-for ranks in (1, 2):
-    for what, extra, msg in cases:
-        rc, so, se = run(base + extra + ["-output_dir", good], ranks=ranks, check=False)
-        lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
-        crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
-        ok = rc != 0 and len(lines) == 1 and msg in lines[0] and not crashed
-        if ranks == 1:
-            ok = ok and len([l for l in se.splitlines() if l.strip()]) == 1
-        check(ok, f"[{ranks} rank(s)] {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
+# the runs are independent and mostly MPI start-up latency: three at a time (checked in order below)
+pool = ThreadPoolExecutor(max_workers=3)
+jobs = [(ranks, what, msg, pool.submit(run, base + extra + ["-output_dir", good], ranks=ranks, check=False)) for ranks in (1, 2) for what, extra, msg in cases]
+for ranks, what, msg, job in jobs:
+    rc, so, se = job.result()
+    lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
+    ok = rc != 0 and len(lines) == 1 and msg in lines[0] and not crashed
+    if ranks == 1:
+        ok = ok and len([l for l in se.splitlines() if l.strip()]) == 1
+    check(ok, f"[{ranks} rank(s)] {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
 # data files of each observation kind with an error each (ifsi estimate refuses them before fitting)
 import h5py  # noqa: E402
 
@@ -150,14 +153,14 @@ data_cases = [
     ("re-linearising points", os.path.join(good, "interface.h5"), "-obs_relinearise re-linearises the distance of surface data", "", ["-obs_relinearise", 1]),
     ("re-linearising per instant", data_file("surf.h5", surface_points=Y, frame=fr, times=T), "-obs_relinearise needs window mode with one window", "", ["-obs_relinearise", 1]),
 ]
-for ranks in (2,):  # (the collective paths; the forward cases above check 1 rank's single line too; h = 0.2: a cheaper set-up)
-    for what, path, msg, msg2, *extra in data_cases:
-        args = base + ["-mesh_h", 0.2, "-data", path, "-E_min", 1e4, "-E_max", 1e7, "-output_dir", good] + (extra[0] if extra else [])
-        rc, so, se = run(args, ranks=ranks, check=False, command="estimate")
-        lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
-        crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
-        ok = rc != 0 and len(lines) == 1 and msg in lines[0] and msg2 in lines[0] and not crashed
-        check(ok, f"[{ranks} rank(s)] estimate, {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
+data_jobs = [(ranks, what, msg, msg2, pool.submit(run, base + ["-data", path, "-E_min", 1e4, "-E_max", 1e7, "-output_dir", good] + (extra[0] if extra else []), ranks=ranks, check=False, command="estimate"))
+             for ranks in (2,) for what, path, msg, msg2, *extra in data_cases]  # (the collective paths; the forward cases above check 1 rank's single line too)
+for ranks, what, msg, msg2, job in data_jobs:
+    rc, so, se = job.result()
+    lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    crashed = "Caught signal" in se or "Segmentation" in se or "PETSC ERROR" in se
+    ok = rc != 0 and len(lines) == 1 and msg in lines[0] and msg2 in lines[0] and not crashed
+    check(ok, f"[{ranks} rank(s)] estimate, {what}: " + (lines[0] if lines else f"rc={rc}, stderr={se[-300:]!r}"))
 # scripts/surface-frames refuses bad frames in one line, leaving an earlier output untouched
 prev = data_file("frames.h5", times=T)
 np.savetxt(os.path.join(bad_data, "f0.csv"), P, delimiter=",")

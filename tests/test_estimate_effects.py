@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Effects fitted with E by ifsi estimate (issue 30: tissue support as an estimable parameter, not
 only a diagnose candidate; docs/inverse.md "Effects fitted with E"), window mode, 2 ranks, the
-paper's pipe (options/pipe2d-paper.opts) on its default mesh with an external tissue support
+paper's pipe (options/pipe2d-paper.opts) on the structured h = 0.2 mesh with an external tissue support
 k_s = 4e5 dyn/cm³ on the wall's outer surface (-effects tissue_stiffness):
 - the sensitivity gradient of (E, k_s) passes the Taylor test (at E0 = 1e6, -tissue_stiffness_0 2e5);
 - same-mesh, noise-free data: E and k_s recovered to 1e-6 from E0 = 1e5, k_s = 0;
