@@ -666,6 +666,8 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
   PetscCheck(!instants.empty(), comm, PETSC_ERR_USER_INPUT, "%s: no measurement instant", o.data.c_str());
   PetscCall(PetscPrintf(comm, "ifsi diagnose: %s, %d points x %d instants, noise std %.4g (%s), candidates: %s\n", o.data.c_str(), (int)meas.np, (int)instants.size(), rep.noise.sigma, rep.noise.source.c_str(), Join(candidates).c_str()));
+  // (ifsi estimate re-linearises surfaces about its fit; diagnose fits them linearised at rest)
+  if (meas.kind == "surface") PetscCall(PetscPrintf(comm, "ifsi diagnose: NOTE: surface data are fitted linearised about the wall at rest (no re-linearisation about the fit, as ifsi estimate does): the wall's tangential motion leaves an error of first order in the motion, which a candidate may take up (docs/inverse.md \"Observation kinds\")\n"));
   VecHandle obsTemplate;
   PetscCall(obs.CreateObservationVec(obsTemplate.out()));
   Window win{obs.Bw(), obsTemplate, &instants, instants.rbegin()->first, nullptr, nullptr, {}, false, {}};
