@@ -263,7 +263,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       PetscCall(prob.Evaluate(theta, n1, si.ev)); // every option is queried by now
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0, OptimiserVariables(eo, fs).scale));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, 1, eo.E0, vars.scale));
     }
     if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
       prob.SetTangentActive(false);
@@ -416,11 +416,12 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCall(prob.Setup(obsTemplate));
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   const std::vector<std::string>           names   = fs.ParameterNames();
+  const lsq::Variables                     vars    = OptimiserVariables(eo, fs);
   std::vector<PetscReal>                   theta, theta0;
-  PetscCall(InitialTheta(comm, eo, fs, OptimiserVariables(eo, fs), &theta0));
+  PetscCall(InitialTheta(comm, eo, fs, vars, &theta0));
   theta = theta0;
   PetscCheck(eo.warmTheta.empty() || eo.warmTheta.size() == windows.size() * (size_t)m, comm, PETSC_ERR_USER_INPUT, "-E0_per_instant has %d values for %d windows x %d parameters", (int)eo.warmTheta.size(), (int)windows.size(), (int)m);
-  PetscCall(CheckWarmTheta(comm, eo, OptimiserVariables(eo, fs)));
+  PetscCall(CheckWarmTheta(comm, eo, vars));
   PetscInt               n0 = 0;
   for (size_t wi = 0; wi < windows.size(); ++wi) {
     const std::vector<PetscInt> &win = windows[wi];
@@ -434,7 +435,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       PetscCall(prob.Evaluate(theta, win.front(), ev));
       PetscCall(CheckUnusedOptions(comm));
       PetscCall(MakeOutputDirectory(comm, eo.dir));
-      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, OptimiserVariables(eo, fs).scale));
+      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, vars.scale));
     }
     if (replay) { // a window of the interrupted run: its θ through the window's steps
       WindowEval ev;
@@ -456,7 +457,6 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     stages.push_back(win.size());
     lsq::FitResult  gn;
     PetscInt        its = 0;
-    const lsq::Variables vars = OptimiserVariables(eo, fs);
     const Regularization reg  = eo.Reg();
     for (size_t stage : stages) {
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
