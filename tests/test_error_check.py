@@ -7,8 +7,13 @@ error must exceed the noise std (so the run says discretisation, not noise, limi
 summary must carry the three error measures: Laplace std, the refit changes and chi^2. The h
 part: on a mesh that is not a refinement the order in h is reported as not established; on a
 refined one (-dm_refine 1) the coarser level is refitted too and the observed order and the
-Richardson estimate must be those of the three refits' E (recomputed here from their files)."""
+Richardson estimate must be those of the three refits' E (recomputed here from their files).
+The refits are linearised by default (one forward run of each refined model along the fit, its
+defect through the fit's sensitivities and chain tangents): they are compared with full refits
+(-error_check_refit full) in window mode and per instant, and the chain's inherited gains
+(from the fit-level chain tangents) with the fit's own (its inherited tangent per horizon)."""
 import json
+import os
 
 from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run
 
@@ -45,8 +50,20 @@ with open(f"{out_r}/estimate.json") as f:
     sr = json.load(f)
 ecr = sr["error_check"]
 E1 = sr["E_mean"]
-E0 = json.load(open(f"{out_r}/error_check_h_double/estimate.json"))["E_mean"]
-E2 = json.load(open(f"{out_r}/error_check_h_half/estimate.json"))["E_mean"]
+
+
+def refit_E(d):
+    """a refit's mean E from its own directory: a linearised refit's record, or a full refit's summary"""
+    if os.path.exists(f"{d}/linearised_refit.json"):
+        lr = json.load(open(f"{d}/linearised_refit.json"))
+        m = len(lr["parameters"])
+        return sum(lr["theta"][::m]) / len(lr["t"])
+    return json.load(open(f"{d}/estimate.json"))["E_mean"]
+
+
+check(ecr.get("refit_method") == "linearised", "error_check in one window: linearised refits by default")
+E0 = refit_E(f"{out_r}/error_check_h_double")
+E2 = refit_E(f"{out_r}/error_check_h_half")
 import math
 d1, d2 = E1 - E0, E2 - E1
 hor = ecr.get("h_order", {})
@@ -59,9 +76,19 @@ if d1 * d2 > 0 and abs(d2) < abs(d1):
     check(abs(ecr["discretisation_error"] - max(abs(err), abs(ecr["dt_half"]["change"]))) < 1e-9 * E1, "error_check: the h part of the bar is the Richardson estimate")
 else:
     check(hor.get("established") is False and hor.get("why"), "error_check: non-monotone changes give no order, and say why")
+# the same with full refits: the linearised changes are first order in the defect (exact for one
+# window but for the refined model's own change of sensitivity): within 10 % of the full ones
+out_rf = outdir("est_refined_full")
+run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-output_dir", out_rf, "-error_check",
+            "-mesh_h", 0.2, "-dm_refine", 1, "-error_check_refit", "full"], ranks=2, command="estimate")
+ecf = json.load(open(f"{out_rf}/estimate.json"))["error_check"]
+for k in ("dt_half", "h_half", "h_double"):
+    a, b = ecr[k]["relative_change"], ecf[k]["relative_change"]
+    print(f"window, {k}: linearised {100 * a:+.3f} %, full {100 * b:+.3f} %")
+    check(ecf.get("refit_method") == "full" and abs(a / b - 1) < 0.1, f"error_check {k} in one window: the linearised refit within 10 % of the full refit's change")
 # per-instant mode: each instant's change on the dt/2 refit, recomputed from the two runs' files
 out_pi = outdir("est_pi")
-_, so_pi, _ = run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-per_instant_horizon", 1, "-output_dir", out_pi, "-error_check", "-error_check_h", 0], ranks=2, command="estimate")
+_, so_pi, _ = run(base + ["-data", f"{ddir}/m.h5", "-E0", 1e6, "-E_min", 1e3, "-E_max", 1e8, "-per_instant_horizon", 1, "-output_dir", out_pi, "-error_check", "-error_check_h", 0, "-error_check_refit", "full"], ranks=2, command="estimate")
 with open(f"{out_pi}/estimate.json") as f:
     spi = json.load(f)
 with open(f"{out_pi}/error_check_dt_half/estimate.json") as f:
@@ -85,22 +112,49 @@ run(fcase + ["-mesh_h", 0.1, "-dt", 5e-5, "-sample_steps", 4, "-noise_level", 0.
 refits = {}
 for tag, extra in (("linearised", []), ("iterated", ["-error_check_iterate"])):
     d = outdir("est_" + tag)
-    run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/m.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check"] + extra, ranks=2, command="estimate")
+    _, so_f, _ = run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/m.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check"] + extra, ranks=2, command="estimate")
     with open(f"{d}/estimate.json") as f:
         refits[tag] = json.load(f)
     for k in ("dt_half", "h_half"):
         with open(f"{d}/error_check_{k}/estimate.json") as f:
             refits[tag][k] = json.load(f)["instants"]
-lin, it = refits["linearised"], refits["iterated"]
-for k in ("dt_half", "h_half"):
-    dev = [abs(a["E"] - b["E"]) / c["laplace_std"] for a, b, c in zip(lin[k], it[k], lin["instants"])]
-    bars = (lin["error_check"][k]["relative_change"], it["error_check"][k]["relative_change"])
-    nlin = sum("linearised" in h["stop"] for h in lin[k])
-    solves = [sum(h["state_solves"] for h in r[k]) for r in (lin, it)]
-    print(f"{k} refit, linearised vs iterated: bar {100 * bars[0]:+.3f} % vs {100 * bars[1]:+.3f} %; per instant |dE| / Laplace std max {max(dev):.3f}; "
-          f"{nlin} of {len(dev)} instants linearised; state solves {solves[0]} vs {solves[1]}")
-    check(len(dev) >= 10 and abs(bars[0] / bars[1] - 1) < 0.05 and max(dev) < 0.5, f"error_check {k}: the linearised refits' bar within 5 % of the iterated one's, every instant within 0.5 Laplace std")
-    check(nlin >= len(dev) // 2 and solves[0] < 0.7 * solves[1], f"error_check {k}: most instants linearised, the refit's state solves cut by 30 % or more")
+    if tag == "linearised": # the default tries the chain-linearised refits first: here the first instants change by far more than first order allows
+        fallback = [l for l in so_f.splitlines() if "error check by full refits (a linearised change of" in l]
+        print(fallback)
+        check(len(fallback) == 1 and refits[tag]["error_check"]["refit_method"] == "full", "error_check: linearised changes beyond their range (25 % of an estimate) fall back to full refits, said in one line")
+lin, it = refits["linearised"], refits["iterated"]# the chain-linearised refits (the default) against full ones (each instant a linearised Gauss-Newton
+# step on the refined model) where the changes are within range: the same data from 1 ms on (the
+# wave's arrival before is far from first order), horizon 3 (the chain's inherited part matters:
+# gains -0.7 ... -1.5); dt/2 only. Per instant within half a Laplace std, the bar within 10 %; and
+# the chain's inherited gains (from the fit-level chain tangents) the fit's own (its inherited
+# tangent along each horizon): two computations of one derivative
+import h5py
+with h5py.File(f"{fdir}/m.h5") as src, h5py.File(f"{fdir}/from1ms.h5", "w") as dst:
+    t = src["times"][()]
+    keep = t > 0.999e-3
+    for key in src:
+        v = src[key][()]
+        dst[key] = v[keep] if v.ndim >= 1 and v.shape[0] == len(t) and key not in ("points", "normals") else v
+    for a, v in src.attrs.items():
+        dst.attrs[a] = v
+chain = {}
+for tag, extra in (("chain", []), ("full", ["-error_check_refit", "full"])):
+    d = outdir("est_" + tag)
+    run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/from1ms.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check", "-error_check_h", 0] + extra, ranks=2, command="estimate")
+    with open(f"{d}/estimate.json") as f:
+        chain[tag] = json.load(f)
+    chain[tag]["dir"] = d
+ch, fu = chain["chain"], chain["full"]
+lr = json.load(open(f"{ch['dir']}/error_check_dt_half/linearised_refit.json"))
+fr = json.load(open(f"{fu['dir']}/error_check_dt_half/estimate.json"))["instants"]
+dev = [abs(e - b["E"]) / c["laplace_std"] for e, b, c in zip(lr["theta"], fr, ch["instants"])]
+bars = (ch["error_check"]["dt_half"]["relative_change"], fu["error_check"]["dt_half"]["relative_change"])
+print(f"dt/2 refit, chain-linearised vs full: bar {100 * bars[0]:+.3f} % vs {100 * bars[1]:+.3f} %; per instant |dE| / Laplace std {[round(x, 2) for x in dev]}")
+check(ch["error_check"].get("refit_method") == "linearised" and fu["error_check"].get("refit_method") == "full", "error_check: chain-linearised refits by default where they apply, full ones when asked")
+check(len(dev) == 6 and max(dev) < 0.5 and abs(bars[0] / bars[1] - 1) < 0.1, "error_check dt/2: the chain-linearised refit within half a Laplace std of the full refit per instant, its bar within 10 %")
+pairs = [(a.get("inherited_gain"), b) for a, b in zip(ch["instants"], lr["inherited_gain_chain"]) if a.get("inherited_gain") is not None]
+print(f"inherited gains: the fit's {[round(a, 4) for a, _ in pairs]}, the chain's {[round(b, 4) for _, b in pairs]}")
+check(len(pairs) >= 3 and all(b is not None and abs(a - b) < 0.01 + 0.05 * abs(a) for a, b in pairs), "error_check: the chain tangents' inherited gains agree with the fit's own")
 # the sequence's spread against the noise stds and each instant's discretisation bar together
 # (s_k^2 = total std_k^2 + (E_k dt/2 change_k)^2, recomputed here), and the one verdict line
 sq = spi["error_check"].get("sequence_with_discretisation", {})

@@ -2,9 +2,14 @@
 // "Three error measures").
 #include "estimate_internal.hpp"
 
+#include "ifsi/io/files.hpp"
 #include "ifsi/io/json.hpp"
+#include "ifsi/lsq/dense.hpp"
+#include "ifsi/lsq/window_problem.hpp"
+#include "ifsi/options.hpp"
 #include "ifsi/richardson.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -68,6 +73,221 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
   bool same = f.r.results.size() == o.results.size() && o.results.size() > 1;
   for (size_t k = 0; same && k < o.results.size(); ++k) same = PetscAbsReal(f.r.results[k].t - o.results[k].t) <= 1e-9 * PetscMax(1.0, PetscAbsReal(o.results[k].t));
   for (size_t k = 0; same && k < o.results.size(); ++k) f.perRecord.push_back((f.r.results[k].theta[0] - o.results[k].theta[0]) / o.results[k].theta[0]);
+  PetscFunctionReturn(0);
+}
+
+// Linearised refits (-error_check_refit linearised, the default where it applies). A refit's
+// change of θ is first order in the refined model's defect: with the residuals r(θ) = Bη(θ) − d of
+// the fit's model and r⁺ of the refined one, the refit minimises |r⁺|²_W, the fit |r|²_W, so
+//   S_kᵀ W S_k δθ_k = S_kᵀ W (r − r⁺) − Σ_j S_kᵀ W T_j δθ_(j),
+// S_k the fit's sensitivities over record k's instants (a horizon, or the window), T_j the
+// tangent of chain interval j (per instant, the state the record starts from was made by earlier
+// estimates: each interval j before it with the estimate δθ_(j) that ran it). The defect r − r⁺
+// is taken along one trajectory, the fit's chain of estimates, on both models: one forward run of
+// each (the fit's with its chain tangents), instead of refits whose every instant re-solves its
+// horizon. Exact to first order for one window; per instant the horizon's own intervals ran with
+// its E where the chain ran the later estimates (the sequence's spread times the defect's change
+// with E: second order). docs/inverse.md "Linearised refits".
+
+// Whether the linearised refit applies to this estimate; why not in *why
+bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string *why)
+{
+  const EstimateOptions &eo = o.eo;
+  PetscMPIInt            rank;
+  MPI_Comm_rank(comm, &rank);
+  int sens = 1; // every record carries its sensitivities (rank 0 holds them)
+  if (!rank)
+    for (const auto &r : o.results) sens = sens && !r.sFit.empty();
+  MPI_Bcast(&sens, 1, MPI_INT, 0, comm);
+  const bool window = eo.mode == "window";
+  if (eo.errorCheckRefit != "linearised") *why = "-error_check_refit full";
+  else if (eo.errorCheckIterate) *why = "-error_check_iterate";
+  else if (o.results.empty() || o.skipped > 0) *why = "instants skipped (several in one step): the refits' instants may differ";
+  else if (window && o.results.size() > 1) *why = "several windows: each refit's start would carry the earlier windows' changes";
+  else if (!window && o.names.size() != 1) *why = "more than one parameter per instant";
+  else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
+  else if (eo.instantState != "carried" || eo.stateE > 0) *why = "a reference trajectory (-per_instant_state)";
+  else if (eo.xi > 0 || eo.xiLog > 0 || eo.xiW > 0 || eo.penalty > 0 || eo.morozovTau > 0) *why = "a regularisation or penalty";
+  else if (!window && o.results.size() > 40) *why = "more than 40 instants (a chain tangent per instant: the cost grows with their square)";
+  else return true;
+  return false;
+}
+
+// The θ each interval (to instant j) ran with along the fit's chain: a window's own; per instant
+// the estimate whose fit made that state, record j + m − 1 with a horizon of m instants (the last
+// record for the final intervals); with the instants' times
+void ChainTheta(const EstimateOutcome &o, std::vector<std::vector<PetscReal>> &theta, std::vector<PetscReal> &times)
+{
+  const size_t K = o.results.size(), Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
+  theta.clear(), times.clear();
+  if (o.eo.mode == "window") { // one window (LinearisedRefitApplies): its instants, times from the fit
+    theta.assign(o.fitTimes.size(), o.results.at(0).theta), times.assign(o.fitTimes.begin(), o.fitTimes.end());
+    return;
+  }
+  for (size_t j = 0; j < K; ++j) theta.push_back(o.results[std::min(j + Hz - 1, K - 1)].theta), times.push_back(o.results[j].t);
+}
+
+// The residual r = Bη − d at every fitted instant along the fit's chain of estimates (ChainTheta),
+// on the case the options database describes now (the fit's, or a refit's -dt or -dm_refine):
+// one forward run, the chain's values as the window's schedule. res and wts (rank 0): one block of
+// values per instant, in time order. tangents: also the chain's tangent of each interval's value
+// (a parameter of its own that acts on that interval's steps only, carried to the end) at every
+// instant, into T (rank 0: per instant, per interval, its block of values); no sensitivities else.
+PetscErrorCode ChainRun(MPI_Comm comm, const EstimateOutcome &o, bool tangents, std::vector<double> &res, std::vector<double> &wts, std::vector<double> &T)
+{
+  FsiCase             fc;
+  FsiStepper          fs;
+  Measurements        meas;
+  ObservationOperator obs;
+  InstantMap          instants;
+  PetscInt            offGrid, skipped;
+  VecHandle           tmpl;
+  lsq::WindowEval     ev;
+  std::vector<std::vector<PetscReal>> theta;
+  std::vector<PetscReal>              times;
+  PetscMPIInt                         rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  ChainTheta(o, theta, times);
+  res.clear(), wts.clear(), T.clear();
+  PetscCall(fc.Create(comm));
+  PetscCall(ReadMeasurements(comm, o.eo.data, fc.disc.dim, fc.ph.T, &meas));
+  meas.shift = o.shift; // surfaces: the fit's re-linearisation (its tangential motion, the same on any mesh to first order)
+  PetscCall(obs.Setup(fc.disc, meas)); // (the values that depend on the geometry, on this mesh)
+  PetscCall(fs.Setup(fc));
+  BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
+  const size_t K = theta.size();
+  PetscCheck(skipped == 0 && instants.size() == K, comm, PETSC_ERR_PLIB, "linearised refit: %d instants (%d skipped) where the fit had %d", (int)instants.size(), (int)skipped, (int)K);
+  PetscCall(obs.CreateObservationVec(tmpl.out()));
+  const PetscInt              P = fs.sys.numParameters();
+  std::vector<lsq::Direction> combined(tangents ? K : 0, lsq::Direction{{0, 1.0}}); // each interval's stiffness (one piece)
+  lsq::WindowProblem          prob(fc, fs, obs.Bw(), meas, instants, combined);
+  PetscCall(prob.Setup(tmpl));
+  std::vector<bool>                       active(P + combined.size(), false);
+  std::vector<lsq::WindowProblem::Scheduled> schedule;
+  std::vector<lsq::WindowProblem::Span>      spans(P, {0, 0, 0});
+  PetscInt                                n0 = 0, j = 0;
+  for (const auto &kv : instants) {
+    PetscCheck(PetscAbsReal(times[j] - meas.times[kv.second.k]) <= 1e-9 * PetscMax(1.0, PetscAbsReal(times[j])), comm, PETSC_ERR_PLIB, "linearised refit: instant %d at t = %g, the fit's at %g", (int)j, (double)meas.times[kv.second.k], (double)times[j]);
+    std::vector<PetscReal> x(theta[j]);
+    x.resize(P + combined.size(), 0.0);
+    schedule.push_back({n0, x});
+    if (tangents) active[P + j] = true, spans.push_back({n0, kv.first, instants.rbegin()->first});
+    n0 = kv.first, ++j;
+  }
+  prob.SetActive(active);
+  prob.SetSchedule(schedule);
+  if (tangents) prob.SetSpans(spans);
+  prob.KeepSensitivities(tangents);
+  PetscCall(prob.BeginWindow(0));
+  PetscCall(prob.Evaluate(schedule.at(0).x, n0, ev));
+  j = 0;
+  for (const auto &kv : instants) { // (rank 0 holds the values; the others have none)
+    std::vector<double> d, w;
+    InstantData(meas, kv.second.k, d, w);
+    const size_t nv = rank ? 0 : d.size(), m = P + combined.size();
+    for (size_t l = 0; l < nv; ++l) res.push_back(ev.fit[j * nv + l] - d[l]), wts.push_back(w[l]);
+    for (size_t e = 0; e < combined.size(); ++e) T.insert(T.end(), ev.sAll.begin() + (j * m + P + e) * nv, ev.sAll.begin() + (j * m + P + e + 1) * nv);
+    ++j;
+  }
+  PetscFunctionReturn(0);
+}
+
+// A linearised refit with one option changed: the refined model's chain residuals against the
+// fit's own (fit: ChainRun on the fit's case, with its chain tangents per instant), each record's
+// change as above
+// beyond this relative change of an estimate the first-order change is not trusted: every
+// refit is made in full (measured: docs/inverse.md "Linearised refits")
+constexpr PetscReal kLinearisedMaxChange = 0.25;
+
+struct ChainFit {
+  std::vector<double> res, wts, T; // rank 0
+};
+
+// (largest: raised to the largest |δθ/θ| of the stiffness over the records)
+PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, const ChainFit &cf, const std::string &option, const std::string &value, Refit &f, PetscReal *largest)
+{
+  const std::string dir = o.eo.dir + "/error_check_" + f.key;
+  const size_t      K   = o.results.size();
+  PetscMPIInt       rank;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCall(PetscPrintf(comm, "ifsi estimate: error check, %s linearised: one forward run along the fit's estimates, its defect through the fit's sensitivities (-error_check_refit full: a refit)\n", f.what.c_str()));
+  OptionOverrides ov;
+  PetscCall(ov.Set(option, value));
+  const bool           perInstant = o.eo.mode != "window";
+  std::vector<double>  resRef, wRef, none;
+  const PetscErrorCode ierr = ChainRun(comm, o, false, resRef, wRef, none);
+  PetscCall(ov.Restore());
+  PetscCall(ierr);
+  // per record (rank 0): H δθ = b − Σ_j C_j δθ_(j), H = Σ Sᵀ W S and b = Σ Sᵀ W (r − r⁺) over its
+  // instants (the last nb of the chain up to its own: a horizon's, or the window's), C_j = Σ Sᵀ W
+  // T_j of each chain interval j before them, whose state the refit's change δθ_(j) of the
+  // estimate that ran it moved (per instant; the fit's chain tangents T)
+  const size_t           m = o.names.size(), nInst = o.eo.mode == "window" ? o.fitTimes.size() : K, Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
+  const std::vector<double> &resFit = cf.res, &wts = cf.wts;
+  std::vector<PetscReal> own(K * m, 0.0), delta(K * m, 0.0), gainChain(K, NAN);
+  int                    bad = 0;
+  if (!rank) {
+    const size_t nv = nInst ? resFit.size() / nInst : 0;
+    bad             = resRef.size() != resFit.size() || nv * nInst != resFit.size() || nv == 0 || (perInstant && cf.T.size() != K * K * nv);
+    for (size_t k = 0; !bad && k < K; ++k) {
+      const std::vector<double> &s    = o.results[k].sFit;
+      const size_t               nb   = s.size() / (m * nv); // instants of the record, ending at its own
+      const size_t               last = o.eo.mode == "window" ? nInst - 1 : k;
+      if ((bad = nb * m * nv != s.size() || nb == 0 || nb > last + 1)) break;
+      std::vector<double> H(m * m, 0.0), b(m, 0.0), C(perInstant ? last + 1 - nb : 0, 0.0); // C: per chain interval before the record's start (one parameter)
+      for (size_t q = 0; q < nb; ++q)
+        for (size_t l = 0; l < nv; ++l) {
+          const size_t at = (last + 1 - nb + q) * nv + l;
+          for (size_t i = 0; i < m; ++i) {
+            const double si = s[(q * m + i) * nv + l] * wts[at];
+            b[i] += si * (resFit[at] - resRef[at]);
+            for (size_t p = 0; p < m; ++p) H[i * m + p] += si * s[(q * m + p) * nv + l];
+          }
+          for (size_t jc = 0; jc < C.size(); ++jc) C[jc] += s[q * nv + l] * wts[at] * cf.T[((last + 1 - nb + q) * K + jc) * nv + l];
+        }
+      std::vector<double> Hc(H);
+      if ((bad = 2 * !lsq::Solve(H, (int)m, b))) break; // b ← H⁻¹ b
+      for (size_t i = 0; i < m; ++i) own[k * m + i] = delta[k * m + i] = b[i];
+      for (size_t jc = 0; jc < C.size(); ++jc) delta[k] -= C[jc] / Hc[0] * delta[std::min(jc + Hz - 1, K - 1)]; // (jc + Hz − 1 < k: causal)
+      if (!C.empty()) gainChain[k] = -C.back() / Hc[0];
+    }
+  }
+  PetscCallMPI(MPI_Bcast(&bad, 1, MPI_INT, 0, comm));
+  PetscCheck(bad != 2, comm, PETSC_ERR_USER_INPUT, "linearised refit %s: the Gauss-Newton matrix of the fit is singular (a parameter the data do not see): use -error_check_refit full", f.what.c_str());
+  PetscCheck(!bad, comm, PETSC_ERR_PLIB, "linearised refit %s: the refined model's residuals (%d values) or the sensitivities do not match the fit's (%d values, %d instants)", f.what.c_str(), (int)resRef.size(), (int)resFit.size(), (int)nInst);
+  PetscCallMPI(MPI_Bcast(own.data(), (int)own.size(), MPIU_REAL, 0, comm));
+  PetscCallMPI(MPI_Bcast(delta.data(), (int)delta.size(), MPIU_REAL, 0, comm));
+  PetscCallMPI(MPI_Bcast(gainChain.data(), (int)gainChain.size(), MPIU_REAL, 0, comm));
+  f.r = o, f.r.errorCheck = io::Json(), f.r.eo.dir = dir;
+  if (option == "-dt") f.r.dt = o.dt / 2;
+  if (option == "-dm_refine") f.r.refine = std::stoi(value);
+  std::vector<PetscReal> E, t;
+  for (size_t k = 0; k < K; ++k) {
+    EstimateRecord &r = f.r.results[k];
+    for (size_t i = 0; i < m; ++i) { // the stiffness within its bounds (an effect's change is reported as it is)
+      if (i < o.nStiffness) *largest = PetscMax(*largest, PetscAbsReal(delta[k * m + i] / r.theta[i]));
+      r.theta[i] += delta[k * m + i];
+      if (i < o.nStiffness) r.theta[i] = PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, r.theta[i]));
+      E.push_back(r.theta[i]);
+    }
+    r.sFit.clear();
+    f.perRecord.push_back((r.theta[0] - o.results[k].theta[0]) / o.results[k].theta[0]);
+    t.push_back(r.t);
+  }
+  if (K < 2) f.perRecord.clear();
+  // what it did, beside the summary (the refit's own directory, as a full refit's)
+  const io::Json j = {{"refit", f.what}, {"method", "linearised"}, {"option", option}, {"value", value}, {"parameters", o.names}, {"t", io::NumberList(t)}, {"theta", io::NumberList(E)},
+                      {"change", io::NumberList(delta)}, {"own_change", io::NumberList(own)}, {"inherited_gain_chain", io::NumberList(gainChain)}, 
+                      {"note", "per record its parameters' values; change = own_change minus what the earlier changes moved its start by (per instant, through the fit's chain tangents; inherited_gain_chain: the last interval's part, the inherited gain along the chain); own_change from the defect along the fit's chain (docs/inverse.md, Linearised refits)"}};
+  PetscCall(MakeOutputDirectory(comm, dir));
+  int failed = 0; // one error on every rank
+  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
+  if (!rank) failed = io::WriteTextFile(dir + "/linearised_refit.json", j.dump(2) + "\n") != 0;
+  PetscCall(PetscPopErrorHandler());
+  PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
+  PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/linearised_refit.json", dir.c_str());
   PetscFunctionReturn(0);
 }
 
@@ -180,22 +400,41 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   for (const auto &r : o.results)
     if (std::isfinite(r.std[0])) noise += r.std[0], ++nNoise;
   noise = nNoise ? noise / nNoise : INFINITY;
-  io::Json check;
-  Refit                  dtHalf("dt_half", "dt/2");
+  io::Json               check;
   std::vector<PetscReal> hBarPerRecord; // relative, per record (SpatialOrder)
-  PetscCall(RefitWith(comm, o, "-dt", Format("%.17g", o.dt / 2), dtHalf));
-  check["dt_half"] = RefitJson(o, dtHalf, line);
-  worst            = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);
-  if (o.eo.errorCheckH) {
-    Refit hHalf("h_half", "h/2 (-dm_refine " + std::to_string(o.refine + 1) + ")"), hDouble("h_double", "2h (-dm_refine " + std::to_string(o.refine - 1) + ")");
-    PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine + 1), hHalf));
-    check["h_half"] = RefitJson(o, hHalf, line);
-    if (o.refine >= 1) {
-      PetscCall(RefitWith(comm, o, "-dm_refine", std::to_string(o.refine - 1), hDouble));
-      check["h_double"] = RefitJson(o, hDouble, line);
+  const bool             coarser = o.eo.errorCheckH && o.refine >= 1;
+  const std::string      dtValue = Format("%.17g", o.dt / 2), hHalfValue = std::to_string(o.refine + 1), hDoubleValue = std::to_string(o.refine - 1);
+  Refit                  dtHalf("dt_half", "dt/2"), hHalf("h_half", "h/2 (-dm_refine " + hHalfValue + ")"), hDouble("h_double", "2h (-dm_refine " + hDoubleValue + ")");
+  // every refit the same way (the observed order compares them): linearised where it applies and
+  // where every change it finds is within its range, else all of them in full
+  std::string why;
+  bool        linearised = LinearisedRefitApplies(comm, o, &why);
+  if (linearised) {
+    ChainFit  cf; // the fit's own chain residuals and tangents
+    PetscReal largest = 0;
+    PetscCall(ChainRun(comm, o, o.eo.mode != "window", cf.res, cf.wts, cf.T));
+    PetscCall(LinearisedRefitWith(comm, o, cf, "-dt", dtValue, dtHalf, &largest));
+    if (o.eo.errorCheckH && largest <= kLinearisedMaxChange) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hHalfValue, hHalf, &largest));
+    if (coarser && largest <= kLinearisedMaxChange) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hDoubleValue, hDouble, &largest));
+    if (largest > kLinearisedMaxChange) {
+      why = "a linearised change of " + Format("%.3g", 100 * largest) + " % of an estimate, beyond the first order's range (" + Format("%g", 100 * kLinearisedMaxChange) + " %)";
+      linearised = false, dtHalf = Refit("dt_half", "dt/2"), hHalf = Refit("h_half", hHalf.what), hDouble = Refit("h_double", hDouble.what);
     }
+  }
+  if (!linearised) {
+    if (o.eo.errorCheckRefit == "linearised") PetscCall(PetscPrintf(comm, "ifsi estimate: error check by full refits (%s)\n", why.c_str()));
+    PetscCall(RefitWith(comm, o, "-dt", dtValue, dtHalf));
+    if (o.eo.errorCheckH) PetscCall(RefitWith(comm, o, "-dm_refine", hHalfValue, hHalf));
+    if (coarser) PetscCall(RefitWith(comm, o, "-dm_refine", hDoubleValue, hDouble));
+  }
+  check["refit_method"] = linearised ? "linearised" : "full";
+  check["dt_half"]      = RefitJson(o, dtHalf, line);
+  worst                 = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);
+  if (o.eo.errorCheckH) {
+    check["h_half"] = RefitJson(o, hHalf, line);
+    if (coarser) check["h_double"] = RefitJson(o, hDouble, line);
     PetscReal hBar = 0;
-    check["h_order"] = SpatialOrder(o, hHalf, o.refine >= 1 ? &hDouble : nullptr, hBar, hBarPerRecord, line);
+    check["h_order"] = SpatialOrder(o, hHalf, coarser ? &hDouble : nullptr, hBar, hBarPerRecord, line);
     worst            = PetscMax(worst, hBar);
   }
   const bool discLimited = worst > noise;

@@ -223,6 +223,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
     out.results.clear(), out.fit.clear(), out.fitTimes.clear(), out.history.clear();
     PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
   }
+  out.shift = meas.shift;
   if (eo.gradientCheck > 0) {
     PetscCall(PetscPrintf(comm, "ifsi estimate: gradient check done (-gradient_check is a diagnostic: no estimate is made)\n"));
     PetscFunctionReturn(0);

@@ -68,6 +68,7 @@ struct EstimateOptions {
   PetscBool   errorCheck  = PETSC_FALSE;    // refit at Δt/2 (and h/2) and report the change of E
   PetscBool   errorCheckH = PETSC_TRUE;     // ... including h/2 (-dm_refine + 1)
   PetscBool   errorCheckIterate = PETSC_FALSE; // -error_check_iterate: per-instant refits iterate to the stop rule (default: one linearised Gauss–Newton step)
+  std::string errorCheckRefit = "linearised"; // -error_check_refit: linearised (one forward run of the refined model along the fit, through the fit's sensitivities) | full (a refit)
   PetscBool   restart = PETSC_FALSE;        // resume from <dir>/estimate.partial.json (Resume)
   PetscInt    checkpointEvery = 10;         // write it every k estimates (0: only on a failure)
   Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes, pLog}; }
@@ -155,6 +156,10 @@ struct EstimateRecord {
   // a linearised Gauss–Newton step (-estimate_linearised_step): the θ the state was evaluated at and
   // moved from along its sensitivity (a resumed run replays it so); empty: evaluated at θ
   std::vector<PetscReal> thetaEvaluated = {};
+  // the accepted evaluation's sensitivities at the instants the record fitted (its horizon, oldest
+  // first, or its window), per instant ∂(B η)/∂θ_i of each parameter (per instant: the first
+  // only), the layout of fit (rank 0); for -error_check's linearised refits, in memory only
+  std::vector<double>    sFit = {};
 };
 
 // Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records
@@ -223,6 +228,7 @@ struct EstimateOutcome {
   PetscInt                            dim = 0;
   bool                                haveSigma = false;
   io::Json                            errorCheck; // null until -error_check adds it
+  std::vector<double>                 shift;      // surface data: the tangential motion the fit was re-linearised with (-obs_relinearise)
   std::vector<PetscReal>              ThetaMean() const
   {
     std::vector<PetscReal> mean(names.size(), 0.0);

@@ -4,6 +4,7 @@
 #include <petscsys.h>
 
 #include <cmath>
+#include <cstdio>
 
 namespace ifsi {
 
@@ -161,6 +162,13 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsInt("-gradient_check", "diagnostic: compare K components of the adjoint gradient with central differences at the first instant, time both, and stop", "", eo.gradientCheck, &eo.gradientCheck, NULL));
   PetscCall(PetscOptionsBool("-error_check", "refit with dt/2 (and h/2, see -error_check_h) from the estimate and report the change of E beside the noise std: the discretisation error bar", "", eo.errorCheck, &eo.errorCheck, NULL));
   PetscCall(PetscOptionsBool("-error_check_iterate", "with -error_check: the per-instant Gauss-Newton refits evaluate every step (default: a step below the stop rule's second-order bound is linearised: -estimate_linearised_step)", "", eo.errorCheckIterate, &eo.errorCheckIterate, NULL));
+  {
+    char refit[32];
+    std::snprintf(refit, sizeof(refit), "%s", eo.errorCheckRefit.c_str());
+    PetscCall(PetscOptionsString("-error_check_refit", "with -error_check: linearised (one forward run of each refined model along the fit's estimates; E's change from its defect through the fit's sensitivities) or full (each refit a fit, from the estimate)", "", refit, refit, sizeof(refit), NULL));
+    eo.errorCheckRefit = refit;
+    PetscCheck(eo.errorCheckRefit == "linearised" || eo.errorCheckRefit == "full", comm, PETSC_ERR_USER_INPUT, "unknown -error_check_refit %s (linearised, full)", refit);
+  }
   PetscCall(PetscOptionsBool("-error_check_h", "with -error_check: also refit on the mesh refined once (-dm_refine + 1; 4x the unknowns in 2D, 8x in 3D) and, when the mesh is itself refined (-dm_refine >= 1), on the coarser level: an observed order in h and a Richardson estimate", "", eo.errorCheckH, &eo.errorCheckH, NULL));
   PetscCall(PetscOptionsBool("-restart", "resume an interrupted estimation from <output_dir>/estimate.partial.json (its estimates are replayed, not refitted)", "", eo.restart, &eo.restart, NULL));
   PetscCall(PetscOptionsInt("-checkpoint_every", "write <output_dir>/estimate.partial.json every k estimates, for -restart (0: only on a failure)", "", eo.checkpointEvery, &eo.checkpointEvery, NULL));

@@ -268,6 +268,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
       prob.SetTangentActive(false);
       PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
+      records[index].sFit = si.ev.sFit;
       const size_t block = si.ev.fit.size() / si.ev.fitTimes.size();
       fit.insert(fit.end(), si.ev.fit.end() - block, si.ev.fit.end());
       fitTimes.push_back(si.ev.fitTimes.back());
@@ -283,6 +284,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (replay) {
       prob.SetTangentActive(!reference);
       if (!first || honest || !records[index].thetaEvaluated.empty()) PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
+      records[index].sFit = si.ev.sFit;
       AppendFit(si.ev, fit, fitTimes);
       if (reference) {
         prob.SetTangentActive(true);
@@ -380,7 +382,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       starts.erase(starts.begin(), starts.find(jNext)); // older starts are no longer needed
     }
     records.push_back({meas.times[k], meas.times[k], Jk, gnk, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, nObsk, outcome.converged, outcome.stop});
-    records.back().stdTotal = stdTotal, records.back().gain = gain, records.back().thetaEvaluated = thetaEvaluated;
+    records.back().stdTotal = stdTotal, records.back().gain = gain, records.back().thetaEvaluated = thetaEvaluated, records.back().sFit = ev.sFit;
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
@@ -414,6 +416,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-gradient_check is for per-instant mode (window mode has -taylor_test)");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
+  prob.KeepSensitivities(eo.errorCheck); // each window's record keeps them (linearised refits)
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   const std::vector<std::string>           names   = fs.ParameterNames();
   const lsq::Variables                     vars    = OptimiserVariables(eo, fs);
@@ -442,6 +445,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       PetscCall(CheckReplayed(comm, records[wi], meas.times[instants.at(n1).k]));
       theta = records[wi].theta;
       PetscCall(prob.Evaluate(theta, n1, ev));
+      records[wi].sFit = ev.sAll;
       AppendFit(ev, fit, fitTimes);
       n0 = n1;
       continue;
@@ -478,6 +482,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
     records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size(), 1.0, ev.nObs, gn.converged, gn.why});
+    records.back().sFit = ev.sAll;
     AppendFit(ev, fit, fitTimes);
     std::ostringstream est;
     est.precision(8);

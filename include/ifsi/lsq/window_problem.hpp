@@ -36,6 +36,7 @@ struct WindowEval {
   std::vector<double>    fitTimes;
   std::vector<PetscReal> theta;
   std::vector<PetscReal> gInst, hInst; // per instant: its part of g_0 and H_00 (the first parameter)
+  std::vector<double>    sAll;         // (WindowProblem::KeepSensitivities) per instant, per parameter: ∂(B η)/∂θ_i there (rank 0)
   // with an inherited tangent (WindowProblem::KeepTangent): R = ∂Bη/∂(the tangent's direction)
   // through the window's start state, θ held; Σ_k S_0ᵀ W_k R_k and Σ_k R_kᵀ W_k R_k
   bool                   inherited = false;
@@ -180,6 +181,9 @@ public:
   // whether Evaluate propagates the inherited tangent (off: the tangent waits for an evaluation
   // that needs it; KeepTangent(true) after an evaluation without it keeps only ∂s/∂θ_0)
   void SetTangentActive(bool on) { tangentOn_ = on; }
+  // every parameter's sensitivity of B η at each instant kept in WindowEval::sAll (-error_check's
+  // linearised refits: the defect of a refined model through them); off by default
+  void KeepSensitivities(bool on) { keepAll_ = on; }
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
   // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
@@ -187,9 +191,26 @@ public:
   void SetActive(std::vector<bool> active) { active_ = std::move(active); }
   bool Active(PetscInt i) const { return active_.empty() || active_[i]; }
 
+  // A schedule: from step `first` on (the step n → n+1 with n >= first, up to the next entry's),
+  // the window runs with these parameter values instead of Evaluate's θ (the chain of per-instant
+  // estimates, replayed in one run). Empty: none.
+  struct Scheduled {
+    PetscInt               first;
+    std::vector<PetscReal> x;
+  };
+  void SetSchedule(std::vector<Scheduled> s) { schedule_ = std::move(s); }
+  // Where parameter i acts: its ∂F/∂x_i only on the steps n ∈ [from, to), its sensitivity carried
+  // on to step `until` and then dropped (a parameter of one interval of a schedule: the tangent of
+  // that interval's value). Default (none given): every step.
+  struct Span {
+    PetscInt from, to, until;
+  };
+  void SetSpans(std::vector<Span> spans) { spans_ = std::move(spans); }
+
   PetscErrorCode Evaluate(const std::vector<PetscReal> &thetaIn, PetscInt n1, WindowEval &ev)
   {
-    const std::vector<PetscReal> x(thetaIn), theta(PieceValues(thetaIn)); // thetaIn may be ev.theta, reset below
+    const std::vector<PetscReal> x(thetaIn); // thetaIn may be ev.theta, reset below
+    std::vector<PetscReal>       theta(PieceValues(thetaIn));
     const PetscInt m  = NumParameters();
     const Physics &ph = fc_.ph;
     StepSystem    &sys = fs_.sys;
@@ -215,6 +236,10 @@ public:
       PetscCall(bInh_.CopyFrom(bInhStart_));
     }
     for (PetscInt n = n0_; n < n1; ++n) {
+      const Scheduled *now = nullptr; // (the schedule's entries in the order of their steps)
+      for (const Scheduled &sc : schedule_)
+        if (sc.first <= n) now = &sc;
+      if (now) theta = PieceValues(now->x);
       PetscCall(st.LoadAux(fc_.disc, n));
       PetscCall(sys.Assemble((n + 1) * ph.dt));
       PetscCall(sys.Solve(theta, st.w));
@@ -225,8 +250,17 @@ public:
       PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i) {
         if (!Active(i)) continue;
+        const bool acts = spans_.empty() || (n >= spans_[i].from && n < spans_[i].to);
+        if (!spans_.empty() && (n < spans_[i].from || n >= spans_[i].until)) { // not yet, or no longer carried
+          if (n == spans_[i].until) {
+            PetscCall(sens_[i].Zero());
+            PetscCall(bsEta_[i].Zero());
+          }
+          continue;
+        }
         // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
-        PetscCall(ParameterDerivative(i, st.w, rhs_));
+        if (acts) PetscCall(ParameterDerivative(i, st.w, rhs_));
+        else PetscCall(VecZeroEntries(rhs_));
         PetscReal sensMax;
         PetscCall(sens_[i].MaxAbs(&sensMax));
         dQgeom_[i].assign(fc_.disc.bcs.numRcr, 0.0);
@@ -292,7 +326,7 @@ public:
       PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
       PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i)
-        if (Active(i)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
+        if (Active(i) && (spans_.empty() || (n >= spans_[i].from && n < spans_[i].until))) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
       if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
       PetscCall(PetscLogStagePop());
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
@@ -404,6 +438,8 @@ private:
       PetscCall(VecDot(Sk_[i], wres_, &j));
       ev.g[i] += PetscRealPart(j);
     }
+    if (keepAll_)
+      for (PetscInt i = 0; i < m; ++i) PetscCall(AppendLocal(Sk_[i], ev.sAll));
     for (PetscInt i = 0; i < m; ++i) {
       PetscCall(VecPointwiseMult(inc_, weightK_, Sk_[i]));
       for (PetscInt l = 0; l < m; ++l) {
@@ -445,6 +481,9 @@ private:
   std::vector<PetscReal>  dQgeomInh_;           // the same for the inherited tangent
   ObservedDisplacement    bEta_, bEtaStart_;
   bool                    inherit_ = false, tangentOn_ = true, usedTangent_ = false; // KeepTangent: an inherited tangent at the window's start
+  bool                    keepAll_ = false; // KeepSensitivities
+  std::vector<Scheduled>  schedule_;        // SetSchedule
+  std::vector<Span>       spans_;           // SetSpans (one per parameter, or none)
   FsiState                inh_, inhStart_;
   PetscInt                snapAt_ = -1; // SnapshotAt: the step, the state and ∂s/∂θ_0 there, at θ
   bool                    snapTaken_ = false;
