@@ -118,11 +118,21 @@ for tag, extra in (("linearised", []), ("iterated", ["-error_check_iterate"])):
     for k in ("dt_half", "h_half"):
         with open(f"{d}/error_check_{k}/estimate.json") as f:
             refits[tag][k] = json.load(f)["instants"]
-    if tag == "linearised": # the default tries the chain-linearised refits first: here the first instants change by far more than first order allows
-        fallback = [l for l in so_f.splitlines() if "error check by full refits (a linearised change of" in l]
+    if tag == "linearised":  # the default tries the chain-linearised refits first: here the first instants change by far more than first order allows
+        fallback = [l for l in so_f.splitlines() if "error check by full refits (a linearised change" in l]
         print(fallback)
-        check(len(fallback) == 1 and refits[tag]["error_check"]["refit_method"] == "full", "error_check: linearised changes beyond their range (25 % of an estimate) fall back to full refits, said in one line")
-lin, it = refits["linearised"], refits["iterated"]# the chain-linearised refits (the default) against full ones (each instant a linearised Gauss-Newton
+        check(len(fallback) == 1 and refits[tag]["error_check"]["refit_method"] == "full", "error_check: linearised changes beyond their range (25 % of an estimate) (or beyond its bounds) fall back to full refits, said in one line")
+lin, it = refits["linearised"], refits["iterated"]
+for k in ("dt_half", "h_half"):
+    dev = [abs(a["E"] - b["E"]) / c["laplace_std"] for a, b, c in zip(lin[k], it[k], lin["instants"])]
+    bars = (lin["error_check"][k]["relative_change"], it["error_check"][k]["relative_change"])
+    nlin = sum("linearised" in h["stop"] for h in lin[k])
+    solves = [sum(h["state_solves"] for h in r[k]) for r in (lin, it)]
+    print(f"{k} refit, linearised vs iterated: bar {100 * bars[0]:+.3f} % vs {100 * bars[1]:+.3f} %; per instant |dE| / Laplace std max {max(dev):.3f}; "
+          f"{nlin} of {len(dev)} instants linearised; state solves {solves[0]} vs {solves[1]}")
+    check(len(dev) >= 10 and abs(bars[0] / bars[1] - 1) < 0.05 and max(dev) < 0.5, f"error_check {k}: the linearised refits' bar within 5 % of the iterated one's, every instant within 0.5 Laplace std")
+    check(nlin >= len(dev) // 2 and solves[0] < 0.7 * solves[1], f"error_check {k}: most instants linearised, the refit's state solves cut by 30 % or more")
+# the chain-linearised refits (the default) against full ones (each instant a linearised Gauss-Newton
 # step on the refined model) where the changes are within range: the same data from 1 ms on (the
 # wave's arrival before is far from first order), horizon 3 (the chain's inherited part matters:
 # gains -0.7 ... -1.5); dt/2 only. Per instant within half a Laplace std, the bar within 10 %; and
@@ -152,6 +162,13 @@ bars = (ch["error_check"]["dt_half"]["relative_change"], fu["error_check"]["dt_h
 print(f"dt/2 refit, chain-linearised vs full: bar {100 * bars[0]:+.3f} % vs {100 * bars[1]:+.3f} %; per instant |dE| / Laplace std {[round(x, 2) for x in dev]}")
 check(ch["error_check"].get("refit_method") == "linearised" and fu["error_check"].get("refit_method") == "full", "error_check: chain-linearised refits by default where they apply, full ones when asked")
 check(len(dev) == 6 and max(dev) < 0.5 and abs(bars[0] / bars[1] - 1) < 0.1, "error_check dt/2: the chain-linearised refit within half a Laplace std of the full refit per instant, its bar within 10 %")
+# the recursion through the chain intervals, recomputed from the record (which estimate ran which interval)
+Hz = lr["horizon"]
+redo = []
+for k, (own, cpl) in enumerate(zip(lr["own_change"], lr["chain_coupling"])):
+    redo.append(own - sum(c * redo[j + Hz - 1] for j, c in enumerate(cpl)))
+check(Hz == 3 and len(lr["chain_coupling"][-1]) == len(redo) - Hz and all(abs(a - b) <= 1e-9 * max(1.0, abs(b)) for a, b in zip(redo, lr["change"])),
+      "error_check: each instant's change is its own less the earlier changes' through the chain intervals before its horizon")
 pairs = [(a.get("inherited_gain"), b) for a, b in zip(ch["instants"], lr["inherited_gain_chain"]) if a.get("inherited_gain") is not None]
 print(f"inherited gains: the fit's {[round(a, 4) for a, _ in pairs]}, the chain's {[round(b, 4) for _, b in pairs]}")
 check(len(pairs) >= 3 and all(b is not None and abs(a - b) < 0.01 + 0.05 * abs(a) for a, b in pairs), "error_check: the chain tangents' inherited gains agree with the fit's own")

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <unistd.h>
 
 namespace ifsi {
 
@@ -29,6 +30,7 @@ struct Refit {
   std::string            key, what;
   EstimateOutcome        r;
   std::vector<PetscReal> perRecord; // relative change of each record (instant or window); empty if the records differ
+  io::Json               linearised; // a linearised refit's record (linearised_refit.json), written once all are accepted
   Refit(std::string k, std::string w) : key(std::move(k)), what(std::move(w)) { }
 };
 
@@ -101,8 +103,20 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
   MPI_Bcast(&sens, 1, MPI_INT, 0, comm);
   const bool window = eo.mode == "window";
   if (eo.errorCheckRefit != "linearised") *why = "-error_check_refit full";
-  else if (eo.errorCheckIterate) *why = "-error_check_iterate";
-  else if (o.results.empty() || o.skipped > 0) *why = "instants skipped (several in one step): the refits' instants may differ";
+  bool bound = false, converged = true; // an estimate at a bound (held there by the fit: its refit too), a fit stopped on a limit
+  for (const auto &r : o.results) {
+    converged = converged && r.converged;
+    for (size_t i = 0; i < r.theta.size() && i < o.lower.size(); ++i) {
+      const PetscReal tol = 1e-9 * PetscMax(PetscAbsReal(o.lower[i]), PetscAbsReal(o.upper[i]));
+      bound = bound || r.theta[i] <= o.lower[i] + tol || r.theta[i] >= o.upper[i] - tol;
+    }
+  }
+  if (eo.errorCheckRefit != "linearised") *why = "-error_check_refit full";
+  else if (!window && eo.errorCheckIterate) *why = "-error_check_iterate";
+  else if (o.results.empty()) *why = "no estimate";
+  else if (o.skipped > 0) *why = "instants skipped (several in one step): the refits' instants may differ";
+  else if (bound) *why = "an estimate at its bound";
+  else if (!converged) *why = "a fit stopped without converging (its own step is not a discretisation change)";
   else if (window && o.results.size() > 1) *why = "several windows: each refit's start would carry the earlier windows' changes";
   else if (!window && o.names.size() != 1) *why = "more than one parameter per instant";
   else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
@@ -152,7 +166,7 @@ PetscErrorCode ChainRun(MPI_Comm comm, const EstimateOutcome &o, bool tangents, 
   res.clear(), wts.clear(), T.clear();
   PetscCall(fc.Create(comm));
   PetscCall(ReadMeasurements(comm, o.eo.data, fc.disc.dim, fc.ph.T, &meas));
-  meas.shift = o.shift; // surfaces: the fit's re-linearisation (its tangential motion, the same on any mesh to first order)
+  meas.shift = o.shift; // surfaces: the fit's re-linearisation, kept (a refit's own differs by the defect's tangential motion: neglected, docs/inverse.md)
   PetscCall(obs.Setup(fc.disc, meas)); // (the values that depend on the geometry, on this mesh)
   PetscCall(fs.Setup(fc));
   BuildInstantMap(meas, fc.ph, &instants, &offGrid, &skipped);
@@ -204,8 +218,10 @@ struct ChainFit {
   std::vector<double> res, wts, T; // rank 0
 };
 
-// (largest: raised to the largest |δθ/θ| of the stiffness over the records)
-PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, const ChainFit &cf, const std::string &option, const std::string &value, Refit &f, PetscReal *largest)
+// (largest: raised to the largest change relative to its estimate, |δθ/θ| for the stiffness and
+// |δθ|/max(|θ|, its Laplace std) for an effect; infinite where a change is not finite or leaves
+// its bounds; failed: why the linearisation does not apply, where it does not)
+PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, const ChainFit &cf, const std::string &option, const std::string &value, Refit &f, PetscReal *largest, std::string *failed)
 {
   const std::string dir = o.eo.dir + "/error_check_" + f.key;
   const size_t      K   = o.results.size();
@@ -227,10 +243,12 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
   const size_t           m = o.names.size(), nInst = o.eo.mode == "window" ? o.fitTimes.size() : K, Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
   const std::vector<double> &resFit = cf.res, &wts = cf.wts;
   std::vector<PetscReal> own(K * m, 0.0), delta(K * m, 0.0), gainChain(K, NAN);
+  io::Json               coupling = io::Json::array(); // per record, C_j/H of each chain interval before it (rank 0)
   int                    bad = 0;
   if (!rank) {
     const size_t nv = nInst ? resFit.size() / nInst : 0;
     bad             = resRef.size() != resFit.size() || nv * nInst != resFit.size() || nv == 0 || (perInstant && cf.T.size() != K * K * nv);
+    for (size_t l = 0; !bad && l < resRef.size(); ++l) bad = 3 * !std::isfinite(resRef[l]);
     for (size_t k = 0; !bad && k < K; ++k) {
       const std::vector<double> &s    = o.results[k].sFit;
       const size_t               nb   = s.size() / (m * nv); // instants of the record, ending at its own
@@ -250,41 +268,65 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
       std::vector<double> Hc(H);
       if ((bad = 2 * !lsq::Solve(H, (int)m, b))) break; // b ← H⁻¹ b
       for (size_t i = 0; i < m; ++i) own[k * m + i] = delta[k * m + i] = b[i];
-      for (size_t jc = 0; jc < C.size(); ++jc) delta[k] -= C[jc] / Hc[0] * delta[std::min(jc + Hz - 1, K - 1)]; // (jc + Hz − 1 < k: causal)
+      std::vector<double> c;
+      for (size_t jc = 0; jc < C.size(); ++jc) c.push_back(C[jc] / Hc[0]), delta[k] -= c.back() * delta[std::min(jc + Hz - 1, K - 1)]; // (jc + Hz − 1 < k: causal)
       if (!C.empty()) gainChain[k] = -C.back() / Hc[0];
+      coupling.push_back(io::NumberList(c));
     }
   }
   PetscCallMPI(MPI_Bcast(&bad, 1, MPI_INT, 0, comm));
-  PetscCheck(bad != 2, comm, PETSC_ERR_USER_INPUT, "linearised refit %s: the Gauss-Newton matrix of the fit is singular (a parameter the data do not see): use -error_check_refit full", f.what.c_str());
-  PetscCheck(!bad, comm, PETSC_ERR_PLIB, "linearised refit %s: the refined model's residuals (%d values) or the sensitivities do not match the fit's (%d values, %d instants)", f.what.c_str(), (int)resRef.size(), (int)resFit.size(), (int)nInst);
+  PetscCheck(bad == 0 || bad >= 2, comm, PETSC_ERR_PLIB, "linearised refit %s: the refined model's residuals (%d values) or the sensitivities do not match the fit's (%d values, %d instants)", f.what.c_str(), (int)resRef.size(), (int)resFit.size(), (int)nInst);
+  if (bad) { // the linearisation does not hold: the caller refits in full
+    *failed = bad == 2 ? "the fit's Gauss-Newton matrix is singular at a record (a parameter its data do not see)" : "the refined model gave non-finite values along the fit";
+    PetscFunctionReturn(0);
+  }
   PetscCallMPI(MPI_Bcast(own.data(), (int)own.size(), MPIU_REAL, 0, comm));
   PetscCallMPI(MPI_Bcast(delta.data(), (int)delta.size(), MPIU_REAL, 0, comm));
   PetscCallMPI(MPI_Bcast(gainChain.data(), (int)gainChain.size(), MPIU_REAL, 0, comm));
   f.r = o, f.r.errorCheck = io::Json(), f.r.eo.dir = dir;
+  for (auto &r : f.r.results) std::vector<double>().swap(r.sFit); // (the fit's: not the refit's)
   if (option == "-dt") f.r.dt = o.dt / 2;
   if (option == "-dm_refine") f.r.refine = std::stoi(value);
   std::vector<PetscReal> E, t;
   for (size_t k = 0; k < K; ++k) {
     EstimateRecord &r = f.r.results[k];
-    for (size_t i = 0; i < m; ++i) { // the stiffness within its bounds (an effect's change is reported as it is)
-      if (i < o.nStiffness) *largest = PetscMax(*largest, PetscAbsReal(delta[k * m + i] / r.theta[i]));
-      r.theta[i] += delta[k * m + i];
-      if (i < o.nStiffness) r.theta[i] = PetscMin(o.eo.Emax, PetscMax(o.eo.Emin, r.theta[i]));
-      E.push_back(r.theta[i]);
+    for (size_t i = 0; i < m; ++i) {
+      const PetscReal d = delta[k * m + i], th = r.theta[i] + d;
+      const PetscReal rel = i < o.nStiffness ? d / r.theta[i] : d / PetscMax(PetscAbsReal(r.theta[i]), i < r.std.size() && std::isfinite(r.std[i]) ? r.std[i] : 0);
+      const bool      inside = i >= o.lower.size() || (th >= o.lower[i] && th <= o.upper[i]);
+      *largest = std::isfinite(rel) && inside ? PetscMax(*largest, PetscAbsReal(rel)) : INFINITY;
+      r.theta[i] = th;
+      E.push_back(th);
     }
-    r.sFit.clear();
     f.perRecord.push_back((r.theta[0] - o.results[k].theta[0]) / o.results[k].theta[0]);
     t.push_back(r.t);
   }
   if (K < 2) f.perRecord.clear();
-  // what it did, beside the summary (the refit's own directory, as a full refit's)
-  const io::Json j = {{"refit", f.what}, {"method", "linearised"}, {"option", option}, {"value", value}, {"parameters", o.names}, {"t", io::NumberList(t)}, {"theta", io::NumberList(E)},
-                      {"change", io::NumberList(delta)}, {"own_change", io::NumberList(own)}, {"inherited_gain_chain", io::NumberList(gainChain)}, 
-                      {"note", "per record its parameters' values; change = own_change minus what the earlier changes moved its start by (per instant, through the fit's chain tangents; inherited_gain_chain: the last interval's part, the inherited gain along the chain); own_change from the defect along the fit's chain (docs/inverse.md, Linearised refits)"}};
-  PetscCall(MakeOutputDirectory(comm, dir));
-  int failed = 0; // one error on every rank
+  // what it did, for the refit's own directory (written once every refit is accepted)
+  f.linearised = {{"refit", f.what}, {"method", "linearised"}, {"option", option}, {"value", value}, {"parameters", o.names}, {"t", io::NumberList(t)}, {"theta", io::NumberList(E)},
+                  {"change", io::NumberList(delta)}, {"own_change", io::NumberList(own)}, {"inherited_gain_chain", io::NumberList(gainChain)},
+                  {"chain_coupling", coupling}, {"horizon", perInstant ? (PetscInt)Hz : 0},
+                  {"note", "per record its parameters' values; change_k = own_change_k - sum_j chain_coupling_k[j] change_(j + horizon - 1) over the chain intervals j before record k (per instant, through the fit's chain tangents; inherited_gain_chain: minus the last interval's coupling); own_change from the defect along the fit's chain (docs/inverse.md, Linearised refits)"}};
+  PetscFunctionReturn(0);
+}
+
+// A refit's directory holds what its method made: a linearised refit's record, or (removed here
+// before a linearised one is written) a full refit's summary; the other's files from an earlier
+// run in the same directory are removed
+PetscErrorCode WriteRefitRecord(MPI_Comm comm, const std::string &dir, const Refit &f, bool linearised)
+{
+  PetscMPIInt rank;
+  int         failed = 0; // one error on every rank
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  if (linearised) PetscCall(MakeOutputDirectory(comm, dir));
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
-  if (!rank) failed = io::WriteTextFile(dir + "/linearised_refit.json", j.dump(2) + "\n") != 0;
+  if (!rank) {
+    if (linearised) {
+      for (const char *stale : {"estimate.json", "estimate.h5", "fit.h5", "estimate.partial.json"}) unlink((dir + "/" + stale).c_str());
+      failed = io::WriteTextFile(dir + "/linearised_refit.json", f.linearised.dump(2) + "\n") != 0;
+    } else unlink((dir + "/linearised_refit.json").c_str());
+  }
   PetscCall(PetscPopErrorHandler());
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
   PetscCheck(!failed, comm, PETSC_ERR_FILE_WRITE, "cannot write %s/linearised_refit.json", dir.c_str());
@@ -413,11 +455,12 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
     ChainFit  cf; // the fit's own chain residuals and tangents
     PetscReal largest = 0;
     PetscCall(ChainRun(comm, o, o.eo.mode != "window", cf.res, cf.wts, cf.T));
-    PetscCall(LinearisedRefitWith(comm, o, cf, "-dt", dtValue, dtHalf, &largest));
-    if (o.eo.errorCheckH && largest <= kLinearisedMaxChange) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hHalfValue, hHalf, &largest));
-    if (coarser && largest <= kLinearisedMaxChange) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hDoubleValue, hDouble, &largest));
-    if (largest > kLinearisedMaxChange) {
-      why = "a linearised change of " + Format("%.3g", 100 * largest) + " % of an estimate, beyond the first order's range (" + Format("%g", 100 * kLinearisedMaxChange) + " %)";
+    const auto within = [&]() { return why.empty() && largest <= kLinearisedMaxChange; };
+    PetscCall(LinearisedRefitWith(comm, o, cf, "-dt", dtValue, dtHalf, &largest, &why));
+    if (o.eo.errorCheckH && within()) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hHalfValue, hHalf, &largest, &why));
+    if (coarser && within()) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hDoubleValue, hDouble, &largest, &why));
+    if (!within()) {
+      if (why.empty()) why = std::isfinite(largest) ? "a linearised change of " + Format("%.3g", 100 * largest) + " % of an estimate, beyond the first order's range (" + Format("%g", 100 * kLinearisedMaxChange) + " %)" : "a linearised change not finite or beyond its parameter's bounds";
       linearised = false, dtHalf = Refit("dt_half", "dt/2"), hHalf = Refit("h_half", hHalf.what), hDouble = Refit("h_double", hDouble.what);
     }
   }
@@ -427,6 +470,8 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
     if (o.eo.errorCheckH) PetscCall(RefitWith(comm, o, "-dm_refine", hHalfValue, hHalf));
     if (coarser) PetscCall(RefitWith(comm, o, "-dm_refine", hDoubleValue, hDouble));
   }
+  for (const Refit *f : {&dtHalf, &hHalf, &hDouble})
+    if (f == &dtHalf || (f == &hHalf && o.eo.errorCheckH) || (f == &hDouble && coarser)) PetscCall(WriteRefitRecord(comm, o.eo.dir + "/error_check_" + f->key, *f, linearised));
   check["refit_method"] = linearised ? "linearised" : "full";
   check["dt_half"]      = RefitJson(o, dtHalf, line);
   worst                 = PetscAbsReal(dtHalf.r.ThetaMean()[0] - E);

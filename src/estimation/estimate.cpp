@@ -41,6 +41,10 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
   PetscInt nPrev           = 0;
   for (const auto &kv : instantOfStep) oneStepInstants = oneStepInstants && kv.first == nPrev + 1, nPrev = kv.first;
   out.kind = fs.par.kind, out.names = fs.ParameterNames(), out.nStiffness = fs.par.size();
+  {
+    const lsq::Variables v = OptimiserVariables(eo, fs);
+    out.lower = v.lo, out.upper = v.hi;
+  }
   out.dt = ph.dt, out.dim = fc.disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
   {
     PetscBool set;

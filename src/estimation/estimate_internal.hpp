@@ -3,6 +3,7 @@
 // with TAO; src/estimation/window_estimate.cpp: one parameter set per window, Gauss–Newton with forward
 // sensitivities). Not a public interface.
 #include "ifsi/fsi_state.hpp"
+#include "ifsi/lsq/bounded_fit.hpp"
 #include "ifsi/lsq/observed.hpp"
 #include "ifsi/lsq/regularization.hpp"
 #include "ifsi/io/json.hpp"
@@ -180,6 +181,18 @@ bool FileExists(MPI_Comm comm, const std::string &path);
 // a restored record belongs to the instant (or window ending) at t: else the data or -dt differ
 PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t);
 
+// the least-squares layer's view of θ: x = log(θ/E_ref) or θ/E_ref within E_min..E_max for the
+// stiffness, each effect linear within its own bounds and scale (src/estimation/window_estimate.cpp)
+lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &fs);
+// -E0_per_instant: each value within its parameter's bounds (E's, or an effect's own)
+PetscErrorCode CheckWarmTheta(MPI_Comm comm, const EstimateOptions &eo, const lsq::Variables &vars);
+// whether a fit of `records` records keeps each record's sensitivities (EstimateRecord::sFit):
+// for -error_check's linearised refits only (one window, or per instant up to 40 instants)
+inline bool KeepsSensitivities(const EstimateOptions &eo, size_t records)
+{
+  return eo.errorCheck && eo.errorCheckRefit == "linearised" && (eo.mode == "window" ? records == 1 : records <= 40);
+}
+
 // Window mode's windows: consecutive groups of K instants (K = 0: all in one), as the steps
 // n + 1 of their instants
 std::vector<std::vector<PetscInt>> GroupWindows(const InstantMap &instants, PetscInt K);
@@ -229,6 +242,7 @@ struct EstimateOutcome {
   bool                                haveSigma = false;
   io::Json                            errorCheck; // null until -error_check adds it
   std::vector<double>                 shift;      // surface data: the tangential motion the fit was re-linearised with (-obs_relinearise)
+  std::vector<PetscReal>              lower, upper; // each parameter's bounds (OptimiserVariables)
   std::vector<PetscReal>              ThetaMean() const
   {
     std::vector<PetscReal> mean(names.size(), 0.0);

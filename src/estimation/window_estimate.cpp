@@ -79,29 +79,6 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionReturn(0);
 }
 
-// the least-squares layer's view of θ: x = log(θ/E_ref) or θ/E_ref, within E_min..E_max
-lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &fs)
-{
-  lsq::Variables v;
-  for (const std::string &n : fs.par.names) v.names.push_back(n), v.scale.push_back(eo.Eref), v.lo.push_back(eo.Emin), v.hi.push_back(eo.Emax), v.logScale.push_back(eo.variable == "log");
-  for (const Effect &e : fs.effects) // an effect's own bounds and scale (docs/diagnose.md), linear: its null value 0 may be a bound
-    for (const std::string &n : e.names) {
-      v.names.push_back(n), v.scale.push_back(e.info.scale), v.logScale.push_back(false);
-      v.lo.push_back(e.info.relativeToE ? -0.9 * eo.E0 : e.info.lower), v.hi.push_back(e.info.relativeToE ? 10 * eo.E0 : e.info.upper);
-    }
-  return v;
-}
-
-// -E0_per_instant: each value within its parameter's bounds (E's, or an effect's own)
-PetscErrorCode CheckWarmTheta(MPI_Comm comm, const EstimateOptions &eo, const lsq::Variables &vars)
-{
-  PetscFunctionBeginUser;
-  const size_t m = vars.lo.size();
-  for (size_t i = 0; i < eo.warmTheta.size(); ++i)
-    PetscCheck(eo.warmTheta[i] >= vars.lo[i % m] && eo.warmTheta[i] <= vars.hi[i % m], comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g (%s) lies outside its bounds [%g, %g]", (double)eo.warmTheta[i], vars.names[i % m].c_str(), (double)vars.lo[i % m], (double)vars.hi[i % m]);
-  PetscFunctionReturn(0);
-}
-
 // the first θ: E0 for the stiffness, each effect from -<name>_0 v (default 0: the plain model)
 PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiStepper &fs, const lsq::Variables &vars, std::vector<PetscReal> *theta)
 {
@@ -152,6 +129,27 @@ PetscErrorCode NextHorizonStart(WindowProblem &prob, const std::vector<PetscReal
 }
 
 } // namespace
+
+lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &fs)
+{
+  lsq::Variables v;
+  for (const std::string &n : fs.par.names) v.names.push_back(n), v.scale.push_back(eo.Eref), v.lo.push_back(eo.Emin), v.hi.push_back(eo.Emax), v.logScale.push_back(eo.variable == "log");
+  for (const Effect &e : fs.effects) // an effect's own bounds and scale (docs/diagnose.md), linear: its null value 0 may be a bound
+    for (const std::string &n : e.names) {
+      v.names.push_back(n), v.scale.push_back(e.info.scale), v.logScale.push_back(false);
+      v.lo.push_back(e.info.relativeToE ? -0.9 * eo.E0 : e.info.lower), v.hi.push_back(e.info.relativeToE ? 10 * eo.E0 : e.info.upper);
+    }
+  return v;
+}
+
+PetscErrorCode CheckWarmTheta(MPI_Comm comm, const EstimateOptions &eo, const lsq::Variables &vars)
+{
+  PetscFunctionBeginUser;
+  const size_t m = vars.lo.size();
+  for (size_t i = 0; i < eo.warmTheta.size(); ++i)
+    PetscCheck(eo.warmTheta[i] >= vars.lo[i % m] && eo.warmTheta[i] <= vars.hi[i % m], comm, PETSC_ERR_USER_INPUT, "-E0_per_instant: %g (%s) lies outside its bounds [%g, %g]", (double)eo.warmTheta[i], vars.names[i % m].c_str(), (double)vars.lo[i % m], (double)vars.hi[i % m]);
+  PetscFunctionReturn(0);
+}
 
 PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplate, const Measurements &meas, const InstantMap &instants, const EstimateOptions &eo, const Resume &rs,
                                     std::vector<EstimateRecord> &records, std::vector<double> &fit, std::vector<double> &fitTimes, std::vector<std::vector<PetscReal>> &history)
@@ -207,6 +205,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
   }
   const bool     honest = m == 1 && eo.inheritedStd; // the inherited std along the one parameter (not for several; off: -per_instant_inherited_std 0)
+  const bool     keepS  = KeepsSensitivities(eo, instants.size()); // each record's, for -error_check's linearised refits
   PetscReal      varPrev = NAN;   // carried: the total variance of the previous estimate
   WindowEval     evRef;
   // after instant k's fit: the tangent and variance the next instant inherits, and this instant's
@@ -268,7 +267,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (replay && Hz > 1) { // its θ over the horizon from its start (fit.h5), then the next start made with it
       prob.SetTangentActive(false);
       PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
-      records[index].sFit = si.ev.sFit;
+      if (keepS) records[index].sFit = si.ev.sFit;
       const size_t block = si.ev.fit.size() / si.ev.fitTimes.size();
       fit.insert(fit.end(), si.ev.fit.end() - block, si.ev.fit.end());
       fitTimes.push_back(si.ev.fitTimes.back());
@@ -284,7 +283,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     if (replay) {
       prob.SetTangentActive(!reference);
       if (!first || honest || !records[index].thetaEvaluated.empty()) PetscCall(ReplayEvaluate(prob, records[index], n1, si.ev));
-      records[index].sFit = si.ev.sFit;
+      if (keepS) records[index].sFit = si.ev.sFit;
       AppendFit(si.ev, fit, fitTimes);
       if (reference) {
         prob.SetTangentActive(true);
@@ -382,7 +381,8 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       starts.erase(starts.begin(), starts.find(jNext)); // older starts are no longer needed
     }
     records.push_back({meas.times[k], meas.times[k], Jk, gnk, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, 1, 1.0, nObsk, outcome.converged, outcome.stop});
-    records.back().stdTotal = stdTotal, records.back().gain = gain, records.back().thetaEvaluated = thetaEvaluated, records.back().sFit = ev.sFit;
+    records.back().stdTotal = stdTotal, records.back().gain = gain, records.back().thetaEvaluated = thetaEvaluated;
+    if (keepS) records.back().sFit = ev.sFit;
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << fs.par.names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
@@ -416,8 +416,8 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-gradient_check is for per-instant mode (window mode has -taylor_test)");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
-  prob.KeepSensitivities(eo.errorCheck); // each window's record keeps them (linearised refits)
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
+  prob.KeepSensitivities(KeepsSensitivities(eo, windows.size())); // each window's record keeps them (linearised refits)
   const std::vector<std::string>           names   = fs.ParameterNames();
   const lsq::Variables                     vars    = OptimiserVariables(eo, fs);
   std::vector<PetscReal>                   theta, theta0;

@@ -128,6 +128,7 @@ public:
   {
     PetscFunctionBeginUser;
     PetscCheck(NumParameters() == 1 && theta.size() == 1 && lastTheta_.size() == 1, PETSC_COMM_SELF, PETSC_ERR_SUP, "a linearised step moves one parameter");
+    PetscCheck(schedule_.empty() && spans_.empty(), PETSC_COMM_SELF, PETSC_ERR_SUP, "a linearised step moves one θ: not a schedule's");
     const PetscReal dth = theta[0] - lastTheta_[0];
     if (ev) {
       PetscCheck(ev->theta == lastTheta_ && ev->sFit.size() == ev->fit.size() && ev->gInst.size() == ev->hInst.size(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "a linearised step moves the last evaluation only");
@@ -216,6 +217,7 @@ public:
     StepSystem    &sys = fs_.sys;
     FsiState      &st  = fs_.st;
     PetscFunctionBeginUser;
+    PetscCheck(spans_.empty() || (PetscInt)spans_.size() == m, PETSC_COMM_SELF, PETSC_ERR_PLIB, "%d spans for %d parameters", (int)spans_.size(), (int)m);
     ev = WindowEval();
     ev.theta = x, lastTheta_ = x;
     ev.g.assign(m, 0.0);
