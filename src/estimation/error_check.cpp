@@ -118,7 +118,7 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
   else if (bound) *why = "an estimate at its bound";
   else if (!converged) *why = "a fit stopped without converging (its own step is not a discretisation change)";
   else if (window && o.results.size() > 1) *why = "several windows: each refit's start would carry the earlier windows' changes";
-  else if (!window && o.names.size() != 1) *why = "more than one parameter per instant";
+  else if (o.names.size() != 1) *why = "more than one parameter (correlated parameters amplify the first order's error: (E, k_s) in one window 7.3 % against 12.2 % at dt/2)";
   else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
   else if (eo.instantState != "carried" || eo.stateE > 0) *why = "a reference trajectory (-per_instant_state)";
   else if (eo.xi > 0 || eo.xiLog > 0 || eo.xiW > 0 || eo.penalty > 0 || eo.morozovTau > 0) *why = "a regularisation or penalty";
