@@ -172,6 +172,19 @@ check(Hz == 3 and len(lr["chain_coupling"][-1]) == len(redo) - Hz and all(abs(a 
 pairs = [(a.get("inherited_gain"), b) for a, b in zip(ch["instants"], lr["inherited_gain_chain"]) if a.get("inherited_gain") is not None]
 print(f"inherited gains: the fit's {[round(a, 4) for a, _ in pairs]}, the chain's {[round(b, 4) for _, b in pairs]}")
 check(len(pairs) >= 3 and all(b is not None and abs(a - b) < 0.01 + 0.05 * abs(a) for a, b in pairs), "error_check: the chain tangents' inherited gains agree with the fit's own")
+# several windows (2 instants each, E alone): the chain of windows, each window's start carrying the
+# earlier windows' changes through their chain tangents; per window within a quarter of its std
+wins = {}
+for tag, extra in (("chain", []), ("full", ["-error_check_refit", "full"])):
+    d = outdir("win_" + tag)
+    run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/from1ms.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-estimate_mode", "window", "-window_instants", 2, "-output_dir", d, "-error_check", "-error_check_h", 0] + extra, ranks=2, command="estimate")
+    with open(f"{d}/estimate.json") as f:
+        wins[tag] = json.load(f)
+wc, wf = wins["chain"], wins["full"]
+a, b = wc["error_check"]["dt_half"]["relative_change_per_record"], wf["error_check"]["dt_half"]["relative_change_per_record"]
+devw = [abs(x - y) * w["E"] / w["theta_std"][0] for x, y, w in zip(a, b, wc["windows"])]
+print(f"windows of 2 instants, dt/2: linearised {[round(100 * x, 3) for x in a]} %, full {[round(100 * x, 3) for x in b]} %; |difference| / std {[round(x, 3) for x in devw]}")
+check(wc["error_check"]["refit_method"] == "linearised" and len(devw) == 3 and max(devw) < 0.25, "error_check, several windows: each window's linearised change within a quarter of its std of the full refit's")
 # the sequence's spread against the noise stds and each instant's discretisation bar together
 # (s_k^2 = total std_k^2 + (E_k dt/2 change_k)^2, recomputed here), and the one verdict line
 sq = spi["error_check"].get("sequence_with_discretisation", {})

@@ -117,31 +117,44 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
   else if (o.skipped > 0) *why = "instants skipped (several in one step): the refits' instants may differ";
   else if (bound) *why = "an estimate at its bound";
   else if (!converged) *why = "a fit stopped without converging (its own step is not a discretisation change)";
-  else if (window && o.results.size() > 1) *why = "several windows: each refit's start would carry the earlier windows' changes";
   else if (o.names.size() != 1) *why = "more than one parameter (correlated parameters amplify the first order's error: (E, k_s) in one window 7.3 % against 12.2 % at dt/2)";
   else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
   else if (eo.instantState != "carried" || eo.stateE > 0) *why = "a reference trajectory (-per_instant_state)";
   else if (eo.xi > 0 || eo.xiLog > 0 || eo.xiW > 0 || eo.penalty > 0 || eo.morozovTau > 0) *why = "a regularisation or penalty";
-  else if (!window && o.results.size() > 40) *why = "more than 40 instants (a chain tangent per instant: the cost grows with their square)";
+  else if ((window && o.results.size() > 1 ? o.fitTimes.size() : window ? 0 : o.results.size()) > 40) *why = "more than 40 instants along a chain (a tangent per instant: the cost grows with their square)";
   else return true;
   return false;
 }
 
-// The θ each interval (to instant j) ran with along the fit's chain: a window's own; per instant
-// the estimate whose fit made that state, record j + m − 1 with a horizon of m instants (the last
-// record for the final intervals); with the instants' times
-void ChainTheta(const EstimateOutcome &o, std::vector<std::vector<PetscReal>> &theta, std::vector<PetscReal> &times)
+// The fit's chain of estimates: which record ran each interval (to instant j, in time order):
+// per instant the estimate whose fit made that state, record j + m − 1 with a horizon of m
+// instants (the last record for the final intervals); in window mode the window holding instant
+// j. And each record's last instant; the instants' times.
+struct Chain {
+  std::vector<size_t>    runner, last;
+  std::vector<PetscReal> times;
+};
+
+Chain ChainOf(const EstimateOutcome &o)
 {
   const size_t K = o.results.size(), Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
-  theta.clear(), times.clear();
-  if (o.eo.mode == "window") { // one window (LinearisedRefitApplies): its instants, times from the fit
-    theta.assign(o.fitTimes.size(), o.results.at(0).theta), times.assign(o.fitTimes.begin(), o.fitTimes.end());
-    return;
+  Chain        c;
+  if (o.eo.mode == "window") { // the windows' instants, times from the fit
+    c.times.assign(o.fitTimes.begin(), o.fitTimes.end());
+    size_t k = 0;
+    for (size_t j = 0; j < c.times.size(); ++j) {
+      while (k + 1 < K && c.times[j] > o.results[k].t * (1 + 1e-12)) ++k;
+      c.runner.push_back(k);
+      if (c.last.size() <= k) c.last.resize(k + 1);
+      c.last[k] = j;
+    }
+    return c;
   }
-  for (size_t j = 0; j < K; ++j) theta.push_back(o.results[std::min(j + Hz - 1, K - 1)].theta), times.push_back(o.results[j].t);
+  for (size_t j = 0; j < K; ++j) c.runner.push_back(std::min(j + Hz - 1, K - 1)), c.last.push_back(j), c.times.push_back(o.results[j].t);
+  return c;
 }
 
-// The residual r = Bη − d at every fitted instant along the fit's chain of estimates (ChainTheta),
+// The residual r = Bη − d at every fitted instant along the fit's chain of estimates (ChainOf),
 // on the case the options database describes now (the fit's, or a refit's -dt or -dm_refine):
 // one forward run, the chain's values as the window's schedule. res and wts (rank 0): one block of
 // values per instant, in time order. tangents: also the chain's tangent of each interval's value
@@ -157,12 +170,13 @@ PetscErrorCode ChainRun(MPI_Comm comm, const EstimateOutcome &o, bool tangents, 
   PetscInt            offGrid, skipped;
   VecHandle           tmpl;
   lsq::WindowEval     ev;
+  const Chain         chain = ChainOf(o);
+  const std::vector<PetscReal> &times = chain.times;
   std::vector<std::vector<PetscReal>> theta;
-  std::vector<PetscReal>              times;
   PetscMPIInt                         rank;
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  ChainTheta(o, theta, times);
+  for (size_t r : chain.runner) theta.push_back(o.results.at(r).theta);
   res.clear(), wts.clear(), T.clear();
   PetscCall(fc.Create(comm));
   PetscCall(ReadMeasurements(comm, o.eo.data, fc.disc.dim, fc.ph.T, &meas));
@@ -231,7 +245,8 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
   PetscCall(PetscPrintf(comm, "ifsi estimate: error check, %s linearised: one forward run along the fit's estimates, its defect through the fit's sensitivities (-error_check_refit full: a refit)\n", f.what.c_str()));
   OptionOverrides ov;
   PetscCall(ov.Set(option, value));
-  const bool           perInstant = o.eo.mode != "window";
+  const bool           perInstant = o.eo.mode != "window", tangents = !cf.T.empty() || perInstant;
+  const Chain          chain      = ChainOf(o);
   std::vector<double>  resRef, wRef, none;
   const PetscErrorCode ierr = ChainRun(comm, o, false, resRef, wRef, none);
   PetscCall(ov.Restore());
@@ -240,21 +255,21 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
   // instants (the last nb of the chain up to its own: a horizon's, or the window's), C_j = Σ Sᵀ W
   // T_j of each chain interval j before them, whose state the refit's change δθ_(j) of the
   // estimate that ran it moved (per instant; the fit's chain tangents T)
-  const size_t           m = o.names.size(), nInst = o.eo.mode == "window" ? o.fitTimes.size() : K, Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
+  const size_t           m = o.names.size(), nInst = chain.times.size(), Hz = (size_t)std::max<PetscInt>(1, o.eo.horizon);
   const std::vector<double> &resFit = cf.res, &wts = cf.wts;
   std::vector<PetscReal> own(K * m, 0.0), delta(K * m, 0.0), gainChain(K, NAN);
   io::Json               coupling = io::Json::array(); // per record, C_j/H of each chain interval before it (rank 0)
   int                    bad = 0;
   if (!rank) {
     const size_t nv = nInst ? resFit.size() / nInst : 0;
-    bad             = resRef.size() != resFit.size() || nv * nInst != resFit.size() || nv == 0 || (perInstant && cf.T.size() != K * K * nv);
+    bad             = resRef.size() != resFit.size() || nv * nInst != resFit.size() || nv == 0 || (tangents && cf.T.size() != nInst * nInst * nv) || chain.last.size() != K;
     for (size_t l = 0; !bad && l < resRef.size(); ++l) bad = 3 * !std::isfinite(resRef[l]);
     for (size_t k = 0; !bad && k < K; ++k) {
       const std::vector<double> &s    = o.results[k].sFit;
       const size_t               nb   = s.size() / (m * nv); // instants of the record, ending at its own
-      const size_t               last = o.eo.mode == "window" ? nInst - 1 : k;
+      const size_t               last = chain.last[k];
       if ((bad = nb * m * nv != s.size() || nb == 0 || nb > last + 1)) break;
-      std::vector<double> H(m * m, 0.0), b(m, 0.0), C(perInstant ? last + 1 - nb : 0, 0.0); // C: per chain interval before the record's start (one parameter)
+      std::vector<double> H(m * m, 0.0), b(m, 0.0), C(tangents ? last + 1 - nb : 0, 0.0); // C: per chain interval before the record's start (one parameter)
       for (size_t q = 0; q < nb; ++q)
         for (size_t l = 0; l < nv; ++l) {
           const size_t at = (last + 1 - nb + q) * nv + l;
@@ -263,13 +278,13 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
             b[i] += si * (resFit[at] - resRef[at]);
             for (size_t p = 0; p < m; ++p) H[i * m + p] += si * s[(q * m + p) * nv + l];
           }
-          for (size_t jc = 0; jc < C.size(); ++jc) C[jc] += s[q * nv + l] * wts[at] * cf.T[((last + 1 - nb + q) * K + jc) * nv + l];
+          for (size_t jc = 0; jc < C.size(); ++jc) C[jc] += s[q * nv + l] * wts[at] * cf.T[((last + 1 - nb + q) * nInst + jc) * nv + l];
         }
       std::vector<double> Hc(H);
       if ((bad = 2 * !lsq::Solve(H, (int)m, b))) break; // b ← H⁻¹ b
       for (size_t i = 0; i < m; ++i) own[k * m + i] = delta[k * m + i] = b[i];
       std::vector<double> c;
-      for (size_t jc = 0; jc < C.size(); ++jc) c.push_back(C[jc] / Hc[0]), delta[k] -= c.back() * delta[std::min(jc + Hz - 1, K - 1)]; // (jc + Hz − 1 < k: causal)
+      for (size_t jc = 0; jc < C.size(); ++jc) c.push_back(C[jc] / Hc[0]), delta[k] -= c.back() * delta[chain.runner[jc]]; // (a record before k: causal)
       if (!C.empty()) gainChain[k] = -C.back() / Hc[0];
       coupling.push_back(io::NumberList(c));
     }
@@ -454,7 +469,7 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   if (linearised) {
     ChainFit  cf; // the fit's own chain residuals and tangents
     PetscReal largest = 0;
-    PetscCall(ChainRun(comm, o, o.eo.mode != "window", cf.res, cf.wts, cf.T));
+    PetscCall(ChainRun(comm, o, o.eo.mode != "window" || o.results.size() > 1, cf.res, cf.wts, cf.T)); // (one window: no chain)
     const auto within = [&]() { return why.empty() && largest <= kLinearisedMaxChange; };
     PetscCall(LinearisedRefitWith(comm, o, cf, "-dt", dtValue, dtHalf, &largest, &why));
     if (o.eo.errorCheckH && within()) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hHalfValue, hHalf, &largest, &why));

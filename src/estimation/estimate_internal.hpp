@@ -186,11 +186,11 @@ PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t
 lsq::Variables OptimiserVariables(const EstimateOptions &eo, const FsiStepper &fs);
 // -E0_per_instant: each value within its parameter's bounds (E's, or an effect's own)
 PetscErrorCode CheckWarmTheta(MPI_Comm comm, const EstimateOptions &eo, const lsq::Variables &vars);
-// whether a fit of `records` records keeps each record's sensitivities (EstimateRecord::sFit):
-// for -error_check's linearised refits only (one window, or per instant up to 40 instants)
-inline bool KeepsSensitivities(const EstimateOptions &eo, size_t records)
+// whether a fit keeps each record's sensitivities (EstimateRecord::sFit): for -error_check's
+// linearised refits only (one window, or a chain of up to 40 instants)
+inline bool KeepsSensitivities(const EstimateOptions &eo, size_t records, size_t instants)
 {
-  return eo.errorCheck && eo.errorCheckRefit == "linearised" && (eo.mode == "window" ? records == 1 : records <= 40);
+  return eo.errorCheck && eo.errorCheckRefit == "linearised" && ((eo.mode == "window" && records == 1) || instants <= 40);
 }
 
 // Window mode's windows: consecutive groups of K instants (K = 0: all in one), as the steps

@@ -205,7 +205,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     }
   }
   const bool     honest = m == 1 && eo.inheritedStd; // the inherited std along the one parameter (not for several; off: -per_instant_inherited_std 0)
-  const bool     keepS  = KeepsSensitivities(eo, instants.size()); // each record's, for -error_check's linearised refits
+  const bool     keepS  = KeepsSensitivities(eo, instants.size(), instants.size()); // each record's, for -error_check's linearised refits
   PetscReal      varPrev = NAN;   // carried: the total variance of the previous estimate
   WindowEval     evRef;
   // after instant k's fit: the tangent and variance the next instant inherits, and this instant's
@@ -417,7 +417,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
-  prob.KeepSensitivities(KeepsSensitivities(eo, windows.size())); // each window's record keeps them (linearised refits)
+  prob.KeepSensitivities(KeepsSensitivities(eo, windows.size(), instants.size())); // each window's record keeps them (linearised refits)
   const std::vector<std::string>           names   = fs.ParameterNames();
   const lsq::Variables                     vars    = OptimiserVariables(eo, fs);
   std::vector<PetscReal>                   theta, theta0;
