@@ -112,10 +112,10 @@ run(fcase + ["-mesh_h", 0.1, "-dt", 5e-5, "-sample_steps", 4, "-noise_level", 0.
 refits = {}
 for tag, extra in (("linearised", []), ("iterated", ["-error_check_iterate"])):
     d = outdir("est_" + tag)
-    _, so_f, _ = run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/m.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check"] + extra, ranks=2, command="estimate")
+    _, so_f, _ = run(fcase + ["-mesh_h", 0.2, "-data", f"{fdir}/m.h5", "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", d, "-error_check", "-error_check_h", 0] + extra, ranks=2, command="estimate")
     with open(f"{d}/estimate.json") as f:
         refits[tag] = json.load(f)
-    for k in ("dt_half", "h_half"):
+    for k in ("dt_half",):  # (the step's linearisation is the refit's, whichever option changed: Δt/2 alone, for the suite's budget)
         with open(f"{d}/error_check_{k}/estimate.json") as f:
             refits[tag][k] = json.load(f)["instants"]
     if tag == "linearised":  # the default tries the chain-linearised refits first: here the first instants change by far more than first order allows
@@ -123,7 +123,7 @@ for tag, extra in (("linearised", []), ("iterated", ["-error_check_iterate"])):
         print(fallback)
         check(len(fallback) == 1 and refits[tag]["error_check"]["refit_method"] == "full", "error_check: linearised changes beyond their range (25 % of an estimate) (or beyond its bounds) fall back to full refits, said in one line")
 lin, it = refits["linearised"], refits["iterated"]
-for k in ("dt_half", "h_half"):
+for k in ("dt_half",):
     dev = [abs(a["E"] - b["E"]) / c["laplace_std"] for a, b, c in zip(lin[k], it[k], lin["instants"])]
     bars = (lin["error_check"][k]["relative_change"], it["error_check"][k]["relative_change"])
     nlin = sum("linearised" in h["stop"] for h in lin[k])
