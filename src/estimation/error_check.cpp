@@ -102,7 +102,6 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
     for (const auto &r : o.results) sens = sens && !r.sFit.empty();
   MPI_Bcast(&sens, 1, MPI_INT, 0, comm);
   const bool window = eo.mode == "window";
-  if (eo.errorCheckRefit != "linearised") *why = "-error_check_refit full";
   bool bound = false, converged = true; // an estimate at a bound (held there by the fit: its refit too), a fit stopped on a limit
   for (const auto &r : o.results) {
     converged = converged && r.converged;
@@ -221,17 +220,17 @@ PetscErrorCode ChainRun(MPI_Comm comm, const EstimateOutcome &o, bool tangents, 
   PetscFunctionReturn(0);
 }
 
-// A linearised refit with one option changed: the refined model's chain residuals against the
-// fit's own (fit: ChainRun on the fit's case, with its chain tangents per instant), each record's
-// change as above
 // beyond this relative change of an estimate the first-order change is not trusted: every
 // refit is made in full (measured: docs/inverse.md "Linearised refits")
 constexpr PetscReal kLinearisedMaxChange = 0.25;
 
+// the fit's own chain run (ChainRun on the fit's case, with its chain tangents)
 struct ChainFit {
   std::vector<double> res, wts, T; // rank 0
 };
 
+// A linearised refit with one option changed: the refined model's chain residuals against the
+// fit's own, each record's change as above
 // (largest: raised to the largest change relative to its estimate, |δθ/θ| for the stiffness and
 // |δθ|/max(|θ|, its Laplace std) for an effect; infinite where a change is not finite or leaves
 // its bounds; failed: why the linearisation does not apply, where it does not)
@@ -280,12 +279,11 @@ PetscErrorCode LinearisedRefitWith(MPI_Comm comm, const EstimateOutcome &o, cons
           }
           for (size_t jc = 0; jc < C.size(); ++jc) C[jc] += s[q * nv + l] * wts[at] * cf.T[((last + 1 - nb + q) * nInst + jc) * nv + l];
         }
-      std::vector<double> Hc(H);
-      if ((bad = 2 * !lsq::Solve(H, (int)m, b))) break; // b ← H⁻¹ b
+      if ((bad = 2 * !lsq::Solve(H, (int)m, b))) break; // b ← H⁻¹ b (H is kept)
       for (size_t i = 0; i < m; ++i) own[k * m + i] = delta[k * m + i] = b[i];
       std::vector<double> c;
-      for (size_t jc = 0; jc < C.size(); ++jc) c.push_back(C[jc] / Hc[0]), delta[k] -= c.back() * delta[chain.runner[jc]]; // (a record before k: causal)
-      if (!C.empty()) gainChain[k] = -C.back() / Hc[0];
+      for (size_t jc = 0; jc < C.size(); ++jc) c.push_back(C[jc] / H[0]), delta[k] -= c.back() * delta[chain.runner[jc]]; // (a record before k: causal)
+      if (!C.empty()) gainChain[k] = -C.back() / H[0];
       coupling.push_back(io::NumberList(c));
     }
   }

@@ -252,8 +252,7 @@ public:
       PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i) {
         if (!Active(i)) continue;
-        const bool acts = spans_.empty() || (n >= spans_[i].from && n < spans_[i].to);
-        if (!spans_.empty() && (n < spans_[i].from || n >= spans_[i].until)) { // not yet, or no longer carried
+        if (!Carries(i, n)) { // not yet, or no longer carried
           if (n == spans_[i].until) {
             PetscCall(sens_[i].Zero());
             PetscCall(bsEta_[i].Zero());
@@ -261,7 +260,7 @@ public:
           continue;
         }
         // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
-        if (acts) PetscCall(ParameterDerivative(i, st.w, rhs_));
+        if (Acts(i, n)) PetscCall(ParameterDerivative(i, st.w, rhs_));
         else PetscCall(VecZeroEntries(rhs_));
         PetscReal sensMax;
         PetscCall(sens_[i].MaxAbs(&sensMax));
@@ -328,7 +327,7 @@ public:
       PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
       PetscCall(PetscLogStagePush(stages->sensitivities));
       for (PetscInt i = 0; i < m; ++i)
-        if (Active(i) && (spans_.empty() || (n >= spans_[i].from && n < spans_[i].until))) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
+        if (Active(i) && Carries(i, n)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
       if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
       PetscCall(PetscLogStagePop());
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
@@ -348,6 +347,9 @@ private:
       for (const auto &[p, c] : combined_[e]) theta[p] += c * x[P + e];
     return theta;
   }
+  // SetSpans: whether parameter i's ∂F/∂x_i acts at step n, and whether its sensitivity is carried there
+  bool Acts(PetscInt i, PetscInt n) const { return spans_.empty() || (n >= spans_[i].from && n < spans_[i].to); }
+  bool Carries(PetscInt i, PetscInt n) const { return spans_.empty() || (n >= spans_[i].from && n < spans_[i].until); }
   // ∂F/∂x_i at the state w of the last Assemble (a piece's, or Σ_p c_p ∂F/∂θ_p)
   PetscErrorCode ParameterDerivative(PetscInt i, Vec w, Vec out)
   {
