@@ -9,7 +9,8 @@ MUMPS LU of the whole step system:
   the per-instant estimate's Taylor remainders are O(h²), and its estimates from noisy data are
   the LU's (with noise the gradient at the optimum is not zero: solving with M instead of Mᵀ for
   the adjoint makes the fit at t = 2 ms fail; at the first instant, from rest, M is symmetric up
-  to the sign of the pressure rows, so the Taylor test there cannot see that mistake)."""
+  to the sign of the pressure rows, so the Taylor test there cannot see that mistake);
+- the forward sensitivities (window mode) to their own looser tolerance: the LU's estimate."""
 import json
 import re
 
@@ -67,4 +68,23 @@ _, E_lu = estimate([])
 rel = max(abs(a / b - 1) for a, b in zip(E_it, E_lu))
 print(f"E per instant, fieldsplit {['%.6e' % e for e in E_it]}, LU {['%.6e' % e for e in E_lu]}: max rel. difference {rel:.2e}")
 check(len(E_it) == len(E_lu) == 3 and rel < 1e-6, "fieldsplit: the LU's estimates (relative 1e-6)")
+
+# window mode: forward sensitivities, solved by the same Krylov solver to -fwd_sens_rtol (1e-6 in
+# solver-fieldsplit.opts, the state to 1e-10) from the previous step's sensitivity; one parameter,
+# so the step solves alternate state, sensitivity
+def window(extra):
+    out = outdir("win")
+    _, so, _ = run(case + extra + ["-estimate_mode", "window", "-window_continuation", 0, "-data", f"{lu_dir}/noisy.h5", "-E0", 1.25e6, "-output_dir", out], ranks=2, command="estimate")
+    with open(f"{out}/estimate.json") as f:
+        return so, json.load(f)["windows"][0]["E"]
+
+
+so_w, Ew_it = window(iterative)
+_, Ew_lu = window([])
+its_w = [int(m) for m in re.findall(r"Linear fwd_ solve converged due to \w+ iterations (\d+)", so_w)]
+state_its, sens_its = sum(its_w[0::2]), sum(its_w[1::2])
+relw = abs(Ew_it / Ew_lu - 1)
+print(f"window E, fieldsplit {Ew_it:.8e}, LU {Ew_lu:.8e}: rel. difference {relw:.2e}; outer iterations: state solves {state_its}, sensitivity solves {sens_its} ({len(its_w)} solves)")
+check(relw < 1e-6, "fieldsplit window mode (sensitivities to 1e-6): the LU's estimate (relative 1e-6)")
+check(len(its_w) % 2 == 0 and 0 < sens_its < 0.8 * state_its, "fieldsplit window mode: the sensitivity solves, to their looser tolerance, need fewer outer iterations than the state's")
 finish()

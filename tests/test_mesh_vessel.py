@@ -244,18 +244,19 @@ for name, r, x in (("inlet", 0.30, -3.0), ("ica", 0.21, None), ("eca", 0.18, Non
     check(np.allclose(nodes[:, 0], x, atol=1e-9) and abs(gc[name][1] / A_poly - 1) < 1e-6 and abs(A_poly / (math.pi * r * r * ngon(n)) - 1) < 0.02,
           f"carotid {name}: the plane x = {x:.4f}, area {gc[name][1]:.5f} = its section {A_poly:.5f}, {n} rim nodes on the circle of radius {r} (regular {n}-gon {math.pi * r * r * ngon(n):.5f})")
 d_c = outdir("carotid")
-# its steady start (pseudo-steps at the shipped -steady_dt) stopped early here, at a 5 % change, to
-# keep the suite short: the start's own accuracy is test steady_start's
-rc, so, se = run(["-options_file", f"{OPTIONS}/carotid3d.opts", "-mesh", cmsh, "-bc_inlet_flow_file", f"{OPTIONS}/carotid-flow.dat", "-T", 2e-3,
-                  "-steady_rtol", 0.05, "-output_dir", d_c], ranks=2, check=False)
-rcr = {l.split()[5]: float(l.split()[-1]) for l in so.splitlines() if l.startswith("rcr    2")}
+# its steady start (pseudo-steps at the shipped -steady_dt) stopped early here, at a 25 % change (2
+# pseudo-steps), and one step, to keep the suite short: the start's own accuracy is test
+# steady_start's (each step is a 148 k-unknown LU)
+rc, so, se = run(["-options_file", f"{OPTIONS}/carotid3d.opts", "-mesh", cmsh, "-bc_inlet_flow_file", f"{OPTIONS}/carotid-flow.dat", "-T", 1e-3,
+                  "-steady_rtol", 0.25, "-output_dir", d_c], ranks=2, check=False)
+rcr = {l.split()[5]: float(l.split()[-1]) for l in so.splitlines() if l.startswith("rcr    1")}
 rcr0 = {l.split()[5]: float(l.split()[-1]) for l in so.splitlines() if l.startswith("rcr    0")}
 steady = re.search(r"steady state after (\d+) pseudo-steps", so)
 # the pressures are gauged on the start's (P_d = -(R_p + R_d) Q_i(0)): the outlets start near 0,
 # within the flow split's departure from 70:30 (a few 1e3 dyn/cm^2, against 9e4 ungauged)
 check(rc == 0 and steady is not None and max_eta(d_c)[-1] > 0 and set(rcr) == {"ica", "eca"} and all(abs(v) < 5e3 for v in list(rcr.values()) + list(rcr0.values())),
       f"the carotid runs forward from options/carotid3d.opts on 2 ranks (steady start in {steady.group(1) if steady else '?'} pseudo-steps, flow-rate inlet, "
-      f"RCR outlets: P at 0 and 2 ms {rcr0}, {rcr}; max|eta| {max_eta(d_c)[-1] if rc == 0 else float('nan'):.4e})" + ("" if rc == 0 else se[-800:]))
+      f"RCR outlets: P at 0 and 1 ms {rcr0}, {rcr}; max|eta| {max_eta(d_c)[-1] if rc == 0 else float('nan'):.4e})" + ("" if rc == 0 else se[-800:]))
 
 for d in (d_ref, d_name, d_pos, d_neg, d_pos2, d_neg2, d_mv, d_st, d_ax, d_c, work):
     shutil.rmtree(d, ignore_errors=True)

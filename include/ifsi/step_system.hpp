@@ -53,6 +53,11 @@ public:
   PetscErrorCode Assemble(PetscReal tNext);
   // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
   PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w);
+  // Solve M(θ) s = b with the operator of the last Solve for a forward sensitivity or tangent
+  // (`what` names it in the error). With an iterative step solver s on entry is the initial guess
+  // (the previous step's sensitivity: it changes little from step to step) and the relative
+  // tolerance is -fwd_sens_rtol (default: the state's); with an LU, a back-substitution.
+  PetscErrorCode SolveSensitivity(Vec b, Vec s, const char *what);
   // Solve M(θ)ᵀ x = b with the operator of the last Solve (the adjoint). Errors on a failed solve.
   PetscErrorCode SolveTranspose(Vec b, Vec x);
   // Full step residual F(w; θ) = M(θ) w + r(θ) under the current aux fields, at a local state
@@ -164,6 +169,8 @@ private:
   // when the parameters or the step's Δt/a0 differ from that solve's (a fit's new E, the steady
   // start's pseudo-steps: they change the wall block by its whole stiffness)
   PetscReal                   wallGrowth_ = 0;
+  PetscReal                   sensRtol_ = 0;     // -fwd_sens_rtol (0: the state solve's rtol)
+  PetscBool                   sensGuess_ = PETSC_TRUE; // -fwd_sens_initial_guess_previous
   PetscInt                    wallBaseIts_ = -1; // that solve's iterations (−1: refresh at the next solve)
   std::vector<PetscReal>      wallTheta_;        // its parameters
   PetscReal                   wallDt_ = 0;       // and its C_DT = Δt/a0

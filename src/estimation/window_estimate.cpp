@@ -433,11 +433,13 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     const bool                   replay = wi < rs.done;
     PetscCall(prob.BeginWindow(n0));
     const PetscInt s0 = prob.stateSolves, q0 = prob.sensitivitySolves;
-    if (first) { // unused options are known after the first factorisation
-      WindowEval ev;
-      PetscCall(prob.Evaluate(theta, win.front(), ev));
-      PetscCall(CheckUnusedOptions(comm));
-      PetscCall(MakeOutputDirectory(comm, eo.dir));
+    if (first) { // unused options are known after the first factorisation: checked there, in whichever evaluation comes first
+      prob.AfterFirstStep([&]() -> PetscErrorCode {
+        PetscFunctionBeginUser;
+        PetscCall(CheckUnusedOptions(comm));
+        PetscCall(MakeOutputDirectory(comm, eo.dir));
+        PetscFunctionReturn(0);
+      });
       if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, vars.scale));
     }
     if (replay) { // a window of the interrupted run: its θ through the window's steps

@@ -194,7 +194,10 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   PetscCall(KSPSetDMActive(ksp_, PETSC_FALSE));
   PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step solver", "ifsi");
   PetscCall(PetscOptionsReal("-fwd_wall_refactor_growth", "iterative step solver: keep the wall split's LU across solves, refreshed when the outer iterations exceed this factor times those after the last refresh (0: refactor every solve)", "", wallGrowth_, &wallGrowth_, NULL));
+  PetscCall(PetscOptionsReal("-fwd_sens_rtol", "iterative step solver: relative tolerance of the sensitivity and tangent solves (0: the state solve's -fwd_ksp_rtol)", "", sensRtol_, &sensRtol_, NULL));
+  PetscCall(PetscOptionsBool("-fwd_sens_initial_guess_previous", "iterative step solver: start each sensitivity solve from the previous step's sensitivity", "", sensGuess_, &sensGuess_, NULL));
   PetscOptionsEnd();
+  PetscCheck(sensRtol_ >= 0 && sensRtol_ < 1, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "-fwd_sens_rtol must lie in [0, 1) (0: the state's tolerance)");
   PetscCheck(wallGrowth_ == 0 || wallGrowth_ >= 1, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "-fwd_wall_refactor_growth must be 0 (off) or >= 1");
   PetscFunctionReturn(0);
 }
@@ -560,6 +563,30 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
     PetscCheck(std::isfinite(lastRes_), PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_FP, "step solve at t = %g produced a non-finite solution", (double)tNext_);
     return PetscErrorCode(0);
   }));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::SolveSensitivity(Vec b, Vec s, const char *what)
+{
+  KSPConvergedReason reason;
+  PetscBool          direct;
+  PetscFunctionBeginUser;
+  PetscCall(PetscObjectTypeCompare((PetscObject)ksp_.get(), KSPPREONLY, &direct));
+  if (direct) PetscCall(KSPSolve(ksp_, b, s));
+  else { // this solve's tolerance and guess, the state's restored after
+    PetscReal rtol, atol, dtol;
+    PetscInt  maxit;
+    PetscBool guess;
+    PetscCall(KSPGetTolerances(ksp_, &rtol, &atol, &dtol, &maxit));
+    PetscCall(KSPGetInitialGuessNonzero(ksp_, &guess));
+    PetscCall(KSPSetTolerances(ksp_, sensRtol_ > 0 ? sensRtol_ : rtol, atol, dtol, maxit));
+    PetscCall(KSPSetInitialGuessNonzero(ksp_, sensGuess_));
+    PetscCall(KSPSolve(ksp_, b, s));
+    PetscCall(KSPSetTolerances(ksp_, rtol, atol, dtol, maxit));
+    PetscCall(KSPSetInitialGuessNonzero(ksp_, guess));
+  }
+  PetscCall(KSPGetConvergedReason(ksp_, &reason));
+  PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "%s solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", what, (double)tNext_, KSPConvergedReasons[reason]);
   PetscFunctionReturn(0);
 }
 

@@ -20,6 +20,7 @@
 #include "ifsi/log.hpp"
 #include "ifsi/lsq/observed.hpp"
 
+#include <functional>
 #include <vector>
 
 namespace ifsi::lsq {
@@ -185,6 +186,10 @@ public:
   // every parameter's sensitivity of B η at each instant kept in WindowEval::sAll (-error_check's
   // linearised refits: the defect of a refined model through them); off by default
   void KeepSensitivities(bool on) { keepAll_ = on; }
+  // run once, after the next Evaluate's first step (its first factorisation and ALE solve: when
+  // every solver option has been queried), e.g. the unknown-option check, without an evaluation
+  // of its own
+  void AfterFirstStep(std::function<PetscErrorCode()> f) { afterFirstStep_ = std::move(f); }
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
   // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
@@ -280,10 +285,7 @@ public:
           for (size_t r = 0; r < Qp.size(); ++r) dQgeom_[i][r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
         }
         PetscCall(VecScale(rhs_, -1.0));
-        PetscCall(KSPSolve(sys.ksp(), rhs_, sens_[i].w));
-        KSPConvergedReason reason;
-        PetscCall(KSPGetConvergedReason(sys.ksp(), &reason));
-        PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "sensitivity solve failed: %s", KSPConvergedReasons[reason]);
+        PetscCall(sys.SolveSensitivity(rhs_, sens_[i].w, "sensitivity"));
         ++sensitivitySolves;
       }
       if (useTangent) { // the inherited tangent, θ held: M ∂w/∂s·t = −D_s F[t]
@@ -304,10 +306,7 @@ public:
           PetscCall(VecAXPY(rhs_, -0.5 / eps, Fp_));
           for (size_t r = 0; r < Qp.size(); ++r) dQgeomInh_[r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
         }
-        PetscCall(KSPSolve(sys.ksp(), rhs_, inh_.w));
-        KSPConvergedReason reason;
-        PetscCall(KSPGetConvergedReason(sys.ksp(), &reason));
-        PetscCheck(reason >= 0, PetscObjectComm((PetscObject)rhs_.get()), PETSC_ERR_NOT_CONVERGED, "inherited-tangent solve failed: %s", KSPConvergedReasons[reason]);
+        PetscCall(sys.SolveSensitivity(rhs_, inh_.w, "inherited-tangent"));
         ++sensitivitySolves;
       }
       PetscCall(PetscLogStagePop());
@@ -330,6 +329,11 @@ public:
         if (Active(i) && Carries(i, n)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
       if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
       PetscCall(PetscLogStagePop());
+      if (afterFirstStep_) {
+        const std::function<PetscErrorCode()> f = std::move(afterFirstStep_);
+        afterFirstStep_ = nullptr;
+        PetscCall(f());
+      }
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
     }
     PetscFunctionReturn(0);
@@ -486,6 +490,7 @@ private:
   ObservedDisplacement    bEta_, bEtaStart_;
   bool                    inherit_ = false, tangentOn_ = true, usedTangent_ = false; // KeepTangent: an inherited tangent at the window's start
   bool                    keepAll_ = false; // KeepSensitivities
+  std::function<PetscErrorCode()> afterFirstStep_;  // AfterFirstStep
   std::vector<Scheduled>  schedule_;        // SetSchedule
   std::vector<Span>       spans_;           // SetSpans (one per parameter, or none)
   FsiState                inh_, inhStart_;
