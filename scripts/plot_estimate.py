@@ -3,7 +3,7 @@
 the residual (data - fit) in space and time.
 
     scripts/plot_estimate.py DIR/estimate.json [--E-true 1.3e6] -o estimate.png
-        [--data measurements.h5 --fit DIR/fit.h5 --residual-output residual.png]
+        [--fit DIR/fit.h5 [--data measurements.h5] --residual-output residual.png]
 
 estimate.png, left: E_k against t with two bars per record: the noise bar (±2 std: the total std
 when the record carries one, i.e. with what the earlier instants hand on, else the Laplace std) and,
@@ -11,14 +11,18 @@ wider and lighter, the discretisation bar from `-error_check` (±2 × the record
 at dt/2 combined with its spatial error: the Richardson estimate where an order was observed for
 the record, else the larger of its h/2 and 2h changes); the true value and the weighted mean as
 lines. Right: chi^2 per datum of each record (1 = the misfit is at the noise level).
-residual.png: (data - fit) · n / sigma on the interface, binned along the first coordinate (the
-vessel's axis), against t; beside it its RMS per instant (1 = noise). A model error shows as a
+residual.png: (data - fit) / sigma at the data points, binned along the first coordinate (the
+vessel's axis), against t; beside it its RMS per instant (1 = noise). Every observation kind
+(displacements: their normal component; normal components; surfaces: the signed distance to
+the model's wall, each frame's own points; diameters: per station), from the residual the
+estimate writes into fit.h5 (--data only for a fit.h5 of an older run, displacements only). A model error shows as a
 pattern in space and time; noise as salt and pepper.
 """
 import argparse
 import json
 import math
 import sys
+import warnings
 
 try:
     import matplotlib
@@ -67,32 +71,61 @@ def read_obs(path):
     return o
 
 
+def residual_from_fit(fit_path):
+    """fit.h5's own residual (written since Dec 2026, every kind): (data - fit) at the fit's
+    instants in units of σ where the data had σ, NaN where a datum is absent (a surface point
+    off its frame); the normal component for displacements. None for an older fit.h5."""
+    import h5py
+    with h5py.File(fit_path, "r") as f:
+        if "residual" not in f:
+            return None
+        sig = "residual_over_sigma" in f
+        r = np.asarray(f["residual_over_sigma" if sig else "residual"][...], dtype=float)
+        pts = np.asarray(f["points"][...], dtype=float)
+        t = np.asarray(f["times"][...], dtype=float).reshape(-1)
+        if r.ndim == 3:
+            if "normals" not in f:
+                sys.exit(f"plot_estimate.py: {fit_path}: displacement residuals without normals")
+            r = np.einsum("tpd,pd->tp", r, np.asarray(f["normals"][...], dtype=float))
+        kind = next((k for k in ("normal_displacement", "surface_distance", "diameter_change") if k in f), "displacement")
+    what = {"displacement": "(data − fit)·n", "normal_displacement": "(data − fit) along n", "surface_distance": "(surface distance − fit)", "diameter_change": "(width − fit)"}[kind]
+    return pts, t, r, what + (" / σ" if sig else " [cm]"), sig
+
+
 def residual_plot(data_path, fit_path, out):
-    d, f = read_obs(data_path), read_obs(fit_path)
-    if "displacement" not in d or "displacement" not in f:  # docs/inverse.md "Observation kinds"
-        sys.exit(f"plot_estimate.py: the residual plot draws displacement data; {data_path} holds another kind (normal components, surfaces or diameters)")
-    if d["points"].shape != f["points"].shape or np.max(np.abs(d["points"] - f["points"])) > 1e-9 * max(1.0, np.max(np.abs(d["points"]))):
-        sys.exit(f"plot_estimate.py: {data_path} and {fit_path} are not on the same points")
-    ks = [int(np.argmin(np.abs(f["times"] - t))) for t in d["times"]]
-    if any(abs(f["times"][k] - t) > 1e-9 + 1e-6 * abs(t) for k, t in zip(ks, d["times"])):
-        sys.exit(f"plot_estimate.py: {fit_path} lacks some instants of {data_path}")
-    n = d["normals"]
-    r = np.einsum("tpd,pd->tp", d["displacement"] - f["displacement"][ks], n)
-    if d["sigma"] is not None:
-        r = r / np.where(d["sigma"] > 0, d["sigma"], np.nan)
-        label = "(data − fit)·n / σ"
-    else:
-        label = "(data − fit)·n [cm]"
+    got = residual_from_fit(fit_path)
+    if got is not None:
+        pts, times, r, label, sig = got
+    else:  # an older fit.h5: the displacement data's residual from both files
+        if not data_path:
+            sys.exit(f"plot_estimate.py: {fit_path} holds no residual (an older run): give the data too (--data)")
+        d, f = read_obs(data_path), read_obs(fit_path)
+        if "displacement" not in d or "displacement" not in f:  # docs/inverse.md "Observation kinds"
+            sys.exit(f"plot_estimate.py: {fit_path} holds no residual and {data_path} another kind than displacements: re-run the estimate (its fit.h5 then holds the residual)")
+        if d["points"].shape != f["points"].shape or np.max(np.abs(d["points"] - f["points"])) > 1e-9 * max(1.0, np.max(np.abs(d["points"]))):
+            sys.exit(f"plot_estimate.py: {data_path} and {fit_path} are not on the same points")
+        ks = [int(np.argmin(np.abs(f["times"] - t))) for t in d["times"]]
+        if any(abs(f["times"][k] - t) > 1e-9 + 1e-6 * abs(t) for k, t in zip(ks, d["times"])):
+            sys.exit(f"plot_estimate.py: {fit_path} lacks some instants of {data_path}")
+        r = np.einsum("tpd,pd->tp", d["displacement"] - f["displacement"][ks], d["normals"])
+        sig = d["sigma"] is not None
+        if sig:
+            r = r / np.where(d["sigma"] > 0, d["sigma"], np.nan)
+        label = "(data − fit)·n / σ" if sig else "(data − fit)·n [cm]"
+        pts, times = d["points"], d["times"]
+    d = {"points": pts, "times": times, "sigma": True if sig else None}
     x = d["points"][:, 0]
     nb = int(min(60, max(5, len(np.unique(np.round(x, 9))) // 4)))
     edges = np.linspace(x.min(), x.max() + 1e-12, nb + 1)
     b = np.clip(np.digitize(x, edges) - 1, 0, nb - 1)
     img = np.full((len(d["times"]), nb), np.nan)
-    for j in range(nb):
-        s = b == j
-        if s.any():
-            img[:, j] = np.nanmean(r[:, s], axis=1)
-    rms = np.sqrt(np.nanmean(r**2, axis=1))
+    with warnings.catch_warnings():  # (a bin without a point of that frame, for surfaces: NaN)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for j in range(nb):
+            s = b == j
+            if s.any():
+                img[:, j] = np.nanmean(r[:, s], axis=1)
+        rms = np.sqrt(np.nanmean(r**2, axis=1))
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9.5, 3.6), gridspec_kw={"width_ratios": [3, 1]})
     lim = np.nanmax(np.abs(img)) if np.isfinite(img).any() else 1.0
     t_ms = 1e3 * d["times"]
@@ -124,7 +157,7 @@ a = ap.parse_args()
 try:
     with open(a.summary) as fh:
         s = json.load(fh)
-    recs = s["instants"]
+    recs = s["windows"] if s.get("mode") == "window" else s["instants"]  # (a window's record: its last instant's t)
 except (OSError, KeyError, ValueError) as e:
     sys.exit(f"plot_estimate.py: {a.summary}: {e}")
 if not recs:
@@ -168,6 +201,6 @@ fig.savefig(a.output, dpi=130)
 print(f"plot_estimate.py: wrote {a.output} ({len(recs)} records; noise std {np.nanmean(noise / np.abs(E)) * 100:.2f} %, "
       f"discretisation {np.nanmean(disc / np.abs(E)) * 100 if np.isfinite(disc).any() else math.nan:.2f} % of E on average)")
 if a.data or a.fit:
-    if not (a.data and a.fit):
-        sys.exit("plot_estimate.py: the residual picture needs both --data and --fit")
+    if not a.fit:
+        sys.exit("plot_estimate.py: the residual picture needs the fit (--fit DIR/fit.h5)")
     residual_plot(a.data, a.fit, a.residual_output)

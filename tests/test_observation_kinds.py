@@ -58,7 +58,10 @@ def estimate(data, extra=()):  # per instant: each instant alone (the observatio
     if "-taylor_test" in extra:
         return so
     with open(f"{d}/estimate.json") as f:
-        return json.load(f)
+        s = json.load(f)
+    with h5py.File(f"{d}/fit.h5", "r") as f:  # the residual d − Bη it writes, in units of σ
+        s["_residual"] = {k: f[k][...] for k in ("residual", "residual_over_sigma") if k in f}
+    return s
 
 
 def rates(so):
@@ -237,15 +240,23 @@ Rb = fine["points"].copy()
 Rb[:, 1] += np.sign(Rb[:, 1]) * bump * (1 + np.sin(2 * np.pi * Rb[:, 0] / 6.0)) / 2
 other["surface, offset, with its reference"] = write(f"{dfine}/surface_ref.h5", **dict(surf, surface_points=Yb, reference_points=Rb))
 other["surface, offset"] = write(f"{dfine}/surface_off.h5", **dict(surf, surface_points=Yb))
-W = {}
+W, half_rr = {}, {}
 for kind, path in other.items():
-    w = estimate(path, ["-estimate_mode", "window"] + (["-obs_reference_neighbours", 2] if "reference" in kind else []))["windows"][0]
+    s = estimate(path, ["-estimate_mode", "window"] + (["-obs_reference_neighbours", 2] if "reference" in kind else []))
+    w = s["windows"][0]
     W[kind] = (w["E"], w["laplace_std"])
+    rs = s["_residual"].get("residual_over_sigma")
+    half_rr[kind] = (0.5 * float(np.nansum(rs**2)) if rs is not None else float("nan"), w["J"])
     print(f"{kind}, h = 0.05 data on the h = 0.1 fit, window: E = {w['E']:.6e} ({100 * (w['E'] / E_true - 1):+.3f} % against the truth), Laplace std {w['laplace_std']:.3g} at 2 % noise")
 for kind in ("surface", "diameter"):  # against the noise std of the less informative of the two
     d, std = abs(W[kind][0] - W["normal"][0]), max(W[kind][1], W["normal"][1])
     print(f"{kind} vs normal components: |dE| = {d:.3g} = {d / std:.3f} x the noise std ({std:.3g})")
     check(d < std, f"{kind} data of an independent triangulation give the normal components' E within the noise std")
+# fit.h5's residual (each kind's d − Bη at the fit, the surfaces' of the final linearisation, NaN
+# off a point's frame) is the fit's own: ½ Σ (r/σ)² = J
+worst = max(abs(a / b - 1) for a, b in half_rr.values())
+print("fit.h5 residual: ½ Σ (r/σ)² against J: " + ", ".join(f"{k} {a:.6g} / {b:.6g}" for k, (a, b) in half_rr.items()))
+check(worst < 1e-9, "fit.h5 holds each kind's residual d − Bη: ½ Σ (r/σ)² equals the fit's J (relative 1e-9)")
 d_ref, d_off = (abs(W[k][0] - W["surface"][0]) / W["surface"][1] for k in ("surface, offset, with its reference", "surface, offset"))
 print(f"a static offset of {bump:.3g}: E moves by {d_ref:.3f} noise std with the reference surface, by {d_off:.1f} without")
 check(d_ref < 0.1 and d_off > 3, "reference_points: a static offset of the data's wall is subtracted (E within 0.1 std of the offset-free surfaces'), and without them E takes it for motion (> 3 std)")

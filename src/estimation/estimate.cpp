@@ -85,8 +85,34 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
   PetscFunctionReturn(0);
 }
 
+// The residual d − Bη at the fit's instants, in the data's kind and shape (for surfaces the
+// signed distance, for diameters the width, of the final linearisation), NaN where a datum is
+// masked or absent (a surface point off its frame); and, with σ in the data, in units of σ (r √W)
+NamedValues FitResiduals(const Measurements &meas, const std::vector<double> &fit, const std::vector<double> &fitTimes)
+{
+  const size_t np = (size_t)meas.np, per = meas.kind == "displacement" ? (size_t)meas.dim : 1, block = np * per;
+  std::vector<double> r(fit.size(), NAN), rs(meas.hasSigma ? fit.size() : 0, NAN);
+  for (size_t j = 0; j < fitTimes.size() && (j + 1) * block <= fit.size(); ++j) {
+    size_t k = 0; // the data's instant at this time
+    for (size_t i = 1; i < meas.times.size(); ++i)
+      if (std::abs(meas.times[i] - fitTimes[j]) < std::abs(meas.times[k] - fitTimes[j])) k = i;
+    if (meas.times.empty() || std::abs(meas.times[k] - fitTimes[j]) > 1e-9 * std::max(1.0, std::abs(fitTimes[j]))) continue;
+    for (size_t p = 0; p < np; ++p) {
+      const double w = meas.weight[k * np + p];
+      if (!(w > 0)) continue;
+      for (size_t c = 0; c < per; ++c) {
+        r[j * block + p * per + c] = meas.disp[k * block + p * per + c] - fit[j * block + p * per + c];
+        if (meas.hasSigma) rs[j * block + p * per + c] = r[j * block + p * per + c] * std::sqrt(w);
+      }
+    }
+  }
+  NamedValues v{{"residual", r}};
+  if (meas.hasSigma) v.push_back({"residual_over_sigma", rs});
+  return v;
+}
+
 // fit.h5 (the fitted displacement at the data points, in the observation format, normals from the
-// data), estimate.json and estimate.h5; one error on every rank if a write fails
+// data, and the residual), estimate.json and estimate.h5; one error on every rank if a write fails
 PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas, const Parameterization &par, const EstimateOutcome &out)
 {
   const EstimateOptions &eo = out.eo;
@@ -95,7 +121,7 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // reported once, below
-  if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}, nullptr, meas.kind) != 0;
+  if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}, nullptr, meas.kind, FitResiduals(meas, out.fit, out.fitTimes)) != 0;
   if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out, false) != 0);
   if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // a failed earlier run's partial results
   if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results, out.names.size()) != 0);

@@ -450,7 +450,8 @@ PetscErrorCode InterfaceRecorder::Restore(const std::string &path, PetscReal tMa
 }
 
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,
-                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma, const std::string &kind)
+                                    const std::vector<double> &disp, const std::vector<std::pair<std::string, double>> &attrs, const std::vector<double> *sigma, const std::string &kind,
+                                    const NamedValues &more)
 {
   const unsigned long long np = points.size() / dim, nt = times.size(), D = dim;
   io::Hdf5Writer           h5;
@@ -462,6 +463,11 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   // one value per point for the scalar kinds (measurement.hpp), named as their data files name it
   if (kind == "displacement") h5.Dataset("displacement", {nt, np, D}, disp.data());
   else h5.Dataset(kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", {nt, np}, disp.data());
+  for (const auto &[name, v] : more) {
+    PetscCheck(v.size() == disp.size(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "%s: %zu values for %zu", name.c_str(), v.size(), disp.size());
+    if (kind == "displacement") h5.Dataset(name.c_str(), {nt, np, D}, v.data());
+    else h5.Dataset(name.c_str(), {nt, np}, v.data());
+  }
   if (sigma) h5.Dataset("sigma", {nt, np}, sigma->data());
   for (const auto &a : attrs) h5.Attribute(a.first.c_str(), a.second);
   PetscCall(h5.Close());
