@@ -59,8 +59,8 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.gatolRel) && eo.gatolRel >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_gatol must be >= 0");
   PetscCheck(std::isfinite(eo.xtol) && eo.xtol >= 0 && std::isfinite(eo.ftol) && eo.ftol >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_xtol and -estimate_ftol must be >= 0");
   PetscCheck(std::isfinite(eo.stopStd) && eo.stopStd >= 0, comm, PETSC_ERR_USER_INPUT, "-estimate_stop_std must be >= 0");
-  PetscCheck(!(eo.linearisedStep && eo.linearisedStepSet) || (eo.mode != "window" && eo.method == "gn"), comm, PETSC_ERR_USER_INPUT, "-estimate_linearised_step is for the per-instant Gauss-Newton fit (-estimate_mode per-instant -estimate_method gn)");
-  if (eo.mode == "window" || eo.method != "gn") eo.linearisedStep = PETSC_FALSE; // (the default applies to per-instant Gauss-Newton only)
+  PetscCheck(!(eo.linearisedStep && eo.linearisedStepSet) || eo.mode == "window" || eo.method == "gn", comm, PETSC_ERR_USER_INPUT, "-estimate_linearised_step is for the per-instant Gauss-Newton fit (-estimate_method gn) and window mode's continuation stages");
+  if (eo.mode != "window" && eo.method != "gn") eo.linearisedStep = PETSC_FALSE; // (TAO's per-instant fits evaluate every step)
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   if (eo.mode == "per-instant")
@@ -144,7 +144,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsReal("-estimate_gatol", "stop when |dJ/dx| <= this times the data norm 1/2|d|_W^2", "", eo.gatolRel, &eo.gatolRel, NULL));
   PetscCall(PetscOptionsReal("-estimate_xtol", "per-instant: also stop when the step in log E is below this", "", eo.xtol, &eo.xtol, NULL));
   PetscCall(PetscOptionsReal("-estimate_ftol", "per-instant: also stop when the relative decrease of J is below this", "", eo.ftol, &eo.ftol, NULL));
-  PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton: a step whose estimated second-order error is below the stop rule is not evaluated; the state, the fit and the misfit move along their sensitivities (0: every step evaluated)", "", eo.linearisedStep, &eo.linearisedStep, &eo.linearisedStepSet));
+  PetscCall(PetscOptionsBool("-estimate_linearised_step", "per-instant Gauss-Newton, and window mode's continuation stages before the last: a step whose estimated second-order error is below the stop rule is not evaluated; per instant the state, the fit and the misfit move along their sensitivities (0: every step evaluated)", "", eo.linearisedStep, &eo.linearisedStep, &eo.linearisedStepSet));
   PetscCall(PetscOptionsReal("-estimate_stop_std", "every mode: stop when the Gauss-Newton step is below this fraction of the Laplace std in every parameter (0: off)", "", eo.stopStd, &eo.stopStd, NULL));
   {
     std::vector<PetscReal> w(1 << 16);

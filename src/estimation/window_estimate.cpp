@@ -472,11 +472,16 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       lsq::FitControl ctl;
       ctl.maxIt = eo.gnMaxIt, ctl.gatol = eo.gatolRel * (dataNorm + reg.weight()), ctl.xtol = eo.gnXtol, ctl.stdFraction = eo.stopStd, ctl.haveSigma = meas.hasSigma;
       ctl.reg = &reg, ctl.label = label.str(), ctl.history = first ? &history : nullptr;
+      // a continuation stage before the last only hands its θ to the next, which evaluates it:
+      // a step whose second-order error is below the stop rule is taken unevaluated there (the
+      // last stage's evaluation is the estimate's, its fit, misfit and std)
+      const bool last = stage == win.size();
+      ctl.linearisedStep = eo.linearisedStep && m == 1 && !last;
       PetscCall(lsq::BoundedFit(comm, prob, win[stage - 1], vars, std::vector<bool>(m, true), theta, ctl, gn));
       // accepted steps only decrease f: the last accepted iterate is the best; a large-residual fit
       // (a model that misses an effect) may stop on a limit, and then still reports it
       if (!gn.converged) PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: %s did not converge (%s, see -window_max_it): the best iterate is reported (estimate.json: converged false)\n", label.str().c_str(), gn.why.c_str()));
-      theta = gn.ev.theta;
+      theta = gn.linearised ? gn.theta : gn.ev.theta;
       its += gn.its;
     }
     const WindowEval &ev = gn.ev;

@@ -581,9 +581,10 @@ PetscErrorCode StepSystem::SolveSensitivity(Vec b, Vec s, const char *what)
     PetscCall(KSPGetInitialGuessNonzero(ksp_, &guess));
     PetscCall(KSPSetTolerances(ksp_, sensRtol_ > 0 ? sensRtol_ : rtol, atol, dtol, maxit));
     PetscCall(KSPSetInitialGuessNonzero(ksp_, sensGuess_));
-    PetscCall(KSPSolve(ksp_, b, s));
+    const PetscErrorCode err = KSPSolve(ksp_, b, s); // (the state's settings back even on an error)
     PetscCall(KSPSetTolerances(ksp_, rtol, atol, dtol, maxit));
     PetscCall(KSPSetInitialGuessNonzero(ksp_, guess));
+    PetscCall(err);
   }
   PetscCall(KSPGetConvergedReason(ksp_, &reason));
   PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "%s solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", what, (double)tNext_, KSPConvergedReasons[reason]);

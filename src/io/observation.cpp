@@ -456,6 +456,7 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   const unsigned long long np = points.size() / dim, nt = times.size(), D = dim;
   io::Hdf5Writer           h5;
   PetscFunctionBeginUser;
+  for (const auto &[name, v] : more) PetscCheck(v.size() == disp.size(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "%s: %zu values for %zu", name.c_str(), v.size(), disp.size());
   PetscCall(h5.Open(path));
   h5.Dataset("points", {np, D}, points.data());
   if (!normals.empty()) h5.Dataset("normals", {np, D}, normals.data());
@@ -464,7 +465,6 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   if (kind == "displacement") h5.Dataset("displacement", {nt, np, D}, disp.data());
   else h5.Dataset(kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", {nt, np}, disp.data());
   for (const auto &[name, v] : more) {
-    PetscCheck(v.size() == disp.size(), PETSC_COMM_SELF, PETSC_ERR_PLIB, "%s: %zu values for %zu", name.c_str(), v.size(), disp.size());
     if (kind == "displacement") h5.Dataset(name.c_str(), {nt, np, D}, v.data());
     else h5.Dataset(name.c_str(), {nt, np}, v.data());
   }
