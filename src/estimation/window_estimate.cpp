@@ -317,9 +317,10 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     InstantOutcome outcome;
     bool           linearised = false; // -estimate_linearised_step: the state was moved, not re-run
     std::vector<PetscReal> thetaEvaluated; // a linearised step's θ0, where the state was evaluated (the record's, for a replay)
-    // the inherited tangent is needed at the accepted θ only; Gauss–Newton's last evaluation is
-    // there, so it carries the tangent (a back-substitution per step) instead of a re-evaluation
-    const bool tangentInFit = gn && honest && !reference && !first;
+    // the inherited tangent is needed at the accepted θ only; the fit's last evaluation is mostly
+    // there (Gauss–Newton's always, TAO's unless its line search tried a point after it), so
+    // every evaluation carries it (a back-substitution per step) instead of a re-evaluation
+    const bool tangentInFit = honest && !reference && !first;
     if (gn) {
       lsq::FitControl ctl;
       lsq::FitResult  res;
@@ -340,7 +341,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
       std::vector<PetscReal> x0;
       for (PetscReal t : theta) x0.push_back(eo.ToX(t));
       PetscCall(SetX(x, x0));
-      prob.SetTangentActive(false); // the fit itself needs no inherited tangent
+      prob.SetTangentActive(tangentInFit);
       if (lmvm) { // J0 from the window at the start (TAO's first evaluation reuses it)
         if (!first) PetscCall(prob.Evaluate(theta, n1, si.ev)); // (the first instant's was evaluated above)
         si.primed = true;
@@ -359,7 +360,7 @@ PetscErrorCode RunPerInstantStepped(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obs
     theta = outcome.theta;
     // the stepper ends at the accepted θ (carried: with the inherited tangent, for the honest std)
     prob.SetTangentActive(!reference);
-    if (!linearised && (si.ev.theta != theta || (honest && !reference && !first && !tangentInFit))) PetscCall(prob.Evaluate(theta, n1, si.ev));
+    if (!linearised && (si.ev.theta != theta || (honest && !reference && !first && prob.HasTangent() && !si.ev.inherited))) PetscCall(prob.Evaluate(theta, n1, si.ev));
     const WindowEval            &ev   = si.ev;
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     if (Hz == 1) AppendFit(ev, fit, fitTimes);

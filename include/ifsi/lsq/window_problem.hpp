@@ -180,6 +180,8 @@ public:
     PetscFunctionReturn(0);
   }
   void DropTangent() { inherit_ = false; }
+  // whether the window's start has an inherited tangent (KeepTangent since the last DropTangent)
+  bool HasTangent() const { return inherit_; }
   // whether Evaluate propagates the inherited tangent (off: the tangent waits for an evaluation
   // that needs it; KeepTangent(true) after an evaluation without it keeps only ∂s/∂θ_0)
   void SetTangentActive(bool on) { tangentOn_ = on; }
