@@ -34,4 +34,11 @@ PetscErrorCode GetLabelFaces(DM dm, const LabelRef &ref, IS *faces);
 // fn(face) for every local face of a face group (those of GetLabelFaces), in order
 PetscErrorCode ForEachLabelFace(DM dm, const LabelRef &ref, const std::function<PetscErrorCode(PetscInt)> &fn);
 
+// The reference coordinates (PETSc's cell, [−1, 1]^d) of n points x (n × d) in a cell: in a
+// triangle or tetrahedron (the meshes' affine geometry) ξ = J⁻¹ (x − v0) − 1 from the cell's
+// affine geometry, other cells by DMPlexCoordinatesToReference. (PETSc 3.18's
+// DMPlexCoordinatesToReference sorts the cell-type label's stratum on every call: called per
+// point, that was ≈ 30 s of an estimate's set-up on a 300 k-unknown mesh.)
+PetscErrorCode ReferenceCoordinates(DM dm, PetscInt cell, PetscInt n, const PetscReal *x, PetscReal *ref);
+
 } // namespace ifsi

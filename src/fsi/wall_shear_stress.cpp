@@ -96,7 +96,7 @@ PetscErrorCode WallShearStress::Setup(const Discretization &disc, PetscReal mu, 
     const PetscInt nv = (PetscInt)fc.outOff.size();
     ref.resize((size_t)nv * dim);
     PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, cell, v0, J, invJ, &detJ));
-    PetscCall(DMPlexCoordinatesToReference(dm, cell, nv, X.data(), ref.data()));
+    PetscCall(ReferenceCoordinates(dm, cell, nv, X.data(), ref.data()));
     PetscCall(BasisGradients((PetscFE)feW, dim, nv, ref.data(), invJ, &nbW_, fc.gradW));
     PetscCall(BasisGradients((PetscFE)feD, dim, nv, ref.data(), invJ, &nbD_, fc.gradD));
     faces_.push_back(std::move(fc));

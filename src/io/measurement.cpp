@@ -517,18 +517,7 @@ PetscErrorCode BasisAt(const BasisContext &bc, PetscInt cell, const PetscReal *x
   PetscTabulation T;
   PetscInt       *idx = NULL, nidx, offsets[3];
   PetscFunctionBeginUser;
-  DMPolytopeType  ct;
-  PetscCall(DMPlexGetCellType(dm, cell, &ct));
-  if (ct == DM_POLYTOPE_TRIANGLE || ct == DM_POLYTOPE_TETRAHEDRON) { // affine (the meshes' P1 coordinates): ξ = J⁻¹ (x − v0) − 1
-    // (DMPlexCoordinatesToReference sorts the cell-type label's stratum on every call: with
-    // thousands of points on a 300 k-unknown mesh that was ≈ 30 s of the set-up)
-    PetscReal v0[3], J[9], invJ[9], detJ;
-    PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, cell, v0, J, invJ, &detJ));
-    for (PetscInt i = 0; i < bc.dim; ++i) {
-      ref[i] = -1.0;
-      for (PetscInt j = 0; j < bc.dim; ++j) ref[i] += invJ[i * bc.dim + j] * (x[j] - v0[j]);
-    }
-  } else PetscCall(DMPlexCoordinatesToReference(dm, cell, 1, x, ref));
+  PetscCall(ReferenceCoordinates(dm, cell, 1, x, ref));
   PetscCall(PetscFECreateTabulation(bc.fe, 1, 1, ref, 0, &T));
   PetscCall(DMPlexGetClosureIndices(dm, bc.ls, bc.gs, cell, PETSC_TRUE, &nidx, &idx, offsets, NULL));
   // wall flag per closure dof of field 0, in closure order
@@ -622,7 +611,7 @@ PetscErrorCode LocateProbes(MPI_Comm comm, const BasisContext &bc, const Measure
       PetscInt bestCell = -1;
       for (PetscInt c = cStart; c < cEnd; ++c) {
         PetscReal ref[3], lam0 = 1, viol = 0;
-        PetscCall(DMPlexCoordinatesToReference(dm, c, 1, &m.points[i * dim], ref));
+        PetscCall(ReferenceCoordinates(dm, c, 1, &m.points[i * dim], ref));
         for (PetscInt d = 0; d < dim; ++d) {
           const PetscReal l = 0.5 * (ref[d] + 1);
           lam0 -= l;

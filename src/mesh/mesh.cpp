@@ -350,4 +350,24 @@ PetscErrorCode ForEachLabelFace(DM dm, const LabelRef &ref, const std::function<
   PetscFunctionReturn(0);
 }
 
+PetscErrorCode ReferenceCoordinates(DM dm, PetscInt cell, PetscInt n, const PetscReal *x, PetscReal *ref)
+{
+  DMPolytopeType ct;
+  PetscInt       dim, cdim;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetCellType(dm, cell, &ct));
+  PetscCall(DMGetDimension(dm, &dim));
+  PetscCall(DMGetCoordinateDim(dm, &cdim));
+  if ((ct == DM_POLYTOPE_TRIANGLE || ct == DM_POLYTOPE_TETRAHEDRON) && cdim == dim) {
+    PetscReal v0[3], J[9], invJ[9], detJ;
+    PetscCall(DMPlexComputeCellGeometryAffineFEM(dm, cell, v0, J, invJ, &detJ));
+    for (PetscInt p = 0; p < n; ++p)
+      for (PetscInt i = 0; i < dim; ++i) {
+        ref[p * dim + i] = -1.0;
+        for (PetscInt j = 0; j < dim; ++j) ref[p * dim + i] += invJ[i * dim + j] * (x[p * dim + j] - v0[j]);
+      }
+  } else PetscCall(DMPlexCoordinatesToReference(dm, cell, n, x, ref));
+  PetscFunctionReturn(0);
+}
+
 } // namespace ifsi
