@@ -92,6 +92,10 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
 // with E: second order). docs/inverse.md "Linearised refits".
 
 // Whether the linearised refit applies to this estimate; why not in *why
+// whether the fit is a chain of estimates whose later records start from the states the earlier
+// ones made (per instant, or several windows); one window is none
+bool HasChain(const EstimateOutcome &o) { return o.eo.mode != "window" || o.results.size() > 1; }
+
 bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string *why)
 {
   const EstimateOptions &eo = o.eo;
@@ -120,7 +124,7 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
   else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
   else if (eo.instantState != "carried" || eo.stateE > 0) *why = "a reference trajectory (-per_instant_state)";
   else if (eo.xi > 0 || eo.xiLog > 0 || eo.xiW > 0 || eo.penalty > 0 || eo.morozovTau > 0) *why = "a regularisation or penalty";
-  else if ((window && o.results.size() > 1 ? o.fitTimes.size() : window ? 0 : o.results.size()) > 40) *why = "more than 40 instants along a chain (a tangent per instant: the cost grows with their square)";
+  else if (HasChain(o) && (window ? o.fitTimes.size() : o.results.size()) > 40) *why = "more than 40 instants along a chain (a tangent per instant: the cost grows with their square)";
   else return true;
   return false;
 }
@@ -467,7 +471,7 @@ PetscErrorCode DiscretisationCheck(MPI_Comm comm, EstimateOutcome &o)
   if (linearised) {
     ChainFit  cf; // the fit's own chain residuals and tangents
     PetscReal largest = 0;
-    PetscCall(ChainRun(comm, o, o.eo.mode != "window" || o.results.size() > 1, cf.res, cf.wts, cf.T)); // (one window: no chain)
+    PetscCall(ChainRun(comm, o, HasChain(o), cf.res, cf.wts, cf.T)); // (one window: no chain tangents)
     const auto within = [&]() { return why.empty() && largest <= kLinearisedMaxChange; };
     PetscCall(LinearisedRefitWith(comm, o, cf, "-dt", dtValue, dtHalf, &largest, &why));
     if (o.eo.errorCheckH && within()) PetscCall(LinearisedRefitWith(comm, o, cf, "-dm_refine", hHalfValue, hHalf, &largest, &why));

@@ -462,12 +462,9 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   if (!normals.empty()) h5.Dataset("normals", {np, D}, normals.data());
   h5.Dataset("times", {nt}, times.data());
   // one value per point for the scalar kinds (measurement.hpp), named as their data files name it
-  if (kind == "displacement") h5.Dataset("displacement", {nt, np, D}, disp.data());
-  else h5.Dataset(kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", {nt, np}, disp.data());
-  for (const auto &[name, v] : more) {
-    if (kind == "displacement") h5.Dataset(name.c_str(), {nt, np, D}, v.data());
-    else h5.Dataset(name.c_str(), {nt, np}, v.data());
-  }
+  const std::vector<unsigned long long> shape = kind == "displacement" ? std::vector<unsigned long long>{nt, np, D} : std::vector<unsigned long long>{nt, np};
+  h5.Dataset(kind == "displacement" ? "displacement" : kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", shape, disp.data());
+  for (const auto &[name, v] : more) h5.Dataset(name.c_str(), shape, v.data());
   if (sigma) h5.Dataset("sigma", {nt, np}, sigma->data());
   for (const auto &a : attrs) h5.Attribute(a.first.c_str(), a.second);
   PetscCall(h5.Close());
