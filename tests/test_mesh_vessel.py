@@ -234,7 +234,7 @@ print("--- the carotid")
 stl = os.path.join(work, "carotid.stl")
 subprocess.run([PY, f"{ROOT}/scripts/make-carotid", "-o", stl], check=True, env=ENV)
 cmsh = os.path.join(work, "carotid.msh")
-p = mesh_vessel([stl, "-o", cmsh, "--h", 0.15, "--names", "inlet,ica,eca"])
+p = mesh_vessel([stl, "-o", cmsh, "--h", 0.25, "--names", "inlet,ica,eca"])
 check(p.returncode == 0, "mesh-vessel meshes the carotid")
 gc = groups_of(cmsh)
 for name, r, x in (("inlet", 0.30, -3.0), ("ica", 0.21, None), ("eca", 0.18, None)):
@@ -245,8 +245,8 @@ for name, r, x in (("inlet", 0.30, -3.0), ("ica", 0.21, None), ("eca", 0.18, Non
           f"carotid {name}: the plane x = {x:.4f}, area {gc[name][1]:.5f} = its section {A_poly:.5f}, {n} rim nodes on the circle of radius {r} (regular {n}-gon {math.pi * r * r * ngon(n):.5f})")
 d_c = outdir("carotid")
 # its steady start (pseudo-steps at the shipped -steady_dt) stopped early here, at a 25 % change (2
-# pseudo-steps), and one step, to keep the suite short: the start's own accuracy is test
-# steady_start's (each step is a 148 k-unknown LU)
+# pseudo-steps), and one step on a coarse mesh (--h 0.25: 59 k unknowns, 18 s against 67 s at 0.15), to keep the suite short: the start's own accuracy is test
+# steady_start's
 rc, so, se = run(["-options_file", f"{OPTIONS}/carotid3d.opts", "-mesh", cmsh, "-bc_inlet_flow_file", f"{OPTIONS}/carotid-flow.dat", "-T", 1e-3,
                   "-steady_rtol", 0.25, "-output_dir", d_c], ranks=2, check=False)
 rcr = {l.split()[5]: float(l.split()[-1]) for l in so.splitlines() if l.startswith("rcr    1")}

@@ -17,7 +17,8 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
    (to the steady start's tolerance); the same five steps from rest stay far from it (the
    Windkessel charges with R_d C = 0.2 s), so the check can fail;
 5. -restart continues the run without repeating the steady start (the checkpoint holds it);
-6. `ifsi estimate` refuses -initial_state steady with a one-line error (its sensitivity is not built).
+6. `ifsi estimate -estimate_mode window` differentiates the steady start (Taylor test, recovery);
+   per-instant estimation and `ifsi diagnose` refuse it with a one-line error.
 """
 import os
 import re
@@ -104,8 +105,29 @@ diff = np.max(np.abs(both[:, 2:] - steps[:, 2:]) / np.abs(steps[:, 2:])) if both
 print(f"5. restart: {len(r1) - 1} + {len(r2)} steps, the second without a steady start: {'steady state after' not in so2}; max relative difference {diff:.1e}")
 check("steady state after" not in so2 and diff < 1e-10, "5. -restart goes on from the checkpoint without a second steady start")
 
-rc, so, se = run(case + ["-initial_state", "steady", "-data", f"{out}/interface.h5", "-output_dir", outdir("steady-estimate")], ranks=2, check=False, command="estimate")
-msg = [l for l in se.splitlines() if "initial_state" in l]
-print(f"6. estimate -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")
-check(rc != 0 and len(msg) >= 1, "6. estimate refuses -initial_state steady with a one-line error")
+# 6. window mode differentiates the steady start: s*(θ) and ∂s*/∂θ, the fixed point of the
+# pseudo-steps' sensitivity recursion. Data of a ramped inflow (the state moves after t = 0, and
+# η* itself depends on E) on the same mesh: the Taylor remainder is O(h²) (with ∂s*/∂θ left out
+# it is first order: rates 0.94-1.00 measured) and E is recovered from E0 = 1e6 (a consistency
+# check). The per-instant paths and diagnose differentiate a run from rest only: they refuse it.
+ramp = ["-initial_state", "steady", "-bc_inlet_flow_value", "10*(1+100*t)"]
+d6 = outdir("steady-data")
+run(case + ramp + ["-output_fields", 0, "-output_dir", d6], ranks=2)
+d6e = outdir("steady-estimate")
+rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e6, "-E_min", 1e4, "-E_max", 1e8,
+                               "-taylor_test", "-output_dir", d6e], ranks=2, check=False, command="estimate")
+rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+E_fit = float("nan")
+if rc == 0:
+    import json
+    with open(f"{d6e}/estimate.json") as f:
+        E_fit = json.load(f)["windows"][0]["theta"][0]
+print(f"6. window estimate from the steady start: Taylor rates {' '.join(f'{r:.3f}' for r in rates)}; E = {E_fit:.8e} (true {E:g}, error {abs(E_fit / E - 1):.1e})" + ("" if rc == 0 else se[-600:]))
+check(rc == 0 and len(rates) >= 3 and min(rates) > 1.9, "6. window mode: the steady start's sensitivity (Taylor remainder O(h^2))")
+check(abs(E_fit / E - 1) < 1e-6, "6. window mode from the steady start recovers E from its own data")
+for command, extra in (("estimate", []), ("diagnose", ["-noise_std", 1e-4])):
+    rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-output_dir", outdir("steady-refused")] + extra, ranks=2, check=False, command=command)
+    msg = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+    print(f"6. {command}{' (per-instant)' if command == 'estimate' else ''} -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")
+    check(rc != 0 and len(msg) == 1 and "initial_state steady" in msg[0], f"6. {command} refuses -initial_state steady with a one-line error")
 finish()

@@ -22,8 +22,9 @@ namespace ifsi {
 // per pseudo-step; the state fs.st is left at the steady state with its histories settled.
 PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscReal> &theta);
 
-// The inverse commands differentiate the run from rest only: a one-line error under
-// -initial_state steady (the steady state depends on θ, and its sensitivity is not built).
+// A one-line error under -initial_state steady for the inverse paths that differentiate a run
+// from rest only (per-instant estimation, diagnose): the steady state depends on θ, and its
+// sensitivity is built in window mode's problem only (lsq::WindowProblem::SteadyStart).
 PetscErrorCode RefuseSteadyStart(MPI_Comm comm, const Physics &ph, const char *command);
 
 } // namespace ifsi

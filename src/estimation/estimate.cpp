@@ -184,8 +184,10 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   EstimateOptions &eo = out.eo;
   PetscFunctionBeginUser;
   PetscCall(fc.Create(comm));
-  PetscCall(RefuseSteadyStart(comm, fc.ph, "estimate"));
   PetscCall(ReadEstimateOptions(comm, eo));
+  // -initial_state steady: the start state s*(θ) and its sensitivity are built into the window
+  // problem (its first window); the per-instant paths differentiate a run from rest only
+  if (eo.mode != "window") PetscCall(RefuseSteadyStart(comm, fc.ph, "estimate (per-instant mode)"));
   const Physics  &ph   = fc.ph;
   Discretization &disc = fc.disc;
   Measurements    meas; // validated before the costlier set-up below

@@ -53,6 +53,12 @@ struct ObservedDisplacement {
     PetscCall(VecCopy(o.prev, prev));
     PetscFunctionReturn(0);
   }
+  PetscErrorCode Settle() // the history of a steady state: Bη^{n−1} = Bη^n (FsiState::SettleSteady)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(VecCopy(cur, prev));
+    PetscFunctionReturn(0);
+  }
   PetscErrorCode AXPY(PetscReal a, const ObservedDisplacement &o) // this += a·o (a sum of tangents, a linearised shift)
   {
     PetscFunctionBeginUser;
@@ -78,7 +84,7 @@ struct ObservedDisplacement {
     PetscFunctionBeginUser;
     if (!b.second) {
       PetscCall(VecCopy(cur, prev));
-      PetscCall(VecAXPY(cur, ph.dt, Bww));
+      PetscCall(VecAXPY(cur, ph.dt / b.a0, Bww)); // (a0 = 1, except in the steady start's pseudo-steps)
     } else {
       PetscCall(VecAXPBYPCZ(work, b.a1 / b.a0, -b.a2 / b.a0, 0.0, cur, prev));
       PetscCall(VecAXPY(work, ph.dt / b.a0, Bww));

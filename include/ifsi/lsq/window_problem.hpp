@@ -20,6 +20,7 @@
 #include "ifsi/log.hpp"
 #include "ifsi/lsq/observed.hpp"
 
+#include <cmath>
 #include <functional>
 #include <vector>
 
@@ -221,8 +222,7 @@ public:
     std::vector<PetscReal>       theta(PieceValues(thetaIn));
     const PetscInt m  = NumParameters();
     const Physics &ph = fc_.ph;
-    StepSystem    &sys = fs_.sys;
-    FsiState      &st  = fs_.st;
+    FsiState      &st = fs_.st;
     PetscFunctionBeginUser;
     PetscCheck(spans_.empty() || (PetscInt)spans_.size() == m, PETSC_COMM_SELF, PETSC_ERR_PLIB, "%d spans for %d parameters", (int)spans_.size(), (int)m);
     ev = WindowEval();
@@ -236,101 +236,22 @@ public:
       PetscCall(sens_[i].Zero());
       PetscCall(bsEta_[i].Zero());
     }
-    const LogStages *stages;
-    PetscCall(GetLogStages(&stages));
     const bool useTangent = inherit_ && tangentOn_;
     ev.inherited = usedTangent_ = useTangent;
     if (useTangent) {
       PetscCall(inh_.CopyFrom(inhStart_));
       PetscCall(bInh_.CopyFrom(bInhStart_));
     }
+    if (n0_ == 0 && ph.steadyStart()) PetscCall(SteadyStart(x, useTangent)); // the run's start: s*(θ) and ∂s*/∂θ
     for (PetscInt n = n0_; n < n1; ++n) {
       const Scheduled *now = nullptr; // (the schedule's entries in the order of their steps)
       for (const Scheduled &sc : schedule_)
         if (sc.first <= n) now = &sc;
       if (now) theta = PieceValues(now->x);
-      PetscCall(st.LoadAux(fc_.disc, n));
-      PetscCall(sys.Assemble((n + 1) * ph.dt));
-      PetscCall(sys.Solve(theta, st.w));
-      ++stateSolves;
-      PetscCall(sys.ToLocal(st.w, wNewLoc_));
-      PetscReal stateMax;
-      PetscCall(st.MaxAbs(&stateMax));
-      PetscCall(PetscLogStagePush(stages->sensitivities));
-      for (PetscInt i = 0; i < m; ++i) {
-        if (!Active(i)) continue;
-        if (!Carries(i, n)) { // not yet, or no longer carried
-          if (n == spans_[i].until) {
-            PetscCall(sens_[i].Zero());
-            PetscCall(bsEta_[i].Zero());
-          }
-          continue;
-        }
-        // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
-        if (Acts(i, n)) PetscCall(ParameterDerivative(i, st.w, rhs_));
-        else PetscCall(VecZeroEntries(rhs_));
-        PetscReal sensMax;
-        PetscCall(sens_[i].MaxAbs(&sensMax));
-        dQgeom_[i].assign(fc_.disc.bcs.numRcr, 0.0);
-        if (n > n0_ && sensMax > 0) {
-          const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / sensMax; // relative perturbation 1e-6 of the state
-          PetscCall(pert_.SetLocalsCombination(st, eps, sens_[i]));
-          PetscCall(pert_.LoadAux(fc_.disc, n));
-          PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
-          const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // Windkessel fluxes b(s + ε ∂s)ᵀ w
-          PetscCall(pert_.SetLocalsCombination(st, -eps, sens_[i]));
-          PetscCall(pert_.LoadAux(fc_.disc, n));
-          PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
-          PetscCall(VecAXPY(Fp_, -1.0, Fm_));
-          PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
-          // the geometric part of the flux sensitivity, (∂b[∂s])ᵀ w, for the Windkessel update
-          for (size_t r = 0; r < Qp.size(); ++r) dQgeom_[i][r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
-        }
-        PetscCall(VecScale(rhs_, -1.0));
-        PetscCall(sys.SolveSensitivity(rhs_, sens_[i].w, "sensitivity"));
-        ++sensitivitySolves;
-      }
-      if (useTangent) { // the inherited tangent, θ held: M ∂w/∂s·t = −D_s F[t]
-        PetscReal inhMax;
-        PetscCall(inh_.MaxAbs(&inhMax));
-        PetscCall(VecZeroEntries(rhs_));
-        dQgeomInh_.assign(fc_.disc.bcs.numRcr, 0.0);
-        if (inhMax > 0) {
-          const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / inhMax;
-          PetscCall(pert_.SetLocalsCombination(st, eps, inh_));
-          PetscCall(pert_.LoadAux(fc_.disc, n));
-          PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
-          const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // as for the sensitivities: the Windkessel's geometric flux part
-          PetscCall(pert_.SetLocalsCombination(st, -eps, inh_));
-          PetscCall(pert_.LoadAux(fc_.disc, n));
-          PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
-          PetscCall(VecAXPY(Fp_, -1.0, Fm_));
-          PetscCall(VecAXPY(rhs_, -0.5 / eps, Fp_));
-          for (size_t r = 0; r < Qp.size(); ++r) dQgeomInh_[r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
-        }
-        PetscCall(sys.SolveSensitivity(rhs_, inh_.w, "inherited-tangent"));
-        ++sensitivitySolves;
-      }
-      PetscCall(PetscLogStagePop());
-      if (m > 0) PetscCall(st.LoadAux(fc_.disc, n)); // the perturbations changed the aux fields
+      PetscCall(SolveStep(n, (n + 1) * ph.dt, theta, useTangent));
       auto it = instants_.find(n + 1);
       if (it != instants_.end()) PetscCall(AddInstant(it->second, n, ev));
-      PetscCall(MatMult(Bw_, st.w, inc_));
-      PetscCall(bEta_.Advance(inc_, n));
-      for (PetscInt i = 0; i < m; ++i) {
-        PetscCall(MatMult(Bw_, sens_[i].w, inc_));
-        PetscCall(bsEta_[i].Advance(inc_, n));
-      }
-      if (useTangent) {
-        PetscCall(MatMult(Bw_, inh_.w, inc_));
-        PetscCall(bInh_.Advance(inc_, n));
-      }
-      PetscCall(st.Commit(fc_.disc, sys, fs_.ale, ph, n));
-      PetscCall(PetscLogStagePush(stages->sensitivities));
-      for (PetscInt i = 0; i < m; ++i)
-        if (Active(i) && Carries(i, n)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeom_[i]));
-      if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, ph, n, true, &dQgeomInh_));
-      PetscCall(PetscLogStagePop());
+      PetscCall(CommitStep(n, useTangent));
       if (afterFirstStep_) {
         const std::function<PetscErrorCode()> f = std::move(afterFirstStep_);
         afterFirstStep_ = nullptr;
@@ -342,8 +263,164 @@ public:
   }
 
   PetscInt stateSolves = 0, sensitivitySolves = 0;
+  PetscInt steadyPseudoSteps = 0; // of the last steady start (-initial_state steady, the first window)
 
 private:
+  // One step n (t^n → t^{n+1}; n < 0: a pseudo-step of the steady start, at t = 0) at θ: the
+  // state's solve, then each carried sensitivity's
+  //   M ∂w/∂θ_i = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
+  // and, useTangent, the inherited tangent's (θ held). The state stays uncommitted (CommitStep).
+  PetscErrorCode SolveStep(PetscInt n, PetscReal t, const std::vector<PetscReal> &theta, bool useTangent)
+  {
+    const PetscInt m   = NumParameters();
+    StepSystem    &sys = fs_.sys;
+    FsiState      &st  = fs_.st;
+    const LogStages *stages;
+    PetscFunctionBeginUser;
+    PetscCall(GetLogStages(&stages));
+    PetscCall(st.LoadAux(fc_.disc, n));
+    PetscCall(sys.Assemble(t));
+    PetscCall(sys.Solve(theta, st.w));
+    ++stateSolves;
+    PetscCall(sys.ToLocal(st.w, wNewLoc_));
+    PetscReal stateMax;
+    PetscCall(st.MaxAbs(&stateMax));
+    PetscCall(PetscLogStagePush(stages->sensitivities));
+    for (PetscInt i = 0; i < m; ++i) {
+      if (!Active(i)) continue;
+      if (!Carries(i, n)) { // not yet, or no longer carried
+        if (n == spans_[i].until) {
+          PetscCall(sens_[i].Zero());
+          PetscCall(bsEta_[i].Zero());
+        }
+        continue;
+      }
+      // rhs = −(M_i w + r_i) − D_s F[∂s/∂θ_i]
+      if (Acts(i, n)) PetscCall(ParameterDerivative(i, st.w, rhs_));
+      else PetscCall(VecZeroEntries(rhs_));
+      PetscReal sensMax;
+      PetscCall(sens_[i].MaxAbs(&sensMax));
+      dQgeom_[i].assign(fc_.disc.bcs.numRcr, 0.0);
+      if (sensMax > 0) { // (zero at a window's start, unless a steady start made it)
+        const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / sensMax; // relative perturbation 1e-6 of the state
+        PetscCall(pert_.SetLocalsCombination(st, eps, sens_[i]));
+        PetscCall(pert_.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+        const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // Windkessel fluxes b(s + ε ∂s)ᵀ w
+        PetscCall(pert_.SetLocalsCombination(st, -eps, sens_[i]));
+        PetscCall(pert_.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+        PetscCall(VecAXPY(Fp_, -1.0, Fm_));
+        PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
+        // the geometric part of the flux sensitivity, (∂b[∂s])ᵀ w, for the Windkessel update
+        for (size_t r = 0; r < Qp.size(); ++r) dQgeom_[i][r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
+      }
+      PetscCall(VecScale(rhs_, -1.0));
+      PetscCall(sys.SolveSensitivity(rhs_, sens_[i].w, "sensitivity"));
+      ++sensitivitySolves;
+    }
+    if (useTangent) { // the inherited tangent, θ held: M ∂w/∂s·t = −D_s F[t]
+      PetscReal inhMax;
+      PetscCall(inh_.MaxAbs(&inhMax));
+      PetscCall(VecZeroEntries(rhs_));
+      dQgeomInh_.assign(fc_.disc.bcs.numRcr, 0.0);
+      if (inhMax > 0) {
+        const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / inhMax;
+        PetscCall(pert_.SetLocalsCombination(st, eps, inh_));
+        PetscCall(pert_.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+        const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // as for the sensitivities: the Windkessel's geometric flux part
+        PetscCall(pert_.SetLocalsCombination(st, -eps, inh_));
+        PetscCall(pert_.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+        PetscCall(VecAXPY(Fp_, -1.0, Fm_));
+        PetscCall(VecAXPY(rhs_, -0.5 / eps, Fp_));
+        for (size_t r = 0; r < Qp.size(); ++r) dQgeomInh_[r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
+      }
+      PetscCall(sys.SolveSensitivity(rhs_, inh_.w, "inherited-tangent"));
+      ++sensitivitySolves;
+    }
+    PetscCall(PetscLogStagePop());
+    if (m > 0) PetscCall(st.LoadAux(fc_.disc, n)); // the perturbations changed the aux fields
+    PetscFunctionReturn(0);
+  }
+
+  // the solved step n committed: Bη and its sensitivities advanced, the state's and each
+  // sensitivity's η, ALE and histories updated (a sensitivity's with homogeneous boundary data)
+  PetscErrorCode CommitStep(PetscInt n, bool useTangent)
+  {
+    const PetscInt m   = NumParameters();
+    StepSystem    &sys = fs_.sys;
+    const LogStages *stages;
+    PetscFunctionBeginUser;
+    PetscCall(GetLogStages(&stages));
+    PetscCall(MatMult(Bw_, fs_.st.w, inc_));
+    PetscCall(bEta_.Advance(inc_, n));
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(MatMult(Bw_, sens_[i].w, inc_));
+      PetscCall(bsEta_[i].Advance(inc_, n));
+    }
+    if (useTangent) {
+      PetscCall(MatMult(Bw_, inh_.w, inc_));
+      PetscCall(bInh_.Advance(inc_, n));
+    }
+    PetscCall(fs_.st.Commit(fc_.disc, sys, fs_.ale, fc_.ph, n));
+    PetscCall(PetscLogStagePush(stages->sensitivities));
+    for (PetscInt i = 0; i < m; ++i)
+      if (Active(i) && Carries(i, n)) PetscCall(sens_[i].Commit(fc_.disc, sys, fs_.ale, fc_.ph, n, true, &dQgeom_[i]));
+    if (useTangent) PetscCall(inh_.Commit(fc_.disc, sys, fs_.ale, fc_.ph, n, true, &dQgeomInh_));
+    PetscCall(PetscLogStagePop());
+    PetscFunctionReturn(0);
+  }
+
+  // -initial_state steady in the run's first window: the start state is the steady state at θ,
+  // s*(θ), the fixed point of the pseudo-steps (src/fsi/steady_start.cpp); its sensitivity
+  // ∂s*/∂θ_i is the fixed point of the same pseudo-steps' sensitivity recursion (the linearised
+  // fixed-point equation, solved by the iteration that solves the state's). The pseudo-steps run
+  // until the relative change of w and of every active ∂w/∂θ_i is below -steady_rtol; then the
+  // histories of the state, the sensitivities and their Bη are settled (steady for all t ≤ 0).
+  PetscErrorCode SteadyStart(const std::vector<PetscReal> &x, bool useTangent)
+  {
+    const PetscInt m  = NumParameters();
+    const Physics &ph = fc_.ph;
+    MPI_Comm       comm = PetscObjectComm((PetscObject)fs_.st.w.get());
+    PetscFunctionBeginUser;
+    PetscCheck(spans_.empty() && !useTangent, comm, PETSC_ERR_SUP, "-initial_state steady: the steady start's sensitivity is built for window mode (one θ from t = 0), not for a chain of per-instant values");
+    std::vector<PetscReal> theta(PieceValues(x));
+    for (const Scheduled &sc : schedule_)
+      if (sc.first <= 0) theta = PieceValues(sc.x); // the schedule's value at t = 0
+    std::vector<VecHandle> old(m + 1);
+    for (PetscInt i = 0; i <= m; ++i) PetscCall(VecDuplicate(fs_.st.w, old[i].out()));
+    PetscReal change = 1;
+    PetscInt  k      = 0;
+    while (change >= ph.steady_rtol && k < ph.steady_max_steps) {
+      ++k;
+      for (PetscInt i = 0; i <= m; ++i) PetscCall(VecCopy(i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get(), old[i]));
+      PetscCall(SolveStep(-1, 0.0, theta, false));
+      PetscCall(CommitStep(-1, false));
+      change = 0;
+      for (PetscInt i = 0; i <= m; ++i) {
+        if (i > 0 && !Active(i - 1)) continue;
+        Vec       v = i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get();
+        PetscReal dv, vn;
+        PetscCall(VecAXPY(old[i], -1.0, v));
+        PetscCall(VecNorm(old[i], NORM_2, &dv));
+        PetscCall(VecNorm(v, NORM_2, &vn));
+        change = PetscMax(change, vn > 0 ? dv / vn : dv);
+      }
+      PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
+    }
+    PetscCheck(change < ph.steady_rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, -steady_rtol %.1e): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)ph.steady_rtol);
+    PetscCall(fs_.st.SettleSteady());
+    PetscCall(bEta_.Settle());
+    for (PetscInt i = 0; i < m; ++i) {
+      PetscCall(sens_[i].SettleSteady());
+      PetscCall(bsEta_[i].Settle());
+    }
+    steadyPseudoSteps = k;
+    PetscFunctionReturn(0);
+  }
+
   // θ of the step system's pieces from the problem's parameters (the pieces' own, plus the combined ones)
   std::vector<PetscReal> PieceValues(const std::vector<PetscReal> &x) const
   {
