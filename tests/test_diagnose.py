@@ -30,9 +30,9 @@ def data(name, extra):
     return f"{d}/m.h5"
 
 
-def diagnose(path, extra=()):
+def diagnose(path, extra=(), plots=False):  # (the pictures cost a python3 + matplotlib start per run: drawn, and checked, once)
     d = outdir("diag")
-    _, so, _ = run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", *extra], ranks=2, command="diagnose")
+    _, so, _ = run(base + ["-data", path, "-output_dir", d, "-diagnose_defect", "h", "-diagnose_plots", int(plots), *extra], ranks=2, command="diagnose")
     return read_report(d, significant=True), d, so
 
 
@@ -47,13 +47,15 @@ def at_noise(rd, alpha=0.01):
 # --- no hidden effect
 print("no hidden effect:")
 path0 = data("none", [])
-rep, d0, _ = diagnose(path0)
+rep, d0, so0 = diagnose(path0, plots=True)
 r1 = rep["rounds"][0]
 check(rep["effects_added"] == [] and rep["verdict"].startswith("no missing effect"), "no hidden effect: nothing named, 'no missing effect detected'")
 check(at_noise(r1), f"no hidden effect: misfit at the noise level (chi2/dof {r1['misfit']['chi2_per_dof']:.4f})")
 ks = next(c for c in r1["candidates"] if c["name"] == "tissue_stiffness")
 check(ks["confounded_with_fitted"] and not ks["significant"], f"tissue stiffness reported as confounded with E (identifiable share {ks['identifiable_share']:.1e})")
 check(os.path.exists(f"{d0}/report.md") and os.path.exists(f"{d0}/residual_round1.h5"), "report.md and the residual map are written")
+pngs = [f for f in ("residual_round1.png", "drift_round1.png", "misfit.png") if os.path.exists(f"{d0}/{f}")]
+check(len(pngs) == 3 and "no pictures" not in so0, f"the round's pictures are drawn (scripts/plot_diagnose.py): {pngs}")
 # the three error bars of a fitted parameter: noise std, misfit-scaled std, and the change on the
 # defect-corrected data, which must be the difference to a fit of the uncorrected data
 # (-diagnose_defect none) up to the fit's stopping rule (1 % of the noise std)

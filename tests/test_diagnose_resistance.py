@@ -36,7 +36,7 @@ for name in ("E", "R"):
 
 # --- 2. hidden resistance
 out = outdir("res-diag")
-_, so, _ = run(base + ["-data", f"{d}/m.h5", "-diagnose_defect", "h", "-output_dir", out], ranks=2, command="diagnose")
+_, so, _ = run(base + ["-data", f"{d}/m.h5", "-diagnose_defect", "h", "-diagnose_plots", 0, "-output_dir", out], ranks=2, command="diagnose")
 rep = read_report(out)
 first, last = rep["rounds"][0], rep["rounds"][-1]
 value = lambda rd, n: next(q["value"] for q in rd["parameters"] if q["name"] == n)

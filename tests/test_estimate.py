@@ -26,12 +26,6 @@ data_dir = outdir("data")
 run(base + ["-output_fields", 0, "-output_dir", data_dir, "-synthetic_data", f"{data_dir}/noisy.h5", "-noise_level", 0.05], ranks=2)
 data = f"{data_dir}/interface.h5"
 
-# Taylor test
-_, so, _ = estimate(["-data", data, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", outdir("est"), "-taylor_test"])
-rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
-print("Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
-check(len(rates) >= 3 and min(rates) > 1.9, "adjoint gradient: Taylor remainder O(h^2)")
-
 # consistency from far initial guesses
 for E0 in (1e4, 1e7):
     out = outdir("est")
@@ -94,8 +88,13 @@ mpath = f"{outdir('masked')}/masked.h5"
 _sh.copy(data, mpath)
 with _h5.File(mpath, "r+") as f:
     masked_nan(f)
+# (and the Taylor test of the adjoint gradient, at the first instant: the NaN is at the fourth, so
+# the test's data are the unmasked file's; one run for both)
 out = outdir("est")
-estimate(["-data", mpath, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out])
+_, so, _ = estimate(["-data", mpath, "-E0", 1e5, "-E_min", 1e3, "-E_max", 1e8, "-output_dir", out, "-taylor_test"])
+rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+print("Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
+check(len(rates) >= 3 and min(rates) > 1.9, "adjoint gradient: Taylor remainder O(h^2)")
 with open(f"{out}/estimate.json") as f:
     errs = [abs(i["E"] / E_true - 1) for i in json.load(f)["instants"]]
 check(max(errs) < 1e-4, f"masked NaN ignored: E recovered, max rel. error {max(errs):.1e}")
@@ -209,8 +208,12 @@ cases = [
     ("window mode with a per-instant method", ["-data", data, "-estimate_mode", "window", "-estimate_method", "sd"], "per-instant optimiser"),
     ("groups that do not tile the wall", ["-data", data, "-E_param", "groups", "-E_groups", "wall_lower"], "must tile the wall"),
 ]
-for what, args, msg in cases:
-    rc, so, se = estimate(args + ["-output_dir", f"{bad_dir}/out"], check_rc=False)
+# (independent runs that fail at their input, mostly MPI start-up latency: three at a time)
+from concurrent.futures import ThreadPoolExecutor
+pool = ThreadPoolExecutor(max_workers=3)
+jobs = [(what, msg, pool.submit(estimate, args + ["-output_dir", f"{bad_dir}/out{i}"], check_rc=False)) for i, (what, args, msg) in enumerate(cases)]
+for what, msg, job in jobs:
+    rc, so, se = job.result()
     lines = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
     ok = rc != 0 and len(lines) == 1 and msg in lines[0] and "Caught signal" not in se
     check(ok, f"{what}: " + (lines[0] if lines else se[-300:]))

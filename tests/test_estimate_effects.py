@@ -35,7 +35,7 @@ def estimate(data, extra, check_rc=True):
         return json.load(f)["windows"][0]
 
 
-so = estimate(f"{d}/interface.h5", effect + ["-taylor_test", "-E0", 1e6, "-tissue_stiffness_0", 2e5])
+so = estimate(f"{d}/interface.h5", effect + ["-taylor_test", "-window_max_it", 1, "-E0", 1e6, "-tissue_stiffness_0", 2e5])  # (the test only: one iteration of its fit)
 rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
 print("(E, k_s) Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
 check(len(rates) >= 3 and min(rates) > 1.9 and "2 parameters" in so, "window sensitivities of E and k_s: Taylor remainder O(h^2)")
@@ -61,7 +61,7 @@ regions = ["-E_param", "regions", "-E_regions", "upstream,downstream", "-E_regio
 truth = [1.0e6, 1.6e6, ks_true]
 dr = outdir("data_regions")
 run(base + regions + effect + ["-E_values", "1.0e6,1.6e6", "-tissue_stiffness", ks_true, "-output_fields", 0, "-checkpoint_every", 0, "-output_dir", dr, "-synthetic_data", f"{dr}/noisy.h5", "-noise_level", 0.05, "-noise_seed", 5], ranks=2)
-so = estimate(f"{dr}/interface.h5", regions + effect + ["-taylor_test", "-E0", 1.2e6, "-tissue_stiffness_0", 2e5])
+so = estimate(f"{dr}/interface.h5", regions + effect + ["-taylor_test", "-window_max_it", 1, "-E0", 1.2e6, "-tissue_stiffness_0", 2e5])
 rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
 print("(E_upstream, E_downstream, k_s) Taylor remainder rates:", " ".join(f"{r:.3f}" for r in rates))
 check(len(rates) >= 3 and min(rates) > 1.9 and "3 parameters" in so, "window sensitivities of two regional E and k_s: Taylor remainder O(h^2)")

@@ -28,9 +28,15 @@ from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
 # on the same mesh (a restart check, not an accuracy one) with 10 % noise
 case = ["-options_file", f"{OPTIONS}/aneurysm2d-membrane.opts", "-mesh", f"{MESHES}/aneurysm2d-axisymmetric.geo", "-mesh_h", 0.4]
 data = outdir("data")
+NI = 7  # instants fitted (of the 10 made: the noise is scaled over the whole run, so the runs are not shortened)
+import h5py  # noqa: E402
 for q, T in ((5, 0.05), (1, 0.01)):
-    run(case + ["-T", T, "-output_fields", 0, "-output_dir", data, "-synthetic_data", f"{data}/meas_q{q}.h5", "-noise_level", 0.1,
+    run(case + ["-T", T, "-output_fields", 0, "-output_dir", data, "-synthetic_data", f"{data}/meas_q{q}_all.h5", "-noise_level", 0.1,
                 "-noise_seed", 1, "-noise_scale", "global", "-sample_steps", q], ranks=2)
+    with h5py.File(f"{data}/meas_q{q}_all.h5") as fi, h5py.File(f"{data}/meas_q{q}.h5", "w") as fo:
+        for k in fi:
+            fo[k] = fi[k][:NI] if k in ("times", "displacement", "sigma", "mask") else fi[k][...]
+T_of = {f"{data}/meas_q5.h5": NI * 0.005, f"{data}/meas_q1.h5": NI * 0.001}  # each file's end: its last instant
 # TAO's fits stopped tight (the default relative decrease of J, 1e-12, leaves θ uncertain to
 # ≈ 1e-6: a round-off change of the start then moves the estimate by that much)
 est = case + ["-E0", 2e7, "-E_min", 1e5, "-E_max", 1e9, "-estimate_ftol", 0, "-estimate_xtol", 1e-12]
@@ -61,8 +67,8 @@ def compare(ref, res, what):
     check(same_t and z < 1e-4, f"{what}: the resumed estimation gives the uninterrupted one's estimates (to 1e-4 of their std)")
 
 
-# 1. the stepped path with the moving horizon of 3 instants (the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the 10 instants
-opts = est + tight + ["-data", f"{data}/meas_q5.h5", "-checkpoint_every", 2, "-per_instant_horizon", 3]
+# 1. the stepped path with the moving horizon of 3 instants (the replay rebuilds its start states), killed: SIGKILL as soon as the partial summary holds 4 of the NI instants
+opts = est + tight + ["-data", f"{data}/meas_q5.h5", "-T", T_of[f"{data}/meas_q5.h5"], "-checkpoint_every", 2, "-per_instant_horizon", 3]
 ref, part = outdir("ref"), outdir("killed")
 run(opts + ["-output_dir", ref], ranks=2, command="estimate")
 cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(x) for x in opts + ["-output_dir", part]]
@@ -83,14 +89,14 @@ _, so, _ = run(opts + ["-output_dir", part, "-restart"], ranks=2, command="estim
 resumed = [l for l in so.splitlines() if "resuming after" in l]
 print(resumed[0] if resumed else "(no resume line)")
 fitted = sum(l.startswith("instant t =") for l in so.splitlines())
-check(bool(resumed) and fitted == 10 - done, f"the resumed run replays {done} instants and fits the other {10 - done}")
+check(bool(resumed) and fitted == NI - done, f"the resumed run replays {done} instants and fits the other {NI - done}")
 compare(ref, part, "stepped per-instant, killed and resumed")
 check(not os.path.exists(f"{part}/estimate.partial.json"), "the partial summary is removed once the results are written")
 
 
 # 2, 3. resumed from the uninterrupted run's summary cut after 4 estimates
 def cut_and_resume(extra, what, data_file, base=None):
-    opts = (base or est) + ["-data", data_file] + extra
+    opts = (base or est) + ["-data", data_file, "-T", T_of[data_file]] + extra
     ref, res = outdir("ref"), outdir("cut")
     run(opts + ["-output_dir", ref], ranks=2, command="estimate")
     j, recs = records(ref)
@@ -122,14 +128,14 @@ res = cut_and_resume(one, "per-instant, one step per instant", f"{data}/meas_q1.
 # replays all of it, fits nothing and writes the same estimates
 keep = outdir("first")
 shutil.copy(f"{res}/estimate.json", f"{keep}/estimate.json")
-_, so, _ = run(est + one + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart"], ranks=2, command="estimate")
-check("resuming after 10 estimate(s)" in so and not any(l.startswith("instant t =") for l in so.splitlines()), "a finished estimation resumed: all 10 replayed, none refitted")
+_, so, _ = run(est + one + ["-data", f"{data}/meas_q1.h5", "-T", T_of[f"{data}/meas_q1.h5"], "-output_dir", res, "-restart"], ranks=2, command="estimate")
+check(f"resuming after {NI} estimate(s)" in so and not any(l.startswith("instant t =") for l in so.splitlines()), f"a finished estimation resumed: all {NI} replayed, none refitted")
 compare(keep, res, "a finished estimation, resumed")
 
 # bad input: no partial summary; one of another estimation (E0 differs)
 rc, _, se = run(est + ["-data", f"{data}/meas_q1.h5", "-output_dir", outdir("empty"), "-restart"], ranks=2, command="estimate", check=False)
 check(rc != 0 and "-restart: cannot read" in se, "-restart without a partial summary: a clear error")
 os.replace(f"{res}/estimate.json", f"{res}/estimate.partial.json")
-rc, _, se = run(est + one + ["-data", f"{data}/meas_q1.h5", "-output_dir", res, "-restart", "-E0", 1e7], ranks=2, command="estimate", check=False)
+rc, _, se = run(est + one + ["-data", f"{data}/meas_q1.h5", "-T", T_of[f"{data}/meas_q1.h5"], "-output_dir", res, "-restart", "-E0", 1e7], ranks=2, command="estimate", check=False)
 check(rc != 0 and "written by another estimation" in se, "-restart from another estimation's summary (E0 differs): a clear error")
 finish()

@@ -55,7 +55,7 @@ b2_dir = outdir("data")
 run(base + b2 + ["-T", 4e-3, "-output_fields", 0, "-output_dir", b2_dir], ranks=2)
 out = outdir("est")
 so = estimate(b2 + ["-data", f"{b2_dir}/interface.h5", "-T", 4e-3, "-dt", 4e-4, "-E0", 1e6, *bounds, "-estimate_mode", "window", "-estimate_variable", "log",
-                    "-window_continuation", 0, "-taylor_test", "-output_dir", out])
+                    "-window_continuation", 0, "-taylor_test", "-window_max_it", 1, "-output_dir", out])  # (the test only: one iteration of its fit)
 r = rates(so)
 print("window, BDF2: Taylor remainder rates", " ".join(f"{v:.3f}" for v in r))
 check(len(r) >= 3 and min(r) > 1.9, "window mode, BDF2: sensitivity gradient, Taylor remainder O(h^2)")

@@ -55,10 +55,9 @@ def estimate(data, extra=()):  # per instant: each instant alone (the observatio
     d = outdir("est")
     horizon = [] if "window" in extra else ["-per_instant_horizon", 1]
     _, so, _ = run(base + ["-data", data, "-E0", 1e5, *bounds, "-checkpoint_every", 0, "-output_dir", d, *horizon, *extra], ranks=2, command="estimate")
-    if "-taylor_test" in extra:
-        return so
-    with open(f"{d}/estimate.json") as f:
+    with open(f"{d}/estimate.json") as f:  # (a -taylor_test run fits on after its test: its estimates too)
         s = json.load(f)
+    s["_stdout"] = so
     with h5py.File(f"{d}/fit.h5", "r") as f:  # the residual d − Bη it writes, in units of σ
         s["_residual"] = {k: f[k][...] for k in ("residual", "residual_over_sigma") if k in f}
     return s
@@ -162,20 +161,22 @@ with h5py.File(f"{dsame}/tube.h5") as f:
     ok = p.returncode == 0 and f["surface_points"].shape == (2 * 24 * 13, 3) and list(f["times"][...]) == [0.01, 0.02] and np.all(f["sigma"][...] == 0.002) and f["reference_points"].shape == (24 * 13, 3)
 check(ok, "scripts/surface-frames: STL frames become their vertices, times from --dt, sigma per point, --reference the lumen at rest")
 
+taylor_fits = {}  # each Taylor run's own fit (from the same E0), reused as the kind's consistency fit below
 for kind, path in files.items():
-    r = rates(estimate(path, ["-taylor_test"]))
+    taylor_fits[kind] = estimate(path, ["-taylor_test"])
+    r = rates(taylor_fits[kind]["_stdout"])
     print(f"{kind}: Taylor remainder rates {' '.join(f'{v:.3f}' for v in r)}")
     check(len(r) >= 3 and min(r) > 1.9, f"{kind} data: adjoint gradient through the observation operator, Taylor remainder O(h^2)")
 
 
-def max_err(path, extra=()):
-    E = [i["E"] for i in estimate(path, extra)["instants"]]
+def max_err(path, extra=(), fit=None):
+    E = [i["E"] for i in (fit or estimate(path, extra))["instants"]]
     return max(abs(e / E_true - 1) for e in E), E, len(E)
 
 
 err, E, n = {}, {}, {}
 for kind, path in list(files.items()) + [(k + " (full motion)", p) for k, p in full.items()]:
-    err[kind], E[kind], n[kind] = max_err(path)
+    err[kind], E[kind], n[kind] = max_err(path, fit=taylor_fits.get(kind))
     print(f"{kind}, same-mesh noise-free: max rel. error {err[kind]:.2e} over {n[kind]} instants")
 E_comp = max_err(f"{dsame}/interface.h5", ["-obs_component", "normal"])[1]
 for kind in files:
@@ -213,8 +214,11 @@ for sgn in (1, -1):
 # the same full-motion surfaces in one window, linearised about the wall at rest, then (the default
 # for surfaces in one window) re-linearised once about the fit: each point's foot moved by the
 # fitted tangential motion, which removes the first-order error
-W0 = estimate(full["surface"], ["-estimate_mode", "window", "-obs_relinearise", 0])["windows"][0]["E"]
-W1 = estimate(full["surface"], ["-estimate_mode", "window"])["windows"][0]["E"]
+# (the linearised fit is the re-linearised run's first fit: its first "window 1/1:" line)
+s1 = estimate(full["surface"], ["-estimate_mode", "window"])
+W1 = s1["windows"][0]["E"]
+first = [l for l in s1["_stdout"].splitlines() if l.startswith("window 1/1:")]
+W0 = float(first[0].split(" E = ")[1].split()[0]) if len(first) == 2 else float("nan")
 e0, e1 = abs(W0 / E_true - 1), abs(W1 / E_true - 1)
 print(f"surface of the full motion, one window: E error {e0:.2e} linearised at rest, {e1:.2e} re-linearised about the fit (the default)")
 check(e1 < 0.1 * e0, "surfaces in one window: re-linearised about the fit, E's error of the linearised distance falls tenfold")
