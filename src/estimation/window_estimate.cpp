@@ -79,17 +79,21 @@ PetscErrorCode SteppedObjectiveGradient(Tao, Vec X, PetscReal *f, Vec G, void *c
   PetscFunctionReturn(0);
 }
 
-// the first θ: E0 for the stiffness, each effect from -<name>_0 v (default 0: the plain model)
+// the first θ: E0 for the stiffness, each effect from -<name>_0 v; else, for a one-valued effect,
+// from the case's own -<name> v (the value forward runs with: an options file written for forward,
+// as options/carotid3d.opts with its k_s, starts the fit there); else 0 (the plain model)
 PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiStepper &fs, const lsq::Variables &vars, std::vector<PetscReal> *theta)
 {
   PetscFunctionBeginUser;
   theta->assign(fs.par.size(), eo.E0);
   for (const Effect &e : fs.effects) {
     PetscReal v = 0;
-    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, NULL));
+    PetscBool set = PETSC_FALSE;
+    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, &set));
+    if (!set && e.names.size() == 1) PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &v, NULL));
     for (size_t i = 0; i < e.names.size(); ++i) {
       const size_t j = theta->size();
-      PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
+      PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 (or -%s) %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
       theta->push_back(v);
     }
   }
