@@ -88,9 +88,8 @@ PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiS
   theta->assign(fs.par.size(), eo.E0);
   for (const Effect &e : fs.effects) {
     PetscReal v = 0;
-    PetscBool set = PETSC_FALSE;
-    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, &set));
-    if (!set && e.names.size() == 1) PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &v, NULL));
+    if (e.names.size() == 1) PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &v, NULL));
+    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, NULL)); // (overrides the case's value)
     for (size_t i = 0; i < e.names.size(); ++i) {
       const size_t j = theta->size();
       PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 (or -%s) %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
