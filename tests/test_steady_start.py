@@ -18,6 +18,7 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
    Windkessel charges with R_d C = 0.2 s), so the check can fail;
 5. -restart continues the run without repeating the steady start (the checkpoint holds it);
 6. `ifsi estimate -estimate_mode window` differentiates the steady start (Taylor test, recovery);
+   each evaluation's steady start warm from the last one's (fewer state solves, the same E);
    per-instant estimation and `ifsi diagnose` refuse it with a one-line error.
 """
 import os
@@ -125,6 +126,20 @@ if rc == 0:
 print(f"6. window estimate from the steady start: Taylor rates {' '.join(f'{r:.3f}' for r in rates)}; E = {E_fit:.8e} (true {E:g}, error {abs(E_fit / E - 1):.1e})" + ("" if rc == 0 else se[-600:]))
 check(rc == 0 and len(rates) >= 3 and min(rates) > 1.9, "6. window mode: the steady start's sensitivity (Taylor remainder O(h^2))")
 check(abs(E_fit / E - 1) < 1e-6, "6. window mode from the steady start recovers E from its own data")
+# each evaluation's pseudo-steps start from the last one's steady state moved along its
+# sensitivities (-estimate_steady_warm, the default): the same fixed point in fewer pseudo-steps
+solves = {}
+for warm in (1, 0):
+    dw = outdir("steady-warm")
+    run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e5, "-E_min", 1e4, "-E_max", 1e8,
+                       "-estimate_steady_warm", warm, "-output_dir", dw], ranks=2, command="estimate")
+    import json
+    with open(f"{dw}/estimate.json") as f:
+        w = json.load(f)["windows"][0]
+    solves[warm] = (w["theta"][0], w["state_solves"])
+print(f"6. from E0 = 1e5: warm pseudo-steps E = {solves[1][0]:.10e} in {solves[1][1]} state solves, from rest each time {solves[0][0]:.10e} in {solves[0][1]}")
+check(abs(solves[1][0] / solves[0][0] - 1) < 1e-8 and abs(solves[1][0] / E - 1) < 1e-6 and solves[1][1] < 0.8 * solves[0][1],
+      "6. the warm steady starts give the cold ones' E in fewer state solves")
 for command, extra in (("estimate", []), ("diagnose", ["-noise_std", 1e-4])):
     rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-output_dir", outdir("steady-refused")] + extra, ranks=2, check=False, command=command)
     msg = [l for l in se.splitlines() if l.startswith("ifsi: error:")]

@@ -91,6 +91,9 @@ public:
     PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fm_.out()));
     PetscCall(VecDuplicate(fs_.st.wLoc, wNewLoc_.out()));
+    PetscBool warm = steadyWarm_ ? PETSC_TRUE : PETSC_FALSE;
+    PetscCall(PetscOptionsGetBool(NULL, NULL, "-estimate_steady_warm", &warm, NULL));
+    steadyWarm_ = warm;
     PetscFunctionReturn(0);
   }
 
@@ -379,6 +382,9 @@ private:
   // fixed-point equation, solved by the iteration that solves the state's). The pseudo-steps run
   // until the relative change of w and of every active ∂w/∂θ_i is below -steady_rtol; then the
   // histories of the state, the sensitivities and their Bη are settled (steady for all t ≤ 0).
+  // Warm (-estimate_steady_warm, default on): the pseudo-steps start from the last evaluation's
+  // steady state moved along its sensitivities, and from its sensitivities, instead of from rest
+  // (the same fixed point to -steady_rtol).
   PetscErrorCode SteadyStart(const std::vector<PetscReal> &x, bool useTangent)
   {
     const PetscInt m  = NumParameters();
@@ -391,6 +397,21 @@ private:
       if (sc.first <= 0) theta = PieceValues(sc.x); // the schedule's value at t = 0
     std::vector<VecHandle> old(m + 1);
     for (PetscInt i = 0; i <= m; ++i) PetscCall(VecDuplicate(fs_.st.w, old[i].out()));
+    if (steadyWarm_ && steadyCached_) {
+      // from the last steady start s*(x0), moved to first order, s*(x0) + Σ_i (x_i − x0_i) ∂s*/∂x_i:
+      // the same fixed point in fewer pseudo-steps, and a start error of second order in x − x0
+      // (a start of first order would leave an error ∝ x − x0 after a pseudo-step or two, which a
+      // Taylor test sees as a first-order remainder)
+      PetscCall(fs_.st.CopyFrom(steadySt_));
+      PetscCall(bEta_.CopyFrom(steadyB_));
+      for (PetscInt i = 0; i < m; ++i) {
+        PetscCall(sens_[i].CopyFrom(steadySens_[i]));
+        PetscCall(bsEta_[i].CopyFrom(steadyBs_[i]));
+        if (!Active(i) || !steadyActive_[i] || (size_t)i >= x.size()) continue;
+        PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i]));
+        PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadyBs_[i]));
+      }
+    }
     PetscReal change = 1;
     PetscInt  k      = 0;
     while (change >= ph.steady_rtol && k < ph.steady_max_steps) {
@@ -418,6 +439,26 @@ private:
       PetscCall(bsEta_[i].Settle());
     }
     steadyPseudoSteps = k;
+    if (steadyWarm_) { // kept for the next evaluation's start
+      if (!steadyCached_) {
+        PetscCall(steadySt_.Setup(fc_.disc, fc_.ph));
+        PetscCall(steadyB_.Setup(base_, fc_.ph));
+        steadySens_.resize(m), steadyBs_.resize(m);
+        for (PetscInt i = 0; i < m; ++i) {
+          PetscCall(steadySens_[i].Setup(fc_.disc, fc_.ph));
+          PetscCall(steadyBs_[i].Setup(base_, fc_.ph));
+        }
+      }
+      PetscCall(steadySt_.CopyFrom(fs_.st));
+      PetscCall(steadyB_.CopyFrom(bEta_));
+      for (PetscInt i = 0; i < m; ++i) {
+        PetscCall(steadySens_[i].CopyFrom(sens_[i]));
+        PetscCall(steadyBs_[i].CopyFrom(bsEta_[i]));
+      }
+      steadyX_ = x, steadyCached_ = true;
+      steadyActive_.assign(m, false);
+      for (PetscInt i = 0; i < m; ++i) steadyActive_[i] = Active(i);
+    }
     PetscFunctionReturn(0);
   }
 
@@ -578,6 +619,13 @@ private:
   WindowStart             snap_, snapTangent_; // snapTangent_: ∂s/∂θ_0 and its Bη there
   std::vector<PetscReal>  snapTheta_;
   std::vector<PetscReal>  lastTheta_; // θ of the last Evaluate (ShiftLinearised moves it)
+  bool                    steadyWarm_ = true, steadyCached_ = false; // SteadyStart's warm start, and whether it has one
+  FsiState                steadySt_;
+  std::vector<FsiState>   steadySens_;
+  ObservedDisplacement    steadyB_;
+  std::vector<ObservedDisplacement> steadyBs_;
+  std::vector<PetscReal>  steadyX_;       // x of the kept steady start
+  std::vector<bool>       steadyActive_;  // whose ∂s*/∂x_i it holds
   ObservedDisplacement    bInh_, bInhStart_;
   VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
