@@ -5,7 +5,8 @@ paper's pipe (options/pipe2d-paper.opts) on the structured h = 0.2 mesh with an 
 k_s = 4e5 dyn/cm³ on the wall's outer surface (-effects tissue_stiffness):
 - the sensitivity gradient of (E, k_s) passes the Taylor test (at E0 = 1e6, -tissue_stiffness_0 2e5);
 - same-mesh, noise-free data: E and k_s recovered to 1e-6 from E0 = 1e5, k_s = 0;
-- the same with 5 % noise (σ in the file): E and k_s within 3 Laplace std of the truth, χ² near
+- the same with 5 % noise (σ in the file; k_s from the case's own -tissue_stiffness 2e5, the start
+  without -tissue_stiffness_0): E and k_s within 3 Laplace std of the truth, χ² near
   1, and the fit without k_s biased by many std (the support is taken for stiffness);
 - E in two named regions of the wall (-E_param regions: upstream and downstream of x = 3, 1.0e6
   and 1.6e6) with k_s: Taylor test of the three, noise-free recovery to 1e-6, each within 3 std
@@ -32,7 +33,8 @@ def estimate(data, extra, check_rc=True):
     if "-taylor_test" in extra:
         return so
     with open(f"{o}/estimate.json") as f:
-        return json.load(f)["windows"][0]
+        j = json.load(f)
+    return dict(j["windows"][0], _history=j.get("first_window_history"))
 
 
 so = estimate(f"{d}/interface.h5", effect + ["-taylor_test", "-window_max_it", 1, "-E0", 1e6, "-tissue_stiffness_0", 2e5])  # (the test only: one iteration of its fit)
@@ -45,7 +47,10 @@ E, ks = w["theta"]
 print(f"noise-free: E = {E:.8e} ({E / E_true - 1:+.1e}), k_s = {ks:.8e} ({ks / ks_true - 1:+.1e})")
 check(abs(E / E_true - 1) < 1e-6 and abs(ks / ks_true - 1) < 1e-6, "same-mesh noise-free data: E and k_s recovered to 1e-6")
 
-w = estimate(f"{d}/noisy.h5", effect)
+# (started from the case's own -tissue_stiffness, as an options file written for forward gives it)
+w = estimate(f"{d}/noisy.h5", effect + ["-tissue_stiffness", 2e5])
+start = (w["_history"] or [[None, None]])[0]
+check(start[1] == 2e5, f"k_s's fit starts from the case's -tissue_stiffness when -tissue_stiffness_0 is not given (first iterate {start})")
 (E, ks), (sE, sk) = w["theta"], w["theta_std"]
 chi2 = w["chi2_per_datum"]
 print(f"5 % noise: E = {E:.6e} +- {sE:.3g} ({(E - E_true) / sE:+.2f} std), k_s = {ks:.6e} +- {sk:.3g} ({(ks - ks_true) / sk:+.2f} std), chi2 per datum {chi2:.3f}")
