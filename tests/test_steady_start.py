@@ -126,6 +126,13 @@ if rc == 0:
 print(f"6. window estimate from the steady start: Taylor rates {' '.join(f'{r:.3f}' for r in rates)}; E = {E_fit:.8e} (true {E:g}, error {abs(E_fit / E - 1):.1e})" + ("" if rc == 0 else se[-600:]))
 check(rc == 0 and len(rates) >= 3 and min(rates) > 1.9, "6. window mode: the steady start's sensitivity (Taylor remainder O(h^2))")
 check(abs(E_fit / E - 1) < 1e-6, "6. window mode from the steady start recovers E from its own data")
+# with a damping fitted beside E (c_s: its steady-state sensitivity is 0, the wall at rest there,
+# so its convergence is measured against the state's size, not its own)
+rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e6, "-E_min", 1e4, "-E_max", 1e8, "-effects", "tissue_damping",
+                               "-taylor_test", "-window_max_it", 1, "-output_dir", outdir("steady-damping")], ranks=2, check=False, command="estimate")
+rates_cs = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
+print(f"6. (E, c_s) from the steady start: Taylor rates {' '.join(f'{r:.3f}' for r in rates_cs)}" + ("" if rc == 0 else se[-400:]))
+check(rc == 0 and len(rates_cs) >= 3 and min(rates_cs) > 1.9, "6. window mode: (E, c_s) sensitivities through the steady start (Taylor remainder O(h^2))")
 # each evaluation's pseudo-steps start from the last one's steady state moved along its
 # sensitivities (-estimate_steady_warm, the default): the same fixed point in fewer pseudo-steps
 solves = {}

@@ -124,6 +124,7 @@ bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string
   else if (!sens) *why = "the fit kept no sensitivities (the one-step adjoint path)";
   else if (eo.instantState != "carried" || eo.stateE > 0) *why = "a reference trajectory (-per_instant_state)";
   else if (eo.xi > 0 || eo.xiLog > 0 || eo.xiW > 0 || eo.penalty > 0 || eo.morozovTau > 0) *why = "a regularisation or penalty";
+  else if (o.steadyStart && HasChain(o)) *why = "a steady start along a chain (the chain's interval tangents start at t = 0, after the steady start)";
   else if (HasChain(o) && (window ? o.fitTimes.size() : o.results.size()) > 40) *why = "more than 40 instants along a chain (a tangent per instant: the cost grows with their square)";
   else return true;
   return false;

@@ -222,6 +222,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   PetscCall(PetscPrintf(comm, "ifsi estimate: %s, %d unknowns per step, %d parameter(s) (%s), %d points x %d instants (%d between steps, interpolated; %d skipped: several in one step), E0 = %g, bounds [%g, %g], %s variable, %s mode\n",
                         eo.data.c_str(), (int)nDofs, (int)nTheta, par.kind.c_str(), (int)meas.np, (int)instantOfStep.size(), (int)offGrid, (int)skipped, (double)eo.E0, (double)eo.Emin, (double)eo.Emax, eo.variable.c_str(), eo.mode.c_str()));
   out.skipped = skipped;
+  out.steadyStart = ph.steadyStart();
   // surfaces in one window: re-linearised once by default (the tangential motion's first-order
   // error removed: docs/inverse.md); elsewhere only when asked, and refused where not available
   const bool oneWindow   = eo.mode == "window" && eo.windowInstants == 0 && !eo.restart;

@@ -238,6 +238,7 @@ struct EstimateOutcome {
   PetscReal                           dt = 0;
   PetscInt                            refine = 0;
   PetscInt                            skipped = 0; // data instants not fitted (several in one step): then a refit's instants may differ
+  bool                                steadyStart = false; // -initial_state steady (the first window's start depends on θ)
   PetscInt                            dim = 0;
   bool                                haveSigma = false;
   io::Json                            errorCheck; // null until -error_check adds it

@@ -87,12 +87,14 @@ PetscErrorCode InitialTheta(MPI_Comm comm, const EstimateOptions &eo, const FsiS
   PetscFunctionBeginUser;
   theta->assign(fs.par.size(), eo.E0);
   for (const Effect &e : fs.effects) {
-    PetscReal v = 0;
-    if (e.names.size() == 1) PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &v, NULL));
-    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, NULL)); // (overrides the case's value)
+    PetscReal v = 0, vCase = 0;
+    PetscBool set = PETSC_FALSE, caseSet = PETSC_FALSE;
+    if (e.names.size() == 1) PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name).c_str(), &vCase, &caseSet));
+    PetscCall(PetscOptionsGetReal(NULL, NULL, ("-" + e.info.name + "_0").c_str(), &v, &set)); // (overrides the case's value)
     for (size_t i = 0; i < e.names.size(); ++i) {
       const size_t j = theta->size();
-      PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 (or -%s) %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
+      if (!set && caseSet) v = PetscMin(PetscMax(vCase, vars.lo[j]), vars.hi[j]); // the case's value is a start only: into the bounds
+      PetscCheck(v >= vars.lo[j] && v <= vars.hi[j], comm, PETSC_ERR_USER_INPUT, "-%s_0 %g lies outside the effect's bounds [%g, %g]", e.info.name.c_str(), (double)v, (double)vars.lo[j], (double)vars.hi[j]);
       theta->push_back(v);
     }
   }
@@ -420,6 +422,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(eo.gradientCheck == 0, comm, PETSC_ERR_SUP, "-gradient_check is for per-instant mode (window mode has -taylor_test)");
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
+  prob.SetScales(OptimiserVariables(eo, fs).scale); // (the steady start's convergence measure)
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   prob.KeepSensitivities(KeepsSensitivities(eo, windows.size(), instants.size())); // each window's record keeps them (linearised refits)
   const std::vector<std::string>           names   = fs.ParameterNames();

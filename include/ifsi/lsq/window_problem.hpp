@@ -189,6 +189,9 @@ public:
   // whether Evaluate propagates the inherited tangent (off: the tangent waits for an evaluation
   // that needs it; KeepTangent(true) after an evaluation without it keeps only ∂s/∂θ_0)
   void SetTangentActive(bool on) { tangentOn_ = on; }
+  // each parameter's typical size (the fit's variable scales: E_ref, an effect's scale), for the
+  // steady start's convergence measure and warm start; none: |θ_i| alone
+  void SetScales(std::vector<PetscReal> s) { scales_ = std::move(s); }
   // every parameter's sensitivity of B η at each instant kept in WindowEval::sAll (-error_check's
   // linearised refits: the defect of a refined model through them); off by default
   void KeepSensitivities(bool on) { keepAll_ = on; }
@@ -397,41 +400,63 @@ private:
       if (sc.first <= 0) theta = PieceValues(sc.x); // the schedule's value at t = 0
     std::vector<VecHandle> old(m + 1);
     for (PetscInt i = 0; i <= m; ++i) PetscCall(VecDuplicate(fs_.st.w, old[i].out()));
-    if (steadyWarm_ && steadyCached_) {
+    // a parameter's size, to measure its sensitivity's change as a change of the state: |x_i|,
+    // at least its scale (SetScales: an effect whose null value 0 is its start)
+    auto size = [&](PetscInt i, const std::vector<PetscReal> &at) { return PetscMax((size_t)i < at.size() ? PetscAbsReal(at[i]) : 0.0, (size_t)i < scales_.size() ? scales_[i] : 0.0); };
+    bool warm = steadyWarm_ && steadyCached_ && steadyX_.size() == x.size() && (PetscInt)x.size() >= m;
+    for (PetscInt i = 0; warm && i < m; ++i) // a large step (the first Gauss–Newton steps) starts from rest: a first-order move of a 1/E response would overshoot
+      if (steadyActive_[i] && PetscAbsReal(x[i] - steadyX_[i]) > 0.2 * size(i, steadyX_)) warm = false;
+    if (warm) {
       // from the last steady start s*(x0), moved to first order, s*(x0) + Σ_i (x_i − x0_i) ∂s*/∂x_i:
       // the same fixed point in fewer pseudo-steps, and a start error of second order in x − x0
-      // (a start of first order would leave an error ∝ x − x0 after a pseudo-step or two, which a
-      // Taylor test sees as a first-order remainder)
+      // (a start at s*(x0) would leave an error ∝ x − x0 after a pseudo-step or two, which a
+      // Taylor test sees as a first-order remainder). Each kept ∂s*/∂x_i moves the start; the
+      // sensitivities start from the kept ones (zero where none was kept, as from rest)
       PetscCall(fs_.st.CopyFrom(steadySt_));
       PetscCall(bEta_.CopyFrom(steadyB_));
       for (PetscInt i = 0; i < m; ++i) {
-        PetscCall(sens_[i].CopyFrom(steadySens_[i]));
-        PetscCall(bsEta_[i].CopyFrom(steadyBs_[i]));
-        if (!Active(i) || !steadyActive_[i] || (size_t)i >= x.size()) continue;
+        if (!steadyActive_[i]) continue; // (zero, from Evaluate)
         PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i]));
         PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadyBs_[i]));
+        if (!Active(i)) continue;
+        PetscCall(sens_[i].CopyFrom(steadySens_[i]));
+        PetscCall(bsEta_[i].CopyFrom(steadyBs_[i]));
       }
     }
-    PetscReal change = 1;
-    PetscInt  k      = 0;
-    while (change >= ph.steady_rtol && k < ph.steady_max_steps) {
+    // The pseudo-steps stop at 1e-2 of -steady_rtol. A cold start's sensitivity is the exact
+    // derivative of its truncated iteration, but a warm one's state is the fixed point's (its
+    // truncation error depends on where it started): the gradient then has to be the fixed
+    // point's derivative too, to better than the truncation. At -steady_rtol itself a Taylor test
+    // of (E, c_s) shows the difference at its smallest step (rate 1.90 against 2.00)
+    const PetscReal rtol = 1e-2 * ph.steady_rtol;
+    PetscReal       change = 1;
+    PetscInt        k      = 0;
+    while (change >= rtol && k < ph.steady_max_steps) {
       ++k;
       for (PetscInt i = 0; i <= m; ++i) PetscCall(VecCopy(i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get(), old[i]));
       PetscCall(SolveStep(-1, 0.0, theta, false));
       PetscCall(CommitStep(-1, false));
+      // the change of w relative to w, and of each ∂w/∂x_i times the parameter's size relative to
+      // w (a sensitivity whose fixed point is 0, e.g. of a damping at the steady state, where the
+      // wall is at rest, converges in this measure, not relative to itself)
+      PetscReal wn;
+      PetscCall(VecNorm(fs_.st.w, NORM_2, &wn));
       change = 0;
       for (PetscInt i = 0; i <= m; ++i) {
         if (i > 0 && !Active(i - 1)) continue;
-        Vec       v = i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get();
-        PetscReal dv, vn;
-        PetscCall(VecAXPY(old[i], -1.0, v));
+        PetscReal dv, vn = wn;
+        PetscCall(VecAXPY(old[i], -1.0, i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get()));
         PetscCall(VecNorm(old[i], NORM_2, &dv));
-        PetscCall(VecNorm(v, NORM_2, &vn));
+        if (i > 0) {
+          const PetscReal xs = size(i - 1, x);
+          if (xs > 0) dv *= xs;
+          else PetscCall(VecNorm(sens_[i - 1].w, NORM_2, &vn)); // (no size: relative to itself)
+        }
         change = PetscMax(change, vn > 0 ? dv / vn : dv);
       }
       PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
     }
-    PetscCheck(change < ph.steady_rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, -steady_rtol %.1e): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)ph.steady_rtol);
+    PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, tolerance %.1e from -steady_rtol): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)rtol);
     PetscCall(fs_.st.SettleSteady());
     PetscCall(bEta_.Settle());
     for (PetscInt i = 0; i < m; ++i) {
@@ -626,6 +651,7 @@ private:
   std::vector<ObservedDisplacement> steadyBs_;
   std::vector<PetscReal>  steadyX_;       // x of the kept steady start
   std::vector<bool>       steadyActive_;  // whose ∂s*/∂x_i it holds
+  std::vector<PetscReal>  scales_;        // SetScales
   ObservedDisplacement    bInh_, bInhStart_;
   VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
