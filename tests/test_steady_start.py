@@ -19,7 +19,8 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 5. -restart continues the run without repeating the steady start (the checkpoint holds it);
 6. `ifsi estimate -estimate_mode window` differentiates the steady start (Taylor test, recovery);
    each evaluation's steady start warm from the last one's (fewer state solves, the same E);
-   per-instant estimation and `ifsi diagnose` refuse it with a one-line error.
+   per-instant estimation refuses it with a one-line error;
+7. `ifsi diagnose` takes it: the Taylor test of its candidates' sensitivities through it.
 """
 import os
 import re
@@ -147,9 +148,22 @@ for warm in (1, 0):
 print(f"6. from E0 = 1e5: warm pseudo-steps E = {solves[1][0]:.10e} in {solves[1][1]} state solves, from rest each time {solves[0][0]:.10e} in {solves[0][1]}")
 check(abs(solves[1][0] / solves[0][0] - 1) < 1e-8 and abs(solves[1][0] / E - 1) < 1e-6 and solves[1][1] < 0.8 * solves[0][1],
       "6. the warm steady starts give the cold ones' E in fewer state solves")
-for command, extra in (("estimate", []), ("diagnose", ["-noise_std", 1e-4])):
-    rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-output_dir", outdir("steady-refused")] + extra, ranks=2, check=False, command=command)
-    msg = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
-    print(f"6. {command}{' (per-instant)' if command == 'estimate' else ''} -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")
-    check(rc != 0 and len(msg) == 1 and "initial_state steady" in msg[0], f"6. {command} refuses -initial_state steady with a one-line error")
+rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-output_dir", outdir("steady-refused")], ranks=2, check=False, command="estimate")
+msg = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
+print(f"6. estimate (per-instant) -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")
+check(rc != 0 and len(msg) == 1 and "initial_state steady" in msg[0], "6. per-instant estimation refuses -initial_state steady with a one-line error")
+# 7. ifsi diagnose marches through the same window problem: its candidates' sensitivities through
+# the steady start, E and the two dampings (whose ∂s*/∂θ is 0). At -steady_rtol 1e-9: J's relative
+# error is then ~1e-11 (the pseudo-steps stop at 1e-2 of it), below the smallest step's remainder
+# (at the default 1e-8 the remainder of that step sits at J's floor)
+rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-noise_std", 1e-5, "-effects", "tissue_damping,wall_viscosity", "-diagnose_taylor_test",
+                                "-steady_rtol", 1e-9, "-output_dir", outdir("steady-diagnose")], ranks=2, check=False, command="diagnose")
+per = {}
+for l in so.splitlines():
+    if l.startswith("taylor test of"):
+        cur = l.split()[3]
+    elif l.startswith("taylor") and "rate" in l:
+        per.setdefault(cur, []).append(float(l.split("rate")[1]))
+print("7. diagnose from the steady start, Taylor rates: " + "; ".join(f"{k} {' '.join(f'{r:.3f}' for r in v)}" for k, v in per.items()) + ("" if rc == 0 else se[-400:]))
+check(rc == 0 and set(per) == {"E", "c_s", "E_v"} and all(len(v) >= 3 and min(v) > 1.9 for v in per.values()), "7. diagnose: every candidate's sensitivity through the steady start (Taylor remainder O(h^2))")
 finish()

@@ -23,8 +23,8 @@ namespace ifsi {
 PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscReal> &theta);
 
 // A one-line error under -initial_state steady for the inverse paths that differentiate a run
-// from rest only (per-instant estimation, diagnose): the steady state depends on θ, and its
-// sensitivity is built in window mode's problem only (lsq::WindowProblem::SteadyStart).
+// from rest only (per-instant estimation): the steady state depends on θ, and its sensitivity is
+// built in the window problem only (lsq::WindowProblem::SteadyStart: estimate's window mode, diagnose).
 PetscErrorCode RefuseSteadyStart(MPI_Comm comm, const Physics &ph, const char *command);
 
 } // namespace ifsi

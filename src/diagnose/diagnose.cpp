@@ -10,7 +10,6 @@
 #include "report.hpp"
 
 #include "ifsi/observation.hpp"
-#include "ifsi/steady_start.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -650,7 +649,6 @@ PetscErrorCode RunDiagnose(MPI_Comm comm)
   std::vector<std::string> candidates;
   PetscCall(SetCandidateList(comm, &candidates));
   PetscCall(fc.Create(comm));
-  PetscCall(RefuseSteadyStart(comm, fc.ph, "diagnose"));
   PetscCall(ReadDiagnoseOptions(comm, fc.ph.E, o));
   Measurements meas;
   PetscCall(ReadMeasurements(comm, o.data, fc.disc.dim, fc.ph.T, &meas));

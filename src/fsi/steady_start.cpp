@@ -46,7 +46,7 @@ PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscR
 PetscErrorCode RefuseSteadyStart(MPI_Comm comm, const Physics &ph, const char *command)
 {
   PetscFunctionBeginUser;
-  PetscCheck(!ph.steadyStart(), comm, PETSC_ERR_SUP, "ifsi %s: -initial_state steady: the steady start's sensitivity is built for ifsi estimate -estimate_mode window only: fit there, or with -initial_state rest", command);
+  PetscCheck(!ph.steadyStart(), comm, PETSC_ERR_SUP, "ifsi %s: -initial_state steady: the steady start's sensitivity is built for window fits only (ifsi estimate -estimate_mode window, ifsi diagnose): fit there, or with -initial_state rest", command);
   PetscFunctionReturn(0);
 }
 

@@ -91,6 +91,10 @@ public:
     PetscCall(VecDuplicate(fs_.st.w, Fp_.out()));
     PetscCall(VecDuplicate(fs_.st.w, Fm_.out()));
     PetscCall(VecDuplicate(fs_.st.wLoc, wNewLoc_.out()));
+    if (scales_.empty()) { // (SetScales not called) the stiffness's parameters by their value, each effect's by its scale
+      scales_.assign(fs_.par.size(), 0.0);
+      for (const Effect &e : fs_.effects) scales_.insert(scales_.end(), e.names.size(), e.info.scale);
+    }
     PetscBool warm = steadyWarm_ ? PETSC_TRUE : PETSC_FALSE;
     PetscCall(PetscOptionsGetBool(NULL, NULL, "-estimate_steady_warm", &warm, NULL));
     steadyWarm_ = warm;
@@ -190,7 +194,8 @@ public:
   // that needs it; KeepTangent(true) after an evaluation without it keeps only ∂s/∂θ_0)
   void SetTangentActive(bool on) { tangentOn_ = on; }
   // each parameter's typical size (the fit's variable scales: E_ref, an effect's scale), for the
-  // steady start's convergence measure and warm start; none: |θ_i| alone
+  // steady start's convergence measure and warm start; by default (Setup) 0 for the stiffness's
+  // parameters and the combined ones (|θ_i| alone) and each effect's scale for its own
   void SetScales(std::vector<PetscReal> s) { scales_ = std::move(s); }
   // every parameter's sensitivity of B η at each instant kept in WindowEval::sAll (-error_check's
   // linearised refits: the defect of a refined model through them); off by default
@@ -427,8 +432,10 @@ private:
     // derivative of its truncated iteration, but a warm one's state is the fixed point's (its
     // truncation error depends on where it started): the gradient then has to be the fixed
     // point's derivative too, to better than the truncation. At -steady_rtol itself a Taylor test
-    // of (E, c_s) shows the difference at its smallest step (rate 1.90 against 2.00)
-    const PetscReal rtol = 1e-2 * ph.steady_rtol;
+    // of (E, c_s) shows the difference at its smallest step (rate 1.90 against 2.00). Not below
+    // 1e-11: the central difference of D_sF (a relative perturbation of 1e-6) leaves the
+    // sensitivities a round-off floor of about 1e-12
+    const PetscReal rtol = PetscMax(1e-2 * ph.steady_rtol, 1e-11);
     PetscReal       change = 1;
     PetscInt        k      = 0;
     while (change >= rtol && k < ph.steady_max_steps) {
