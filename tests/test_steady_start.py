@@ -159,7 +159,7 @@ check(rc != 0 and len(msg) == 1 and "initial_state steady" in msg[0], "6. per-in
 # (at the default 1e-8 the remainder of that step sits at J's floor)
 rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-noise_std", 1e-5, "-effects", "tissue_damping,wall_viscosity", "-diagnose_taylor_test",
                                 "-steady_rtol", 1e-9, "-output_dir", outdir("steady-diagnose")], ranks=2, check=False, command="diagnose")
-per = {}
+per, cur = {}, None
 for l in so.splitlines():
     if l.startswith("taylor test of"):
         cur = l.split()[3]

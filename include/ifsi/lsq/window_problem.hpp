@@ -388,8 +388,9 @@ private:
   // s*(θ), the fixed point of the pseudo-steps (src/fsi/steady_start.cpp); its sensitivity
   // ∂s*/∂θ_i is the fixed point of the same pseudo-steps' sensitivity recursion (the linearised
   // fixed-point equation, solved by the iteration that solves the state's). The pseudo-steps run
-  // until the relative change of w and of every active ∂w/∂θ_i is below -steady_rtol; then the
-  // histories of the state, the sensitivities and their Bη are settled (steady for all t ≤ 0).
+  // until the relative change of w, and of every active ∂w/∂θ_i times the parameter's size
+  // relative to w, is below max(1e-2 × -steady_rtol, 1e-11) (below); then the histories of the
+  // state, the sensitivities and their Bη are settled (steady for all t ≤ 0).
   // Warm (-estimate_steady_warm, default on): the pseudo-steps start from the last evaluation's
   // steady state moved along its sensitivities, and from its sensitivities, instead of from rest
   // (the same fixed point to -steady_rtol).
