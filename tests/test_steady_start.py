@@ -23,6 +23,7 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 7. `ifsi diagnose` takes it: the Taylor test of its candidates' sensitivities through it;
 8. and diagnoses from it: a hidden wall viscosity under an oscillating inflow is named.
 """
+import json
 import os
 import re
 
@@ -122,7 +123,6 @@ rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode",
 rates = [float(l.split("rate")[1]) for l in so.splitlines() if l.startswith("taylor") and "rate" in l]
 E_fit = float("nan")
 if rc == 0:
-    import json
     with open(f"{d6e}/estimate.json") as f:
         E_fit = json.load(f)["windows"][0]["theta"][0]
 print(f"6. window estimate from the steady start: Taylor rates {' '.join(f'{r:.3f}' for r in rates)}; E = {E_fit:.8e} (true {E:g}, error {abs(E_fit / E - 1):.1e})" + ("" if rc == 0 else se[-600:]))
@@ -142,7 +142,6 @@ for warm in (1, 0):
     dw = outdir("steady-warm")
     run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e5, "-E_min", 1e4, "-E_max", 1e8,
                        "-estimate_steady_warm", warm, "-output_dir", dw], ranks=2, command="estimate")
-    import json
     with open(f"{dw}/estimate.json") as f:
         w = json.load(f)["windows"][0]
     solves[warm] = (w["theta"][0], w["state_solves"])
@@ -178,7 +177,6 @@ d8d = outdir("steady-kv-diagnose")
 rc, so, se = run(case + osc + ["-data", f"{d8}/m.h5", "-diagnose_defect", "none", "-diagnose_plots", 0, "-output_dir", d8d], ranks=2, check=False, command="diagnose")
 ok8, what8 = False, se[-400:]
 if rc == 0:
-    import json
     with open(f"{d8d}/report.json") as f:
         r8 = json.load(f)
     last = r8["rounds"][-1]

@@ -91,11 +91,11 @@ PetscErrorCode RefitWith(MPI_Comm comm, const EstimateOutcome &o, const std::str
 // its E where the chain ran the later estimates (the sequence's spread times the defect's change
 // with E: second order). docs/inverse.md "Linearised refits".
 
-// Whether the linearised refit applies to this estimate; why not in *why
 // whether the fit is a chain of estimates whose later records start from the states the earlier
 // ones made (per instant, or several windows); one window is none
 bool HasChain(const EstimateOutcome &o) { return o.eo.mode != "window" || o.results.size() > 1; }
 
+// Whether the linearised refit applies to this estimate; why not in *why
 bool LinearisedRefitApplies(MPI_Comm comm, const EstimateOutcome &o, std::string *why)
 {
   const EstimateOptions &eo = o.eo;

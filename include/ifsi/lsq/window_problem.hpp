@@ -274,7 +274,6 @@ public:
   }
 
   PetscInt stateSolves = 0, sensitivitySolves = 0;
-  PetscInt steadyPseudoSteps = 0; // of the last steady start (-initial_state steady, the first window)
 
 private:
   // One step n (t^n → t^{n+1}; n < 0: a pseudo-step of the steady start, at t = 0) at θ: the
@@ -418,15 +417,15 @@ private:
       // (a start at s*(x0) would leave an error ∝ x − x0 after a pseudo-step or two, which a
       // Taylor test sees as a first-order remainder). Each kept ∂s*/∂x_i moves the start; the
       // sensitivities start from the kept ones (zero where none was kept, as from rest)
-      PetscCall(fs_.st.CopyFrom(steadySt_));
-      PetscCall(bEta_.CopyFrom(steadyB_));
+      PetscCall(fs_.st.CopyFrom(steady_.st));
+      PetscCall(bEta_.CopyFrom(steady_.bEta));
       for (PetscInt i = 0; i < m; ++i) {
         if (!steadyActive_[i]) continue; // (zero, from Evaluate)
-        PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i]));
-        PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadyBs_[i]));
+        PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i].st));
+        PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadySens_[i].bEta));
         if (!Active(i)) continue;
-        PetscCall(sens_[i].CopyFrom(steadySens_[i]));
-        PetscCall(bsEta_[i].CopyFrom(steadyBs_[i]));
+        PetscCall(sens_[i].CopyFrom(steadySens_[i].st));
+        PetscCall(bsEta_[i].CopyFrom(steadySens_[i].bEta));
       }
     }
     // The pseudo-steps stop at 1e-2 of -steady_rtol. A cold start's sensitivity is the exact
@@ -471,23 +470,10 @@ private:
       PetscCall(sens_[i].SettleSteady());
       PetscCall(bsEta_[i].Settle());
     }
-    steadyPseudoSteps = k;
-    if (steadyWarm_) { // kept for the next evaluation's start
-      if (!steadyCached_) {
-        PetscCall(steadySt_.Setup(fc_.disc, fc_.ph));
-        PetscCall(steadyB_.Setup(base_, fc_.ph));
-        steadySens_.resize(m), steadyBs_.resize(m);
-        for (PetscInt i = 0; i < m; ++i) {
-          PetscCall(steadySens_[i].Setup(fc_.disc, fc_.ph));
-          PetscCall(steadyBs_[i].Setup(base_, fc_.ph));
-        }
-      }
-      PetscCall(steadySt_.CopyFrom(fs_.st));
-      PetscCall(steadyB_.CopyFrom(bEta_));
-      for (PetscInt i = 0; i < m; ++i) {
-        PetscCall(steadySens_[i].CopyFrom(sens_[i]));
-        PetscCall(steadyBs_[i].CopyFrom(bsEta_[i]));
-      }
+    if (steadyWarm_) { // kept for the next evaluation's start (each a window start and its Bη)
+      steadySens_.resize(m);
+      PetscCall(CopyStart(fs_.st, bEta_, steady_));
+      for (PetscInt i = 0; i < m; ++i) PetscCall(CopyStart(sens_[i], bsEta_[i], steadySens_[i]));
       steadyX_ = x, steadyCached_ = true;
       steadyActive_.assign(m, false);
       for (PetscInt i = 0; i < m; ++i) steadyActive_[i] = Active(i);
@@ -653,10 +639,8 @@ private:
   std::vector<PetscReal>  snapTheta_;
   std::vector<PetscReal>  lastTheta_; // θ of the last Evaluate (ShiftLinearised moves it)
   bool                    steadyWarm_ = true, steadyCached_ = false; // SteadyStart's warm start, and whether it has one
-  FsiState                steadySt_;
-  std::vector<FsiState>   steadySens_;
-  ObservedDisplacement    steadyB_;
-  std::vector<ObservedDisplacement> steadyBs_;
+  WindowStart             steady_;     // the kept steady state and its Bη
+  std::vector<WindowStart> steadySens_; // its ∂s*/∂x_i and their Bη
   std::vector<PetscReal>  steadyX_;       // x of the kept steady start
   std::vector<bool>       steadyActive_;  // whose ∂s*/∂x_i it holds
   std::vector<PetscReal>  scales_;        // SetScales
