@@ -8,7 +8,6 @@
 
 #include <petscsys.h>
 
-#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -68,14 +67,22 @@ int main(int argc, char **argv)
     for (int i = 1; i < argc - 1; ++i) argv[i] = argv[i + 1];
     --argc;
   }
+  // MPI first, so that a failing start ends like any failed run: every rank through MPI_Finalize
+  // (which waits for all of them) after the first has printed its line. A rank that exits at
+  // once can make the launcher kill the others before the line is out (PETSc then leaves MPI
+  // to us: it does not finalize what it did not initialize)
+  MPI_Init(&argc, &argv);
+  int rank = 0;
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   {
     std::vector<std::string> files;
     for (int i = 1; i < argc - 1; ++i)
       if (!std::strcmp(argv[i], "-options_file")) files.push_back(argv[i + 1]);
     const std::string err = MissingOptionsFile(files, "", 0);
-    if (!err.empty()) { // before MPI: one line from the first rank of the launcher (Open MPI, MPICH)
-      const char *rank = std::getenv("OMPI_COMM_WORLD_RANK") ? std::getenv("OMPI_COMM_WORLD_RANK") : std::getenv("PMI_RANK");
-      if (!rank || !std::strcmp(rank, "0")) fprintf(stderr, "ifsi: error: %s\n", err.c_str());
+    if (!err.empty()) { // before PETSc: one line from the first rank
+      if (!rank) fprintf(stderr, "ifsi: error: %s\n", err.c_str());
+      fflush(stderr);
+      MPI_Finalize();
       return 1;
     }
   }
@@ -97,10 +104,8 @@ int main(int argc, char **argv)
     ierr = 1;
   } else ierr = run(PETSC_COMM_WORLD);
   PetscCall(PetscFunctionListDestroy(&commands));
-  if (ierr) {
-    // a failed run leaves no half-written result: writers use temporary files + rename
-    PetscFinalize();
-    return 1;
-  }
-  return PetscFinalize();
+  // (a failed run leaves no half-written result: writers use temporary files + rename)
+  const PetscErrorCode fin = PetscFinalize();
+  MPI_Finalize();
+  return ierr ? 1 : (int)fin;
 }

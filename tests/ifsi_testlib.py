@@ -20,8 +20,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.environ.get("IFSI_BIN", os.path.join(ROOT, "build", "ifsi"))
 MESHES = os.path.join(ROOT, "meshes")
 OPTIONS = os.path.join(ROOT, "options")
+# odls_base_sigkill_timeout 0: when a rank exits non-zero, Open MPI kills the others at once
+# instead of SIGTERM and a second's wait for SIGKILL (every failing 2-rank run paid that second:
+# test bad_input 40 -> 21 s); ifsi's ranks all pass MPI_Finalize after its error line is out
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
+           OMPI_MCA_rmaps_base_oversubscribe="1", OMPI_MCA_odls_base_sigkill_timeout="0")
 ENV.setdefault("IFSI_MESH_CACHE", os.path.join(tempfile.gettempdir(), "ifsi-test-meshes"))
 
 _failures = []

@@ -19,6 +19,7 @@
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/log.hpp"
 #include "ifsi/lsq/observed.hpp"
+#include "ifsi/progress.hpp"
 
 #include <cmath>
 #include <functional>
@@ -98,6 +99,7 @@ public:
     PetscBool warm = steadyWarm_ ? PETSC_TRUE : PETSC_FALSE;
     PetscCall(PetscOptionsGetBool(NULL, NULL, "-estimate_steady_warm", &warm, NULL));
     steadyWarm_ = warm;
+    PetscCall(PetscOptionsGetReal(NULL, NULL, "-window_progress", &progressEvery_, NULL));
     PetscFunctionReturn(0);
   }
 
@@ -253,7 +255,9 @@ public:
       PetscCall(inh_.CopyFrom(inhStart_));
       PetscCall(bInh_.CopyFrom(bInhStart_));
     }
+    PetscCall(PetscTime(&lastLine_));
     if (n0_ == 0 && ph.steadyStart()) PetscCall(SteadyStart(x, useTangent)); // the run's start: s*(θ) and ∂s*/∂θ
+    Progress progress(n1 - n0_);
     for (PetscInt n = n0_; n < n1; ++n) {
       const Scheduled *now = nullptr; // (the schedule's entries in the order of their steps)
       for (const Scheduled &sc : schedule_)
@@ -269,6 +273,14 @@ public:
         PetscCall(f());
       }
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
+      if (ProgressDue()) {
+        PetscBool direct;
+        char      its[48] = "";
+        PetscCall(PetscObjectTypeCompare((PetscObject)fs_.sys.ksp(), KSPPREONLY, &direct));
+        if (!direct) PetscCall(PetscSNPrintf(its, sizeof(its), ", state solve %d outer its", (int)fs_.sys.lastIterations()));
+        PetscCall(PetscPrintf(PetscObjectComm((PetscObject)st.w.get()), "  evaluation: step %d of %d (t = %.5f), %d sensitivities%s, %s\n", (int)(n + 1 - n0_), (int)(n1 - n0_), (double)((n + 1) * ph.dt),
+                              (int)NumActiveSensitivities(n), its, progress.Eta(n + 1 - n0_).c_str()));
+      }
     }
     PetscFunctionReturn(0);
   }
@@ -353,6 +365,25 @@ private:
     PetscCall(PetscLogStagePop());
     if (m > 0) PetscCall(st.LoadAux(fc_.disc, n)); // the perturbations changed the aux fields
     PetscFunctionReturn(0);
+  }
+
+  // a progress line is due: -window_progress S seconds (default 30) since the last one or since
+  // the evaluation began (0: every step; < 0: never). Only long evaluations print (a 3D window:
+  // tens of seconds per step); a 2D fit's evaluations take seconds and print nothing
+  bool ProgressDue()
+  {
+    PetscLogDouble now;
+    if (progressEvery_ < 0) return false;
+    PetscTime(&now);
+    if (now - lastLine_ < progressEvery_) return false;
+    lastLine_ = now;
+    return true;
+  }
+  PetscInt NumActiveSensitivities(PetscInt n) const
+  {
+    PetscInt k = 0;
+    for (PetscInt i = 0; i < NumParameters(); ++i) k += Active(i) && Carries(i, n);
+    return k;
   }
 
   // the solved step n committed: Bη and its sensitivities advanced, the state's and each
@@ -462,6 +493,7 @@ private:
         change = PetscMax(change, vn > 0 ? dv / vn : dv);
       }
       PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
+      if (ProgressDue()) PetscCall(PetscPrintf(comm, "  evaluation: steady start, pseudo-step %d, relative change %.2e (tolerance %.1e)%s\n", (int)k, (double)change, (double)rtol, warm ? ", warm" : ""));
     }
     PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, tolerance %.1e from -steady_rtol): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)rtol);
     PetscCall(fs_.st.SettleSteady());
@@ -644,6 +676,8 @@ private:
   std::vector<PetscReal>  steadyX_;       // x of the kept steady start
   std::vector<bool>       steadyActive_;  // whose ∂s*/∂x_i it holds
   std::vector<PetscReal>  scales_;        // SetScales
+  PetscReal               progressEvery_ = 30; // -window_progress [s]
+  PetscLogDouble          lastLine_ = 0;
   ObservedDisplacement    bInh_, bInhStart_;
   VecHandle               Rk_;
   std::vector<ObservedDisplacement> bsEta_;
