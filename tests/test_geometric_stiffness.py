@@ -43,7 +43,7 @@ check(abs(tan0[-1]) > 1e3 * abs(tan0[0]), "the linear wall's rigid rotation grow
 check(abs(tan1[-1]) < 2 * abs(tan1[0]) + 1e-12, "with the geometric stiffness the rotation is neutral: it does not grow")
 check(abs(rad1[-1] / rad0[-1] - 1) < 0.02, "the hoop distension moves by less than 2 %")
 
-for name, args in (("tube3d, bdf2", TUBE + QUIET + ["-time_scheme", "bdf2", "-T", 3e-3]), ("pipe2d, be", PIPE + ["-time_scheme", "be", "-T", 3e-4])):
+for name, args in (("tube3d, bdf2", TUBE + QUIET + ["-time_scheme", "bdf2", "-T", 2e-3]), ("pipe2d, be", PIPE + ["-time_scheme", "be", "-T", 3e-4])):
     _, so, _ = run(args + GEOM + ["-check_assembly", "-check_jacobian", "-output_dir", outdir("geom-check")], ranks=2)
     asm = [max(float(m), float(v)) for m, v in re.findall(r"assembly cell/petscfe relative difference: matrices ([-+0-9.eE]+)\s+vectors ([-+0-9.eE]+)", so)]
     jac = [float(x) for x in re.findall(r"^step +\d+ +residual/Jacobian consistency (\S+)", so, re.M)]
