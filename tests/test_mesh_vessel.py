@@ -232,7 +232,10 @@ check(abs(err_mv) < 0.04 and abs(err_mv) < 0.5 * abs(err_st),
 # ---------------------------------------------------------------- the shipped carotid
 print("--- the carotid")
 stl = os.path.join(work, "carotid.stl")
-subprocess.run([PY, f"{ROOT}/scripts/make-carotid", "-o", stl], check=True, env=ENV)
+# its STL at triangle size 0.06, not the shipped 0.03: the mesh at --h 0.25 is the same to the
+# checks' precision, and mesh-vessel's ray-cast radius and gmsh's classification of 4x fewer
+# triangles take 8 s against 28
+subprocess.run([PY, f"{ROOT}/scripts/make-carotid", "-o", stl, "--size", "0.06"], check=True, env=ENV)
 cmsh = os.path.join(work, "carotid.msh")
 p = mesh_vessel([stl, "-o", cmsh, "--h", 0.25, "--names", "inlet,ica,eca"])
 check(p.returncode == 0, "mesh-vessel meshes the carotid")
