@@ -21,7 +21,8 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
    each evaluation's steady start warm from the last one's (fewer state solves, the same E);
    per-instant estimation refuses it with a one-line error;
 7. `ifsi diagnose` takes it: the Taylor test of its candidates' sensitivities through it;
-8. and diagnoses from it: a hidden wall viscosity under an oscillating inflow is named.
+8. and diagnoses from it with its defect model (-diagnose_defect h, data of the refined mesh): a
+   hidden wall viscosity under an oscillating inflow is named.
 """
 import json
 import os
@@ -166,15 +167,19 @@ for l in so.splitlines():
         per.setdefault(cur, []).append(float(l.split("rate")[1]))
 print("7. diagnose from the steady start, Taylor rates: " + "; ".join(f"{k} {' '.join(f'{r:.3f}' for r in v)}" for k, v in per.items()) + ("" if rc == 0 else se[-400:]))
 check(rc == 0 and set(per) == {"E", "c_s", "E_v"} and all(len(v) >= 3 and min(v) > 1.9 for v in per.values()), "7. diagnose: every candidate's sensitivity through the steady start (Taylor remainder O(h^2))")
-# 8. ... and diagnoses from it: an oscillating inflow from the steady start, a hidden Kelvin-Voigt
-# wall viscosity E_v = 100 in the data (same mesh and dt: noise the only error, 5 %): named, the
-# misfit at the noise level after it, E_v and E within 3 std of the truth
-osc = ["-initial_state", "steady", "-T", 0.01, "-bc_inlet_flow_value", "10*(1+0.5*sin(1256.6*t))"]
+# 8. ... and diagnoses from it, with its defect model: an oscillating inflow from the steady
+# start, a hidden Kelvin-Voigt wall viscosity E_v = 100 in data of the refined mesh (h = 0.1:
+# -mesh_h 0.2 -dm_refine 1; 5 % noise), diagnosed at h = 0.2 with -diagnose_defect h (the h/2
+# model's defect, itself from the steady start): named, the misfit at the noise level after it,
+# E_v and E within 3 std of the truth. (Without the defect, -diagnose_defect none, the coarse
+# model's spatial error is taken for a tissue damping and a stiffer patch: measured Dec 2026,
+# docs/diagnose.md)
+osc = ["-initial_state", "steady", "-T", 0.01, "-bc_inlet_flow_value", "10*(1+0.5*sin(1256.6*t))", "-mesh_h", 0.2]
 d8 = outdir("steady-kv")
-run(case + osc + ["-effects", "wall_viscosity", "-wall_viscosity", 100, "-output_fields", 0, "-output_dir", d8, "-synthetic_data", f"{d8}/m.h5",
+run(case + osc + ["-dm_refine", 1, "-effects", "wall_viscosity", "-wall_viscosity", 100, "-output_fields", 0, "-output_dir", d8, "-synthetic_data", f"{d8}/m.h5",
                   "-noise_level", 0.05, "-noise_seed", 3], ranks=2)
 d8d = outdir("steady-kv-diagnose")
-rc, so, se = run(case + osc + ["-data", f"{d8}/m.h5", "-diagnose_defect", "none", "-diagnose_plots", 0, "-output_dir", d8d], ranks=2, check=False, command="diagnose")
+rc, so, se = run(case + osc + ["-data", f"{d8}/m.h5", "-diagnose_defect", "h", "-diagnose_plots", 0, "-output_dir", d8d], ranks=2, check=False, command="diagnose")
 ok8, what8 = False, se[-400:]
 if rc == 0:
     with open(f"{d8d}/report.json") as f:
@@ -186,6 +191,6 @@ if rc == 0:
     what8 = (f"added {r8['effects_added']}, chi2/dof {r8['rounds'][0]['misfit']['chi2_per_dof']:.3f} -> {last['misfit']['chi2_per_dof']:.4f} (p {last['misfit']['p_value']:.2f}), "
              f"E {q.get('E', (float('nan'),))[0]:.6e} ({zE:+.2f} std), E_v {q.get('E_v', (float('nan'),))[0]:.4g} ({zv:+.2f} std)")
     ok8 = r8["effects_added"][:1] == ["wall_viscosity"] and last["misfit"]["p_value"] > 0.01 and abs(zE) < 3 and abs(zv) < 3
-print("8. diagnose from the steady start, hidden wall viscosity: " + what8)
-check(ok8, "8. diagnose from the steady start names the hidden wall viscosity; the misfit at the noise level; E and E_v within 3 std")
+print("8. diagnose from the steady start with its h defect, hidden wall viscosity: " + what8)
+check(ok8, "8. diagnose from the steady start, data of the refined mesh, -diagnose_defect h: names the hidden wall viscosity; the misfit at the noise level; E and E_v within 3 std")
 finish()
