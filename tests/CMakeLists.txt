@@ -56,6 +56,7 @@ ifsi_py_test(estimate_restart test_estimate_restart.py 2)
 ifsi_py_test(backflow_stability test_backflow.py 2)
 ifsi_py_test(estimate_pipe test_estimate.py 2)
 ifsi_py_test(estimate_effects test_estimate_effects.py 2) # E (one, or per named region) and the tissue support k_s fitted together (window, h = 0.2): Taylor, recovery, 5 % noise within 3 std (23 s idle)
+ifsi_py_test(area_stations test_area_stations.py 2) # area data on the 3D tube: against Simpson on its rings, Taylor, own motion, bad stations
 ifsi_py_test(observation_kinds test_observation_kinds.py 2) # normal components, surfaces, diameters: Taylor, consistency, linearisation order, re-linearised, kinds agree, axisymmetric (48 s idle)
 ifsi_py_test(pipe_data test_pipe_data.py 2)
 ifsi_py_test(estimate_window test_estimate_window.py 2)

@@ -14,7 +14,10 @@
 //                 was made from), whose distance to the model's wall at rest is subtracted;
 //   diameter      `station_points` (Ns×d, a point on each station's line across the lumen),
 //                 `station_axes` (Ns×d, the line's direction), `diameter` (Nt×Ns, the lumen's
-//                 width along the line, absolute).
+//                 width along the line, absolute);
+//   area          (3D) `station_points` (Ns×3, a point inside the lumen on each station's plane),
+//                 `station_normals` (Ns×3, the plane's normal, along the vessel), `area` (Nt×Ns,
+//                 the lumen's cross-section in that plane, absolute: cine or phase-contrast MRI).
 // All kinds: `times` (Nt), optional `mask` and `sigma` (per datum: Nt×Np, Nt×Ns; a surface's
 // `sigma` is N, one per point). Read on rank 0, validated, broadcast.
 //
@@ -24,7 +27,7 @@
 // restricted to wall dofs, so that
 //   B η^{n} = B η^{n−1} + Δt B_w w^{n}.
 // Rows live on rank 0; columns follow the FSI DM. Where the values depend on the model's
-// reference geometry (a surface point's distance to Σ, a station's diameter at rest), Setup
+// reference geometry (a surface point's distance to Σ, a station's diameter or area at rest), Setup
 // computes them on its mesh from what was read (a surface's points are Np points observed at one
 // frame each: weight 0 at the other frames).
 #include "ifsi/discretization.hpp"
@@ -35,17 +38,17 @@
 namespace ifsi {
 
 struct Measurements {
-  std::string         kind = "displacement"; // displacement | normal | surface | diameter
+  std::string         kind = "displacement"; // displacement | normal | surface | diameter | area
   PetscInt            dim = 0, np = 0, nt = 0, ncomp = 0; // ncomp: values per point and instant
   std::vector<double> points, normals, times, disp, weight; // normals: optional for displacement (plots); weight = mask / sigma² (Nt×Np), 1 by default
-  std::vector<double> axes;     // diameter: unit direction of each station's line (Np×d)
-  std::vector<double> diameter; // diameter: the measured width (Nt×Np), as read (disp = diameter − the model's width at rest)
+  std::vector<double> axes;     // diameter: unit direction of each station's line; area: its plane's unit normal (Np×d)
+  std::vector<double> stationValues; // diameter, area: the measured width or area (Nt×Np), as read (disp = it − the model's at rest)
   std::vector<PetscInt> frame;  // surface: the frame (instant) of each point
   std::vector<double> reference; // surface, optional: the lumen at rest (Nr×d), whose distance to Σ is subtracted
   std::vector<double> shift;     // surface, optional: each point's tangential motion (N×d), undone before its foot on Σ is found (-obs_relinearise)
   std::string         path;
   bool                hasSigma = false; // weights include 1/σ² from the file
-  bool                meshDependent() const { return kind == "surface" || kind == "diameter"; }
+  bool                meshDependent() const { return kind == "surface" || kind == "diameter" || kind == "area"; }
 };
 
 // Read and validate (kind, dimension, shapes, NaN/Inf, mask/sigma values, times within (0, T]);

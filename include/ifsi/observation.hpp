@@ -67,7 +67,7 @@ private:
 // HDF5 helpers shared by the writers
 // (kind: of Measurements; the scalar kinds write Nt × Np values: normal_displacement, surface_distance
 // (the model's displacement along its normal at each surface point's nearest point of Σ, or the
-// data's signed distance there), diameter_change); `more`: further datasets of the values' shape
+// data's signed distance there), diameter_change, area_change); `more`: further datasets of the values' shape
 // (Nt × Np, × d for displacements), e.g. fit.h5's residual
 using NamedValues = std::vector<std::pair<std::string, std::vector<double>>>;
 PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const std::vector<double> &points, const std::vector<double> &normals, const std::vector<double> &times,

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstring>
+#include <map>
 #include <unordered_map>
 
 namespace ifsi {
@@ -144,8 +145,8 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
   hid_t file = H5Fopen(P, H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file < 0) return f.Fail("cannot open measurement file %s", P);
   auto has = [&](const char *name) { return H5Lexists(file, name, H5P_DEFAULT) > 0; };
-  const int nkinds = has("displacement") + has("normal_displacement") + has("surface_points") + has("diameter");
-  m->kind = has("surface_points") ? "surface" : has("diameter") ? "diameter" : has("normal_displacement") ? "normal" : "displacement";
+  const int nkinds = has("displacement") + has("normal_displacement") + has("surface_points") + has("diameter") + has("area");
+  m->kind = has("surface_points") ? "surface" : has("diameter") ? "diameter" : has("area") ? "area" : has("normal_displacement") ? "normal" : "displacement";
   // read a dataset of the given rank; false (and the error) if missing, of another rank or unreadable
   auto need = [&](const char *name, int rank, std::vector<hsize_t> &dims, std::vector<double> &data) {
     const int st = ReadDataset(file, name, rank, dims, data);
@@ -162,8 +163,8 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
   };
   std::vector<hsize_t> dp, dt, dd, dn, dmk, dsg, da, df;
   std::vector<double>  mask, sigma, frame;
-  if (nkinds > 1) f.Fail("%s: holds more than one kind of data (displacement, normal_displacement, surface_points, diameter): one kind per file", P);
-  else if (nkinds == 0) f.Fail("%s: no data: need 'displacement' (points), 'normal_displacement' (normal components), 'surface_points' (segmented surfaces) or 'diameter' (stations)", P);
+  if (nkinds > 1) f.Fail("%s: holds more than one kind of data (displacement, normal_displacement, surface_points, diameter, area): one kind per file", P);
+  else if (nkinds == 0) f.Fail("%s: no data: need 'displacement' (points), 'normal_displacement' (normal components), 'surface_points' (segmented surfaces), 'diameter' or 'area' (stations)", P);
   else if (need("times", 1, dt, m->times)) {
     m->nt = (PetscInt)dt[0];
     const PetscInt nt = m->nt;
@@ -191,11 +192,14 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
           if (!std::isfinite(m->reference[i])) f.Fail("%s: reference_points[%d] is not finite", P, (int)(i / dim));
         m->ncomp = 1;
       }
-    } else { // diameter
-      if (need("station_points", 2, dp, m->points) && need("station_axes", 2, da, m->axes) && need("diameter", 2, dd, m->diameter)) {
+    } else { // diameter, area: stations
+      const bool  area = m->kind == "area";
+      const char *axes = area ? "station_normals" : "station_axes", *what = area ? "area" : "diameter";
+      if (area && dim != 3) f.Fail("%s: area stations need a 3D model (in 2D and axisymmetric models the lumen's section is a width: 'diameter' data)", P);
+      else if (need("station_points", 2, dp, m->points) && need(axes, 2, da, m->axes) && need(what, 2, dd, m->stationValues)) {
         m->np = (PetscInt)dp[0];
-        if ((PetscInt)dp[1] != dim || da[0] != dp[0] || (PetscInt)da[1] != dim) f.Fail("%s: station_points and station_axes must be Ns x %d (the mesh's dimension)", P, (int)dim);
-        else if (dd[0] != dt[0] || dd[1] != dp[0]) f.Fail("%s: diameter is %dx%d, expected %dx%d (times x stations)", P, (int)dd[0], (int)dd[1], (int)nt, (int)m->np);
+        if ((PetscInt)dp[1] != dim || da[0] != dp[0] || (PetscInt)da[1] != dim) f.Fail("%s: station_points and %s must be Ns x %d (the mesh's dimension)", P, axes, (int)dim);
+        else if (dd[0] != dt[0] || dd[1] != dp[0]) f.Fail("%s: %s is %dx%d, expected %dx%d (times x stations)", P, what, (int)dd[0], (int)dd[1], (int)nt, (int)m->np);
         m->ncomp = 1;
       }
     }
@@ -253,12 +257,13 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
     m->disp.assign(nt * np, 0.0); // the distances to Σ: ObservationOperator::Setup
     for (PetscInt j = 0; j < np; ++j) m->weight[m->frame[j] * np + j] = m->hasSigma ? 1 / (sigma[j] * sigma[j]) : 1.0;
   } else {
-    Normalise(f, P, "station_axes", dim, m->axes);
-    std::vector<double> d(m->diameter);
-    TableWeights(f, P, "diameter", nt, np, 1, mask, sigma, d, m->weight);
+    const char *what = m->kind == "area" ? "area" : "diameter";
+    Normalise(f, P, m->kind == "area" ? "station_normals" : "station_axes", dim, m->axes);
+    std::vector<double> d(m->stationValues);
+    TableWeights(f, P, what, nt, np, 1, mask, sigma, d, m->weight);
     for (size_t i = 0; i < d.size() && !f.msg[0]; ++i)
-      if (m->weight[i] > 0 && !(d[i] > 0)) f.Fail("%s: diameter[%d][%d] = %g (must be positive)", P, (int)(i / np), (int)(i % np), d[i]);
-    m->diameter.swap(d);
+      if (m->weight[i] > 0 && !(d[i] > 0)) f.Fail("%s: %s[%d][%d] = %g (must be positive)", P, what, (int)(i / np), (int)(i % np), d[i]);
+    m->stationValues.swap(d);
     m->disp.assign(nt * np, 0.0); // the width against the model's at rest: ObservationOperator::Setup
   }
 }
@@ -289,14 +294,14 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
   if (!rank) ReadFile(path, dim, T, component, m, f);
   PetscCallMPI(MPI_Bcast(f.msg, sizeof(f.msg), MPI_CHAR, 0, comm));
   PetscCheck(!f.msg[0], comm, PETSC_ERR_USER_INPUT, "%s", f.msg);
-  const char *kinds[] = {"displacement", "normal", "surface", "diameter"};
+  const char *kinds[] = {"displacement", "normal", "surface", "diameter", "area"};
   PetscInt    sz[4]   = {m->np, m->nt, m->hasSigma ? 1 : 0, m->ncomp}, code = 0;
   while (!rank && m->kind != kinds[code]) ++code;
   PetscCallMPI(MPI_Bcast(sz, 4, MPIU_INT, 0, comm));
   PetscCallMPI(MPI_Bcast(&code, 1, MPIU_INT, 0, comm));
   m->np = sz[0], m->nt = sz[1], m->hasSigma = sz[2] != 0, m->ncomp = sz[3], m->kind = kinds[code];
   PetscCheck(!strcmp(component, "all") || m->kind == "normal", comm, PETSC_ERR_USER_INPUT, "%s: -obs_component normal applies to displacement data, not to %s data", path.c_str(), m->kind.c_str());
-  for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->diameter, &m->reference}) PetscCall(Broadcast(comm, *v));
+  for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->stationValues, &m->reference}) PetscCall(Broadcast(comm, *v));
   PetscCall(Broadcast(comm, m->frame));
   PetscFunctionReturn(0);
 }
@@ -760,6 +765,146 @@ PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const 
   PetscFunctionReturn(0);
 }
 
+// Each area station's plane (c, e) cuts the interface's facets in segments; those of the closed
+// curve around c (the innermost loop whose winding number about c is ±1) bound the lumen's
+// section. The section's area at rest is that polygon's; its first-order change under the wall's
+// motion is ∮ (n·η)/|P n| dl (n the facet's normal, fluid → wall; P the projection onto the
+// plane: P n/|P n| is the curve's outward normal in the plane, and a wall point moving by η
+// moves the curve by (n·η)/|P n| along it), integrated by 2-point Gauss on each segment (exact
+// for the P2 motion on a straight facet). Probes: the Gauss points (on the rank that holds the
+// facet), each with its weight times n/|P n| in `dirs`, its station in `rows`.
+PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::vector<Facet> &facets, std::vector<Probe> &probes, std::vector<PetscInt> &rows, std::vector<std::array<PetscReal, 3>> &dirs, std::vector<PetscReal> &areaRest)
+{
+  const PetscInt ns = m.np;
+  PetscMPIInt    rank, size;
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(comm, &rank));
+  PetscCallMPI(MPI_Comm_size(comm, &size));
+  // this rank's segments: station, rank, facet index, ends (6), facet normal (3)
+  constexpr int          W = 12;
+  std::vector<PetscReal> mine;
+  for (PetscInt s = 0; s < ns; ++s) {
+    const PetscReal *c = &m.points[3 * s], *e = &m.axes[3 * s];
+    for (size_t fi = 0; fi < facets.size(); ++fi) {
+      const Facet &F = facets[fi];
+      PetscReal    phi[3];
+      for (int v = 0; v < 3; ++v) phi[v] = (F.V[v][0] - c[0]) * e[0] + (F.V[v][1] - c[1]) * e[1] + (F.V[v][2] - c[2]) * e[2];
+      PetscReal X[2][3];
+      int       nx = 0;
+      for (int a = 0; a < 3; ++a) {
+        int i = a, j = (a + 1) % 3;
+        if ((phi[i] < 0) == (phi[j] < 0)) continue; // (a vertex on the plane counts as ahead: each edge decided once, the same in every facet)
+        // the crossing from the edge's lexicographically first vertex: bit-identical in the facets that share the edge
+        if (std::lexicographical_compare(F.V[j], F.V[j] + 3, F.V[i], F.V[i] + 3)) std::swap(i, j);
+        const PetscReal t = phi[i] / (phi[i] - phi[j]);
+        for (int d = 0; d < 3; ++d) X[nx][d] = F.V[i][d] + t * (F.V[j][d] - F.V[i][d]);
+        ++nx;
+      }
+      if (nx != 2) continue;
+      PetscReal n[3];
+      F.Normal(3, n);
+      mine.insert(mine.end(), {(PetscReal)s, (PetscReal)rank, (PetscReal)fi, X[0][0], X[0][1], X[0][2], X[1][0], X[1][1], X[1][2], n[0], n[1], n[2]});
+    }
+  }
+  // every rank gets every segment (a station's section is a few hundred at most)
+  std::vector<int> counts(size), displs(size, 0);
+  const int        nmine = (int)mine.size();
+  PetscCallMPI(MPI_Allgather(&nmine, 1, MPI_INT, counts.data(), 1, MPI_INT, comm));
+  for (int r = 1; r < size; ++r) displs[r] = displs[r - 1] + counts[r - 1];
+  std::vector<PetscReal> all(displs[size - 1] + counts[size - 1]);
+  PetscCallMPI(MPI_Allgatherv(mine.data(), nmine, MPIU_REAL, all.data(), counts.data(), displs.data(), MPIU_REAL, comm));
+  const size_t nseg = all.size() / W;
+  probes.clear(), rows.clear(), dirs.clear();
+  areaRest.assign(ns, 0.0);
+  using Point = std::array<PetscReal, 3>;
+  for (PetscInt s = 0; s < ns; ++s) {
+    const PetscReal *c = &m.points[3 * s], *e = &m.axes[3 * s];
+    // the plane's basis (u, v) and a segment's ends; a facet on two ranks (fluid and wall cells
+    // apart) gives the same segment twice: kept once, the lower rank's
+    PetscReal u[3] = {std::abs(e[0]) < 0.9 ? 1.0 : 0.0, std::abs(e[0]) < 0.9 ? 0.0 : 1.0, 0.0}, v[3];
+    {
+      const PetscReal ue = u[0] * e[0] + u[1] * e[1] + u[2] * e[2];
+      for (int d = 0; d < 3; ++d) u[d] -= ue * e[d];
+      const PetscReal un = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+      for (int d = 0; d < 3; ++d) u[d] /= un;
+      v[0] = e[1] * u[2] - e[2] * u[1], v[1] = e[2] * u[0] - e[0] * u[2], v[2] = e[0] * u[1] - e[1] * u[0];
+    }
+    std::map<std::pair<Point, Point>, size_t> unique;
+    for (size_t q = 0; q < nseg; ++q) {
+      const PetscReal *g = &all[q * W];
+      if ((PetscInt)g[0] != s) continue;
+      Point a{g[3], g[4], g[5]}, b{g[6], g[7], g[8]};
+      if (b < a) std::swap(a, b);
+      if (a == b) continue; // (a facet touching the plane at one vertex)
+      auto it = unique.find({a, b});
+      if (it == unique.end()) unique[{a, b}] = q;
+      else if (g[1] < all[it->second * W + 1]) it->second = q;
+    }
+    std::vector<size_t> seg;
+    std::map<Point, std::vector<size_t>> at; // segments (index into seg) at each end
+    for (const auto &[ab, q] : unique) {
+      at[ab.first].push_back(seg.size()), at[ab.second].push_back(seg.size());
+      seg.push_back(q);
+    }
+    for (const auto &[p, list] : at)
+      PetscCheck(list.size() == 2, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane cuts the wall in an open curve at (%g, %g, %g) (through an end section, or along a facet?): move the station", m.path.c_str(), (int)s, (double)p[0], (double)p[1], (double)p[2]);
+    // the loops, each as its segments in order; the innermost one around c
+    std::vector<char> used(seg.size(), 0);
+    std::vector<size_t> best;
+    PetscReal           bestArea = PETSC_MAX_REAL;
+    auto end = [&](size_t k, int which) { const PetscReal *g = &all[seg[k] * W + 3 + 3 * which]; return Point{g[0], g[1], g[2]}; };
+    auto plane = [&](const Point &p, PetscReal *xy) {
+      xy[0] = (p[0] - c[0]) * u[0] + (p[1] - c[1]) * u[1] + (p[2] - c[2]) * u[2];
+      xy[1] = (p[0] - c[0]) * v[0] + (p[1] - c[1]) * v[1] + (p[2] - c[2]) * v[2];
+    };
+    for (size_t k0 = 0; k0 < seg.size(); ++k0) {
+      if (used[k0]) continue;
+      std::vector<size_t> loop;
+      Point               start = end(k0, 0), cur = end(k0, 1);
+      size_t              k = k0;
+      PetscReal           wind = 0, area2 = 0;
+      auto                walk = [&](const Point &a, const Point &b) {
+        PetscReal pa[2], pb[2];
+        plane(a, pa), plane(b, pb);
+        wind += std::atan2(pa[0] * pb[1] - pa[1] * pb[0], pa[0] * pb[0] + pa[1] * pb[1]);
+        area2 += pa[0] * pb[1] - pa[1] * pb[0];
+      };
+      walk(start, cur);
+      used[k] = 1, loop.push_back(k);
+      while (cur != start) {
+        const std::vector<size_t> &nb = at[cur];
+        k = nb[0] == k ? nb[1] : nb[0];
+        if (used[k]) break;
+        const Point next = end(k, 0) == cur ? end(k, 1) : end(k, 0);
+        walk(cur, next);
+        used[k] = 1, loop.push_back(k), cur = next;
+      }
+      if (std::abs(std::abs(wind) - 2 * PETSC_PI) < 1e-6 && 0.5 * std::abs(area2) < bestArea) best = loop, bestArea = 0.5 * std::abs(area2);
+    }
+    PetscCheck(!best.empty(), comm, PETSC_ERR_USER_INPUT, "%s: station %d (%g, %g, %g): its plane's section of the wall does not enclose the station point (is it inside the lumen, and station_normals along the vessel?)", m.path.c_str(), (int)s, c[0], c[1], c[2]);
+    areaRest[s] = bestArea;
+    PetscReal worst = 1;
+    for (size_t k : best) {
+      const PetscReal *g = &all[seg[k] * W], *n = g + 9;
+      const PetscReal  ne = n[0] * e[0] + n[1] * e[1] + n[2] * e[2];
+      const PetscReal  pn = std::sqrt(PetscMax(0.0, 1 - ne * ne)); // |P n|
+      worst = PetscMin(worst, pn);
+      const PetscReal len = std::sqrt(PetscSqr(g[6] - g[3]) + PetscSqr(g[7] - g[4]) + PetscSqr(g[8] - g[5]));
+      for (int gp = 0; gp < 2; ++gp) {
+        const PetscReal xi = 0.5 + (gp ? 0.5 : -0.5) / std::sqrt(3.0);
+        Probe           P;
+        P.owner = (PetscMPIInt)g[1];
+        if (P.owner == rank) P.cell = facets[(size_t)g[2]].cell;
+        for (int d = 0; d < 3; ++d) P.x[d] = g[3 + d] + xi * (g[6 + d] - g[3 + d]), P.n[d] = n[d];
+        probes.push_back(P), rows.push_back(s);
+        dirs.push_back({0.5 * len * n[0] / pn, 0.5 * len * n[1] / pn, 0.5 * len * n[2] / pn});
+      }
+    }
+    PetscCheck(worst > 0.1, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane meets the wall at %.0f degrees from the wall's normal: choose station_normals along the vessel", m.path.c_str(), (int)s, std::acos(worst) * 180 / PETSC_PI);
+  }
+  PetscFunctionReturn(0);
+}
+
 } // namespace
 
 PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
@@ -817,6 +962,12 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
       }
     PetscCallMPI(MPIU_Allreduce(&grazing, &anyGrazing, 1, MPI_DOUBLE, MPI_MAX, comm));
     PetscCheck(anyGrazing < 0, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its line meets the wall at %.0f degrees from the wall's normal: choose a line across the lumen", m.path.c_str(), (int)anyGrazing, (anyGrazing - std::floor(anyGrazing)) * 180);
+  } else if (m.kind == "area") {
+    std::vector<PetscInt>                  rows;
+    std::vector<std::array<PetscReal, 3>> dirs;
+    PetscCall(StationSections(comm, m, facets, probes, rows, dirs, width));
+    for (size_t q = 0; q < probes.size(); ++q)
+      if (probes[q].owner == rank) terms.push_back(Term{rows[q], (PetscInt)q, {dirs[q][0], dirs[q][1], dirs[q][2]}});
   } else {
     PetscReal worst;
     PetscInt  nOff;
@@ -922,15 +1073,15 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
     PetscCallMPI(MPIU_Allreduce(fd.data() + np * dim, directions_.data(), (PetscMPIInt)(np * dim), MPIU_REAL, MPI_SUM, comm));
     m.disp.assign(m.nt * np, 0.0);
     for (PetscInt j = 0; j < np; ++j) m.disp[m.frame[j] * np + j] = all[j];
-  } else if (m.kind == "diameter") {
+  } else if (m.kind == "diameter" || m.kind == "area") {
     m.disp.assign(m.nt * np, 0.0);
     for (PetscInt k = 0; k < m.nt; ++k)
       for (PetscInt s = 0; s < np; ++s)
-        if (m.weight[k * np + s] > 0) m.disp[k * np + s] = m.diameter[k * np + s] - width[s];
+        if (m.weight[k * np + s] > 0) m.disp[k * np + s] = m.stationValues[k * np + s] - width[s];
     for (PetscInt s = 0; s < np; ++s) {
       PetscInt k = 0;
       while (k < m.nt - 1 && m.weight[k * np + s] == 0) ++k;
-      PetscCall(PetscPrintf(comm, "ifsi: %s: station %d: the model's width at rest %.6g, the data's at t = %g: %.6g\n", m.path.c_str(), (int)s, (double)width[s], m.times[k], m.diameter[k * np + s]));
+      PetscCall(PetscPrintf(comm, "ifsi: %s: station %d: the model's %s at rest %.10g, the data's at t = %g: %.10g\n", m.path.c_str(), (int)s, m.kind == "area" ? "section area" : "width", (double)width[s], m.times[k], m.stationValues[k * np + s]));
     }
   }
   PetscFunctionReturn(0);

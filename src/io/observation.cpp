@@ -463,7 +463,7 @@ PetscErrorCode WriteObservationFile(const std::string &path, PetscInt dim, const
   h5.Dataset("times", {nt}, times.data());
   // one value per point for the scalar kinds (measurement.hpp), named as their data files name it
   const std::vector<unsigned long long> shape = kind == "displacement" ? std::vector<unsigned long long>{nt, np, D} : std::vector<unsigned long long>{nt, np};
-  h5.Dataset(kind == "displacement" ? "displacement" : kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : "diameter_change", shape, disp.data());
+  h5.Dataset(kind == "displacement" ? "displacement" : kind == "normal" ? "normal_displacement" : kind == "surface" ? "surface_distance" : kind == "area" ? "area_change" : "diameter_change", shape, disp.data());
   for (const auto &[name, v] : more) h5.Dataset(name.c_str(), shape, v.data());
   if (sigma) h5.Dataset("sigma", {nt, np}, sigma->data());
   for (const auto &a : attrs) h5.Attribute(a.first.c_str(), a.second);
