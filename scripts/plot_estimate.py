@@ -14,7 +14,7 @@ lines. Right: chi^2 per datum of each record (1 = the misfit is at the noise lev
 residual.png: (data - fit) / sigma at the data points, binned along the first coordinate (the
 vessel's axis), against t; beside it its RMS per instant (1 = noise). Every observation kind
 (displacements: their normal component; normal components; surfaces: the signed distance to
-the model's wall, each frame's own points; diameters: per station), from the residual the
+the model's wall, each frame's own points; diameters and areas: per station), from the residual the
 estimate writes into fit.h5 (--data only for a fit.h5 of an older run, displacements only). A model error shows as a
 pattern in space and time; noise as salt and pepper.
 """
@@ -87,8 +87,8 @@ def residual_from_fit(fit_path):
             if "normals" not in f:
                 sys.exit(f"plot_estimate.py: {fit_path}: displacement residuals without normals")
             r = np.einsum("tpd,pd->tp", r, np.asarray(f["normals"][...], dtype=float))
-        kind = next((k for k in ("normal_displacement", "surface_distance", "diameter_change") if k in f), "displacement")
-    what = {"displacement": "(data − fit)·n", "normal_displacement": "(data − fit) along n", "surface_distance": "(surface distance − fit)", "diameter_change": "(width − fit)"}[kind]
+        kind = next((k for k in ("normal_displacement", "surface_distance", "diameter_change", "area_change") if k in f), "displacement")
+    what = {"displacement": "(data − fit)·n", "normal_displacement": "(data − fit) along n", "surface_distance": "(surface distance − fit)", "diameter_change": "(width − fit)", "area_change": "(area − fit)"}[kind]
     return pts, t, r, what + (" / σ" if sig else " [cm]"), sig
 
 
