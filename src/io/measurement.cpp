@@ -780,8 +780,8 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
   PetscFunctionBeginUser;
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   PetscCallMPI(MPI_Comm_size(comm, &size));
-  // this rank's segments: station, rank, facet index, ends (6), facet normal (3)
-  constexpr int          W = 12;
+  // this rank's segments: station, rank, facet index, ends (6), facet normal (3), the facet's vertices in coordinate order (9)
+  constexpr int          W = 21;
   std::vector<PetscReal> mine;
   for (PetscInt s = 0; s < ns; ++s) {
     const PetscReal *c = &m.points[3 * s], *e = &m.axes[3 * s];
@@ -794,16 +794,21 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       for (int a = 0; a < 3; ++a) {
         int i = a, j = (a + 1) % 3;
         if ((phi[i] < 0) == (phi[j] < 0)) continue; // (a vertex on the plane counts as ahead: each edge decided once, the same in every facet)
-        // the crossing from the edge's lexicographically first vertex: bit-identical in the facets that share the edge
+        // a vertex on the plane is its own cut (exactly: the facets around it meet there); else
+        // the crossing from the edge's lexicographically first vertex, bit-identical in the
+        // facets that share the edge
         if (std::lexicographical_compare(F.V[j], F.V[j] + 3, F.V[i], F.V[i] + 3)) std::swap(i, j);
         const PetscReal t = phi[i] / (phi[i] - phi[j]);
-        for (int d = 0; d < 3; ++d) X[nx][d] = F.V[i][d] + t * (F.V[j][d] - F.V[i][d]);
+        for (int d = 0; d < 3; ++d) X[nx][d] = phi[i] == 0 ? F.V[i][d] : phi[j] == 0 ? F.V[j][d] : F.V[i][d] + t * (F.V[j][d] - F.V[i][d]);
         ++nx;
       }
       if (nx != 2) continue;
       PetscReal n[3];
       F.Normal(3, n);
+      int o[3] = {0, 1, 2}; // the facet's vertices in coordinate order: the same facet on another rank has the same
+      std::sort(o, o + 3, [&](int a, int b) { return std::lexicographical_compare(F.V[a], F.V[a] + 3, F.V[b], F.V[b] + 3); });
       mine.insert(mine.end(), {(PetscReal)s, (PetscReal)rank, (PetscReal)fi, X[0][0], X[0][1], X[0][2], X[1][0], X[1][1], X[1][2], n[0], n[1], n[2]});
+      for (int v : o) mine.insert(mine.end(), F.V[v], F.V[v] + 3);
     }
   }
   // every rank gets every segment (a station's section is a few hundred at most)
@@ -829,30 +834,48 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       for (int d = 0; d < 3; ++d) u[d] /= un;
       v[0] = e[1] * u[2] - e[2] * u[1], v[1] = e[2] * u[0] - e[0] * u[2], v[2] = e[0] * u[1] - e[1] * u[0];
     }
-    std::map<std::pair<Point, Point>, size_t> unique;
+    std::map<std::array<PetscReal, 9>, size_t> unique; // by the facet: its vertices
     for (size_t q = 0; q < nseg; ++q) {
       const PetscReal *g = &all[q * W];
       if ((PetscInt)g[0] != s) continue;
-      Point a{g[3], g[4], g[5]}, b{g[6], g[7], g[8]};
-      if (b < a) std::swap(a, b);
-      if (a == b) continue; // (a facet touching the plane at one vertex)
-      auto it = unique.find({a, b});
-      if (it == unique.end()) unique[{a, b}] = q;
+      if (g[3] == g[6] && g[4] == g[7] && g[5] == g[8]) continue; // (a facet touching the plane at one vertex)
+      std::array<PetscReal, 9> key;
+      std::copy(g + 12, g + 21, key.begin());
+      auto it = unique.find(key);
+      if (it == unique.end()) unique[key] = q;
       else if (g[1] < all[it->second * W + 1]) it->second = q;
     }
     std::vector<size_t> seg;
     std::map<Point, std::vector<size_t>> at; // segments (index into seg) at each end
-    for (const auto &[ab, q] : unique) {
-      at[ab.first].push_back(seg.size()), at[ab.second].push_back(seg.size());
+    for (const auto &[key, q] : unique) {
+      const PetscReal *g = &all[q * W];
+      at[Point{g[3], g[4], g[5]}].push_back(seg.size()), at[Point{g[6], g[7], g[8]}].push_back(seg.size());
       seg.push_back(q);
     }
     for (const auto &[p, list] : at)
-      PetscCheck(list.size() == 2, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane cuts the wall in an open curve at (%g, %g, %g) (through an end section, or along a facet?): move the station", m.path.c_str(), (int)s, (double)p[0], (double)p[1], (double)p[2]);
-    // the loops, each as its segments in order; the innermost one around c
+      PetscCheck(list.size() <= 2, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane meets the wall in %d pieces at (%g, %g, %g) (a fold of the wall on the plane?): move the station", m.path.c_str(), (int)s, (int)list.size(), (double)p[0], (double)p[1], (double)p[2]);
+    // the closed loops, each as its segments in order; the innermost one around c. Open pieces
+    // (where the plane leaves through an end section, here or at another branch) are walked and
+    // set aside first
     std::vector<char> used(seg.size(), 0);
     std::vector<size_t> best;
     PetscReal           bestArea = PETSC_MAX_REAL;
+    bool                open = false;
+    Point               openAt{0, 0, 0};
     auto end = [&](size_t k, int which) { const PetscReal *g = &all[seg[k] * W + 3 + 3 * which]; return Point{g[0], g[1], g[2]}; };
+    for (const auto &[p, list] : at) {
+      if (list.size() != 1 || used[list[0]]) continue;
+      if (!open) open = true, openAt = p;
+      Point  cur = p;
+      size_t k   = list[0];
+      while (!used[k]) { // along the chain to its other end
+        used[k] = 1;
+        cur = end(k, 0) == cur ? end(k, 1) : end(k, 0);
+        const std::vector<size_t> &nb = at[cur];
+        if (nb.size() < 2) break;
+        k = nb[0] == k ? nb[1] : nb[0];
+      }
+    }
     auto plane = [&](const Point &p, PetscReal *xy) {
       xy[0] = (p[0] - c[0]) * u[0] + (p[1] - c[1]) * u[1] + (p[2] - c[2]) * u[2];
       xy[1] = (p[0] - c[0]) * v[0] + (p[1] - c[1]) * v[1] + (p[2] - c[2]) * v[2];
@@ -879,8 +902,9 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
         walk(cur, next);
         used[k] = 1, loop.push_back(k), cur = next;
       }
-      if (std::abs(std::abs(wind) - 2 * PETSC_PI) < 1e-6 && 0.5 * std::abs(area2) < bestArea) best = loop, bestArea = 0.5 * std::abs(area2);
+      if (cur == start && std::abs(std::abs(wind) - 2 * PETSC_PI) < 1e-6 && 0.5 * std::abs(area2) < bestArea) best = loop, bestArea = 0.5 * std::abs(area2);
     }
+    PetscCheck(!best.empty() || !open, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane cuts the wall in an open curve at (%g, %g, %g) and no closed section encloses the station point (through an end section, or along the vessel?): move the station", m.path.c_str(), (int)s, (double)openAt[0], (double)openAt[1], (double)openAt[2]);
     PetscCheck(!best.empty(), comm, PETSC_ERR_USER_INPUT, "%s: station %d (%g, %g, %g): its plane's section of the wall does not enclose the station point (is it inside the lumen, and station_normals along the vessel?)", m.path.c_str(), (int)s, c[0], c[1], c[2]);
     areaRest[s] = bestArea;
     PetscReal worst = 1;
@@ -1050,7 +1074,7 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
     if (t.probe != lastProbe) {
       PetscReal frac;
       PetscCall(BasisAt(bc, probes[t.probe].cell, probes[t.probe].x, entries, &frac));
-      if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)t.probe;
+      if (frac < 1 - 1e-6 && badLocal < 0) badLocal = (int)(m.kind == "area" ? t.row : t.probe); // (an area's probes are its stations' Gauss points)
       lastProbe = t.probe;
     }
     for (const BasisEntry &e : entries)
@@ -1058,7 +1082,7 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
   }
   PetscCall(VecRestoreArrayRead(disc.wallMaskLoc, &bc.wm));
   PetscCallMPI(MPIU_Allreduce(&badLocal, &bad, 1, MPI_INT, MPI_MAX, comm));
-  PetscCheck(bad < 0, comm, PETSC_ERR_USER_INPUT, "%s: observation point %d: its nearest interface facet is not in the wall's closure (a mislabelled interface?)", m.path.c_str(), bad);
+  PetscCheck(bad < 0, comm, PETSC_ERR_USER_INPUT, "%s: %s %d: its nearest interface facet is not in the wall's closure (a mislabelled interface?)", m.path.c_str(), m.kind == "area" ? "station" : "observation point", bad);
   PetscCall(MatAssemblyBegin(Bw_, MAT_FINAL_ASSEMBLY));
   PetscCall(MatAssemblyEnd(Bw_, MAT_FINAL_ASSEMBLY));
 
