@@ -37,6 +37,7 @@ struct EstimateOptions {
   PetscInt    gnMaxIt = 20;         // window mode: Gauss–Newton iterations per window
   PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
   PetscBool   continuation = PETSC_TRUE; // window mode: grow the fitted window 1, 2, 4, ... instants
+  std::string stages = "first";        // -window_continuation_stages: first (1, all) | doubling (1, 2, 4, ..., all)
   PetscBool   coldStart = PETSC_FALSE;   // every instant (window) fitted from E0, not from the previous estimate
   // per-instant: the state each instant's fit starts from. carried: the one the previous
   // instants' estimates left (paper Problem 2: their errors feed forward); window: the

@@ -64,7 +64,7 @@ PetscErrorCode CheckEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCheck(std::isfinite(eo.Emin) && std::isfinite(eo.Emax) && eo.Emin > 0 && eo.Emin < eo.Emax, comm, PETSC_ERR_USER_INPUT, "bounds must satisfy 0 < -E_min < -E_max (got %g, %g)", (double)eo.Emin, (double)eo.Emax);
   PetscCheck(eo.E0 >= eo.Emin && eo.E0 <= eo.Emax, comm, PETSC_ERR_USER_INPUT, "-E0 %g lies outside [-E_min, -E_max] = [%g, %g]", (double)eo.E0, (double)eo.Emin, (double)eo.Emax);
   if (eo.mode == "per-instant")
-    for (const char *w : {"-window_instants", "-window_max_it", "-window_xtol", "-window_continuation"}) {
+    for (const char *w : {"-window_instants", "-window_max_it", "-window_xtol", "-window_continuation", "-window_continuation_stages"}) {
       PetscBool has;
       PetscCall(PetscOptionsHasName(NULL, NULL, w, &has));
       PetscCheck(!has, comm, PETSC_ERR_USER_INPUT, "%s applies to -estimate_mode window only", w);
@@ -115,6 +115,13 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsInt("-window_instants", "window mode: measurement instants per window (0: all in one)", "", eo.windowInstants, &eo.windowInstants, NULL));
   PetscCall(PetscOptionsInt("-window_max_it", "window mode: Gauss-Newton iterations per window", "", eo.gnMaxIt, &eo.gnMaxIt, NULL));
   PetscCall(PetscOptionsBool("-window_continuation", "window mode: fit the first 1, 2, 4, ... instants of a window before all (robust far from the optimum)", "", eo.continuation, &eo.continuation, NULL));
+  {
+    char st[32];
+    PetscCall(PetscStrncpy(st, eo.stages.c_str(), sizeof(st)));
+    PetscCall(PetscOptionsString("-window_continuation_stages", "window mode's continuation: first (the first instant, then all) or doubling (the first 1, 2, 4, ... instants, then all)", "", st, st, sizeof(st), NULL));
+    eo.stages = st;
+    PetscCheck(eo.stages == "doubling" || eo.stages == "first", comm, PETSC_ERR_USER_INPUT, "unknown -window_continuation_stages %s (doubling, first)", st);
+  }
   PetscCall(PetscOptionsReal("-window_xtol", "window mode: stop when the relative Gauss-Newton step is below this", "", eo.gnXtol, &eo.gnXtol, NULL));
   PetscCall(PetscOptionsReal("-E0", "initial guess of E at the first instant", "", eo.E0, &eo.E0, NULL));
   PetscCall(PetscOptionsBool("-estimate_cold_start", "fit every instant (window) from -E0 instead of the previous estimate (the paper's Table 6.1 counts); the state still advances with the estimates", "", eo.coldStart, &eo.coldStart, NULL));

@@ -466,7 +466,10 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     // the data), that of its first instant is; each stage starts from the previous optimum
     std::vector<size_t> stages;
     if (eo.continuation)
-      for (size_t s = 1; s < win.size(); s *= 2) stages.push_back(s);
+      for (size_t s = 1; s < win.size(); s *= 2) {
+        stages.push_back(s);
+        if (eo.stages == "first") break; // (the first instant's fit is the start of all of them)
+      }
     stages.push_back(win.size());
     lsq::FitResult  gn;
     PetscInt        its = 0;
