@@ -100,7 +100,7 @@ int main(int argc, char **argv)
   PetscCall(PetscFunctionListFind(commands, cmd.c_str(), &run));
   PetscErrorCode ierr = 0;
   if (!run) {
-    fprintf(stderr, "ifsi: error: unknown command '%s' (available: forward, estimate, diagnose)\n", cmd.c_str());
+    if (!rank) fprintf(stderr, "ifsi: error: unknown command '%s' (available: forward, estimate, diagnose)\n", cmd.c_str());
     ierr = 1;
   } else ierr = run(PETSC_COMM_WORLD);
   PetscCall(PetscFunctionListDestroy(&commands));

@@ -36,7 +36,7 @@ struct EstimateOptions {
   PetscInt    windowInstants = 0;   // window mode: instants per window (0: all in one window)
   PetscInt    gnMaxIt = 20;         // window mode: Gauss–Newton iterations per window
   PetscReal   gnXtol  = 1e-9;       // window mode: stop when the step in x is below this
-  PetscBool   continuation = PETSC_TRUE; // window mode: grow the fitted window 1, 2, 4, ... instants
+  PetscBool   continuation = PETSC_TRUE; // window mode: fit the window's first instant(s) before all of it (stages below)
   std::string stages = "first";        // -window_continuation_stages: first (1, all) | doubling (1, 2, 4, ..., all)
   PetscBool   coldStart = PETSC_FALSE;   // every instant (window) fitted from E0, not from the previous estimate
   // per-instant: the state each instant's fit starts from. carried: the one the previous

@@ -114,7 +114,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   }
   PetscCall(PetscOptionsInt("-window_instants", "window mode: measurement instants per window (0: all in one)", "", eo.windowInstants, &eo.windowInstants, NULL));
   PetscCall(PetscOptionsInt("-window_max_it", "window mode: Gauss-Newton iterations per window", "", eo.gnMaxIt, &eo.gnMaxIt, NULL));
-  PetscCall(PetscOptionsBool("-window_continuation", "window mode: fit the first 1, 2, 4, ... instants of a window before all (robust far from the optimum)", "", eo.continuation, &eo.continuation, NULL));
+  PetscCall(PetscOptionsBool("-window_continuation", "window mode: fit the first instant(s) of a window before all of it (robust far from the optimum; -window_continuation_stages)", "", eo.continuation, &eo.continuation, NULL));
   {
     char st[32];
     PetscCall(PetscStrncpy(st, eo.stages.c_str(), sizeof(st)));

@@ -461,14 +461,15 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     if (eo.coldStart) theta = theta0;
     if (!eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + wi * m, eo.warmTheta.begin() + (wi + 1) * m);
-    // continuation in the window length (1, 2, 4, ... instants, then all): the misfit of a long
-    // window is not convex far from the optimum (a soft initial wall swings out of phase with
-    // the data), that of its first instant is; each stage starts from the previous optimum
+    // continuation in the window length (the first instant, then all; or 1, 2, 4, ... instants,
+    // then all): the misfit of a long window is not convex far from the optimum (a soft initial
+    // wall swings out of phase with the data), that of its first instant is; each stage starts
+    // from the previous optimum (docs/inverse.md: the stages between cost 15-45 % more solves)
     std::vector<size_t> stages;
     if (eo.continuation)
       for (size_t s = 1; s < win.size(); s *= 2) {
         stages.push_back(s);
-        if (eo.stages == "first") break; // (the first instant's fit is the start of all of them)
+        if (eo.stages == "first") break;
       }
     stages.push_back(win.size());
     lsq::FitResult  gn;
