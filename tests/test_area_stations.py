@@ -9,8 +9,9 @@ round, vertex rings every 2/7), 2 ranks:
    the prism in 0.75 / cos 30°;
 2. its derivative: the window Taylor test of E through area data (remainder rate 2);
 3. the model's own motion as areas (4 stations, two of them between rings): E from E0 = 1e6 to 1e-6;
-4. bad stations: a 2D model, a station outside the lumen, a plane along the vessel (its section
-   is open at the ends) -- a one-line error each, non-zero exit. (A grazing plane, refused below
+4. bad stations: a 2D model, a station outside the lumen (named in the error by its
+   station_names), a plane along the vessel (its section is open at the ends), more names than
+   stations -- a one-line error each, non-zero exit. (A grazing plane, refused below
    |P n| = 0.1, needs a section that closes at 84° from the vessel's: not on this tube.)"""
 import math
 
@@ -43,13 +44,15 @@ def ring_change(k, x):
     return dA, A0
 
 
-def area_file(path, xs, normals, area, sigma=None):
+def area_file(path, xs, normals, area, sigma=None, names=None):
     with h5py.File(path, "w") as g:
         g["times"], g["area"] = ts, area
         g["station_points"] = np.column_stack([xs, 0 * xs, 0 * xs])
         g["station_normals"] = normals
         if sigma is not None:
             g["sigma"] = np.full(area.shape, sigma)
+        if names is not None:  # a list of str: variable-length strings; a bytes array: fixed-length
+            g["station_names"] = names
     return path
 
 
@@ -64,7 +67,8 @@ xs = np.array([2 / 7, 8 / 7, 1.0, 1.07])  # two vertex rings, a midpoint ring, b
 tilt = math.radians(30)
 normals = np.tile([1.0, 0, 0], (len(xs), 1))
 normals[3] = [math.cos(tilt), math.sin(tilt), 0]
-path = area_file(f"{d}/rest.h5", xs, normals, np.full((len(ts), len(xs)), 0.8))
+names = ["ring 2/7", "ring 8/7", "mid-ring", "tilted"]
+path = area_file(f"{d}/rest.h5", xs, normals, np.full((len(ts), len(xs)), 0.8), names=names)
 rc, so, _, o = estimate(path, ["-E0", E_true, "-E_min", E_true * (1 - 1e-9), "-E_max", E_true * (1 + 1e-9)], "area-at-E")
 rest = [float(l.split("at rest ")[1].split(",")[0]) for l in so.splitlines() if "section area at rest" in l]
 with h5py.File(f"{o}/fit.h5") as g:
@@ -74,6 +78,7 @@ err = np.abs(B[:, :2] / ring - 1).max()
 print(f"rest areas {rest}; ring changes (Simpson) {ring[-1]}, ifsi {B[-1, :2]}: largest relative difference {err:.2e}")
 check(len(rest) == 4 and all(abs(a / 0.75 - 1) < 1e-9 for a in rest[:3]) and abs(rest[3] / (0.75 / math.cos(tilt)) - 1) < 1e-9,
       "the sections at rest (printed to 10 digits): the regular 12-gon (0.75), and 0.75 / cos 30 on the tilted plane")
+check(all(f"station {i} '{n}'" in so for i, n in enumerate(names)), "station_names (variable-length strings) name each station in its line")
 check(err < 1e-12, "the area change on a vertex ring is the chords' Simpson integral of the P2 motion (to round-off)")
 check(np.all(B > 0) and np.all(np.diff(B, axis=0) > 0), "the sections widen under the inflow pulse, at every station and step")
 
@@ -95,12 +100,14 @@ check(abs(E / E_true - 1) < 1e-6, "the model's own areas give E to 1e-6")
 # 4. bad stations
 bad = {
     "a 2D model": (["-options_file", f"{OPTIONS}/pipe2d.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-T", 3e-3], np.array([1.0]), [[1.0, 0, 0]], "need a 3D model"),
-    "a station outside the lumen": (None, np.array([1.0]), [[1.0, 0, 0]], "does not enclose the station point"),
+    "a station outside the lumen": (None, np.array([1.0]), [[1.0, 0, 0]], "station 0 'outside' (1., 0.8, 0.): its plane's section of the wall does not enclose the station point"),
+    "two names for one station": (None, np.array([1.0]), [[1.0, 0, 0]], "station_names has 2 names for 1 stations"),
     "a plane along the vessel": (None, np.array([1.0]), [[0, 0, 1.0]], "open curve"),
 }
 for what, (case, bx, bn, msg) in bad.items():
     p = f"{d}/bad.h5"
-    area_file(p, bx, np.array(bn), np.full((len(ts), 1), 0.8))
+    area_file(p, bx, np.array(bn), np.full((len(ts), 1), 0.8),
+              names={"a station outside the lumen": np.array([b"outside"], dtype="S12"), "two names for one station": ["a", "b"]}.get(what))  # (fixed-length strings)
     if what == "a station outside the lumen":
         with h5py.File(p, "a") as g:
             g["station_points"][0, 1] = 0.8  # beyond the wall (R = 0.5, outer 0.6)

@@ -18,6 +18,7 @@
 //   area          (3D) `station_points` (Ns×3, a point inside the lumen on each station's plane),
 //                 `station_normals` (Ns×3, the plane's normal, along the vessel), `area` (Nt×Ns,
 //                 the lumen's cross-section in that plane, absolute: cine or phase-contrast MRI).
+//   (diameter, area: optional `station_names` (Ns strings), named in messages)
 // All kinds: `times` (Nt), optional `mask` and `sigma` (per datum: Nt×Np, Nt×Ns; a surface's
 // `sigma` is N, one per point). Read on rank 0, validated, broadcast.
 //
@@ -43,6 +44,9 @@ struct Measurements {
   std::vector<double> points, normals, times, disp, weight; // normals: optional for displacement (plots); weight = mask / sigma² (Nt×Np), 1 by default
   std::vector<double> axes;     // diameter: unit direction of each station's line; area: its plane's unit normal (Np×d)
   std::vector<double> stationValues; // diameter, area: the measured width or area (Nt×Np), as read (disp = it − the model's at rest)
+  std::vector<std::string> stationNames; // diameter, area, optional (`station_names`): a name per station, for messages
+  // "station 3" or "station 3 'ica-1'"
+  std::string         StationLabel(PetscInt s) const { return "station " + std::to_string(s) + ((size_t)s < stationNames.size() ? " '" + stationNames[s] + "'" : ""); }
   std::vector<PetscInt> frame;  // surface: the frame (instant) of each point
   std::vector<double> reference; // surface, optional: the lumen at rest (Nr×d), whose distance to Σ is subtracted
   std::vector<double> shift;     // surface, optional: each point's tangential motion (N×d), undone before its foot on Σ is found (-obs_relinearise)

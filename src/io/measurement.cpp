@@ -87,6 +87,42 @@ int ReadDataset(hid_t f, const char *name, int rank, std::vector<hsize_t> &dims,
   return st;
 }
 
+// a 1-D dataset of strings (variable-length, as h5py writes a list of str, or fixed-length):
+// 0 read, 1 missing, 2 not 1-D, 3 not strings
+int ReadStrings(hid_t f, const char *name, std::vector<std::string> &out)
+{
+  if (H5Lexists(f, name, H5P_DEFAULT) <= 0) return 1;
+  hid_t   ds = H5Dopen2(f, name, H5P_DEFAULT), sp = H5Dget_space(ds), ft = H5Dget_type(ds);
+  int     st = 0;
+  hsize_t n  = 0;
+  if (H5Sget_simple_extent_ndims(sp) != 1) st = 2;
+  else if (H5Tget_class(ft) != H5T_STRING) st = 3;
+  else {
+    H5Sget_simple_extent_dims(sp, &n, NULL);
+    out.assign(n, "");
+    hid_t mt = H5Tcopy(H5T_C_S1);
+    if (H5Tis_variable_str(ft) > 0) {
+      std::vector<char *> v(n, nullptr);
+      H5Tset_size(mt, H5T_VARIABLE);
+      H5Tset_cset(mt, H5Tget_cset(ft));
+      if (n && H5Dread(ds, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0) st = 3;
+      for (hsize_t i = 0; i < n && !st; ++i) out[i] = v[i] ? v[i] : "";
+      if (n && !st) H5Dvlen_reclaim(mt, sp, H5P_DEFAULT, v.data());
+    } else {
+      const size_t len = H5Tget_size(ft);
+      std::vector<char> buf(n * len + 1, 0);
+      H5Tset_size(mt, len);
+      if (n && H5Dread(ds, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) < 0) st = 3;
+      for (hsize_t i = 0; i < n && !st; ++i) out[i] = std::string(&buf[i * len], strnlen(&buf[i * len], len));
+    }
+    H5Tclose(mt);
+  }
+  H5Tclose(ft);
+  H5Sclose(sp);
+  H5Dclose(ds);
+  return st;
+}
+
 } // namespace
 
 namespace {
@@ -200,6 +236,11 @@ void ReadFile(const std::string &path, PetscInt dim, PetscReal T, const std::str
         m->np = (PetscInt)dp[0];
         if ((PetscInt)dp[1] != dim || da[0] != dp[0] || (PetscInt)da[1] != dim) f.Fail("%s: station_points and %s must be Ns x %d (the mesh's dimension)", P, axes, (int)dim);
         else if (dd[0] != dt[0] || dd[1] != dp[0]) f.Fail("%s: %s is %dx%d, expected %dx%d (times x stations)", P, what, (int)dd[0], (int)dd[1], (int)nt, (int)m->np);
+        const int sn = ReadStrings(file, "station_names", m->stationNames);
+        if (sn == 2 || sn == 3) f.Fail("%s: station_names must be a 1-D dataset of strings", P);
+        else if (sn == 0 && (PetscInt)m->stationNames.size() != m->np) f.Fail("%s: station_names has %d names for %d stations", P, (int)m->stationNames.size(), (int)m->np);
+        for (const std::string &n : m->stationNames)
+          if (!f.msg[0] && (n.empty() || n.find_first_of("\n\t") != std::string::npos)) f.Fail("%s: station_names: an empty name, or one with a newline or tab", P);
         m->ncomp = 1;
       }
     }
@@ -303,6 +344,17 @@ PetscErrorCode ReadMeasurements(MPI_Comm comm, const std::string &path, PetscInt
   PetscCheck(!strcmp(component, "all") || m->kind == "normal", comm, PETSC_ERR_USER_INPUT, "%s: -obs_component normal applies to displacement data, not to %s data", path.c_str(), m->kind.c_str());
   for (auto *v : {&m->points, &m->normals, &m->times, &m->disp, &m->weight, &m->axes, &m->stationValues, &m->reference}) PetscCall(Broadcast(comm, *v));
   PetscCall(Broadcast(comm, m->frame));
+  {
+    std::string joined;
+    for (const std::string &n : m->stationNames) joined += n + "\n";
+    std::vector<char> buf(joined.begin(), joined.end());
+    PetscCall(Broadcast(comm, buf));
+    m->stationNames.clear();
+    std::string cur;
+    for (char ch : buf)
+      if (ch == '\n') m->stationNames.push_back(cur), cur.clear();
+      else cur += ch;
+  }
   PetscFunctionReturn(0);
 }
 
@@ -752,7 +804,7 @@ PetscErrorCode CastStationRays(MPI_Comm comm, const Discretization &disc, const 
     const bool mirror = disc.axisymmetric && std::abs(c[1]) < 1e-12 && /* (x, y) = (z, r) */ (glob[2 * s].v == PETSC_MAX_REAL) != (glob[2 * s + 1].v == PETSC_MAX_REAL);
     if (mirror && glob[2 * s + 1].v == PETSC_MAX_REAL) std::swap(glob[2 * s], glob[2 * s + 1]), std::swap(hit[2 * s], hit[2 * s + 1]), reversed[s] = 1;
     PetscCheck(glob[2 * s + 1].v < PETSC_MAX_REAL && (glob[2 * s].v < PETSC_MAX_REAL || mirror), comm, PETSC_ERR_USER_INPUT,
-               "%s: station %d (%g, %g%s): its line along station_axes does not cross the wall on both sides (is the point inside the lumen?%s)", m.path.c_str(), (int)s, c[0], c[1], dim > 2 ? ", ..." : "",
+               "%s: %s (%g, %g%s): its line along station_axes does not cross the wall on both sides (is the point inside the lumen?%s)", m.path.c_str(), m.StationLabel(s).c_str(), c[0], c[1], dim > 2 ? ", ..." : "",
                disc.axisymmetric ? " an axisymmetric station on the axis, r = 0, needs only one crossing" : "");
     width[s] = glob[2 * s + 1].v + (mirror ? glob[2 * s + 1].v : glob[2 * s].v);
     for (int side = 0; side < 2; ++side) {
@@ -853,7 +905,7 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       seg.push_back(q);
     }
     for (const auto &[p, list] : at)
-      PetscCheck(list.size() <= 2, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane meets the wall in %d pieces at (%g, %g, %g) (a fold of the wall on the plane?): move the station", m.path.c_str(), (int)s, (int)list.size(), (double)p[0], (double)p[1], (double)p[2]);
+      PetscCheck(list.size() <= 2, comm, PETSC_ERR_USER_INPUT, "%s: %s: its plane meets the wall in %d pieces at (%g, %g, %g) (a fold of the wall on the plane?): move the station", m.path.c_str(), m.StationLabel(s).c_str(), (int)list.size(), (double)p[0], (double)p[1], (double)p[2]);
     // the closed loops, each as its segments in order; the innermost one around c. Open pieces
     // (where the plane leaves through an end section, here or at another branch) are walked and
     // set aside first
@@ -904,8 +956,8 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       }
       if (cur == start && std::abs(std::abs(wind) - 2 * PETSC_PI) < 1e-6 && 0.5 * std::abs(area2) < bestArea) best = loop, bestArea = 0.5 * std::abs(area2);
     }
-    PetscCheck(!best.empty() || !open, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane cuts the wall in an open curve at (%g, %g, %g) and no closed section encloses the station point (through an end section, or along the vessel?): move the station", m.path.c_str(), (int)s, (double)openAt[0], (double)openAt[1], (double)openAt[2]);
-    PetscCheck(!best.empty(), comm, PETSC_ERR_USER_INPUT, "%s: station %d (%g, %g, %g): its plane's section of the wall does not enclose the station point (is it inside the lumen, and station_normals along the vessel?)", m.path.c_str(), (int)s, c[0], c[1], c[2]);
+    PetscCheck(!best.empty() || !open, comm, PETSC_ERR_USER_INPUT, "%s: %s: its plane cuts the wall in an open curve at (%g, %g, %g) and no closed section encloses the station point (through an end section, or along the vessel?): move the station", m.path.c_str(), m.StationLabel(s).c_str(), (double)openAt[0], (double)openAt[1], (double)openAt[2]);
+    PetscCheck(!best.empty(), comm, PETSC_ERR_USER_INPUT, "%s: %s (%g, %g, %g): its plane's section of the wall does not enclose the station point (is it inside the lumen, and station_normals along the vessel?)", m.path.c_str(), m.StationLabel(s).c_str(), c[0], c[1], c[2]);
     areaRest[s] = bestArea;
     PetscReal worst = 1;
     for (size_t k : best) {
@@ -924,7 +976,7 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
         dirs.push_back({0.5 * len * n[0] / pn, 0.5 * len * n[1] / pn, 0.5 * len * n[2] / pn});
       }
     }
-    PetscCheck(worst > 0.1, comm, PETSC_ERR_USER_INPUT, "%s: station %d: its plane meets the wall at %.0f degrees from the wall's normal: choose station_normals along the vessel", m.path.c_str(), (int)s, std::acos(worst) * 180 / PETSC_PI);
+    PetscCheck(worst > 0.1, comm, PETSC_ERR_USER_INPUT, "%s: %s: its plane meets the wall at %.0f degrees from the wall's normal: choose station_normals along the vessel", m.path.c_str(), m.StationLabel(s).c_str(), std::acos(worst) * 180 / PETSC_PI);
   }
   PetscFunctionReturn(0);
 }
@@ -1105,7 +1157,7 @@ PetscErrorCode ObservationOperator::Setup(Discretization &disc, Measurements &m)
     for (PetscInt s = 0; s < np; ++s) {
       PetscInt k = 0;
       while (k < m.nt - 1 && m.weight[k * np + s] == 0) ++k;
-      PetscCall(PetscPrintf(comm, "ifsi: %s: station %d: the model's %s at rest %.10g, the data's at t = %g: %.10g\n", m.path.c_str(), (int)s, m.kind == "area" ? "section area" : "width", (double)width[s], m.times[k], m.stationValues[k * np + s]));
+      PetscCall(PetscPrintf(comm, "ifsi: %s: %s: the model's %s at rest %.10g, the data's at t = %g: %.10g\n", m.path.c_str(), m.StationLabel(s).c_str(), m.kind == "area" ? "section area" : "width", (double)width[s], m.times[k], m.stationValues[k * np + s]));
     }
   }
   PetscFunctionReturn(0);
