@@ -876,8 +876,7 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
   using Point = std::array<PetscReal, 3>;
   for (PetscInt s = 0; s < ns; ++s) {
     const PetscReal *c = &m.points[3 * s], *e = &m.axes[3 * s];
-    // the plane's basis (u, v) and a segment's ends; a facet on two ranks (fluid and wall cells
-    // apart) gives the same segment twice: kept once, the lower rank's
+    // the plane's basis (u, v)
     PetscReal u[3] = {std::abs(e[0]) < 0.9 ? 1.0 : 0.0, std::abs(e[0]) < 0.9 ? 0.0 : 1.0, 0.0}, v[3];
     {
       const PetscReal ue = u[0] * e[0] + u[1] * e[1] + u[2] * e[2];
@@ -886,7 +885,9 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       for (int d = 0; d < 3; ++d) u[d] /= un;
       v[0] = e[1] * u[2] - e[2] * u[1], v[1] = e[2] * u[0] - e[0] * u[2], v[2] = e[0] * u[1] - e[1] * u[0];
     }
-    std::map<std::array<PetscReal, 9>, size_t> unique; // by the facet: its vertices
+    // a facet on two ranks (fluid and wall cells apart) gives the same segment twice: kept once
+    // (by the facet's vertices), the lower rank's
+    std::map<std::array<PetscReal, 9>, size_t> unique;
     for (size_t q = 0; q < nseg; ++q) {
       const PetscReal *g = &all[q * W];
       if ((PetscInt)g[0] != s) continue;
@@ -965,7 +966,7 @@ PetscErrorCode StationSections(MPI_Comm comm, const Measurements &m, const std::
       const PetscReal  ne = n[0] * e[0] + n[1] * e[1] + n[2] * e[2];
       const PetscReal  pn = std::sqrt(PetscMax(0.0, 1 - ne * ne)); // |P n|
       worst = PetscMin(worst, pn);
-      const PetscReal len = std::sqrt(PetscSqr(g[6] - g[3]) + PetscSqr(g[7] - g[4]) + PetscSqr(g[8] - g[5]));
+      const PetscReal len = Distance(g + 3, g + 6, 3);
       for (int gp = 0; gp < 2; ++gp) {
         const PetscReal xi = 0.5 + (gp ? 0.5 : -0.5) / std::sqrt(3.0);
         Probe           P;
