@@ -33,10 +33,11 @@ cases.append(("pipe, gradient backflow at both ends", PIPE + ["-bc_inlet_backflo
 cases.append(("axisymmetric tube, all effects", ["-options_file", f"{OPTIONS}/tube2d-axisymmetric.opts", "-mesh", f"{MESHES}/tube2d-axisymmetric.geo",
                                                  "-mesh_h", 0.2, "-T", 5e-4] + EFFECTS, 2))
 # 3D with a tissue support on the outer wall (the carotid's face terms), the 3D membrane (its
-# Robin kernel on the interface), and an RCR outlet (its flux functional and impedance)
-cases.append(("tube3d, tissue support", ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-T", 2e-4, "-dt", 1e-4,
+# Robin kernel on the interface), and an RCR outlet (its flux functional and impedance); the
+# tubes 1 cm long (half the shipped): PetscFE's reference path is the cost, the kernels the same
+cases.append(("tube3d, tissue support", ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-mesh_geo_set", "L=1.0", "-T", 2e-4, "-dt", 1e-4,
                                          "-effects", "tissue_stiffness,tissue_damping", "-tissue_stiffness", 1e6, "-tissue_damping", 200], 2))
-cases.append(("tube3d membrane", ["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-T", 2e-3], 2))
+cases.append(("tube3d membrane", ["-options_file", f"{OPTIONS}/tube3d-membrane.opts", "-mesh", f"{MESHES}/tube3d.geo", "-mesh_h", 0.45, "-mesh_geo_set", "wall=0,L=1.0", "-T", 2e-3], 2))
 cases.append(("channel, RCR outlet", ["-options_file", f"{OPTIONS}/channel2d-rcr.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.2, "-T", 0.1], 1))
 
 for name, args, ranks in cases:

@@ -7,7 +7,8 @@ the linear wall does not resist"), 2 ranks, the 3D tube (options/tube3d.opts, h 
    opposing it); with the geometric stiffness it is neutral (its mean tangential displacement stays
    within a factor 2 of its first step's) while the hoop distension stays within 2 %;
 2. its kernels: the cell assembler against PetscFE's path (-check_assembly) and the Jacobian
-   against the residual (-check_jacobian) at round-off on the tube (BDF2) and the plane pipe;
+   against the residual (-check_jacobian) at round-off on the tube (BDF2; h = 0.45 and 1 cm long:
+   PetscFE's reference path is the cost) and the plane pipe;
 3. its E sensitivity (the E piece now moves with the state every step): the window Taylor test's
    remainder at rate 2 on the plane pipe's pulse (the kernels are the same in 2D and 3D)."""
 import re
@@ -43,7 +44,7 @@ check(abs(tan0[-1]) > 1e3 * abs(tan0[0]), "the linear wall's rigid rotation grow
 check(abs(tan1[-1]) < 2 * abs(tan1[0]) + 1e-12, "with the geometric stiffness the rotation is neutral: it does not grow")
 check(abs(rad1[-1] / rad0[-1] - 1) < 0.02, "the hoop distension moves by less than 2 %")
 
-for name, args in (("tube3d, bdf2", TUBE + QUIET + ["-time_scheme", "bdf2", "-T", 2e-3]), ("pipe2d, be", PIPE + ["-time_scheme", "be", "-T", 3e-4])):
+for name, args in (("tube3d, bdf2", TUBE + QUIET + ["-mesh_h", 0.45, "-mesh_geo_set", "L=1.0", "-time_scheme", "bdf2", "-T", 2e-3]), ("pipe2d, be", PIPE + ["-time_scheme", "be", "-T", 3e-4])):
     _, so, _ = run(args + GEOM + ["-check_assembly", "-check_jacobian", "-output_dir", outdir("geom-check")], ranks=2)
     asm = [max(float(m), float(v)) for m, v in re.findall(r"assembly cell/petscfe relative difference: matrices ([-+0-9.eE]+)\s+vectors ([-+0-9.eE]+)", so)]
     jac = [float(x) for x in re.findall(r"^step +\d+ +residual/Jacobian consistency (\S+)", so, re.M)]
