@@ -25,6 +25,10 @@ OPTIONS = os.path.join(ROOT, "options")
 # test bad_input 40 -> 21 s); ifsi's ranks all pass MPI_Finalize after its error line is out
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OMPI_MCA_rmaps_base_oversubscribe="1", OMPI_MCA_odls_base_sigkill_timeout="0")
+# pml ob1 (unless the caller chose one): the point-to-point layer Open MPI selects on one node anyway,
+# named so that MPI_Init does not first probe the network ones (cm, ucx): 0.2 s less per launch
+# (a 2-rank run of one 2D step 0.60 -> 0.40 s); the suite launches ifsi some hundreds of times
+ENV.setdefault("OMPI_MCA_pml", "ob1")
 ENV.setdefault("IFSI_MESH_CACHE", os.path.join(tempfile.gettempdir(), "ifsi-test-meshes"))
 
 _failures = []
