@@ -66,6 +66,7 @@ ifsi_py_test(estimate_table51 test_estimate_table51.py 2)
 ifsi_py_test(diagnose test_diagnose.py 2)
 ifsi_py_test(diagnose_resistance test_diagnose_resistance.py 2)
 ifsi_py_test(diagnose_plaque test_diagnose_plaque.py 2)
+ifsi_py_test(patches_regions test_patches_regions.py 2) # stiffness patches along each region's own axis (3D): the straight tube's axis patches, the same tube turned
 ifsi_py_test(effects_consistency test_effects.py 2) # every effect, BE and BDF2: -check_jacobian and the Taylor test (25 s)
 set_tests_properties(backflow_stability PROPERTIES TIMEOUT 1500) # 560 s idle; 897 s beside a 1-rank study (Dec 2026)
 set_tests_properties(estimate_window PROPERTIES TIMEOUT 1500) # 45-50 s idle since the cell assembler (about 5 min before; it timed out at 900 s on a machine loaded 5x then)

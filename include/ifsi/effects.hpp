@@ -15,10 +15,15 @@
 //                              -stiffness_patches_bins K (default 12) equal bins along
 //                              -stiffness_patches_axis (default 0) and -stiffness_patches_sides
 //                              S sides (2D: 2, top/bottom of the transverse coordinate's centre;
-//                              3D: 4 angular sectors around the axis). A located effect: diagnose
+//                              3D: 4 angular sectors around the axis). In 3D,
+//                              -stiffness_patches_regions a,b,... lays them along each named
+//                              region's own axis instead (a branch's centreline: its wall's
+//                              principal axis, s from its end nearer -stiffness_patches_origin,
+//                              default inlet; the regions are -E_region_<name>, first match wins),
+//                              K bins × S sectors per region. A located effect: diagnose
 //                              does not test it as a group but scans the contiguous runs of
-//                              patches along each side (and all sides), so that it names where
-//                              the wall differs (a plaque)                         [dyn/cm²]
+//                              patches along each side (and all sides of a region), so that it
+//                              names where the wall differs (a plaque)             [dyn/cm²]
 //   outlet_resistance     R    lumped downstream resistance on -resistance_boundary (default
 //                              outlet, an open boundary): traction −R Q n, Q = ∫ u·n ds the flux
 //                              through it, implicit (a rank-one piece)   [dyn s/cm⁴ in 2D]
@@ -31,6 +36,7 @@
 #include "ifsi/discretization.hpp"
 #include "ifsi/step_system.hpp"
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -45,16 +51,26 @@ struct EffectInfo {
   bool        relativeToE = false; // a change of E (δE): bounded relative to E0 so that E + δE stays positive
 };
 
-// The patches of a located effect: parameter i acts on side side[i] for x0[i] < x_axis < x1[i].
+// The patches of a located effect: parameter i acts on side side[i], bin bin[i] of that side's
+// axis, x0[i] < (its coordinate) < x1[i]. Sides belong to groups (one, or one per region of
+// -stiffness_patches_regions), each with its own axis: diagnose scans the runs of bins along each
+// side and along all sides of a group at once.
 struct PatchLayout {
   int                      axis = 0;
-  std::vector<std::string> sides; // names ("top", "bottom"; "sector1", ...)
-  std::vector<int>         side;  // per parameter
+  std::vector<std::string> sides;  // names ("top", "bottom"; "sector1", ...; "ica_sector1", ...)
+  std::vector<int>         group;  // per side: its group
+  std::vector<std::string> coord;  // per group: the name of its coordinate ("x"; "s_ica": along the region's axis)
+  std::vector<std::string> groups; // per group: its name ("" for the one group of the mesh's axis; a region's)
+  // per group of a region: where its coordinate is 0 and its direction (the axis s runs along)
+  std::vector<std::array<double, 3>> origin, direction;
+  std::vector<int>         side, bin; // per parameter
   std::vector<double>      x0, x1;
   static constexpr const char *allSides = "all sides"; // the lane of every side at once (diagnose's scan)
-  // "the top wall", "all sides of the wall"
-  static std::string Where(const std::string &lane) { return lane == allSides ? "all sides of the wall" : lane == "wall" ? "the wall" : "the " + lane + " wall"; }
-  // a parameter's name: `prefix`_<lane>[x0,x1] (lane "all sides": "all")
+  // the lane of every side of group g: "all sides" (one group), "ica all sides"
+  std::string AllSides(int g) const { return groups.size() <= 1 ? std::string(allSides) : groups[g] + " " + allSides; }
+  // "the top wall", "all sides of the wall", "all sides of the ica wall"
+  static std::string Where(const std::string &lane);
+  // a parameter's name: `prefix`_<lane>[x0,x1] (lane "all sides": "all"; "ica all sides": "ica_all")
   static std::string Name(const std::string &prefix, const std::string &lane, double x0, double x1);
 };
 

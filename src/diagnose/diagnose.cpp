@@ -294,16 +294,27 @@ CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const 
   const PatchLayout &lay = eff.patches;
   CandidateResult    c;
   c.located = true;
-  // lanes: each side's bins in axial order, then (with several sides) every side at once
-  std::vector<double> xs(lay.x0);
-  std::sort(xs.begin(), xs.end());
-  xs.erase(std::unique(xs.begin(), xs.end()), xs.end());
-  const size_t S = lay.sides.size(), K = xs.size();
-  std::vector<std::vector<std::vector<int>>> lanes(S + (S > 1), std::vector<std::vector<int>>(K));
+  // lanes: each side's bins in axial order, then every group's sides at once (a group with several
+  // sides: the mesh's axis, or one region of -stiffness_patches_regions with its own axis)
+  const size_t     S = lay.sides.size(), G = lay.groups.size();
+  std::vector<int> K(G, 0), nSides(G, 0), laneGroup, groupLane(G, -1);
+  for (size_t j = 0; j < C.size(); ++j) K[lay.group[lay.side[j]]] = std::max(K[lay.group[lay.side[j]]], lay.bin[j] + 1);
+  std::vector<std::vector<double>> bx0(G), bx1(G); // each group's bin extents along its coordinate
+  for (size_t g = 0; g < G; ++g) bx0[g].assign(K[g], INFINITY), bx1[g].assign(K[g], -INFINITY);
   for (size_t j = 0; j < C.size(); ++j) {
-    const size_t b = std::lower_bound(xs.begin(), xs.end(), lay.x0[j]) - xs.begin();
-    lanes[lay.side[j]][b].push_back((int)j);
-    if (S > 1) lanes[S][b].push_back((int)j);
+    const int g = lay.group[lay.side[j]];
+    bx0[g][lay.bin[j]] = std::min(bx0[g][lay.bin[j]], lay.x0[j]), bx1[g][lay.bin[j]] = std::max(bx1[g][lay.bin[j]], lay.x1[j]);
+  }
+  std::vector<std::string> laneNames(lay.sides);
+  for (size_t s = 0; s < S; ++s) laneGroup.push_back(lay.group[s]), ++nSides[lay.group[s]];
+  for (size_t g = 0; g < G; ++g)
+    if (nSides[g] > 1) groupLane[g] = (int)laneNames.size(), laneNames.push_back(lay.AllSides((int)g)), laneGroup.push_back((int)g);
+  std::vector<std::vector<std::vector<int>>> lanes(laneNames.size());
+  for (size_t l = 0; l < lanes.size(); ++l) lanes[l].resize(K[laneGroup[l]]);
+  for (size_t j = 0; j < C.size(); ++j) {
+    const int g = lay.group[lay.side[j]];
+    lanes[lay.side[j]][lay.bin[j]].push_back((int)j);
+    if (groupLane[g] >= 0) lanes[groupLane[g]][lay.bin[j]].push_back((int)j);
   }
   std::vector<RunScore> runs = ScanRuns(pr, lanes);
   runs.erase(std::remove_if(runs.begin(), runs.end(), [&](const RunScore &r) { return r.score.identifiable < o.identifiable; }), runs.end());
@@ -315,26 +326,32 @@ CandidateResult ScanLocated(const Effect &eff, const std::vector<int> &C, const 
     return c;
   }
   const RunScore &best = *std::max_element(runs.begin(), runs.end(), [](const RunScore &a, const RunScore &b) { return a.score.T < b.score.T; });
-  auto laneName = [&](int l) { return l < (int)S ? lay.sides[l] : std::string(PatchLayout::allSides); };
-  auto lo = [&](const RunScore &r) { return xs[r.first]; };
-  auto hi = [&](const RunScore &r) { return xs[r.last] + (lay.x1[0] - lay.x0[0]); }; // equal bins
+  auto lo = [&](const RunScore &r) { return bx0[laneGroup[r.lane]][r.first]; };
+  auto hi = [&](const RunScore &r) { return bx1[laneGroup[r.lane]][r.last]; };
+  const int bestGroup = laneGroup[best.lane];
   c.score   = best.score;
   c.score.p = std::min(1.0, best.score.p * (double)runs.size());
-  c.loc.side = laneName(best.lane), c.loc.x0 = lo(best), c.loc.x1 = hi(best);
+  c.loc.side = laneNames[best.lane], c.loc.x0 = lo(best), c.loc.x1 = hi(best);
+  c.loc.coord = lay.coord[bestGroup];
+  if ((size_t)bestGroup < lay.origin.size()) c.loc.axis = true, c.loc.origin = lay.origin[bestGroup], c.loc.direction3 = lay.direction[bestGroup];
   c.loc.parameter = PatchLayout::Name("dE", c.loc.side, c.loc.x0, c.loc.x1);
   c.names         = {c.loc.parameter};
   for (int b = best.first; b <= best.last; ++b)
     for (int j : lanes[best.lane][b]) c.idx.push_back(C[j]), c.loc.direction.push_back({C[j], 1.0});
   // the plausible runs: T ≥ T_best − q·max(1, χ²/dof), q the χ²₂ quantile −2 ln(1 − level); above
-  // the noise level the statistics are inflated by the misfit, so their differences are scaled back
+  // the noise level the statistics are inflated by the misfit, so their differences are scaled back.
+  // Their starts and ends are those along the best run's axis; runs of other regions (another
+  // axis) count in the set and name their lanes
   const double q = -2.0 * std::log(1.0 - o.locationLevel) * std::max(1.0, chi2);
   c.loc.startLo = c.loc.endLo = INFINITY, c.loc.startHi = c.loc.endHi = -INFINITY;
   for (const RunScore &r : runs) {
     if (r.score.T < best.score.T - q) continue;
     ++c.loc.inSet;
-    c.loc.startLo = std::min(c.loc.startLo, lo(r)), c.loc.startHi = std::max(c.loc.startHi, lo(r));
-    c.loc.endLo = std::min(c.loc.endLo, hi(r)), c.loc.endHi = std::max(c.loc.endHi, hi(r));
-    if (std::find(c.loc.sides.begin(), c.loc.sides.end(), laneName(r.lane)) == c.loc.sides.end()) c.loc.sides.push_back(laneName(r.lane));
+    if (laneGroup[r.lane] == bestGroup) {
+      c.loc.startLo = std::min(c.loc.startLo, lo(r)), c.loc.startHi = std::max(c.loc.startHi, lo(r));
+      c.loc.endLo = std::min(c.loc.endLo, hi(r)), c.loc.endHi = std::max(c.loc.endHi, hi(r));
+    }
+    if (std::find(c.loc.sides.begin(), c.loc.sides.end(), laneNames[r.lane]) == c.loc.sides.end()) c.loc.sides.push_back(laneNames[r.lane]);
   }
   return c;
 }

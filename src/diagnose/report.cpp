@@ -24,8 +24,8 @@ Json Nums(const std::vector<double> &v) { return io::NumberList(v); }
 
 std::string Location::Where() const
 {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), ", %.4g < x < %.4g", x0, x1);
+  char buf[128];
+  std::snprintf(buf, sizeof(buf), ", %.4g < %s < %.4g", x0, coord.c_str(), x1);
   return PatchLayout::Where(side) + buf;
 }
 
@@ -80,7 +80,9 @@ Json RoundJson(const ParameterSpace &ps, const RoundResult &rd)
     cj["projected_cosines"] = cos;
     if (c.located)
       cj["location"] = {{"side", c.loc.side}, {"parameter", c.loc.parameter}, {"x", Nums({c.loc.x0, c.loc.x1})}, {"start_range", Nums({c.loc.startLo, c.loc.startHi})}, {"end_range", Nums({c.loc.endLo, c.loc.endHi})},
-                        {"sides", c.loc.sides}, {"runs_scanned", c.loc.runs}, {"runs_in_set", c.loc.inSet}, {"level", c.loc.level}};
+                        {"sides", c.loc.sides}, {"runs_scanned", c.loc.runs}, {"runs_in_set", c.loc.inSet}, {"level", c.loc.level}, {"coordinate", c.loc.coord}};
+    if (c.located && c.loc.axis) // a region's own axis: s = (x − axis_origin)·axis_direction
+      cj["location"]["axis_origin"] = Nums({c.loc.origin[0], c.loc.origin[1], c.loc.origin[2]}), cj["location"]["axis_direction"] = Nums({c.loc.direction3[0], c.loc.direction3[1], c.loc.direction3[2]});
     cands.push_back(cj);
   }
   r["candidates"] = cands;

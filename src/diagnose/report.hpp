@@ -3,6 +3,7 @@
 // temporary file then rename).
 #include "fit.hpp"
 
+#include <array>
 #include <string>
 #include <utility>
 #include <vector>
@@ -29,7 +30,10 @@ struct ResidualSummary {
 // whose T is within the χ²₂ quantile of the best: its two ends are the unknowns)
 struct Location {
   std::string              side, parameter; // the best run's lane ("top", "all sides", ...) and parameter name
-  double                   x0 = 0, x1 = 0;  // its axial extent
+  double                   x0 = 0, x1 = 0;  // its axial extent, along coord
+  std::string              coord = "x";     // the axis's coordinate ("x"; "s_ica": along a region's own axis)
+  bool                     axis = false;    // a region's axis: coord is s = (x − origin)·direction3
+  std::array<double, 3>    origin{}, direction3{};
   double                   startLo = 0, startHi = 0, endLo = 0, endHi = 0; // the set's range of starts and ends
   std::vector<std::string> sides;           // the lanes in the set
   int                      runs = 0, inSet = 0; // identifiable runs scanned, runs in the set

@@ -3,12 +3,15 @@
 // if it acts on a surface of its own, sets that surface's kernels up. Physics in kernels/fsi.hpp.
 #include "ifsi/effects.hpp"
 
+#include "ifsi/expression.hpp"
 #include "ifsi/kernels/fsi.hpp"
+#include "ifsi/mesh.hpp"
 #include "ifsi/options.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 
 namespace ifsi {
 
@@ -225,55 +228,278 @@ PetscErrorCode StiffnessSegments(EffectModule *m)
 }
 
 // --- stiffness patches δE_{s,b}: stiffness maps of (side, axial bin) cells of the wall
+// A region's own axis (-stiffness_patches_regions): the principal axis of its wall cells' volume
+// through its centroid c (a branch's chord: its centreline where the branch is straight), s along it
+// from the region's end nearer the origin group, sectors around it from u (the mesh axis after
+// a's largest component, made normal to a) towards v = a × u.
+struct PatchFrame {
+  PetscReal c[3] = {0, 0, 0}, a[3] = {1, 0, 0}, u[3] = {0, 1, 0}, v[3] = {0, 0, 1};
+  PetscReal s0 = 0, s1 = 1; // the region's extent along a, (x − c)·a, over its cells' vertices
+};
+
 struct PatchGeometry {
   PetscInt  K = 12, S = 2, axis = 0, dim = 2;
   PetscReal lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
-  PetscInt  Bin(const PetscReal *x) const { return std::max<PetscInt>(0, std::min(K - 1, (PetscInt)std::floor((x[axis] - lo[axis]) / (hi[axis] - lo[axis]) * K))); }
+  std::vector<std::string>                       regions; // empty: the mesh's axis
+  std::vector<std::shared_ptr<const Expression>> inside;
+  std::vector<PatchFrame>                        frames;
+  // the region holding x (first match; the mesh's axis: 0), −1 in none
+  int Region(const PetscReal *x) const
+  {
+    for (size_t r = 0; r < inside.size(); ++r)
+      if ((*inside[r])(x[0], x[1], x[2], 0.0) != 0) return (int)r;
+    return inside.empty() ? 0 : -1;
+  }
+  static PetscReal Dot(const PetscReal *a, const PetscReal *b, const PetscReal *c)
+  {
+    return (a[0] - c[0]) * b[0] + (a[1] - c[1]) * b[1] + (a[2] - c[2]) * b[2];
+  }
+  PetscInt Bin(int r, const PetscReal *x) const
+  {
+    const PetscReal f = inside.empty() ? (x[axis] - lo[axis]) / (hi[axis] - lo[axis]) : (Dot(x, frames[r].a, frames[r].c) - frames[r].s0) / (frames[r].s1 - frames[r].s0);
+    return std::max<PetscInt>(0, std::min(K - 1, (PetscInt)std::floor(f * K)));
+  }
   // 2D: top (0) above the transverse centre, bottom (1) below; 3D: the angular sector around the axis
-  PetscInt Side(const PetscReal *x) const
+  PetscInt Side(int r, const PetscReal *x) const
   {
     if (S == 1) return 0;
-    const PetscInt a = (axis + 1) % dim, b = (axis + 2) % dim;
-    const PetscReal u = x[a] - 0.5 * (lo[a] + hi[a]);
-    if (dim == 2) return u > 0 ? 0 : 1;
-    const PetscReal v = x[b] - 0.5 * (lo[b] + hi[b]), phi = std::atan2(v, u) + PETSC_PI; // (0, 2π]
+    PetscReal u, v;
+    if (inside.empty()) {
+      const PetscInt a = (axis + 1) % dim, b = (axis + 2) % dim;
+      u = x[a] - 0.5 * (lo[a] + hi[a]);
+      if (dim == 2) return u > 0 ? 0 : 1;
+      v = x[b] - 0.5 * (lo[b] + hi[b]);
+    } else u = Dot(x, frames[r].u, frames[r].c), v = Dot(x, frames[r].v, frames[r].c);
+    const PetscReal phi = std::atan2(v, u) + PETSC_PI; // (0, 2π]
     return std::min(S - 1, (PetscInt)std::floor(phi / (2 * PETSC_PI) * S));
   }
 };
 
+// each region's frame: the centroid and principal axis of its carrier cells (their volume), its
+// extent over their vertices, oriented away from the origin group's centroid
+PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origin, PatchGeometry *g)
+{
+  MPI_Comm       comm = PetscObjectComm((PetscObject)disc.dm.get());
+  const size_t   R    = g->regions.size();
+  PetscInt       cStart, cEnd;
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  DM  cdm;
+  Vec coords;
+  PetscCall(DMGetCoordinateDM(disc.dm, &cdm));
+  PetscCall(DMGetCoordinatesLocal(disc.dm, &coords));
+  // 1. the cell count, volume V, ∫x and ∫x xᵀ of each region's carrier cells: the moments of the
+  // meshed wall itself, exact on its tetrahedra, ∫ x xᵀ = V/20 (Σ_a x_a x_aᵀ + (Σ_a x_a)(Σ_a x_a)ᵀ),
+  // so a mesh with the tube's symmetry has its axis to round-off (the cells' centroids alone
+  // lean with the split of the prisms: 2e-3 on the extruded tube)
+  std::vector<PetscReal> m(11 * R, 0.0), gm(11 * R);
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    const PetscInt k = disc.stiffnessCarrier[c - cStart];
+    if (k < 0) continue;
+    const int r = g->Region(&disc.stiffnessPoints[3 * k]);
+    if (r < 0) continue;
+    PetscScalar *X = NULL;
+    PetscInt     n;
+    PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
+    PetscCheck(n == 12, comm, PETSC_ERR_SUP, "-stiffness_patches_regions: the wall's cells must be tetrahedra");
+    PetscReal x[4][3], sum[3] = {0, 0, 0};
+    for (int v = 0; v < 4; ++v)
+      for (int i = 0; i < 3; ++i) x[v][i] = PetscRealPart(X[3 * v + i]), sum[i] += x[v][i];
+    PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
+    PetscReal e[3][3];
+    for (int v = 1; v < 4; ++v)
+      for (int i = 0; i < 3; ++i) e[v - 1][i] = x[v][i] - x[0][i];
+    const PetscReal V = PetscAbsReal(e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0]) + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0])) / 6;
+    PetscReal *q = &m[11 * r];
+    q[0] += 1, q[1] += V;
+    for (int i = 0; i < 3; ++i) q[2 + i] += V * sum[i] / 4;
+    for (int i = 0, l = 5; i < 3; ++i)
+      for (int j = i; j < 3; ++j, ++l) {
+        PetscReal xx = sum[i] * sum[j];
+        for (int v = 0; v < 4; ++v) xx += x[v][i] * x[v][j];
+        q[l] += V / 20 * xx;
+      }
+  }
+  PetscCall(MPIU_Allreduce(m.data(), gm.data(), (PetscMPIInt)m.size(), MPIU_REAL, MPIU_SUM, comm));
+  // the origin group's centroid (area-weighted face centroids)
+  LabelRef  lab;
+  PetscReal o[4] = {0, 0, 0, 0}, go[4];
+  PetscCall(GetRequiredLabel(disc.dm, origin, "-stiffness_patches_origin (where each region's s starts)", &lab));
+  PetscCall(ForEachLabelFace(disc.dm, lab, [&](PetscInt f) -> PetscErrorCode {
+    PetscReal area, cen[3] = {0, 0, 0};
+    PetscFunctionBeginUser;
+    PetscCall(DMPlexComputeCellGeometryFVM(disc.dm, f, &area, cen, NULL));
+    o[0] += area;
+    for (int i = 0; i < 3; ++i) o[1 + i] += area * cen[i];
+    PetscFunctionReturn(0);
+  }));
+  PetscCall(MPIU_Allreduce(o, go, 4, MPIU_REAL, MPIU_SUM, comm));
+  PetscCheck(go[0] > 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_origin '%s' has no faces", origin.c_str());
+  g->frames.assign(R, PatchFrame());
+  for (size_t r = 0; r < R; ++r) {
+    const PetscReal *q = &gm[11 * r];
+    PetscCheck(q[0] >= 3 && q[1] > 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: region %s holds %d wall cells (at least 3 give it an axis)", g->regions[r].c_str(), (int)q[0]);
+    PatchFrame &F = g->frames[r];
+    PetscReal   C[3][3];
+    for (int i = 0; i < 3; ++i) F.c[i] = q[2 + i] / q[1];
+    for (int i = 0, n = 5; i < 3; ++i)
+      for (int j = i; j < 3; ++j, ++n) C[i][j] = C[j][i] = q[n] / q[1] - F.c[i] * F.c[j];
+    // eigen-decomposition of the 3×3 covariance by cyclic Jacobi rotations (converges to round-off)
+    PetscReal V[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    for (int sweep = 0; sweep < 50; ++sweep) {
+      const PetscReal off = C[0][1] * C[0][1] + C[0][2] * C[0][2] + C[1][2] * C[1][2];
+      if (off <= 1e-30 * (C[0][0] * C[0][0] + C[1][1] * C[1][1] + C[2][2] * C[2][2])) break;
+      for (int p = 0; p < 2; ++p)
+        for (int qq = p + 1; qq < 3; ++qq) {
+          if (C[p][qq] == 0) continue;
+          const PetscReal th = 0.5 * (C[qq][qq] - C[p][p]) / C[p][qq];
+          const PetscReal t  = (th >= 0 ? 1 : -1) / (PetscAbsReal(th) + std::sqrt(th * th + 1));
+          const PetscReal cs = 1 / std::sqrt(t * t + 1), sn = t * cs;
+          for (int k = 0; k < 3; ++k) { // C ← Jᵀ C J, V ← V J
+            const PetscReal a = C[k][p], b = C[k][qq];
+            C[k][p] = cs * a - sn * b, C[k][qq] = sn * a + cs * b;
+          }
+          for (int k = 0; k < 3; ++k) {
+            const PetscReal a = C[p][k], b = C[qq][k];
+            C[p][k] = cs * a - sn * b, C[qq][k] = sn * a + cs * b;
+          }
+          for (int k = 0; k < 3; ++k) {
+            const PetscReal a = V[k][p], b = V[k][qq];
+            V[k][p] = cs * a - sn * b, V[k][qq] = sn * a + cs * b;
+          }
+        }
+    }
+    int top = 0, second = -1;
+    for (int i = 1; i < 3; ++i)
+      if (C[i][i] > C[top][top]) top = i;
+    for (int i = 0; i < 3; ++i)
+      if (i != top && (second < 0 || C[i][i] > C[second][second])) second = i;
+    // a region about as wide as it is long has no axis to lay bins along (a tube of length L and
+    // radius R: variances L²/12 along, R²/2 across; the ratio 1.5 is L ≈ 3 R)
+    PetscCheck(C[top][top] > 1.5 * C[second][second], comm, PETSC_ERR_USER_INPUT,
+               "-stiffness_patches_regions: region %s is not elongated (its wall's variance along its principal axis %.3g against %.3g across): merge it with a neighbour or leave it out", g->regions[r].c_str(), (double)C[top][top], (double)C[second][second]);
+    for (int i = 0; i < 3; ++i) F.a[i] = V[i][top];
+    // the sectors' reference: the mesh axis after a's largest component, made normal to a
+    int big = 0;
+    for (int i = 1; i < 3; ++i)
+      if (PetscAbsReal(F.a[i]) > PetscAbsReal(F.a[big])) big = i;
+    PetscReal e[3] = {0, 0, 0}, ea;
+    e[(big + 1) % 3] = 1;
+    ea = e[0] * F.a[0] + e[1] * F.a[1] + e[2] * F.a[2];
+    PetscReal un = 0;
+    for (int i = 0; i < 3; ++i) F.u[i] = e[i] - ea * F.a[i], un += F.u[i] * F.u[i];
+    for (int i = 0; i < 3; ++i) F.u[i] /= std::sqrt(un);
+  }
+  // 2. each region's extent along its axis over its carriers' vertices
+  std::vector<PetscReal> lo(R, PETSC_MAX_REAL), hi(R, PETSC_MIN_REAL), glo(R), ghi(R);
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    const PetscInt k = disc.stiffnessCarrier[c - cStart];
+    if (k < 0) continue;
+    const int r = g->Region(&disc.stiffnessPoints[3 * k]);
+    if (r < 0) continue;
+    PetscScalar *X = NULL;
+    PetscInt     n;
+    PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
+    for (PetscInt v = 0; v + 3 <= n; v += 3) {
+      const PetscReal x[3] = {PetscRealPart(X[v]), PetscRealPart(X[v + 1]), PetscRealPart(X[v + 2])}, s = PatchGeometry::Dot(x, g->frames[r].a, g->frames[r].c);
+      lo[r] = std::min(lo[r], s), hi[r] = std::max(hi[r], s);
+    }
+    PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
+  }
+  PetscCall(MPIU_Allreduce(lo.data(), glo.data(), (PetscMPIInt)R, MPIU_REAL, MPIU_MIN, comm));
+  PetscCall(MPIU_Allreduce(hi.data(), ghi.data(), (PetscMPIInt)R, MPIU_REAL, MPIU_MAX, comm));
+  for (size_t r = 0; r < R; ++r) {
+    PatchFrame     &F = g->frames[r];
+    const PetscReal oc[3] = {go[1] / go[0], go[2] / go[0], go[3] / go[0]}, so = PatchGeometry::Dot(oc, F.a, F.c);
+    F.s0 = glo[r], F.s1 = ghi[r];
+    if (PetscAbsReal(so - F.s1) < PetscAbsReal(so - F.s0)) { // the far end is nearer the origin: turn a round
+      for (int i = 0; i < 3; ++i) F.a[i] = -F.a[i];
+      F.s0 = -ghi[r], F.s1 = -glo[r];
+    }
+    // v = a × u
+    F.v[0] = F.a[1] * F.u[2] - F.a[2] * F.u[1], F.v[1] = F.a[2] * F.u[0] - F.a[0] * F.u[2], F.v[2] = F.a[0] * F.u[1] - F.a[1] * F.u[0];
+  }
+  PetscFunctionReturn(0);
+}
+
 PetscErrorCode ReadPatchGeometry(const Discretization &disc, PatchGeometry *g)
 {
-  MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
+  MPI_Comm  comm = PetscObjectComm((PetscObject)disc.dm.get());
+  char      regions[1024] = "", origin[256] = "inlet";
+  PetscBool axisSet = PETSC_FALSE;
   PetscFunctionBeginUser;
   g->dim = disc.dim, g->S = disc.axisymmetric ? 1 : disc.dim == 2 ? 2 : 4; // axisymmetric: a patch is a ring
   PetscOptionsBegin(comm, "", "Stiffness patches (effect stiffness_patches)", "ifsi");
-  PetscCall(PetscOptionsInt("-stiffness_patches_bins", "axial bins of the wall", "", g->K, &g->K, NULL));
-  PetscCall(PetscOptionsInt("-stiffness_patches_axis", "the vessel axis", "", g->axis, &g->axis, NULL));
+  PetscCall(PetscOptionsInt("-stiffness_patches_bins", "axial bins of the wall (per region with -stiffness_patches_regions)", "", g->K, &g->K, NULL));
+  PetscCall(PetscOptionsInt("-stiffness_patches_axis", "the vessel axis", "", g->axis, &g->axis, &axisSet));
   PetscCall(PetscOptionsInt("-stiffness_patches_sides", "sides of the wall (2D: 1 or 2, top/bottom; 3D: angular sectors; axisymmetric: 1)", "", g->S, &g->S, NULL));
+  PetscCall(PetscOptionsString("-stiffness_patches_regions", "3D: patches along each named region's own axis, the regions -E_region_<name> (first match wins)", "", regions, regions, sizeof(regions), NULL));
+  PetscCall(PetscOptionsString("-stiffness_patches_origin", "the group each region's coordinate s starts nearest (-stiffness_patches_regions)", "", origin, origin, sizeof(origin), NULL));
   PetscOptionsEnd();
   PetscCheck(g->K >= 1 && g->K <= 64, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_bins must be in 1..64 (got %d)", (int)g->K);
   PetscCheck(g->axis >= 0 && g->axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_axis %d is not an axis of this %dD mesh", (int)g->axis, (int)disc.dim);
   PetscCheck(g->S >= 1 && g->S <= (disc.dim == 2 ? 2 : 16), comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_sides must be in 1..%d (got %d)", disc.dim == 2 ? 2 : 16, (int)g->S);
   PetscCall(DMGetBoundingBox(disc.dm, g->lo, g->hi));
+  g->regions = SplitList(regions);
+  if (g->regions.empty()) PetscFunctionReturn(0);
+  PetscCheck(disc.dim == 3, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions lays patches along 3D branches; this mesh is %dD (use -stiffness_patches_axis)", (int)disc.dim);
+  PetscCheck(!axisSet, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions gives each region its own axis: leave -stiffness_patches_axis out");
+  for (const std::string &n : g->regions) {
+    char        text[1024] = "";
+    PetscBool   set;
+    std::string why, opt = "-E_region_" + n;
+    PetscCall(PetscOptionsGetString(NULL, NULL, opt.c_str(), text, sizeof(text), &set));
+    PetscCheck(set && text[0], comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions names %s: give its region with %s \"r(x,y,z)\" (nonzero inside; 1: the rest of the wall)", n.c_str(), opt.c_str());
+    try {
+      g->inside.push_back(std::make_shared<const Expression>(Expression::parse(text, opt)));
+    } catch (const std::exception &e) {
+      why = e.what();
+    }
+    PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
+  }
+  PetscCall(RegionFrames(disc, origin, g));
   PetscFunctionReturn(0);
 }
 
 PetscErrorCode StiffnessPatchesPieces(Discretization &disc, Effect *e)
 {
+  MPI_Comm      comm = PetscObjectComm((PetscObject)disc.dm.get());
   PatchGeometry g;
   PetscFunctionBeginUser;
   PetscCall(ReadPatchGeometry(disc, &g));
   PatchLayout &lay = e->patches;
-  lay       = PatchLayout();
-  lay.axis  = (int)g.axis;
-  for (PetscInt s = 0; s < g.S; ++s) lay.sides.push_back(g.S == 1 ? "wall" : g.dim == 2 ? (s ? "bottom" : "top") : "sector" + std::to_string(s + 1));
-  const PetscReal w = (g.hi[g.axis] - g.lo[g.axis]) / g.K;
-  for (PetscInt s = 0; s < g.S; ++s)
-    for (PetscInt b = 0; b < g.K; ++b) {
-      e->pieces.push_back(StiffnessPiece([g, s, b](Discretization &d) { return SetStiffnessMap(d, [g, s, b](PetscInt, const PetscReal *x) { return g.Side(x) == s && g.Bin(x) == b ? 1.0 : 0.0; }); }));
-      e->names.push_back(PatchLayout::Name("dE_patch", lay.sides[s], g.lo[g.axis] + b * w, g.lo[g.axis] + (b + 1) * w));
-      lay.side.push_back((int)s), lay.x0.push_back(g.lo[g.axis] + b * w), lay.x1.push_back(g.lo[g.axis] + (b + 1) * w);
+  lay              = PatchLayout();
+  lay.axis         = (int)g.axis;
+  const bool byRegion = !g.regions.empty();
+  const int  R        = byRegion ? (int)g.regions.size() : 1;
+  for (int r = 0; r < R; ++r) {
+    const std::string pre = byRegion ? g.regions[r] + (g.S > 1 ? "_" : "") : "";
+    lay.groups.push_back(byRegion ? g.regions[r] : "");
+    lay.coord.push_back(byRegion ? "s_" + g.regions[r] : std::string(1, "xyz"[g.axis]));
+    if (byRegion) {
+      const PatchFrame &F = g.frames[r];
+      lay.origin.push_back({F.c[0] + F.s0 * F.a[0], F.c[1] + F.s0 * F.a[1], F.c[2] + F.s0 * F.a[2]});
+      lay.direction.push_back({F.a[0], F.a[1], F.a[2]});
+      PetscCall(PetscPrintf(comm, "ifsi: stiffness patches along region %s: from (%.6g, %.6g, %.6g) along (%.6f, %.6f, %.6f), length %.6g, %d bins x %d sectors\n", g.regions[r].c_str(), lay.origin.back()[0], lay.origin.back()[1], lay.origin.back()[2],
+                            F.a[0], F.a[1], F.a[2], (double)(F.s1 - F.s0), (int)g.K, (int)g.S));
     }
+    for (PetscInt s = 0; s < g.S; ++s) {
+      lay.sides.push_back(g.S == 1 ? (byRegion ? g.regions[r] : "wall") : pre + (g.dim == 2 ? (s ? "bottom" : "top") : "sector" + std::to_string(s + 1)));
+      lay.group.push_back(r);
+    }
+  }
+  for (int r = 0; r < R; ++r) {
+    const PetscReal start = byRegion ? 0.0 : g.lo[g.axis], w = (byRegion ? g.frames[r].s1 - g.frames[r].s0 : g.hi[g.axis] - g.lo[g.axis]) / g.K;
+    for (PetscInt s = 0; s < g.S; ++s)
+      for (PetscInt b = 0; b < g.K; ++b) {
+        const int side = r * (int)g.S + (int)s;
+        e->pieces.push_back(StiffnessPiece([g, r, s, b](Discretization &d) {
+          return SetStiffnessMap(d, [g, r, s, b](PetscInt, const PetscReal *x) { return g.Region(x) == r && g.Side(r, x) == s && g.Bin(r, x) == b ? 1.0 : 0.0; });
+        }));
+        e->names.push_back(PatchLayout::Name("dE_patch", lay.sides[side], start + b * w, start + (b + 1) * w));
+        lay.side.push_back(side), lay.bin.push_back((int)b), lay.x0.push_back(start + b * w), lay.x1.push_back(start + (b + 1) * w);
+      }
+  }
   PetscFunctionReturn(0);
 }
 
@@ -337,10 +563,29 @@ PetscErrorCode FindModule(MPI_Comm comm, const std::string &name, const char *wh
 
 } // namespace
 
+// a region's all-sides lane: "<region> all sides"
+static bool RegionAllSides(const std::string &lane, std::string *region)
+{
+  const std::string tail = std::string(" ") + PatchLayout::allSides;
+  if (lane.size() <= tail.size() || lane.compare(lane.size() - tail.size(), tail.size(), tail) != 0) return false;
+  *region = lane.substr(0, lane.size() - tail.size());
+  return true;
+}
+
+std::string PatchLayout::Where(const std::string &lane)
+{
+  std::string region;
+  if (lane == allSides) return "all sides of the wall";
+  if (RegionAllSides(lane, &region)) return "all sides of the " + region + " wall";
+  return lane == "wall" ? "the wall" : "the " + lane + " wall";
+}
+
 std::string PatchLayout::Name(const std::string &prefix, const std::string &lane, double x0, double x1)
 {
-  char name[160];
-  std::snprintf(name, sizeof(name), "%s_%s[%.4g,%.4g]", prefix.c_str(), lane == allSides ? "all" : lane.c_str(), x0, x1);
+  char        name[256];
+  std::string region;
+  const std::string l = lane == allSides ? "all" : RegionAllSides(lane, &region) ? region + "_all" : lane;
+  std::snprintf(name, sizeof(name), "%s_%s[%.4g,%.4g]", prefix.c_str(), l.c_str(), x0, x1);
   return name;
 }
 
