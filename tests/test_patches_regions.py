@@ -12,16 +12,18 @@ rest, forward runs with every patch's dE set:
    its orientation from the inlet and its extent found from the cells alone; the printed axes are
    Q e_x and the lengths 1.2;
 3. bad input: regions on a 2D mesh, a region about as wide as it is long, -stiffness_patches_axis
-   beside regions, a region without its -E_region_<name>.
-The diagnose scan over the lanes of each region (and all sectors of it) is the same code as the
-axis's (test diagnose_plaque); a 3D plaque diagnosed is in docs/diagnose.md."""
+   beside regions, a region without its -E_region_<name>;
+4. diagnose on a plaque (E x2 on one sector of the far region, 0.4 < s < 0.8; data of the same mesh,
+   2 % noise: the scan's and the report's consistency): named in round 1 on that lane and those
+   bins, along the far region's axis, then the misfit at the noise level and dE, E within 3 std.
+The accuracy run (data of the refined mesh) is in docs/diagnose.md."""
 import os
 import re
 import subprocess
 
 import numpy as np
 
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_interface, read_report, run
 
 work = outdir("patch-regions")
 GEO = ["-setnumber", "R", "0.3", "-setnumber", "hs", "0.06", "-setnumber", "L", "2.4", "-setnumber", "h", "0.45"]
@@ -108,6 +110,27 @@ back = np.einsum("tpj,jk->tpk", rot["displacement"], Q)  # Q^T eta
 scale = np.abs(ref1["displacement"]).max()
 diff = np.abs(back[:, i_rot] - ref1["displacement"][:, i_ref]).max() / scale
 check(same_points and diff < 1e-8, f"turned tube: its patches along the regions' own axes give the straight solution turned (max difference {diff:.1e} of max|eta| {scale:.3e})")
+
+# 4. diagnose scans the regions' lanes: a plaque E x2 on the far region's third sector (y > 0,
+# z > 0) for 0.4 < s_far < 0.8 (1.6 < x < 2), data on the same mesh (a consistency check of the scan
+# and the naming; the accuracy run, data of the refined mesh, is in docs/diagnose.md), 2 % noise
+dd = outdir("plaque-data")
+plain = ["-options_file", f"{OPTIONS}/tube3d.opts", "-mesh", straight, "-T", 5e-3]
+run(plain + ["-output_fields", 0, "-E_param", "profile", "-E_profile", "1 + 1*(x>1.6)*(x<2.0)*(y>0)*(z>0)", "-output_dir", dd, "-synthetic_data", f"{dd}/m.h5", "-noise_level", 0.02, "-noise_seed", 3], ranks=2)
+dg = outdir("plaque-diagnose")
+run(plain + ["-data", f"{dd}/m.h5", "-effects", "stiffness_patches", "-stiffness_patches_regions", "near,far", "-E_region_near", "x<1.2", "-E_region_far", "1",
+             "-stiffness_patches_bins", 3, "-diagnose_defect", "none", "-diagnose_plots", 0, "-output_dir", dg], ranks=2, command="diagnose")
+rep = read_report(dg)
+r1, last = rep["rounds"][0], rep["rounds"][-1]
+loc = next(c for c in r1["candidates"] if c["name"] == "stiffness_patches").get("location", {})
+print(f"round 1 location: {loc}")
+check(r1["added"] == "stiffness_patches" and loc.get("side") == "far_sector3" and np.allclose(loc.get("x", [0, 0]), [0.4, 0.8], atol=1e-9) and loc.get("coordinate") == "s_far"
+      and np.allclose(loc.get("axis_origin", [0, 0, 0]), [1.2, 0, 0], atol=1e-9) and np.allclose(loc.get("axis_direction", [0, 0, 0]), [1, 0, 0], atol=1e-9),
+      "diagnose: the plaque named in round 1 on the far region's third sector, 0.4 < s_far < 0.8, along the far region's axis from x = 1.2")
+q = {p["name"]: p for p in last["parameters"]}
+dE_fit = q.get("dE_far_sector3[0.4,0.8]", {"value": float("nan"), "std": float("nan")})
+check(last["misfit"]["p_value"] > 0.01 and abs(dE_fit["value"] - 1.3e6) < 3 * dE_fit["std"] and abs(q["E"]["value"] - 1.3e6) < 3 * q["E"]["std"],
+      f"diagnose: then at the noise level (chi2/dof {r1['misfit']['chi2_per_dof']:.3f} -> {last['misfit']['chi2_per_dof']:.4f}), dE = {dE_fit['value']:.5g} +- {dE_fit['std']:.2g} and E = {q['E']['value']:.6g} within 3 std of 1.3e6")
 
 # 3. bad input
 bad = [
