@@ -120,6 +120,7 @@ private:
   bool           IsFlux(size_t i) const { return pieces_[i].fluxSlot >= 0; }
   PetscErrorCode SetupFlux(Flux &fx, int slot);   // the dofs of open boundary `slot` and its b
   PetscErrorCode AddDenseBlocks(const std::vector<const Flux *> &blocks); // M0 preallocated with their dense blocks
+  PetscErrorCode CreateCompactPiece(size_t i, Mat *Mi); // M_i preallocated with the entries piece i's assembly inserts
   PetscErrorCode AssembleFlux(int slot, Vec b);   // b at the current aux geometry (constants changed)
   PetscErrorCode SetFluxMatrix(Flux &fx, Mat M);  // M = b bᵀ from fx.b
   PetscErrorCode AddFluxResidual(const std::vector<PetscReal> &theta, Vec F); // F += Σ θ_i b (bᵀ w) + Σ Z b (bᵀ w) at xbcLoc_
@@ -150,6 +151,15 @@ private:
   std::vector<AffinePiece>    pieces_;
   MatHandle                   M0_, M_;
   std::vector<MatHandle>      Mi_;
+  std::vector<char>           compact_; // per piece: M_i holds only its support's entries (a subset of M0's pattern)
+  // M_ += α M_i: BLAS on the shared pattern, or, for a compact piece, through each of its values'
+  // position in M_'s AIJ arrays (found once; PETSc's SUBSET MatAXPY inserts row by row, 4.7x slower)
+  struct SubsetMap {
+    bool                  built = false, direct = false; // direct: both AIJ, positions found
+    std::vector<PetscInt> d, o;                          // diagonal and off-diagonal blocks
+  };
+  std::vector<SubsetMap> subset_;
+  PetscErrorCode AddPiece(size_t i, PetscScalar alpha);
   VecHandle                   r0_, rhs_, tmp_, xbcLoc_, fLoc_;
   std::vector<VecHandle>      ri_;
   std::vector<Flux>           flux_; // per piece (used by flux pieces only)

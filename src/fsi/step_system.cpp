@@ -58,7 +58,9 @@ PetscErrorCode StepSystem::AssembleTerms(Mat J, Vec r, bool reference, const std
 {
   PetscFunctionBeginUser;
   PetscCall(PetscLogEventBegin(reference ? log_->refAssembly : log_->cellAssembly, 0, 0, 0, 0));
-  if (J) PetscCall(MatZeroEntries(J));
+  PetscBool pattern = PETSC_FALSE; // a MATPREALLOCATOR collects the entries inserted (it has no values to zero)
+  if (J) PetscCall(PetscObjectTypeCompare((PetscObject)J, MATPREALLOCATOR, &pattern));
+  if (J && !pattern) PetscCall(MatZeroEntries(J));
   if (r) PetscCall(VecZeroEntries(fLoc_));
   if (reference) {
     if (J) PetscCall(DMPlexSNESComputeJacobianFEM(disc_->dm, xbcLoc_, J, J, NULL));
@@ -410,20 +412,29 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
   }
   PetscCall(SetupCommon(disc, ph));
   PetscCall(CacheStiffnessMaps());
-  // DMCreateMatrix fills the closure-based pattern with zeros: the pieces share it exactly.
+  // A piece with a support (a stiffness map: E over the wall, a region, a patch) holds only the
+  // entries its assembly inserts, a subset of M0's pattern: memory in proportion to its cells, not
+  // one full matrix per parameter (48 patches on a 3D mesh). The others (effects acting through
+  // surfaces or the whole domain, flux pieces, the PetscFE reference assembly, which inserts
+  // everywhere) duplicate DMCreateMatrix's closure pattern, which they share exactly.
   Mi_.resize(pieces_.size());
   ri_.resize(pieces_.size());
+  compact_.assign(pieces_.size(), 0);
   for (size_t i = 0; i < pieces_.size(); ++i) {
-    PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, Mi_[i].out()));
-    PetscCall(MatSetOption(Mi_[i], MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
     PetscCall(VecDuplicate(r0_, ri_[i].out()));
+    compact_[i] = !IsFlux(i) && Support(i) && !referenceAssembly_;
+    if (!compact_[i]) {
+      PetscCall(MatDuplicate(M0_, MAT_DO_NOT_COPY_VALUES, Mi_[i].out()));
+      PetscCall(MatSetOption(Mi_[i], MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+    }
     if (IsFlux(i)) continue; // b bᵀ on the step's geometry: Assemble
     PetscCall(SetPiece(i, ph_.dt)); // the first step's constants: C_DT = Δt (a0 = 1), as MiScale assumes
+    if (compact_[i]) PetscCall(CreateCompactPiece(i, Mi_[i].out()));
     PetscCall(ComputeJacobian(Mi_[i], Support(i)));
     MatInfo a, b;
     PetscCall(MatGetInfo(M0_, MAT_GLOBAL_SUM, &a));
     PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
-    PetscCheck(a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
+    PetscCheck(compact_[i] ? b.nz_used <= a.nz_used : a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
   }
   PetscFunctionReturn(0);
 }
@@ -524,7 +535,7 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
     }
     for (size_t i = 0; i < pieces_.size(); ++i) {
       if (theta[i] == 0.0) continue; // (most stiffness patches, most of the time)
-      PetscCall(MatAXPY(M_, MiScale(i) * theta[i], Mi_[i], SAME_NONZERO_PATTERN));
+      PetscCall(AddPiece(i, MiScale(i) * theta[i]));
       PetscCall(VecAXPY(rhs_, theta[i], ri_[i]));
     }
     PetscCall(VecScale(rhs_, -1.0));
@@ -657,7 +668,7 @@ PetscErrorCode StepSystem::ConsistencyError(const std::vector<PetscReal> &theta,
   PetscCall(VecSetRandom(delta, rnd));
   // M(θ) δ
   PetscCall(MatCopy(M0_, M_, SAME_NONZERO_PATTERN));
-  for (size_t i = 0; i < theta.size(); ++i) PetscCall(MatAXPY(M_, MiScale(i) * theta[i], Mi_[i], SAME_NONZERO_PATTERN));
+  for (size_t i = 0; i < theta.size(); ++i) PetscCall(AddPiece(i, MiScale(i) * theta[i]));
   PetscCall(MatMult(M_, delta, Md));
   // r(θ) at x_bc and at x_bc + δ (local δ has zero essential dofs)
   auto residual = [&](Vec out) {
@@ -785,6 +796,125 @@ PetscErrorCode StepSystem::AddDenseBlocks(const std::vector<const Flux *> &block
     if (dm) PetscCall(MatSetDM(M, dm));
   }
   M0_ = std::move(M);
+  PetscFunctionReturn(0);
+}
+
+// M_i of piece i (its constants and map set) preallocated with exactly the entries its assembly
+// inserts: the cell assembler's volume terms on its support, and its face terms, into a
+// MATPREALLOCATOR, then a matrix of M0's type and layout from it (its values zero)
+PetscErrorCode StepSystem::CreateCompactPiece(size_t i, Mat *Mi)
+{
+  MPI_Comm               comm = PetscObjectComm((PetscObject)M0_.get());
+  MatHandle              pre;
+  MatType                type;
+  PetscInt               m, n, mG, nG, rbs, cbs;
+  ISLocalToGlobalMapping rmap, cmap;
+  PetscFunctionBeginUser;
+  PetscCall(MatGetType(M0_, &type));
+  PetscCall(MatGetLocalSize(M0_, &m, &n));
+  PetscCall(MatGetSize(M0_, &mG, &nG));
+  PetscCall(MatGetBlockSizes(M0_, &rbs, &cbs));
+  PetscCall(MatGetLocalToGlobalMapping(M0_, &rmap, &cmap));
+  auto sized = [&](Mat A, MatType t) {
+    PetscFunctionBeginUser;
+    PetscCall(MatSetSizes(A, m, n, mG, nG));
+    PetscCall(MatSetBlockSizes(A, rbs, cbs));
+    PetscCall(MatSetType(A, t));
+    if (rmap && cmap) PetscCall(MatSetLocalToGlobalMapping(A, rmap, cmap));
+    PetscFunctionReturn(0);
+  };
+  PetscCall(MatCreate(comm, pre.out()));
+  PetscCall(sized(pre, MATPREALLOCATOR));
+  PetscCall(MatSetUp(pre));
+  PetscCall(AssembleTerms(pre, NULL, false, Support(i)));
+  PetscCall(MatCreate(comm, Mi));
+  PetscCall(sized(*Mi, type));
+  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, *Mi));
+  PetscCall(MatSetOption(*Mi, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  PetscFunctionReturn(0);
+}
+
+namespace {
+
+// the diagonal and off-diagonal blocks of an AIJ matrix and the off-diagonal's global columns
+// (a sequential matrix: itself, no off-diagonal); *d = NULL for other types
+PetscErrorCode AijBlocks(Mat A, Mat *d, Mat *o, const PetscInt **garray)
+{
+  PetscBool seq, mpi;
+  PetscFunctionBeginUser;
+  *d = *o = NULL, *garray = NULL;
+  PetscCall(PetscObjectTypeCompare((PetscObject)A, MATSEQAIJ, &seq));
+  PetscCall(PetscObjectTypeCompare((PetscObject)A, MATMPIAIJ, &mpi));
+  if (seq) *d = A;
+  else if (mpi) PetscCall(MatMPIAIJGetSeqAIJ(A, d, o, garray));
+  PetscFunctionReturn(0);
+}
+
+// for every value of block `sub` its position in block `full` (same rows; columns through the
+// garrays when given: both sorted per row, sub's a subset of full's)
+PetscErrorCode MapBlock(Mat sub, const PetscInt *gs, Mat full, const PetscInt *gf, std::vector<PetscInt> &map)
+{
+  const PetscInt *is, *js, *iF, *jF;
+  PetscInt        n, nF;
+  PetscBool       done, doneF;
+  PetscFunctionBeginUser;
+  PetscCall(MatGetRowIJ(sub, 0, PETSC_FALSE, PETSC_FALSE, &n, &is, &js, &done));
+  PetscCall(MatGetRowIJ(full, 0, PETSC_FALSE, PETSC_FALSE, &nF, &iF, &jF, &doneF));
+  PetscCheck(done && doneF && n == nF, PETSC_COMM_SELF, PETSC_ERR_PLIB, "a piece's block and the system's differ in rows");
+  map.assign(is[n], -1);
+  for (PetscInt r = 0; r < n; ++r)
+    for (PetscInt e = is[r], k = iF[r]; e < is[r + 1]; ++e) {
+      const PetscInt col = gs ? gs[js[e]] : js[e];
+      while (k < iF[r + 1] && (gf ? gf[jF[k]] : jF[k]) < col) ++k;
+      PetscCheck(k < iF[r + 1] && (gf ? gf[jF[k]] : jF[k]) == col, PETSC_COMM_SELF, PETSC_ERR_PLIB, "a compact piece's entry (%d, %d) is not in the system's pattern", (int)r, (int)col);
+      map[e] = k;
+    }
+  PetscCall(MatRestoreRowIJ(sub, 0, PETSC_FALSE, PETSC_FALSE, &n, &is, &js, &done));
+  PetscCall(MatRestoreRowIJ(full, 0, PETSC_FALSE, PETSC_FALSE, &nF, &iF, &jF, &doneF));
+  PetscFunctionReturn(0);
+}
+
+} // namespace
+
+PetscErrorCode StepSystem::AddPiece(size_t i, PetscScalar alpha)
+{
+  PetscFunctionBeginUser;
+  if (!compact_[i]) {
+    PetscCall(MatAXPY(M_, alpha, Mi_[i], SAME_NONZERO_PATTERN));
+    PetscFunctionReturn(0);
+  }
+  if (subset_.size() != pieces_.size()) subset_.assign(pieces_.size(), SubsetMap());
+  SubsetMap      &sm = subset_[i];
+  Mat             yd, yo, xd, xo;
+  const PetscInt *gy, *gx;
+  PetscCall(AijBlocks(M_, &yd, &yo, &gy));
+  PetscCall(AijBlocks(Mi_[i], &xd, &xo, &gx));
+  if (!sm.built) {
+    sm.built  = true;
+    sm.direct = yd && xd && !yo == !xo;
+    if (sm.direct) PetscCall(MapBlock(xd, NULL, yd, NULL, sm.d));
+    if (sm.direct && xo) PetscCall(MapBlock(xo, gx, yo, gy, sm.o));
+  }
+  if (!sm.direct) {
+    PetscCall(MatAXPY(M_, alpha, Mi_[i], SUBSET_NONZERO_PATTERN));
+    PetscFunctionReturn(0);
+  }
+  auto add = [alpha](Mat y, Mat x, const std::vector<PetscInt> &map) {
+    PetscScalar       *ya;
+    const PetscScalar *xa;
+    PetscFunctionBeginUser;
+    PetscCall(MatSeqAIJGetArray(y, &ya));
+    PetscCall(MatSeqAIJGetArrayRead(x, &xa));
+    for (size_t k = 0; k < map.size(); ++k) ya[map[k]] += alpha * xa[k];
+    PetscCall(MatSeqAIJRestoreArrayRead(x, &xa));
+    PetscCall(MatSeqAIJRestoreArray(y, &ya));
+    PetscFunctionReturn(0);
+  };
+  PetscCall(add(yd, xd, sm.d));
+  if (xo) PetscCall(add(yo, xo, sm.o));
+  // the operator changed: its blocks' arrays were written, the assembly marks M_ itself (its state)
+  PetscCall(MatAssemblyBegin(M_, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(M_, MAT_FINAL_ASSEMBLY));
   PetscFunctionReturn(0);
 }
 
