@@ -17,8 +17,10 @@
 //                                         the wall): a known heterogeneity, e.g. a plaque
 //                                         "1 + 2*(y>0)*(x>2)*(x<3.5)" (E x3 on the top wall)
 // The forward run takes θ from -E_values v1,v2,... (default: -E for every parameter).
+#include "ifsi/expression.hpp"
 #include "ifsi/step_system.hpp"
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -36,6 +38,17 @@ struct Parameterization {
 };
 
 PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par);
+
+// Named wall regions, each -E_region_<name> "r(x,y,z)" (nonzero inside, constant in time): the
+// definitions shared by -E_param regions and -stiffness_patches_regions (`listOption`, for the
+// messages). A point is in the first region whose expression is nonzero there.
+struct WallRegions {
+  std::vector<std::string>                       names;
+  std::vector<std::shared_ptr<const Expression>> inside;
+  // the region holding x: its index, −1 in none, −2 where an expression is not finite
+  int Of(const PetscReal *x) const;
+};
+PetscErrorCode ReadWallRegions(MPI_Comm comm, const std::vector<std::string> &names, const char *listOption, WallRegions *regions);
 // θ for a forward run: -E_values, else -E for every parameter
 PetscErrorCode ReadParameterValues(MPI_Comm comm, const Parameterization &par, PetscReal E, std::vector<PetscReal> *theta);
 

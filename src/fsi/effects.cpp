@@ -7,10 +7,12 @@
 #include "ifsi/kernels/fsi.hpp"
 #include "ifsi/mesh.hpp"
 #include "ifsi/options.hpp"
+#include "ifsi/parameterization.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 
 namespace ifsi {
@@ -240,15 +242,15 @@ struct PatchFrame {
 struct PatchGeometry {
   PetscInt  K = 12, S = 2, axis = 0, dim = 2;
   PetscReal lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
-  std::vector<std::string>                       regions; // empty: the mesh's axis
-  std::vector<std::shared_ptr<const Expression>> inside;
-  std::vector<PatchFrame>                        frames;
-  // the region holding x (first match; the mesh's axis: 0), −1 in none
+  WallRegions             regions; // -stiffness_patches_regions (none: the mesh's axis)
+  std::vector<PatchFrame> frames;
+  bool                    byRegion() const { return !regions.names.empty(); }
+  // the region holding x (first match; the mesh's axis: 0), −1 in none (or not finite: refused in RegionFrames)
   int Region(const PetscReal *x) const
   {
-    for (size_t r = 0; r < inside.size(); ++r)
-      if ((*inside[r])(x[0], x[1], x[2], 0.0) != 0) return (int)r;
-    return inside.empty() ? 0 : -1;
+    if (!byRegion()) return 0;
+    const int r = regions.Of(x);
+    return r < 0 ? -1 : r;
   }
   static PetscReal Dot(const PetscReal *a, const PetscReal *b, const PetscReal *c)
   {
@@ -256,7 +258,7 @@ struct PatchGeometry {
   }
   PetscInt Bin(int r, const PetscReal *x) const
   {
-    const PetscReal f = inside.empty() ? (x[axis] - lo[axis]) / (hi[axis] - lo[axis]) : (Dot(x, frames[r].a, frames[r].c) - frames[r].s0) / (frames[r].s1 - frames[r].s0);
+    const PetscReal f = !byRegion() ? (x[axis] - lo[axis]) / (hi[axis] - lo[axis]) : (Dot(x, frames[r].a, frames[r].c) - frames[r].s0) / (frames[r].s1 - frames[r].s0);
     return std::max<PetscInt>(0, std::min(K - 1, (PetscInt)std::floor(f * K)));
   }
   // 2D: top (0) above the transverse centre, bottom (1) below; 3D: the angular sector around the axis
@@ -264,7 +266,7 @@ struct PatchGeometry {
   {
     if (S == 1) return 0;
     PetscReal u, v;
-    if (inside.empty()) {
+    if (!byRegion()) {
       const PetscInt a = (axis + 1) % dim, b = (axis + 2) % dim;
       u = x[a] - 0.5 * (lo[a] + hi[a]);
       if (dim == 2) return u > 0 ? 0 : 1;
@@ -280,7 +282,7 @@ struct PatchGeometry {
 PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origin, PatchGeometry *g)
 {
   MPI_Comm       comm = PetscObjectComm((PetscObject)disc.dm.get());
-  const size_t   R    = g->regions.size();
+  const size_t   R    = g->regions.names.size();
   PetscInt       cStart, cEnd;
   PetscFunctionBeginUser;
   PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
@@ -288,25 +290,41 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
   Vec coords;
   PetscCall(DMGetCoordinateDM(disc.dm, &cdm));
   PetscCall(DMGetCoordinatesLocal(disc.dm, &coords));
+  // fn(r, x) for every carrier cell of a region r, x its tetrahedron's vertices
+  auto forEachCell = [&](const std::function<void(int, const PetscReal (*)[3])> &fn) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    for (PetscInt c = cStart; c < cEnd; ++c) {
+      const PetscInt k = disc.stiffnessCarrier[c - cStart];
+      if (k < 0) continue;
+      const int r = g->Region(&disc.stiffnessPoints[3 * k]);
+      if (r < 0) continue;
+      PetscScalar *X = NULL;
+      PetscInt     n;
+      PetscReal    x[4][3];
+      PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
+      PetscCheck(n == 12, comm, PETSC_ERR_SUP, "-stiffness_patches_regions: the wall's cells must be tetrahedra");
+      for (int v = 0; v < 4; ++v)
+        for (int i = 0; i < 3; ++i) x[v][i] = PetscRealPart(X[3 * v + i]);
+      PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
+      fn(r, x);
+    }
+    PetscFunctionReturn(0);
+  };
+  // a region's expression not finite at a wall cell: refused as by -E_param regions
+  PetscInt bad = 0, gbad;
+  for (PetscInt c = cStart; c < cEnd; ++c)
+    if (disc.stiffnessCarrier[c - cStart] >= 0) bad += g->regions.Of(&disc.stiffnessPoints[3 * disc.stiffnessCarrier[c - cStart]]) == -2;
+  PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: a region's expression is not finite at %d wall cell centroids", (int)gbad);
   // 1. the cell count, volume V, ∫x and ∫x xᵀ of each region's carrier cells: the moments of the
   // meshed wall itself, exact on its tetrahedra, ∫ x xᵀ = V/20 (Σ_a x_a x_aᵀ + (Σ_a x_a)(Σ_a x_a)ᵀ),
   // so a mesh with the tube's symmetry has its axis to round-off (the cells' centroids alone
   // lean with the split of the prisms: 2e-3 on the extruded tube)
   std::vector<PetscReal> m(11 * R, 0.0), gm(11 * R);
-  for (PetscInt c = cStart; c < cEnd; ++c) {
-    const PetscInt k = disc.stiffnessCarrier[c - cStart];
-    if (k < 0) continue;
-    const int r = g->Region(&disc.stiffnessPoints[3 * k]);
-    if (r < 0) continue;
-    PetscScalar *X = NULL;
-    PetscInt     n;
-    PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
-    PetscCheck(n == 12, comm, PETSC_ERR_SUP, "-stiffness_patches_regions: the wall's cells must be tetrahedra");
-    PetscReal x[4][3], sum[3] = {0, 0, 0};
+  PetscCall(forEachCell([&](int r, const PetscReal(*x)[3]) {
+    PetscReal sum[3] = {0, 0, 0}, e[3][3];
     for (int v = 0; v < 4; ++v)
-      for (int i = 0; i < 3; ++i) x[v][i] = PetscRealPart(X[3 * v + i]), sum[i] += x[v][i];
-    PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
-    PetscReal e[3][3];
+      for (int i = 0; i < 3; ++i) sum[i] += x[v][i];
     for (int v = 1; v < 4; ++v)
       for (int i = 0; i < 3; ++i) e[v - 1][i] = x[v][i] - x[0][i];
     const PetscReal V = PetscAbsReal(e[0][0] * (e[1][1] * e[2][2] - e[1][2] * e[2][1]) - e[0][1] * (e[1][0] * e[2][2] - e[1][2] * e[2][0]) + e[0][2] * (e[1][0] * e[2][1] - e[1][1] * e[2][0])) / 6;
@@ -319,7 +337,7 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
         for (int v = 0; v < 4; ++v) xx += x[v][i] * x[v][j];
         q[l] += V / 20 * xx;
       }
-  }
+  }));
   PetscCall(MPIU_Allreduce(m.data(), gm.data(), (PetscMPIInt)m.size(), MPIU_REAL, MPIU_SUM, comm));
   // the origin group's centroid (area-weighted face centroids)
   LabelRef  lab;
@@ -338,7 +356,7 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
   g->frames.assign(R, PatchFrame());
   for (size_t r = 0; r < R; ++r) {
     const PetscReal *q = &gm[11 * r];
-    PetscCheck(q[0] >= 3 && q[1] > 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: region %s holds %d wall cells (at least 3 give it an axis)", g->regions[r].c_str(), (int)q[0]);
+    PetscCheck(q[0] >= 3 && q[1] > 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: region %s holds %d wall cells (at least 3 give it an axis)", g->regions.names[r].c_str(), (int)q[0]);
     PatchFrame &F = g->frames[r];
     PetscReal   C[3][3];
     for (int i = 0; i < 3; ++i) F.c[i] = q[2 + i] / q[1];
@@ -377,7 +395,7 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
     // a region about as wide as it is long has no axis to lay bins along (a tube of length L and
     // radius R: variances L²/12 along, R²/2 across; the ratio 1.5 is L ≈ 3 R)
     PetscCheck(C[top][top] > 1.5 * C[second][second], comm, PETSC_ERR_USER_INPUT,
-               "-stiffness_patches_regions: region %s is not elongated (its wall's variance along its principal axis %.3g against %.3g across): merge it with a neighbour or leave it out", g->regions[r].c_str(), (double)C[top][top], (double)C[second][second]);
+               "-stiffness_patches_regions: region %s is not elongated (its wall's variance along its principal axis %.3g against %.3g across): merge it with a neighbour or leave it out", g->regions.names[r].c_str(), (double)C[top][top], (double)C[second][second]);
     for (int i = 0; i < 3; ++i) F.a[i] = V[i][top];
     // the sectors' reference: the mesh axis after a's largest component, made normal to a
     int big = 0;
@@ -392,20 +410,12 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
   }
   // 2. each region's extent along its axis over its carriers' vertices
   std::vector<PetscReal> lo(R, PETSC_MAX_REAL), hi(R, PETSC_MIN_REAL), glo(R), ghi(R);
-  for (PetscInt c = cStart; c < cEnd; ++c) {
-    const PetscInt k = disc.stiffnessCarrier[c - cStart];
-    if (k < 0) continue;
-    const int r = g->Region(&disc.stiffnessPoints[3 * k]);
-    if (r < 0) continue;
-    PetscScalar *X = NULL;
-    PetscInt     n;
-    PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
-    for (PetscInt v = 0; v + 3 <= n; v += 3) {
-      const PetscReal x[3] = {PetscRealPart(X[v]), PetscRealPart(X[v + 1]), PetscRealPart(X[v + 2])}, s = PatchGeometry::Dot(x, g->frames[r].a, g->frames[r].c);
+  PetscCall(forEachCell([&](int r, const PetscReal(*x)[3]) {
+    for (int v = 0; v < 4; ++v) {
+      const PetscReal s = PatchGeometry::Dot(x[v], g->frames[r].a, g->frames[r].c);
       lo[r] = std::min(lo[r], s), hi[r] = std::max(hi[r], s);
     }
-    PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
-  }
+  }));
   PetscCall(MPIU_Allreduce(lo.data(), glo.data(), (PetscMPIInt)R, MPIU_REAL, MPIU_MIN, comm));
   PetscCall(MPIU_Allreduce(hi.data(), ghi.data(), (PetscMPIInt)R, MPIU_REAL, MPIU_MAX, comm));
   for (size_t r = 0; r < R; ++r) {
@@ -440,23 +450,11 @@ PetscErrorCode ReadPatchGeometry(const Discretization &disc, PatchGeometry *g)
   PetscCheck(g->axis >= 0 && g->axis < disc.dim, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_axis %d is not an axis of this %dD mesh", (int)g->axis, (int)disc.dim);
   PetscCheck(g->S >= 1 && g->S <= (disc.dim == 2 ? 2 : 16), comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_sides must be in 1..%d (got %d)", disc.dim == 2 ? 2 : 16, (int)g->S);
   PetscCall(DMGetBoundingBox(disc.dm, g->lo, g->hi));
-  g->regions = SplitList(regions);
-  if (g->regions.empty()) PetscFunctionReturn(0);
+  const std::vector<std::string> names = SplitList(regions);
+  if (names.empty()) PetscFunctionReturn(0);
   PetscCheck(disc.dim == 3, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions lays patches along 3D branches; this mesh is %dD (use -stiffness_patches_axis)", (int)disc.dim);
   PetscCheck(!axisSet, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions gives each region its own axis: leave -stiffness_patches_axis out");
-  for (const std::string &n : g->regions) {
-    char        text[1024] = "";
-    PetscBool   set;
-    std::string why, opt = "-E_region_" + n;
-    PetscCall(PetscOptionsGetString(NULL, NULL, opt.c_str(), text, sizeof(text), &set));
-    PetscCheck(set && text[0], comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions names %s: give its region with %s \"r(x,y,z)\" (nonzero inside; 1: the rest of the wall)", n.c_str(), opt.c_str());
-    try {
-      g->inside.push_back(std::make_shared<const Expression>(Expression::parse(text, opt)));
-    } catch (const std::exception &e) {
-      why = e.what();
-    }
-    PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
-  }
+  PetscCall(ReadWallRegions(comm, names, "-stiffness_patches_regions", &g->regions));
   PetscCall(RegionFrames(disc, origin, g));
   PetscFunctionReturn(0);
 }
@@ -470,21 +468,21 @@ PetscErrorCode StiffnessPatchesPieces(Discretization &disc, Effect *e)
   PatchLayout &lay = e->patches;
   lay              = PatchLayout();
   lay.axis         = (int)g.axis;
-  const bool byRegion = !g.regions.empty();
-  const int  R        = byRegion ? (int)g.regions.size() : 1;
+  const bool byRegion = g.byRegion();
+  const int  R        = byRegion ? (int)g.regions.names.size() : 1;
   for (int r = 0; r < R; ++r) {
-    const std::string pre = byRegion ? g.regions[r] + (g.S > 1 ? "_" : "") : "";
-    lay.groups.push_back(byRegion ? g.regions[r] : "");
-    lay.coord.push_back(byRegion ? "s_" + g.regions[r] : std::string(1, "xyz"[g.axis]));
+    const std::string pre = byRegion ? g.regions.names[r] + (g.S > 1 ? "_" : "") : "";
+    lay.groups.push_back(byRegion ? g.regions.names[r] : "");
+    lay.coord.push_back(byRegion ? "s_" + g.regions.names[r] : std::string(1, "xyz"[g.axis]));
     if (byRegion) {
       const PatchFrame &F = g.frames[r];
       lay.origin.push_back({F.c[0] + F.s0 * F.a[0], F.c[1] + F.s0 * F.a[1], F.c[2] + F.s0 * F.a[2]});
       lay.direction.push_back({F.a[0], F.a[1], F.a[2]});
-      PetscCall(PetscPrintf(comm, "ifsi: stiffness patches along region %s: from (%.6g, %.6g, %.6g) along (%.6f, %.6f, %.6f), length %.6g, %d bins x %d sectors\n", g.regions[r].c_str(), lay.origin.back()[0], lay.origin.back()[1], lay.origin.back()[2],
+      PetscCall(PetscPrintf(comm, "ifsi: stiffness patches along region %s: from (%.6g, %.6g, %.6g) along (%.6f, %.6f, %.6f), length %.6g, %d bins x %d sectors\n", g.regions.names[r].c_str(), lay.origin.back()[0], lay.origin.back()[1], lay.origin.back()[2],
                             F.a[0], F.a[1], F.a[2], (double)(F.s1 - F.s0), (int)g.K, (int)g.S));
     }
     for (PetscInt s = 0; s < g.S; ++s) {
-      lay.sides.push_back(g.S == 1 ? (byRegion ? g.regions[r] : "wall") : pre + (g.dim == 2 ? (s ? "bottom" : "top") : "sector" + std::to_string(s + 1)));
+      lay.sides.push_back(g.S == 1 ? (byRegion ? g.regions.names[r] : "wall") : pre + (g.dim == 2 ? (s ? "bottom" : "top") : "sector" + std::to_string(s + 1)));
       lay.group.push_back(r);
     }
   }

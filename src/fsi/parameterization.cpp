@@ -99,30 +99,9 @@ PetscErrorCode CreateRegionParameterization(Discretization &disc, const std::str
   PetscFunctionBeginUser;
   const auto names = SplitList(list);
   PetscCheck(!names.empty(), comm, PETSC_ERR_USER_INPUT, "-E_param regions needs -E_regions a,b,... and -E_region_<name> \"r(x,y,z)\" for each (nonzero inside)");
-  std::vector<std::shared_ptr<const Expression>> in;
-  for (const std::string &n : names) {
-    char        text[1024] = "";
-    PetscBool   set;
-    std::string why, opt = "-E_region_" + n;
-    PetscCall(PetscOptionsGetString(NULL, NULL, opt.c_str(), text, sizeof(text), &set));
-    PetscCheck(set && text[0], comm, PETSC_ERR_USER_INPUT, "-E_regions names %s: give its region with %s \"r(x,y,z)\" (nonzero inside; 1: the rest of the wall)", n.c_str(), opt.c_str());
-    try {
-      in.push_back(std::make_shared<const Expression>(Expression::parse(text, opt)));
-    } catch (const std::exception &e) {
-      why = e.what();
-    }
-    PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
-    PetscCheck(!in.back()->dependsOnTime(), comm, PETSC_ERR_USER_INPUT, "%s must not depend on t", opt.c_str());
-  }
-  auto region = [in](const PetscReal *x) {
-    for (size_t i = 0; i < in.size(); ++i)
-    {
-      const double v = (*in[i])(x[0], x[1], x[2], 0.0);
-      if (!std::isfinite(v)) return -2; // refused below
-      if (v != 0) return (int)i;
-    }
-    return -1;
-  };
+  WallRegions in;
+  PetscCall(ReadWallRegions(comm, names, "-E_regions", &in));
+  auto region = [in](const PetscReal *x) { return in.Of(x); };
   std::vector<PetscInt> count(names.size() + 2, 0), gcount(names.size() + 2); // ..., none, not finite
   PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
   for (PetscInt c = cStart; c < cEnd; ++c) {
@@ -145,6 +124,38 @@ PetscErrorCode CreateRegionParameterization(Discretization &disc, const std::str
 }
 
 } // namespace
+
+int WallRegions::Of(const PetscReal *x) const
+{
+  for (size_t i = 0; i < inside.size(); ++i) {
+    const double v = (*inside[i])(x[0], x[1], x[2], 0.0);
+    if (!std::isfinite(v)) return -2;
+    if (v != 0) return (int)i;
+  }
+  return -1;
+}
+
+PetscErrorCode ReadWallRegions(MPI_Comm comm, const std::vector<std::string> &names, const char *listOption, WallRegions *regions)
+{
+  PetscFunctionBeginUser;
+  regions->names = names;
+  regions->inside.clear();
+  for (const std::string &n : names) {
+    char        text[1024] = "";
+    PetscBool   set;
+    std::string why, opt = "-E_region_" + n;
+    PetscCall(PetscOptionsGetString(NULL, NULL, opt.c_str(), text, sizeof(text), &set));
+    PetscCheck(set && text[0], comm, PETSC_ERR_USER_INPUT, "%s names %s: give its region with %s \"r(x,y,z)\" (nonzero inside; 1: the rest of the wall)", listOption, n.c_str(), opt.c_str());
+    try {
+      regions->inside.push_back(std::make_shared<const Expression>(Expression::parse(text, opt)));
+    } catch (const std::exception &e) {
+      why = e.what();
+    }
+    PetscCheck(why.empty(), comm, PETSC_ERR_USER_INPUT, "%s", why.c_str());
+    PetscCheck(!regions->inside.back()->dependsOnTime(), comm, PETSC_ERR_USER_INPUT, "%s must not depend on t", opt.c_str());
+  }
+  PetscFunctionReturn(0);
+}
 
 PetscErrorCode CreateParameterization(Discretization &disc, Parameterization *par)
 {

@@ -742,99 +742,26 @@ PetscErrorCode StepSystem::SetupFlux(Flux &fx, int slot)
   PetscFunctionReturn(0);
 }
 
-// M0 rebuilt with the dense blocks dofs × dofs of the flux boundaries in its pattern, preallocated
-// (MATPREALLOCATOR: DMCreateMatrix's pattern plus the blocks). Inserting the blocks into the DM's
-// matrix unpreallocated cost minutes in 3D (a carotid's outlets: 480 s of a 525 s set-up).
-PetscErrorCode StepSystem::AddDenseBlocks(const std::vector<const Flux *> &blocks)
-{
-  MPI_Comm               comm = PetscObjectComm((PetscObject)M0_.get());
-  MatHandle              pre, M;
-  MatType                type;
-  PetscInt               m, n, mG, nG, rStart, rEnd, rbs, cbs;
-  ISLocalToGlobalMapping rmap, cmap;
-  PetscFunctionBeginUser;
-  PetscCall(MatGetType(M0_, &type));
-  PetscCall(MatGetLocalSize(M0_, &m, &n));
-  PetscCall(MatGetSize(M0_, &mG, &nG));
-  PetscCall(MatGetBlockSizes(M0_, &rbs, &cbs));
-  PetscCall(MatGetLocalToGlobalMapping(M0_, &rmap, &cmap));
-  PetscCall(MatGetOwnershipRange(M0_, &rStart, &rEnd));
-  auto sized = [&](Mat A, MatType t) {
-    PetscFunctionBeginUser;
-    PetscCall(MatSetSizes(A, m, n, mG, nG));
-    PetscCall(MatSetBlockSizes(A, rbs, cbs));
-    PetscCall(MatSetType(A, t));
-    if (rmap && cmap) PetscCall(MatSetLocalToGlobalMapping(A, rmap, cmap));
-    PetscFunctionReturn(0);
-  };
-  PetscCall(MatCreate(comm, pre.out()));
-  PetscCall(sized(pre, MATPREALLOCATOR));
-  PetscCall(MatSetUp(pre));
-  {
-    std::vector<PetscScalar> zeros;
-    for (PetscInt r = rStart; r < rEnd; ++r) {
-      PetscInt           nc;
-      const PetscInt    *cols;
-      PetscCall(MatGetRow(M0_, r, &nc, &cols, NULL));
-      if ((size_t)nc > zeros.size()) zeros.assign(nc, 0.0);
-      PetscCall(MatSetValues(pre, 1, &r, nc, cols, zeros.data(), INSERT_VALUES));
-      PetscCall(MatRestoreRow(M0_, r, &nc, &cols, NULL));
-    }
-    for (const Flux *fx : blocks) {
-      if (fx->dofs.size() > zeros.size()) zeros.assign(fx->dofs.size(), 0.0);
-      for (PetscInt k : fx->owned) PetscCall(MatSetValues(pre, 1, &fx->dofs[k], (PetscInt)fx->dofs.size(), fx->dofs.data(), zeros.data(), INSERT_VALUES));
-    }
-  }
-  PetscCall(MatAssemblyBegin(pre, MAT_FINAL_ASSEMBLY));
-  PetscCall(MatAssemblyEnd(pre, MAT_FINAL_ASSEMBLY));
-  PetscCall(MatCreate(comm, M.out()));
-  PetscCall(sized(M, type));
-  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, M)); // the pattern filled with zeros
-  {
-    DM dm;
-    PetscCall(MatGetDM(M0_, &dm));
-    if (dm) PetscCall(MatSetDM(M, dm));
-  }
-  M0_ = std::move(M);
-  PetscFunctionReturn(0);
-}
+namespace {
 
-// M_i of piece i (its constants and map set) preallocated with exactly the entries its assembly
-// inserts: the cell assembler's volume terms on its support, and its face terms, into a
-// MATPREALLOCATOR, then a matrix of M0's type and layout from it (its values zero)
-PetscErrorCode StepSystem::CreateCompactPiece(size_t i, Mat *Mi)
+// a matrix of `type` shaped as `like`: its sizes, block sizes and local-to-global maps (no
+// preallocation: a MATPREALLOCATOR's pattern, or MatPreallocatorPreallocate, gives it)
+PetscErrorCode CreateShaped(Mat like, MatType type, Mat *A)
 {
-  MPI_Comm               comm = PetscObjectComm((PetscObject)M0_.get());
-  MatHandle              pre;
-  MatType                type;
   PetscInt               m, n, mG, nG, rbs, cbs;
   ISLocalToGlobalMapping rmap, cmap;
   PetscFunctionBeginUser;
-  PetscCall(MatGetType(M0_, &type));
-  PetscCall(MatGetLocalSize(M0_, &m, &n));
-  PetscCall(MatGetSize(M0_, &mG, &nG));
-  PetscCall(MatGetBlockSizes(M0_, &rbs, &cbs));
-  PetscCall(MatGetLocalToGlobalMapping(M0_, &rmap, &cmap));
-  auto sized = [&](Mat A, MatType t) {
-    PetscFunctionBeginUser;
-    PetscCall(MatSetSizes(A, m, n, mG, nG));
-    PetscCall(MatSetBlockSizes(A, rbs, cbs));
-    PetscCall(MatSetType(A, t));
-    if (rmap && cmap) PetscCall(MatSetLocalToGlobalMapping(A, rmap, cmap));
-    PetscFunctionReturn(0);
-  };
-  PetscCall(MatCreate(comm, pre.out()));
-  PetscCall(sized(pre, MATPREALLOCATOR));
-  PetscCall(MatSetUp(pre));
-  PetscCall(AssembleTerms(pre, NULL, false, Support(i)));
-  PetscCall(MatCreate(comm, Mi));
-  PetscCall(sized(*Mi, type));
-  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, *Mi));
-  PetscCall(MatSetOption(*Mi, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  PetscCall(MatGetLocalSize(like, &m, &n));
+  PetscCall(MatGetSize(like, &mG, &nG));
+  PetscCall(MatGetBlockSizes(like, &rbs, &cbs));
+  PetscCall(MatGetLocalToGlobalMapping(like, &rmap, &cmap));
+  PetscCall(MatCreate(PetscObjectComm((PetscObject)like), A));
+  PetscCall(MatSetSizes(*A, m, n, mG, nG));
+  PetscCall(MatSetBlockSizes(*A, rbs, cbs));
+  PetscCall(MatSetType(*A, type));
+  if (rmap && cmap) PetscCall(MatSetLocalToGlobalMapping(*A, rmap, cmap));
   PetscFunctionReturn(0);
 }
-
-namespace {
 
 // the diagonal and off-diagonal blocks of an AIJ matrix and the off-diagonal's global columns
 // (a sequential matrix: itself, no off-diagonal); *d = NULL for other types
@@ -875,6 +802,66 @@ PetscErrorCode MapBlock(Mat sub, const PetscInt *gs, Mat full, const PetscInt *g
 }
 
 } // namespace
+
+// M0 rebuilt with the dense blocks dofs × dofs of the flux boundaries in its pattern, preallocated
+// (MATPREALLOCATOR: DMCreateMatrix's pattern plus the blocks). Inserting the blocks into the DM's
+// matrix unpreallocated cost minutes in 3D (a carotid's outlets: 480 s of a 525 s set-up).
+PetscErrorCode StepSystem::AddDenseBlocks(const std::vector<const Flux *> &blocks)
+{
+  MatHandle pre, M;
+  MatType   type;
+  PetscInt  rStart, rEnd;
+  PetscFunctionBeginUser;
+  PetscCall(MatGetType(M0_, &type));
+  PetscCall(MatGetOwnershipRange(M0_, &rStart, &rEnd));
+  PetscCall(CreateShaped(M0_, MATPREALLOCATOR, pre.out()));
+  PetscCall(MatSetUp(pre));
+  {
+    std::vector<PetscScalar> zeros;
+    for (PetscInt r = rStart; r < rEnd; ++r) {
+      PetscInt           nc;
+      const PetscInt    *cols;
+      PetscCall(MatGetRow(M0_, r, &nc, &cols, NULL));
+      if ((size_t)nc > zeros.size()) zeros.assign(nc, 0.0);
+      PetscCall(MatSetValues(pre, 1, &r, nc, cols, zeros.data(), INSERT_VALUES));
+      PetscCall(MatRestoreRow(M0_, r, &nc, &cols, NULL));
+    }
+    for (const Flux *fx : blocks) {
+      if (fx->dofs.size() > zeros.size()) zeros.assign(fx->dofs.size(), 0.0);
+      for (PetscInt k : fx->owned) PetscCall(MatSetValues(pre, 1, &fx->dofs[k], (PetscInt)fx->dofs.size(), fx->dofs.data(), zeros.data(), INSERT_VALUES));
+    }
+  }
+  PetscCall(MatAssemblyBegin(pre, MAT_FINAL_ASSEMBLY));
+  PetscCall(MatAssemblyEnd(pre, MAT_FINAL_ASSEMBLY));
+  PetscCall(CreateShaped(M0_, type, M.out()));
+  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, M)); // the pattern filled with zeros
+  {
+    DM dm;
+    PetscCall(MatGetDM(M0_, &dm));
+    if (dm) PetscCall(MatSetDM(M, dm));
+  }
+  M0_ = std::move(M);
+  PetscFunctionReturn(0);
+}
+
+// M_i of piece i (its constants and map set) preallocated with exactly the entries its assembly
+// inserts: the cell assembler's volume terms on its support, and its face terms, into a
+// MATPREALLOCATOR, then a matrix of M0's type and layout from it (its values zero)
+PetscErrorCode StepSystem::CreateCompactPiece(size_t i, Mat *Mi)
+{
+  MatHandle pre;
+  MatType   type;
+  PetscFunctionBeginUser;
+  PetscCall(MatGetType(M0_, &type));
+  PetscCall(CreateShaped(M0_, MATPREALLOCATOR, pre.out()));
+  PetscCall(MatSetUp(pre));
+  PetscCall(AssembleTerms(pre, NULL, false, Support(i)));
+  PetscCall(CreateShaped(M0_, type, Mi));
+  PetscCall(MatPreallocatorPreallocate(pre, PETSC_TRUE, *Mi));
+  PetscCall(MatSetOption(*Mi, MAT_NEW_NONZERO_LOCATION_ERR, PETSC_TRUE));
+  PetscFunctionReturn(0);
+}
+
 
 PetscErrorCode StepSystem::AddPiece(size_t i, PetscScalar alpha)
 {
