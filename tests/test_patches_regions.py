@@ -11,8 +11,11 @@ rest, forward runs with every patch's dE set:
    straight tube's axis patches' solution rotated (Q^T eta(Q X) = eta(X)): the principal axis,
    its orientation from the inlet and its extent found from the cells alone; the printed axes are
    Q e_x and the lengths 1.2;
+   the straight frames turned by Q and given (-stiffness_patches_frame_<name>) give, with 4
+   sectors, the straight tube's 4-sector axis patches' solution turned;
 3. bad input: regions on a 2D mesh, a region about as wide as it is long, -stiffness_patches_axis
-   beside regions, a region without its -E_region_<name>;
+   beside regions, a region without its -E_region_<name>, a non-finite region expression, a given
+   frame whose axes are not orthonormal;
 4. diagnose on a plaque (E x2 on one sector of the far region, 0.4 < s < 0.8; data of the same mesh,
    2 % noise: the scan's and the report's consistency): named in round 1 on that lane and those
    bins, along the far region's axis, then the misfit at the noise level and dE, E within 3 std.
@@ -111,6 +114,24 @@ scale = np.abs(ref1["displacement"]).max()
 diff = np.abs(back[:, i_rot] - ref1["displacement"][:, i_ref]).max() / scale
 check(same_points and diff < 1e-8, f"turned tube: its patches along the regions' own axes give the straight solution turned (max difference {diff:.1e} of max|eta| {scale:.3e})")
 
+# 2b. the frames given (-stiffness_patches_frame_<name> c,a,u,s0,s1, as each run sets them for its
+# later models): the straight tube's, turned by Q, on the turned tube with 4 sectors against the
+# straight tube's axis patches (the sectors' reference u and v = a x u off the mesh axes)
+def frame(c, a, u, s0, s1):
+    return ",".join(f"{v:.17g}" for v in list(c) + list(a) + list(u) + [s0, s1])
+
+
+ex, ey = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+pins = []
+for name, cx in (("near", 0.6), ("far", 1.8)):
+    pins += [f"-stiffness_patches_frame_{name}", frame(Q @ (cx * ex), Q @ ex, Q @ ey, -0.6, 0.6)]
+rot4, so = forward(turned, regions(near, 4) + pins + ["-stiffness_patches_values", values(by_region)], "turned-4")
+back = np.einsum("tpj,jk->tpk", rot4["displacement"], Q)
+scale = np.abs(ref["displacement"]).max()
+i_ref4 = key(ref["points"])
+diff = np.abs(back[:, i_rot] - ref["displacement"][:, i_ref4]).max() / scale
+check(diff < 1e-8, f"turned tube, the straight frames turned and given: its 4 sectors x 3 bins per region give the straight axis patches' solution turned (max difference {diff:.1e})")
+
 # 4. diagnose scans the regions' lanes: a plaque E x2 on the far region's third sector (y > 0,
 # z > 0) for 0.4 < s_far < 0.8 (1.6 < x < 2), data on the same mesh (a consistency check of the scan
 # and the naming; the accuracy run, data of the refined mesh, is in docs/diagnose.md), 2 % noise
@@ -139,6 +160,8 @@ bad = [
     (CASE + ["-mesh", straight] + regions("x<0.5", 1), "region near is not elongated"),
     (CASE + ["-mesh", straight] + regions("x<1.2", 1) + ["-stiffness_patches_axis", 0], "leave -stiffness_patches_axis out"),
     (CASE + ["-mesh", straight, "-stiffness_patches_regions", "near,far", "-E_region_near", "x<1.2"], "give its region with -E_region_far"),
+    (CASE + ["-mesh", straight] + regions("(x<1.2)/(x-x)", 1), "expression is not finite at"),
+    (CASE + ["-mesh", straight] + regions("x<1.2", 1) + ["-stiffness_patches_frame_near", "0.6,0,0,1,0,0,1,0,0,-0.6,0.6"], "a and u must be orthonormal"),
 ]
 for args, want in bad:
     rc, _, se = run(args + ["-output_dir", outdir("bad")], ranks=2, check=False)

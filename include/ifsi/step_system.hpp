@@ -155,11 +155,12 @@ private:
   // M_ += α M_i: BLAS on the shared pattern, or, for a compact piece, through each of its values'
   // position in M_'s AIJ arrays (found once; PETSc's SUBSET MatAXPY inserts row by row, 4.7x slower)
   struct SubsetMap {
-    bool                  built = false, direct = false; // direct: both AIJ, positions found
-    std::vector<PetscInt> d, o;                          // diagonal and off-diagonal blocks
+    bool                  direct = false; // both AIJ, every position found on every rank
+    std::vector<PetscInt> d, o;           // diagonal and off-diagonal blocks
   };
   std::vector<SubsetMap> subset_;
-  PetscErrorCode AddPiece(size_t i, PetscScalar alpha);
+  PetscErrorCode MapCompactPieces();                    // subset_, once the pieces are assembled
+  PetscErrorCode AddPiece(size_t i, PetscScalar alpha); // after MatCopy(M0, M_)
   VecHandle                   r0_, rhs_, tmp_, xbcLoc_, fLoc_;
   std::vector<VecHandle>      ri_;
   std::vector<Flux>           flux_; // per piece (used by flux pieces only)

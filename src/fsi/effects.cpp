@@ -277,6 +277,32 @@ struct PatchGeometry {
   }
 };
 
+// the carriers of E against the regions, refused on every rank alike (a check on one rank only
+// would leave the others in a reduction): a region's expression not finite at a carrier's point,
+// as by -E_param regions; carriers that are not tetrahedra (the frames' moments are a
+// tetrahedron's). Carriers in no region carry no patch: said
+PetscErrorCode CheckRegionCarriers(const Discretization &disc, const PatchGeometry &g)
+{
+  MPI_Comm comm = PetscObjectComm((PetscObject)disc.dm.get());
+  PetscInt cStart, cEnd, bad[3] = {0, 0, 0}, gbad[3];
+  PetscFunctionBeginUser;
+  PetscCall(DMPlexGetHeightStratum(disc.dm, 0, &cStart, &cEnd));
+  for (PetscInt c = cStart; c < cEnd; ++c) {
+    const PetscInt k = disc.stiffnessCarrier[c - cStart];
+    if (k < 0) continue;
+    const int r = g.regions.Of(&disc.stiffnessPoints[3 * k]);
+    PetscInt  n;
+    bad[0] += r == -2, bad[2] += r == -1;
+    PetscCall(DMPlexGetConeSize(disc.dm, c, &n));
+    bad[1] += n != 4;
+  }
+  PetscCall(MPIU_Allreduce(bad, gbad, 3, MPIU_INT, MPI_SUM, comm));
+  PetscCheck(gbad[0] == 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: a region's expression is not finite at %d wall cell centroids", (int)gbad[0]);
+  PetscCheck(gbad[1] == 0, comm, PETSC_ERR_SUP, "-stiffness_patches_regions: %d of the cells carrying E are not tetrahedra (the regions' axes are built from tetrahedra)", (int)gbad[1]);
+  if (gbad[2] > 0) PetscCall(PetscPrintf(comm, "ifsi: stiffness patches: %d cells carrying E lie in none of -stiffness_patches_regions and carry no patch\n", (int)gbad[2]));
+  PetscFunctionReturn(0);
+}
+
 // each region's frame: the centroid and principal axis of its carrier cells (their volume), its
 // extent over their vertices, oriented away from the origin group's centroid
 PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origin, PatchGeometry *g)
@@ -302,7 +328,7 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
       PetscInt     n;
       PetscReal    x[4][3];
       PetscCall(DMPlexVecGetClosure(cdm, NULL, coords, c, &n, &X));
-      PetscCheck(n == 12, comm, PETSC_ERR_SUP, "-stiffness_patches_regions: the wall's cells must be tetrahedra");
+      PetscCheck(n == 12, PETSC_COMM_SELF, PETSC_ERR_PLIB, "a tetrahedron with %d coordinates", (int)n); // (non-tetrahedra refused above)
       for (int v = 0; v < 4; ++v)
         for (int i = 0; i < 3; ++i) x[v][i] = PetscRealPart(X[3 * v + i]);
       PetscCall(DMPlexVecRestoreClosure(cdm, NULL, coords, c, &n, &X));
@@ -310,12 +336,6 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
     }
     PetscFunctionReturn(0);
   };
-  // a region's expression not finite at a wall cell: refused as by -E_param regions
-  PetscInt bad = 0, gbad;
-  for (PetscInt c = cStart; c < cEnd; ++c)
-    if (disc.stiffnessCarrier[c - cStart] >= 0) bad += g->regions.Of(&disc.stiffnessPoints[3 * disc.stiffnessCarrier[c - cStart]]) == -2;
-  PetscCall(MPIU_Allreduce(&bad, &gbad, 1, MPIU_INT, MPI_SUM, comm));
-  PetscCheck(gbad == 0, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions: a region's expression is not finite at %d wall cell centroids", (int)gbad);
   // 1. the cell count, volume V, ∫x and ∫x xᵀ of each region's carrier cells: the moments of the
   // meshed wall itself, exact on its tetrahedra, ∫ x xᵀ = V/20 (Σ_a x_a x_aᵀ + (Σ_a x_a)(Σ_a x_a)ᵀ),
   // so a mesh with the tube's symmetry has its axis to round-off (the cells' centroids alone
@@ -455,7 +475,48 @@ PetscErrorCode ReadPatchGeometry(const Discretization &disc, PatchGeometry *g)
   PetscCheck(disc.dim == 3, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions lays patches along 3D branches; this mesh is %dD (use -stiffness_patches_axis)", (int)disc.dim);
   PetscCheck(!axisSet, comm, PETSC_ERR_USER_INPUT, "-stiffness_patches_regions gives each region its own axis: leave -stiffness_patches_axis out");
   PetscCall(ReadWallRegions(comm, names, "-stiffness_patches_regions", &g->regions));
-  PetscCall(RegionFrames(disc, origin, g));
+  PetscCall(CheckRegionCarriers(disc, *g));
+  // each region's frame: -stiffness_patches_frame_<name> c,a,u,s0,s1 (11 numbers) if given, else
+  // computed and then set there, so that every later model of this run (diagnose's refined-mesh
+  // and Δt/2 defect models, the error bars' refits) lays its patches on the same frames: computed
+  // again on a refined mesh, whose region membership follows its own cells' centroids, c and a
+  // would move a little, and u could turn by 90° where a's two largest components nearly tie
+  std::vector<char> pinned(names.size(), 0);
+  g->frames.assign(names.size(), PatchFrame());
+  for (size_t r = 0; r < names.size(); ++r) {
+    PetscReal       v[11];
+    PetscInt        nv  = 11;
+    PetscBool       set = PETSC_FALSE;
+    const std::string opt = "-stiffness_patches_frame_" + names[r];
+    PetscCall(PetscOptionsGetRealArray(NULL, NULL, opt.c_str(), v, &nv, &set));
+    if (!set) continue;
+    PetscCheck(nv == 11, comm, PETSC_ERR_USER_INPUT, "%s needs 11 numbers: the centre c, the axis a, the sectors' reference u (3 each), the extent s0, s1 along a (got %d)", opt.c_str(), (int)nv);
+    PatchFrame &F = g->frames[r];
+    PetscReal   an = 0, un = 0, au = 0;
+    for (int i = 0; i < 3; ++i) F.c[i] = v[i], F.a[i] = v[3 + i], F.u[i] = v[6 + i], an += v[3 + i] * v[3 + i], un += v[6 + i] * v[6 + i], au += v[3 + i] * v[6 + i];
+    F.s0 = v[9], F.s1 = v[10];
+    PetscCheck(PetscAbsReal(an - 1) < 1e-8 && PetscAbsReal(un - 1) < 1e-8 && PetscAbsReal(au) < 1e-8 && F.s1 > F.s0, comm, PETSC_ERR_USER_INPUT, "%s: a and u must be orthonormal and s0 < s1", opt.c_str());
+    F.v[0] = F.a[1] * F.u[2] - F.a[2] * F.u[1], F.v[1] = F.a[2] * F.u[0] - F.a[0] * F.u[2], F.v[2] = F.a[0] * F.u[1] - F.a[1] * F.u[0];
+    pinned[r] = 1;
+  }
+  if (std::find(pinned.begin(), pinned.end(), 0) != pinned.end()) {
+    const std::vector<PatchFrame> given = g->frames;
+    PetscCall(RegionFrames(disc, origin, g));
+    for (size_t r = 0; r < names.size(); ++r) {
+      if (pinned[r]) {
+        g->frames[r] = given[r];
+        continue;
+      }
+      const PatchFrame &F = g->frames[r];
+      char              text[512];
+      std::snprintf(text, sizeof(text), "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g", F.c[0], F.c[1], F.c[2], F.a[0], F.a[1], F.a[2], F.u[0], F.u[1], F.u[2], F.s0, F.s1);
+      const std::string opt = "-stiffness_patches_frame_" + names[r];
+      PetscReal         v[11];
+      PetscInt          nv = 11;
+      PetscCall(PetscOptionsSetValue(NULL, opt.c_str(), text));
+      PetscCall(PetscOptionsGetRealArray(NULL, NULL, opt.c_str(), v, &nv, NULL)); // (read: an option set here is not an unused one)
+    }
+  }
   PetscFunctionReturn(0);
 }
 

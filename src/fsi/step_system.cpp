@@ -436,6 +436,7 @@ PetscErrorCode StepSystem::Setup(Discretization &disc, const Physics &ph, std::v
     PetscCall(MatGetInfo(Mi_[i], MAT_GLOBAL_SUM, &b));
     PetscCheck(compact_[i] ? b.nz_used <= a.nz_used : a.nz_used == b.nz_used, PetscObjectComm((PetscObject)M0_.get()), PETSC_ERR_PLIB, "affine pieces do not share the pattern (%g vs %g nonzeros)", a.nz_used, b.nz_used);
   }
+  PetscCall(MapCompactPieces());
   PetscFunctionReturn(0);
 }
 
@@ -779,7 +780,7 @@ PetscErrorCode AijBlocks(Mat A, Mat *d, Mat *o, const PetscInt **garray)
 
 // for every value of block `sub` its position in block `full` (same rows; columns through the
 // garrays when given: both sorted per row, sub's a subset of full's)
-PetscErrorCode MapBlock(Mat sub, const PetscInt *gs, Mat full, const PetscInt *gf, std::vector<PetscInt> &map)
+PetscErrorCode MapBlock(Mat sub, const PetscInt *gs, Mat full, const PetscInt *gf, std::vector<PetscInt> &map, bool *ok)
 {
   const PetscInt *is, *js, *iF, *jF;
   PetscInt        n, nF;
@@ -787,13 +788,13 @@ PetscErrorCode MapBlock(Mat sub, const PetscInt *gs, Mat full, const PetscInt *g
   PetscFunctionBeginUser;
   PetscCall(MatGetRowIJ(sub, 0, PETSC_FALSE, PETSC_FALSE, &n, &is, &js, &done));
   PetscCall(MatGetRowIJ(full, 0, PETSC_FALSE, PETSC_FALSE, &nF, &iF, &jF, &doneF));
-  PetscCheck(done && doneF && n == nF, PETSC_COMM_SELF, PETSC_ERR_PLIB, "a piece's block and the system's differ in rows");
+  *ok = done && doneF && n == nF;
   map.assign(is[n], -1);
-  for (PetscInt r = 0; r < n; ++r)
-    for (PetscInt e = is[r], k = iF[r]; e < is[r + 1]; ++e) {
+  for (PetscInt r = 0; r < n && *ok; ++r)
+    for (PetscInt e = is[r], k = iF[r]; e < is[r + 1] && *ok; ++e) {
       const PetscInt col = gs ? gs[js[e]] : js[e];
       while (k < iF[r + 1] && (gf ? gf[jF[k]] : jF[k]) < col) ++k;
-      PetscCheck(k < iF[r + 1] && (gf ? gf[jF[k]] : jF[k]) == col, PETSC_COMM_SELF, PETSC_ERR_PLIB, "a compact piece's entry (%d, %d) is not in the system's pattern", (int)r, (int)col);
+      *ok  = k < iF[r + 1] && (gf ? gf[jF[k]] : jF[k]) == col; // (else not a subset: the caller falls back on MatAXPY)
       map[e] = k;
     }
   PetscCall(MatRestoreRowIJ(sub, 0, PETSC_FALSE, PETSC_FALSE, &n, &is, &js, &done));
@@ -863,6 +864,32 @@ PetscErrorCode StepSystem::CreateCompactPiece(size_t i, Mat *Mi)
 }
 
 
+// each compact piece's values' positions in M_'s AIJ blocks, once (collective: a piece is added
+// directly only if its map holds on every rank)
+PetscErrorCode StepSystem::MapCompactPieces()
+{
+  PetscFunctionBeginUser;
+  subset_.assign(pieces_.size(), SubsetMap());
+  for (size_t i = 0; i < pieces_.size(); ++i) {
+    if (!compact_[i]) continue;
+    SubsetMap      &sm = subset_[i];
+    Mat             yd, yo, xd, xo;
+    const PetscInt *gy, *gx;
+    bool            ok;
+    PetscCall(AijBlocks(M_, &yd, &yo, &gy));
+    PetscCall(AijBlocks(Mi_[i], &xd, &xo, &gx));
+    ok = yd && xd && !yo == !xo;
+    if (ok) PetscCall(MapBlock(xd, NULL, yd, NULL, sm.d, &ok));
+    if (ok && xo) PetscCall(MapBlock(xo, gx, yo, gy, sm.o, &ok));
+    PetscMPIInt mine = ok, all;
+    PetscCallMPI(MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, PetscObjectComm((PetscObject)M_.get())));
+    sm.direct = all != 0;
+  }
+  PetscFunctionReturn(0);
+}
+
+// M_ += α M_i. M_ was just copied from M0 (MatCopy: its state moved on, so the solver refactors):
+// a compact piece's values are added into its AIJ arrays directly, with no assembly
 PetscErrorCode StepSystem::AddPiece(size_t i, PetscScalar alpha)
 {
   PetscFunctionBeginUser;
@@ -870,22 +897,14 @@ PetscErrorCode StepSystem::AddPiece(size_t i, PetscScalar alpha)
     PetscCall(MatAXPY(M_, alpha, Mi_[i], SAME_NONZERO_PATTERN));
     PetscFunctionReturn(0);
   }
-  if (subset_.size() != pieces_.size()) subset_.assign(pieces_.size(), SubsetMap());
-  SubsetMap      &sm = subset_[i];
+  if (!subset_[i].direct) {
+    PetscCall(MatAXPY(M_, alpha, Mi_[i], SUBSET_NONZERO_PATTERN));
+    PetscFunctionReturn(0);
+  }
   Mat             yd, yo, xd, xo;
   const PetscInt *gy, *gx;
   PetscCall(AijBlocks(M_, &yd, &yo, &gy));
   PetscCall(AijBlocks(Mi_[i], &xd, &xo, &gx));
-  if (!sm.built) {
-    sm.built  = true;
-    sm.direct = yd && xd && !yo == !xo;
-    if (sm.direct) PetscCall(MapBlock(xd, NULL, yd, NULL, sm.d));
-    if (sm.direct && xo) PetscCall(MapBlock(xo, gx, yo, gy, sm.o));
-  }
-  if (!sm.direct) {
-    PetscCall(MatAXPY(M_, alpha, Mi_[i], SUBSET_NONZERO_PATTERN));
-    PetscFunctionReturn(0);
-  }
   auto add = [alpha](Mat y, Mat x, const std::vector<PetscInt> &map) {
     PetscScalar       *ya;
     const PetscScalar *xa;
@@ -897,11 +916,8 @@ PetscErrorCode StepSystem::AddPiece(size_t i, PetscScalar alpha)
     PetscCall(MatSeqAIJRestoreArray(y, &ya));
     PetscFunctionReturn(0);
   };
-  PetscCall(add(yd, xd, sm.d));
-  if (xo) PetscCall(add(yo, xo, sm.o));
-  // the operator changed: its blocks' arrays were written, the assembly marks M_ itself (its state)
-  PetscCall(MatAssemblyBegin(M_, MAT_FINAL_ASSEMBLY));
-  PetscCall(MatAssemblyEnd(M_, MAT_FINAL_ASSEMBLY));
+  PetscCall(add(yd, xd, subset_[i].d));
+  if (xo) PetscCall(add(yo, xo, subset_[i].o));
   PetscFunctionReturn(0);
 }
 
