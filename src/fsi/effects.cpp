@@ -237,6 +237,7 @@ PetscErrorCode StiffnessSegments(EffectModule *m)
 struct PatchFrame {
   PetscReal c[3] = {0, 0, 0}, a[3] = {1, 0, 0}, u[3] = {0, 1, 0}, v[3] = {0, 0, 1};
   PetscReal s0 = 0, s1 = 1; // the region's extent along a, (x − c)·a, over its cells' vertices
+  void      SetV() { v[0] = a[1] * u[2] - a[2] * u[1], v[1] = a[2] * u[0] - a[0] * u[2], v[2] = a[0] * u[1] - a[1] * u[0]; } // v = a × u
 };
 
 struct PatchGeometry {
@@ -245,7 +246,7 @@ struct PatchGeometry {
   WallRegions             regions; // -stiffness_patches_regions (none: the mesh's axis)
   std::vector<PatchFrame> frames;
   bool                    byRegion() const { return !regions.names.empty(); }
-  // the region holding x (first match; the mesh's axis: 0), −1 in none (or not finite: refused in RegionFrames)
+  // the region holding x (first match; the mesh's axis: 0), −1 in none (or not finite: refused by CheckRegionCarriers)
   int Region(const PetscReal *x) const
   {
     if (!byRegion()) return 0;
@@ -446,8 +447,7 @@ PetscErrorCode RegionFrames(const Discretization &disc, const std::string &origi
       for (int i = 0; i < 3; ++i) F.a[i] = -F.a[i];
       F.s0 = -ghi[r], F.s1 = -glo[r];
     }
-    // v = a × u
-    F.v[0] = F.a[1] * F.u[2] - F.a[2] * F.u[1], F.v[1] = F.a[2] * F.u[0] - F.a[0] * F.u[2], F.v[2] = F.a[0] * F.u[1] - F.a[1] * F.u[0];
+    F.SetV();
   }
   PetscFunctionReturn(0);
 }
@@ -496,7 +496,7 @@ PetscErrorCode ReadPatchGeometry(const Discretization &disc, PatchGeometry *g)
     for (int i = 0; i < 3; ++i) F.c[i] = v[i], F.a[i] = v[3 + i], F.u[i] = v[6 + i], an += v[3 + i] * v[3 + i], un += v[6 + i] * v[6 + i], au += v[3 + i] * v[6 + i];
     F.s0 = v[9], F.s1 = v[10];
     PetscCheck(PetscAbsReal(an - 1) < 1e-8 && PetscAbsReal(un - 1) < 1e-8 && PetscAbsReal(au) < 1e-8 && F.s1 > F.s0, comm, PETSC_ERR_USER_INPUT, "%s: a and u must be orthonormal and s0 < s1", opt.c_str());
-    F.v[0] = F.a[1] * F.u[2] - F.a[2] * F.u[1], F.v[1] = F.a[2] * F.u[0] - F.a[0] * F.u[2], F.v[2] = F.a[0] * F.u[1] - F.a[1] * F.u[0];
+    F.SetV();
     pinned[r] = 1;
   }
   if (std::find(pinned.begin(), pinned.end(), 0) != pinned.end()) {

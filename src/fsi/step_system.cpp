@@ -863,20 +863,21 @@ PetscErrorCode StepSystem::CreateCompactPiece(size_t i, Mat *Mi)
   PetscFunctionReturn(0);
 }
 
-
 // each compact piece's values' positions in M_'s AIJ blocks, once (collective: a piece is added
 // directly only if its map holds on every rank)
 PetscErrorCode StepSystem::MapCompactPieces()
 {
   PetscFunctionBeginUser;
+  Mat             yd, yo;
+  const PetscInt *gy;
+  PetscCall(AijBlocks(M_, &yd, &yo, &gy));
   subset_.assign(pieces_.size(), SubsetMap());
   for (size_t i = 0; i < pieces_.size(); ++i) {
     if (!compact_[i]) continue;
     SubsetMap      &sm = subset_[i];
-    Mat             yd, yo, xd, xo;
-    const PetscInt *gy, *gx;
+    Mat             xd, xo;
+    const PetscInt *gx;
     bool            ok;
-    PetscCall(AijBlocks(M_, &yd, &yo, &gy));
     PetscCall(AijBlocks(Mi_[i], &xd, &xo, &gx));
     ok = yd && xd && !yo == !xo;
     if (ok) PetscCall(MapBlock(xd, NULL, yd, NULL, sm.d, &ok));
