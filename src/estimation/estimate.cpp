@@ -30,40 +30,70 @@ namespace {
 
 // The fit in the mode the options and the instants ask for: records, fit and history into out.
 // What was fitted before a failure is kept on disk (estimate.partial.json).
-PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, EstimateOutcome &out)
+// What a summary says of the fit besides its records (names, bounds, Δt, h, ...)
+PetscErrorCode DescribeFit(const FsiCase &fc, const FsiStepper &fs, const Measurements &meas, EstimateOutcome &out)
+{
+  const Physics &ph = fc.ph;
+  PetscBool      set;
+  PetscFunctionBeginUser;
+  out.kind = fs.par.kind, out.names = fs.ParameterNames(), out.nStiffness = fs.par.size();
+  const lsq::Variables v = OptimiserVariables(out.eo, fs);
+  out.lower = v.lo, out.upper = v.hi;
+  out.dt = ph.dt, out.dim = fc.disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
+  PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &out.refine, &set));
+  if (!set) out.refine = 0;
+  PetscFunctionReturn(0);
+}
+
+// The summary -restart resumes from: the partial one, or a finished run's (killed in its
+// -error_check refits; then all is replayed)
+std::string RestartSummary(MPI_Comm comm, const std::string &dir)
+{
+  const std::string partial = dir + "/estimate.partial.json";
+  return FileExists(comm, partial) || !FileExists(comm, dir + "/estimate.json") ? partial : dir + "/estimate.json";
+}
+
+// resume: restore the records (and a fit in progress) of the interrupted run's summary
+PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, EstimateOutcome &out, bool resume)
 {
   const EstimateOptions &eo = out.eo;
-  const Physics         &ph = fc.ph;
   PetscFunctionBeginUser;
   // per-instant mode: the one-step adjoint when every instant is one step after the previous
   // one (from t = 0), else every step since the previous instant belongs to the instant's problem
   bool     oneStepInstants = true;
   PetscInt nPrev           = 0;
   for (const auto &kv : instantOfStep) oneStepInstants = oneStepInstants && kv.first == nPrev + 1, nPrev = kv.first;
-  out.kind = fs.par.kind, out.names = fs.ParameterNames(), out.nStiffness = fs.par.size();
-  {
-    const lsq::Variables v = OptimiserVariables(eo, fs);
-    out.lower = v.lo, out.upper = v.hi;
-  }
-  out.dt = ph.dt, out.dim = fc.disc.dim, out.haveSigma = meas.hasSigma, out.timeScheme = ph.time_scheme;
-  {
-    PetscBool set;
-    PetscCall(PetscOptionsGetInt(NULL, NULL, "-dm_refine", &out.refine, &set));
-    if (!set) out.refine = 0;
-  }
+  PetscCall(DescribeFit(fc, fs, meas, out));
   // -restart: the estimates of the interrupted run, replayed by the mode's loop; -checkpoint_every:
   // the records so far rewritten every k estimates
   const std::string partial = eo.dir + "/estimate.partial.json";
   Resume            rs;
   rs.every = eo.checkpointEvery;
   rs.save  = [&]() { return WriteSummary(comm, partial, out); };
-  if (eo.restart) { // (a run killed after its fit, in the -error_check refits, has only estimate.json: all replayed)
-    const std::string from = FileExists(comm, partial) || !FileExists(comm, eo.dir + "/estimate.json") ? partial : eo.dir + "/estimate.json";
+  rs.progress = [&](const FitInProgress *f) -> PetscErrorCode {
+    PetscFunctionBeginUser;
+    if (f) out.inFit = *f;
+    else out.inFit.reset();
+    // (not before the run has made its output directory, after its first step: nothing to resume then)
+    if (f && eo.checkpointEvery > 0 && FileExists(comm, eo.dir)) PetscCall(WriteSummary(comm, partial, out));
+    PetscFunctionReturn(0);
+  };
+  out.inFit.reset();
+  FitInProgress inFit;
+  if (resume) {
+    const std::string from = RestartSummary(comm, eo.dir);
+    const PetscInt    pass = out.pass;
     PetscCall(ReadPartialSummary(comm, from, out));
+    PetscCheck(out.pass == pass, comm, PETSC_ERR_PLIB, "-restart: %s is of re-linearisation pass %d, expected %d", from.c_str(), (int)out.pass, (int)pass);
     rs.done = out.results.size();
     const size_t nEst = eo.mode == "window" ? GroupWindows(instantOfStep, eo.windowInstants).size() : instantOfStep.size();
     PetscCheck(rs.done <= nEst, comm, PETSC_ERR_USER_INPUT, "-restart: %s holds %d estimates, this run makes %d (another -T or sampling?)", from.c_str(), (int)rs.done, (int)nEst);
     PetscCall(PetscPrintf(comm, "ifsi estimate: resuming after %d estimate(s) from %s (replayed, not refitted)\n", (int)rs.done, from.c_str()));
+    if (out.inFit && (size_t)out.inFit->window == rs.done && rs.done < nEst) {
+      inFit = *out.inFit, rs.inFit = &inFit;
+      PetscCall(PetscPrintf(comm, "ifsi estimate: resuming window %d's fit from its last checkpoint (stage %d, %d iterations made)\n", (int)inFit.window + 1, (int)inFit.stage + 1, (int)(inFit.itsBefore + inFit.stageIts)));
+    } else if (out.inFit) PetscCall(PetscPrintf(comm, "ifsi estimate: the fit in progress in %s (window %d) is not the next window's: not used\n", from.c_str(), (int)out.inFit->window + 1));
+    out.inFit.reset();
   }
   // Gauss–Newton per instant needs the window problem's sensitivities (the stepped path); where
   // every step is an instant TAO's one-step adjoint path stays the default (the paper's tables)
@@ -75,7 +105,7 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     if (eo.mode == "window") ierr = RunWindowMode(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
     else ierr = RunPerInstantStepped(fc, fs, obs.Bw(), obsTemplate, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
   } else ierr = RunPerInstantMode(fc, fs, obs, meas, instantOfStep, eo, rs, out.results, out.fit, out.fitTimes, out.history);
-  if (ierr && !out.results.empty()) { // what was fitted before the failure stays on disk
+  if (ierr && (!out.results.empty() || out.inFit)) { // what was fitted before the failure stays on disk
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL));
     const PetscErrorCode werr = WriteSummary(comm, partial, out, false);
     PetscCall(PetscPopErrorHandler());
@@ -123,7 +153,7 @@ PetscErrorCode WriteResults(MPI_Comm comm, FsiCase &fc, const Measurements &meas
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // reported once, below
   if (!rank) failed = WriteObservationFile(eo.dir + "/fit.h5", fc.disc.dim, meas.points, meas.normals, out.fitTimes, out.fit, {{"E_mean", out.ThetaMean()[0]}}, nullptr, meas.kind, FitResiduals(meas, out.fit, out.fitTimes)) != 0;
   if (!failed) failed = 2 * (WriteSummary(comm, eo.dir + "/estimate.json", out, false) != 0);
-  if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // a failed earlier run's partial results
+  if (!rank && !failed) unlink((eo.dir + "/estimate.partial.json").c_str()); // the partial results (checkpoints, a failed earlier run's)
   if (!rank && !failed) failed = 3 * (WriteEstimateTable(eo.dir + "/estimate.h5", par, fc.disc.dim, out.results, out.names.size()) != 0);
   PetscCall(PetscPopErrorHandler());
   PetscCallMPI(MPI_Bcast(&failed, 1, MPI_INT, 0, comm));
@@ -225,20 +255,33 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
   out.steadyStart = ph.steadyStart();
   // surfaces in one window: re-linearised once by default (the tangential motion's first-order
   // error removed: docs/inverse.md); elsewhere only when asked, and refused where not available
-  const bool oneWindow   = eo.mode == "window" && eo.windowInstants == 0 && !eo.restart;
+  const bool oneWindow   = eo.mode == "window" && eo.windowInstants == 0;
   PetscInt   relinearise = meas.kind == "surface" && oneWindow ? 1 : 0;
   PetscCall(PetscOptionsGetInt(NULL, NULL, "-obs_relinearise", &relinearise, NULL));
   PetscCheck(relinearise >= 0, comm, PETSC_ERR_USER_INPUT, "-obs_relinearise must be >= 0 (passes), got %d", (int)relinearise);
   PetscCheck(relinearise == 0 || meas.kind == "surface", comm, PETSC_ERR_USER_INPUT, "-obs_relinearise re-linearises the distance of surface data; %s holds %s data", eo.data.c_str(), meas.kind.c_str());
-  PetscCheck(relinearise == 0 || oneWindow, comm, PETSC_ERR_USER_INPUT, "-obs_relinearise needs window mode with one window (-window_instants 0) and no -restart");
+  PetscCheck(relinearise == 0 || oneWindow, comm, PETSC_ERR_USER_INPUT, "-obs_relinearise needs window mode with one window (-window_instants 0)");
   FsiState atRest; // the state every window starts from (a fit leaves the stepper at its last step)
   if (relinearise > 0) {
     PetscCall(atRest.Setup(disc, ph));
     PetscCall(atRest.CopyFrom(fs.st));
   }
-  PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
-  for (PetscInt pass = 0; pass < relinearise && eo.gradientCheck == 0; ++pass) { // re-linearised about the fit, refitted from it
-    const std::vector<PetscReal> theta = out.results.at(0).theta;
+  // -restart: the pass the interrupted run was in (its summary's records are that pass's); the
+  // passes before it are not redone, its fit resumes about the θ it was re-linearised about
+  PetscInt               startPass = 0;
+  std::vector<PetscReal> startTheta;
+  if (eo.restart) {
+    EstimateOutcome peek = out;
+    PetscCall(DescribeFit(fc, fs, meas, peek));
+    PetscCall(ReadPartialSummary(comm, RestartSummary(comm, eo.dir), peek));
+    startPass = peek.pass, startTheta = peek.passTheta;
+    PetscCheck(startPass <= relinearise, comm, PETSC_ERR_USER_INPUT, "-restart: the interrupted run was in re-linearisation pass %d, this run makes %d (-obs_relinearise)", (int)startPass, (int)relinearise);
+  }
+  if (startPass == 0) PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out, eo.restart));
+  for (PetscInt pass = startPass > 0 ? startPass - 1 : 0; pass < relinearise && eo.gradientCheck == 0; ++pass) { // re-linearised about the fit, refitted from it
+    const bool                   resumed = startPass > 0 && pass + 1 == startPass;
+    const std::vector<PetscReal> theta   = resumed ? startTheta : out.results.at(0).theta;
+    if (resumed) PetscCall(PetscPrintf(comm, "ifsi estimate: resuming in re-linearisation pass %d of %d, about %s = %.8e (the passes before it are not redone)\n", (int)startPass, (int)relinearise, par.names[0].c_str(), (double)theta[0]));
     std::vector<double>          shift;
     PetscCall(fs.st.CopyFrom(atRest));
     PetscCall(TangentialMotionAtFeet(comm, fc, fs, obs, meas, instantOfStep, theta, shift));
@@ -254,7 +297,8 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
     PetscCall(obs.Setup(disc, meas));
     out.eo.warmTheta = theta, out.eo.continuation = PETSC_FALSE;
     out.results.clear(), out.fit.clear(), out.fitTimes.clear(), out.history.clear();
-    PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out));
+    out.pass = pass + 1, out.passTheta = theta;
+    PetscCall(FitAll(comm, fc, fs, obs, meas, instantOfStep, out, resumed));
   }
   out.shift = meas.shift;
   if (eo.gradientCheck > 0) {

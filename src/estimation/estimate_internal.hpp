@@ -16,6 +16,7 @@
 #include <cmath>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -170,10 +171,26 @@ struct EstimateRecord {
 // window's sensitivities in the stepped and window paths), no fitting — to where the run
 // stopped, then fits on. The replayed state is the interrupted run's up to the direct solver's
 // round-off (a fresh factorisation), so the resumed estimates agree to that level.
+// A window's Gauss–Newton fit in progress (window mode): its continuation stage and last accepted
+// iterate, kept in the partial summary (estimate.partial.json, "fit_in_progress") at every
+// accepted step, so -restart resumes inside a fit of hours (a 3D window), not from its start
+struct FitInProgress {
+  PetscInt               window = 0;               // the window's index (the estimates before it are done)
+  PetscInt               stage = 0, stageSize = 0; // the continuation stage and its instants
+  std::vector<PetscReal> theta;                    // its last accepted iterate (or the stage's start)
+  double                 lambda = 1e-3;            // the damping for its next step
+  PetscInt               stageIts = 0, itsBefore = 0; // iterations made in this stage, and in the stages before
+  PetscInt               stateSolves = 0, sensitivitySolves = 0; // the window's so far
+};
+
 struct Resume {
   size_t                          done = 0; // estimates restored: replayed, not refitted
   PetscInt                        every = 0;
   std::function<PetscErrorCode()> save; // writes the partial summary
+  const FitInProgress            *inFit = nullptr; // -restart: the fit the interrupted run was in (window done), or none
+  // the window fit in progress (null: none, its window recorded); with checkpoints on
+  // (-checkpoint_every > 0) the partial summary is rewritten with it
+  std::function<PetscErrorCode(const FitInProgress *)> progress;
   // after an estimate has been recorded (count: the records now)
   PetscErrorCode Recorded(size_t count) const { return every > 0 && count % (size_t)every == 0 && save ? save() : 0; }
 };
@@ -245,6 +262,11 @@ struct EstimateOutcome {
   io::Json                            errorCheck; // null until -error_check adds it
   std::vector<double>                 shift;      // surface data: the tangential motion the fit was re-linearised with (-obs_relinearise)
   std::vector<PetscReal>              lower, upper; // each parameter's bounds (OptimiserVariables)
+  // -obs_relinearise: the pass the records belong to (0: the first fit) and the fit it
+  // re-linearised about; the window fit in progress (partial summaries only)
+  PetscInt                            pass = 0;
+  std::vector<PetscReal>              passTheta;
+  std::optional<FitInProgress>        inFit;
   std::vector<PetscReal>              ThetaMean() const
   {
     std::vector<PetscReal> mean(names.size(), 0.0);

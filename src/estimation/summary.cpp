@@ -66,6 +66,14 @@ io::Json SummaryJson(const EstimateOutcome &o)
   j["cold_start"] = (bool)eo.coldStart;
   j["reg_tikhonov"] = eo.xi, j["reg_log"] = eo.xiLog, j["reg_log_p"] = eo.pLog, j["reg_log_w1inf"] = eo.xiW, j["reg_E_ref"] = eo.Ereg, j["reg_morozov"] = eo.morozovTau;
   if (window) j["window_instants"] = eo.windowInstants;
+  if (o.pass > 0) j["relinearise_pass"] = o.pass, j["relinearised_about"] = io::NumberList(o.passTheta);
+  if (o.inFit) { // (partial summaries: -restart resumes this fit from its last accepted iterate)
+    const FitInProgress &f = *o.inFit;
+    io::Json             q;
+    q["window"] = f.window, q["stage"] = f.stage, q["stage_instants"] = f.stageSize, q["theta"] = io::NumberList(f.theta), q["lambda"] = f.lambda;
+    q["stage_iterations"] = f.stageIts, q["iterations_before"] = f.itsBefore, q["state_solves"] = f.stateSolves, q["sensitivity_solves"] = f.sensitivitySolves;
+    j["fit_in_progress"] = q;
+  }
   j["E_mean"] = io::Number(mean[0]), j["E_std_over_" + over] = io::Number(var[0]);
   if (!window) { // the sequence's spread against its stds (χ² per instant ≈ 1 when the stds explain it)
     j["per_instant_state"] = eo.stateE > 0 ? "E=" + std::to_string(eo.stateE) : eo.instantState;
@@ -173,6 +181,12 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
   PetscCheck(differ.empty(), comm, PETSC_ERR_USER_INPUT, "-restart: %s was written by another estimation (its %s differs from this run's)", path.c_str(), differ.c_str());
   o.results.clear(), o.history.clear();
   std::string bad; // a malformed record (nlohmann throws on a missing key or a wrong type)
+  // each value finite and within its parameter's bounds (E's, or an effect's own)
+  auto checkBounds = [&](const std::vector<PetscReal> &values, const std::string &what) {
+    if (values.size() != o.names.size()) throw std::runtime_error(what + " has " + std::to_string(values.size()) + " parameters");
+    for (size_t i = 0; i < values.size(); ++i)
+      if (!std::isfinite(values[i]) || (i < o.lower.size() && (values[i] < o.lower[i] || values[i] > o.upper[i]))) throw std::runtime_error(what + " " + o.names[i] + " = " + std::to_string(values[i]) + " is not within its bounds");
+  };
   try {
     for (const auto &e : j.at(over)) {
       EstimateRecord r{};
@@ -187,9 +201,22 @@ PetscErrorCode ReadPartialSummary(MPI_Comm comm, const std::string &path, Estima
       if (!r.thetaEvaluated.empty() && r.thetaEvaluated.size() != r.theta.size()) throw std::runtime_error("a record's linearised_from has " + std::to_string(r.thetaEvaluated.size()) + " values");
       if (r.theta.size() != o.names.size() || r.std.size() != o.names.size()) throw std::runtime_error("a record has " + std::to_string(r.theta.size()) + " parameters");
       for (const auto &[values, what] : {std::pair{&r.theta, "parameter"}, std::pair{&r.thetaEvaluated, "linearised_from"}})
-        for (PetscReal th : *values)
-          if (!std::isfinite(th) || th < eo.Emin || th > eo.Emax) throw std::runtime_error(std::string("a record's ") + what + " " + std::to_string(th) + " is not within [E_min, E_max]");
+        if (!values->empty()) checkBounds(*values, std::string("a record's ") + what);
       o.results.push_back(r);
+    }
+    o.pass = j.value("relinearise_pass", (PetscInt)0);
+    o.passTheta = j.contains("relinearised_about") ? Reals(j.at("relinearised_about")) : std::vector<PetscReal>();
+    if (o.pass < 0 || (o.pass > 0 && o.passTheta.size() != o.names.size())) throw std::runtime_error("relinearise_pass " + std::to_string(o.pass) + " without the fit it re-linearised about");
+    if (o.pass > 0) checkBounds(o.passTheta, "relinearised_about");
+    o.inFit.reset();
+    if (window && j.contains("fit_in_progress")) {
+      const io::Json &q = j.at("fit_in_progress");
+      FitInProgress   f;
+      f.window = q.at("window"), f.stage = q.at("stage"), f.stageSize = q.at("stage_instants"), f.theta = Reals(q.at("theta")), f.lambda = Real(q.at("lambda"));
+      f.stageIts = q.at("stage_iterations"), f.itsBefore = q.at("iterations_before"), f.stateSolves = q.at("state_solves"), f.sensitivitySolves = q.at("sensitivity_solves");
+      checkBounds(f.theta, "fit in progress's");
+      if (!(f.lambda > 0 && std::isfinite(f.lambda)) || f.window < 0 || f.stage < 0 || f.stageSize < 1 || f.stageIts < 0) throw std::runtime_error("fit_in_progress is malformed");
+      o.inFit = f;
     }
     const std::string hkey = std::string("first_") + (window ? "window" : "instant") + "_history";
     if (j.contains(hkey))

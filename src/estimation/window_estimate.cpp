@@ -461,6 +461,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     if (eo.coldStart) theta = theta0;
     if (!eo.warmTheta.empty()) theta.assign(eo.warmTheta.begin() + wi * m, eo.warmTheta.begin() + (wi + 1) * m);
+    const FitInProgress *resumed = rs.inFit && (size_t)rs.inFit->window == wi ? rs.inFit : nullptr; // -restart inside this window's fit
     // continuation in the window length (the first instant, then all; or 1, 2, 4, ... instants,
     // then all): the misfit of a long window is not convex far from the optimum (a soft initial
     // wall swings out of phase with the data), that of its first instant is; each stage starts
@@ -475,7 +476,24 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     lsq::FitResult  gn;
     PetscInt        its = 0;
     const Regularization reg  = eo.Reg();
-    for (size_t stage : stages) {
+    size_t               si0 = 0; // the first stage fitted
+    PetscInt             sSaved = 0, qSaved = 0; // the interrupted fit's solves (this window's counts go on from them)
+    if (resumed) {
+      PetscCheck((size_t)resumed->stage < stages.size() && (size_t)resumed->stageSize == stages[resumed->stage], comm, PETSC_ERR_USER_INPUT, "-restart: the interrupted fit was in a continuation stage of %d instants, which this run does not make (other -window_continuation or -window_stages?)", (int)resumed->stageSize);
+      si0 = resumed->stage, theta = resumed->theta, its = resumed->itsBefore, sSaved = resumed->stateSolves, qSaved = resumed->sensitivitySolves;
+      if (first && !history.empty()) history.pop_back(); // (the fit pushes its start, the restored iterate, again)
+    }
+    FitInProgress progress; // this window's fit, for a checkpoint at every accepted step
+    progress.window = (PetscInt)wi;
+    auto saveProgress = [&](size_t si, const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) {
+      progress.stage = (PetscInt)si, progress.stageSize = (PetscInt)stages[si], progress.theta = th, progress.lambda = lambda;
+      progress.stageIts = stageIts, progress.itsBefore = its;
+      progress.stateSolves = sSaved + prob.stateSolves - s0, progress.sensitivitySolves = qSaved + prob.sensitivitySolves - q0;
+      return rs.progress ? rs.progress(&progress) : PetscErrorCode(0);
+    };
+    PetscCall(saveProgress(si0, theta, resumed ? resumed->lambda : lsq::FitControl().lambda0, resumed ? resumed->stageIts : 0)); // (a kill before the first accepted step resumes here)
+    for (size_t si = si0; si < stages.size(); ++si) {
+      const size_t stage = stages[si];
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
       for (size_t j = 0; j < stage; ++j) dataNorm += lsq::DataNorm(meas, instants.at(win[j]).k);
       std::ostringstream label;
@@ -488,25 +506,29 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       // last stage's evaluation is the estimate's, its fit, misfit and std)
       const bool last = stage == win.size();
       ctl.linearisedStep = eo.linearisedStep && m == 1 && !last;
+      if (resumed && si == si0) ctl.lambda0 = resumed->lambda, ctl.its0 = resumed->stageIts;
+      ctl.accepted = [&, si](const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) { return saveProgress(si, th, lambda, stageIts); };
       PetscCall(lsq::BoundedFit(comm, prob, win[stage - 1], vars, std::vector<bool>(m, true), theta, ctl, gn));
       // accepted steps only decrease f: the last accepted iterate is the best; a large-residual fit
       // (a model that misses an effect) may stop on a limit, and then still reports it
       if (!gn.converged) PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: %s did not converge (%s, see -window_max_it): the best iterate is reported (estimate.json: converged false)\n", label.str().c_str(), gn.why.c_str()));
       theta = gn.linearised ? gn.theta : gn.ev.theta;
       its += gn.its;
+      if (!last) PetscCall(saveProgress(si + 1, theta, lsq::FitControl().lambda0, 0)); // the next stage starts here
     }
     const WindowEval &ev = gn.ev;
     // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);
     const PetscInt kFirst = instants.at(win.front()).k, kLast = instants.at(n1).k;
-    records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, prob.stateSolves - s0, 0, prob.sensitivitySolves - q0, (PetscInt)win.size(), 1.0, ev.nObs, gn.converged, gn.why});
+    records.push_back({meas.times[kLast], meas.times[kFirst], ev.J, gn.pgnorm, theta, stdv, its, sSaved + prob.stateSolves - s0, 0, qSaved + prob.sensitivitySolves - q0, (PetscInt)win.size(), 1.0, ev.nObs, gn.converged, gn.why});
+    if (rs.progress) PetscCall(rs.progress(nullptr)); // (recorded: no fit in progress)
     records.back().sFit = ev.sAll;
     AppendFit(ev, fit, fitTimes);
     std::ostringstream est;
     est.precision(8);
     for (PetscInt i = 0; i < m; ++i) est << (i ? ", " : "") << names[i] << " = " << std::scientific << theta[i] << " +- " << std::setprecision(2) << stdv[i] << std::setprecision(8);
     PetscCall(PetscPrintf(comm, "window %d/%d: %d instants  %s  J = %.4e  iterations %d  state solves %d  sensitivity solves %d  (%s)\n", (int)wi + 1, (int)windows.size(), (int)win.size(), est.str().c_str(), (double)ev.J, (int)its,
-                          (int)(prob.stateSolves - s0), (int)(prob.sensitivitySolves - q0), gn.why.c_str()));
+                          (int)records.back().stateSolves, (int)records.back().sensitivitySolves, gn.why.c_str()));
     PetscCall(rs.Recorded(records.size()));
     n0 = n1;
   }

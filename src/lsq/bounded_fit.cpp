@@ -122,7 +122,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
     if (fitted[i]) F.push_back((int)i);
   const int              k = (int)F.size();
   std::vector<PetscReal> theta(theta0), lastEvaluated;
-  double                 lambda = 1e-3;
+  double                 lambda = ctl.lambda0;
   PetscFunctionBeginUser;
   out = FitResult();
   for (int i : F) theta[i] = std::min(v.hi[i], std::max(v.lo[i], theta[i]));
@@ -136,7 +136,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
   if (ctl.history) ctl.history->push_back(theta);
   ModelX              md = MakeModel(out.ev, v, F, ctl.reg);
   std::vector<double> sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
-  for (out.its = 0;; ++out.its) {
+  for (out.its = ctl.its0;; ++out.its) {
     double pg = 0;
     for (int a = 0; a < k; ++a)
       if (!AtBoundPushed(v, F[a], theta[F[a]], md.g[a])) pg += md.g[a] * md.g[a];
@@ -191,7 +191,10 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
         belowXtol = undamped && stepNorm <= 10 * ctl.xtol;
       } else lambda *= 4;
     }
-    if (accepted) sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
+    if (accepted) {
+      sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
+      if (ctl.accepted) PetscCall(ctl.accepted(theta, lambda, out.its + 1));
+    }
     if (out.linearised) {
       ++out.its, out.converged = true, out.why = "one linearised Gauss-Newton step";
       break;

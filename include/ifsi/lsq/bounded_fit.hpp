@@ -18,6 +18,7 @@
 #include "ifsi/lsq/regularization.hpp"
 #include "ifsi/lsq/window_problem.hpp"
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -51,6 +52,13 @@ struct FitControl {
   // refit whose optimum is a small change away (-error_check), a per-instant fit from the last
   // instant's E; a larger step is evaluated as usual
   bool linearisedStep = false;
+  // a resumed fit (-restart inside a window's fit): the damping and the iterations the
+  // interrupted fit had reached at θ0, its last accepted iterate
+  double   lambda0 = 1e-3;
+  PetscInt its0    = 0;
+  // after every accepted step: θ, the damping for the next step, the iterations made (a
+  // checkpoint of the fit; null: none)
+  std::function<PetscErrorCode(const std::vector<PetscReal> &theta, double lambda, PetscInt its)> accepted;
 };
 
 struct FitResult {
