@@ -51,13 +51,17 @@ public:
   bool           cellwise() const { return !cellIndex_.empty(); }
   // Assemble M0, r0, r_i at the current aux state (d^n, w^n, w_mesh^n, η^n) for time t^{n+1}.
   PetscErrorCode Assemble(PetscReal tNext);
-  // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve.
-  PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w);
+  // Solve M(θ) w = −r(θ); w is a global vector of disc.dm. Errors on a failed solve. With an
+  // iterative step solver, w on entry is the last step's solution w^n and wPrev (if given) the
+  // one before, w^{n−1}: the initial guess is -fwd_initial_guess's (zero: the KSP's own setting;
+  // previous: w^n; extrapolated: 2 w^n − w^{n−1})
+  PetscErrorCode Solve(const std::vector<PetscReal> &theta, Vec w, Vec wPrev = nullptr);
   // Solve M(θ) s = b with the operator of the last Solve for a forward sensitivity or tangent
-  // (`what` names it in the error). With an iterative step solver s on entry is the initial guess
-  // (the previous step's sensitivity: it changes little from step to step) and the relative
-  // tolerance is -fwd_sens_rtol (default: the state's); with an LU, a back-substitution.
-  PetscErrorCode SolveSensitivity(Vec b, Vec s, const char *what);
+  // (`what` names it in the error). With an iterative step solver s on entry is the previous
+  // step's sensitivity and sPrev (if given) the one before, the guess -fwd_sens_initial_guess's
+  // (previous by default: it changes little from step to step), and the relative tolerance is
+  // -fwd_sens_rtol (default: the state's); with an LU, a back-substitution.
+  PetscErrorCode SolveSensitivity(Vec b, Vec s, const char *what, Vec sPrev = nullptr);
   // Solve M(θ)ᵀ x = b with the operator of the last Solve (the adjoint). Errors on a failed solve.
   PetscErrorCode SolveTranspose(Vec b, Vec x);
   // Full step residual F(w; θ) = M(θ) w + r(θ) under the current aux fields, at a local state
@@ -88,6 +92,9 @@ public:
   KSP      ksp() const { return ksp_; }
   PetscInt numParameters() const { return cellwise() ? nCells_ : (PetscInt)pieces_.size(); }
   PetscInt lastIterations() const { return lastIts_; }
+  // the sensitivities' D_sF by forward differences from one shared residual (-fwd_sens_dsf_difference
+  // forward), not central ones (the default: two residuals per direction)
+  bool     ForwardDsF() const { return dsfForward_; }
   PetscReal lastRelResidual() const { return lastRes_; }
 
 private:
@@ -181,7 +188,13 @@ private:
   // start's pseudo-steps: they change the wall block by its whole stiffness)
   PetscReal                   wallGrowth_ = 0;
   PetscReal                   sensRtol_ = 0;     // -fwd_sens_rtol (0: the state solve's rtol)
-  PetscBool                   sensGuess_ = PETSC_TRUE; // -fwd_sens_initial_guess_previous
+  // the iterative solves' initial guesses (-fwd_initial_guess, -fwd_sens_initial_guess)
+  enum class Guess { zero, previous, extrapolated };
+  Guess                       stateGuess_ = Guess::zero, sensGuess_ = Guess::previous;
+  bool                        dsfForward_ = false; // -fwd_sens_dsf_difference forward
+  // x (the last step's solution on entry) := the guess, and the KSP told whether it has one;
+  // the state's setting is restored by the caller
+  PetscErrorCode              SetGuess(Guess g, Vec x, Vec xPrev);
   PetscInt                    wallBaseIts_ = -1; // that solve's iterations (−1: refresh at the next solve)
   std::vector<PetscReal>      wallTheta_;        // its parameters
   PetscReal                   wallDt_ = 0;       // and its C_DT = Δt/a0

@@ -135,7 +135,7 @@ PetscErrorCode RunForward(MPI_Comm comm)
       }
       PetscCall(PetscPrintf(comm, "step %4d  assembly cell/petscfe relative difference: matrices %.3e  vectors %.3e\n", (int)(n + 1), (double)em, (double)ev));
     }
-    PetscCall(sys.Solve(theta, st.w));
+    PetscCall(sys.Solve(theta, st.w, st.wPrev));
     if (n == n0) {
       // every option has been queried once the first step is solved (solver options are read at
       // the first factorisation): unused ones are typos and stop the run before anything is written

@@ -24,7 +24,7 @@ PetscErrorCode SteadyStart(FsiCase &fc, FsiStepper &fs, const std::vector<PetscR
     PetscCall(VecCopy(st.w, wOld));
     PetscCall(st.LoadAux(fc.disc, -1)); // n < 0: the pseudo-step's coefficients (Physics::StepBdf)
     PetscCall(fs.sys.Assemble(0.0));    // the boundary data of t = 0
-    PetscCall(fs.sys.Solve(theta, st.w));
+    PetscCall(fs.sys.Solve(theta, st.w, st.wPrev));
     PetscReal dw, wn;
     PetscCall(VecAXPY(wOld, -1.0, st.w));
     PetscCall(VecNorm(wOld, NORM_2, &dw));

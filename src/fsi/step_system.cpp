@@ -197,7 +197,18 @@ PetscErrorCode StepSystem::SetupCommon(Discretization &disc, const Physics &ph)
   PetscOptionsBegin(PetscObjectComm((PetscObject)disc.dm.get()), NULL, "Step solver", "ifsi");
   PetscCall(PetscOptionsReal("-fwd_wall_refactor_growth", "iterative step solver: keep the wall split's LU across solves, refreshed when the outer iterations exceed this factor times those after the last refresh (0: refactor every solve)", "", wallGrowth_, &wallGrowth_, NULL));
   PetscCall(PetscOptionsReal("-fwd_sens_rtol", "iterative step solver: relative tolerance of the sensitivity and tangent solves (0: the state solve's -fwd_ksp_rtol)", "", sensRtol_, &sensRtol_, NULL));
-  PetscCall(PetscOptionsBool("-fwd_sens_initial_guess_previous", "iterative step solver: start each sensitivity solve from the previous step's sensitivity", "", sensGuess_, &sensGuess_, NULL));
+  {
+    static const char *const guesses[] = {"zero", "previous", "extrapolated"};
+    PetscInt                 g         = (PetscInt)stateGuess_;
+    PetscCall(PetscOptionsEList("-fwd_initial_guess", "iterative step solver: the state solve's initial guess (zero: the KSP's own -fwd_ksp_initial_guess_nonzero; previous: the last step's state; extrapolated: 2 w^n - w^{n-1})", "", guesses, 3, guesses[g], &g, NULL));
+    stateGuess_ = (Guess)g, g = (PetscInt)sensGuess_;
+    PetscCall(PetscOptionsEList("-fwd_sens_initial_guess", "iterative step solver: each sensitivity and tangent solve's initial guess (zero, previous: the last step's, extrapolated from the last two)", "", guesses, 3, guesses[g], &g, NULL));
+    sensGuess_ = (Guess)g;
+    static const char *const diffs[] = {"central", "forward"};
+    PetscInt                 d       = dsfForward_ ? 1 : 0;
+    PetscCall(PetscOptionsEList("-fwd_sens_dsf_difference", "forward sensitivities: D_sF (the residual along each sensitivity's motion of the aux fields) by central differences, or forward ones from one shared residual (n + 1 assemblies per step, not 2n)", "", diffs, 2, diffs[d], &d, NULL));
+    dsfForward_ = d == 1;
+  }
   PetscOptionsEnd();
   PetscCheck(sensRtol_ >= 0 && sensRtol_ < 1, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "-fwd_sens_rtol must lie in [0, 1) (0: the state's tolerance)");
   PetscCheck(wallGrowth_ == 0 || wallGrowth_ >= 1, PetscObjectComm((PetscObject)disc.dm.get()), PETSC_ERR_USER_INPUT, "-fwd_wall_refactor_growth must be 0 (off) or >= 1");
@@ -517,7 +528,16 @@ PetscErrorCode StepSystem::AssemblyDifference(PetscReal *matErr, PetscReal *vecE
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
+PetscErrorCode StepSystem::SetGuess(Guess g, Vec x, Vec xPrev)
+{
+  PetscFunctionBeginUser;
+  if (g == Guess::zero) PetscFunctionReturn(0); // (the KSP's own setting)
+  if (g == Guess::extrapolated && xPrev) PetscCall(VecAXPBY(x, -1.0, 2.0, xPrev)); // x := 2x − xPrev
+  PetscCall(KSPSetInitialGuessNonzero(ksp_, PETSC_TRUE));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w, Vec wPrev)
 {
   KSPConvergedReason reason;
   PetscReal          rn, en;
@@ -559,7 +579,13 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
       if (theta != wallTheta_ || dtNow != wallDt_) wallBaseIts_ = -1;
       if (wallKsp) PetscCall(KSPSetReusePreconditioner(wallKsp, wallBaseIts_ >= 0 ? PETSC_TRUE : PETSC_FALSE));
     }
-    PetscCall(KSPSolve(ksp_, rhs_, w));
+    PetscBool direct, guess;
+    PetscCall(PetscObjectTypeCompare((PetscObject)ksp_.get(), KSPPREONLY, &direct));
+    PetscCall(KSPGetInitialGuessNonzero(ksp_, &guess));
+    if (!direct) PetscCall(SetGuess(stateGuess_, w, wPrev));
+    const PetscErrorCode err = KSPSolve(ksp_, rhs_, w);
+    PetscCall(KSPSetInitialGuessNonzero(ksp_, guess));
+    PetscCall(err);
     PetscCall(KSPGetConvergedReason(ksp_, &reason));
     PetscCheck(reason >= 0, PetscObjectComm((PetscObject)ksp_.get()), PETSC_ERR_NOT_CONVERGED, "step solve failed at t = %g: %s (see -fwd_ksp_converged_reason)", (double)tNext_, KSPConvergedReasons[reason]);
     PetscCall(KSPGetIterationNumber(ksp_, &lastIts_));
@@ -578,7 +604,7 @@ PetscErrorCode StepSystem::Solve(const std::vector<PetscReal> &theta, Vec w)
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode StepSystem::SolveSensitivity(Vec b, Vec s, const char *what)
+PetscErrorCode StepSystem::SolveSensitivity(Vec b, Vec s, const char *what, Vec sPrev)
 {
   KSPConvergedReason reason;
   PetscBool          direct;
@@ -592,7 +618,8 @@ PetscErrorCode StepSystem::SolveSensitivity(Vec b, Vec s, const char *what)
     PetscCall(KSPGetTolerances(ksp_, &rtol, &atol, &dtol, &maxit));
     PetscCall(KSPGetInitialGuessNonzero(ksp_, &guess));
     PetscCall(KSPSetTolerances(ksp_, sensRtol_ > 0 ? sensRtol_ : rtol, atol, dtol, maxit));
-    PetscCall(KSPSetInitialGuessNonzero(ksp_, sensGuess_));
+    PetscCall(KSPSetInitialGuessNonzero(ksp_, PETSC_FALSE));
+    PetscCall(SetGuess(sensGuess_, s, sPrev));
     const PetscErrorCode err = KSPSolve(ksp_, b, s); // (the state's settings back even on an error)
     PetscCall(KSPSetTolerances(ksp_, rtol, atol, dtol, maxit));
     PetscCall(KSPSetInitialGuessNonzero(ksp_, guess));

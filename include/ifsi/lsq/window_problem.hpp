@@ -302,12 +302,44 @@ private:
     PetscCall(GetLogStages(&stages));
     PetscCall(st.LoadAux(fc_.disc, n));
     PetscCall(sys.Assemble(t));
-    PetscCall(sys.Solve(theta, st.w));
+    PetscCall(sys.Solve(theta, st.w, st.wPrev));
     ++stateSolves;
     PetscCall(sys.ToLocal(st.w, wNewLoc_));
     PetscReal stateMax;
     PetscCall(st.MaxAbs(&stateMax));
     PetscCall(PetscLogStagePush(stages->sensitivities));
+    // D_s F[δ] (times scale, into out) by differences of the step residual at the new state with
+    // the aux fields moved along δ (a relative perturbation 1e-6 of the state), and the
+    // Windkessel fluxes' geometric part (∂b[δ])ᵀ w: central (two residuals per direction), or,
+    // -fwd_sens_dsf_difference forward, one per direction from F at the state itself, assembled once
+    // per step for all directions (first order in ε: an error ≈ 1e-6 relative, for the
+    // sensitivities of an iterative solve at -fwd_sens_rtol)
+    const bool             dsfForward_ = sys.ForwardDsF();
+    bool                   haveF0      = false;
+    std::vector<PetscReal> Q0;
+    auto geometricPart = [&](const FsiState &dir, PetscReal eps, PetscReal scale, std::vector<PetscReal> &dQ) -> PetscErrorCode {
+      PetscFunctionBeginUser;
+      if (dsfForward_ && !haveF0) { // F(s) into Fm_, kept for the step's other directions
+        PetscCall(st.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+        Q0 = sys.ResidualFluxes(), haveF0 = true;
+      }
+      PetscCall(pert_.SetLocalsCombination(st, eps, dir));
+      PetscCall(pert_.LoadAux(fc_.disc, n));
+      PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
+      const std::vector<PetscReal> Qp = sys.ResidualFluxes();
+      if (!dsfForward_) {
+        PetscCall(pert_.SetLocalsCombination(st, -eps, dir));
+        PetscCall(pert_.LoadAux(fc_.disc, n));
+        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
+      }
+      const std::vector<PetscReal> &Qm = dsfForward_ ? Q0 : sys.ResidualFluxes();
+      const PetscReal               h  = dsfForward_ ? eps : 2 * eps;
+      PetscCall(VecAXPY(Fp_, -1.0, Fm_));
+      PetscCall(VecAXPY(rhs_, scale / h, Fp_));
+      for (size_t r = 0; r < Qp.size(); ++r) dQ[r] = (Qp[r] - Qm[r]) / h;
+      PetscFunctionReturn(0);
+    };
     for (PetscInt i = 0; i < m; ++i) {
       if (!Active(i)) continue;
       if (!Carries(i, n)) { // not yet, or no longer carried
@@ -325,20 +357,10 @@ private:
       dQgeom_[i].assign(fc_.disc.bcs.numRcr, 0.0);
       if (sensMax > 0) { // (zero at a window's start, unless a steady start made it)
         const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / sensMax; // relative perturbation 1e-6 of the state
-        PetscCall(pert_.SetLocalsCombination(st, eps, sens_[i]));
-        PetscCall(pert_.LoadAux(fc_.disc, n));
-        PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
-        const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // Windkessel fluxes b(s + ε ∂s)ᵀ w
-        PetscCall(pert_.SetLocalsCombination(st, -eps, sens_[i]));
-        PetscCall(pert_.LoadAux(fc_.disc, n));
-        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
-        PetscCall(VecAXPY(Fp_, -1.0, Fm_));
-        PetscCall(VecAXPY(rhs_, 0.5 / eps, Fp_));
-        // the geometric part of the flux sensitivity, (∂b[∂s])ᵀ w, for the Windkessel update
-        for (size_t r = 0; r < Qp.size(); ++r) dQgeom_[i][r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
+        PetscCall(geometricPart(sens_[i], eps, 1.0, dQgeom_[i]));
       }
       PetscCall(VecScale(rhs_, -1.0));
-      PetscCall(sys.SolveSensitivity(rhs_, sens_[i].w, "sensitivity"));
+      PetscCall(sys.SolveSensitivity(rhs_, sens_[i].w, "sensitivity", sens_[i].wPrev));
       ++sensitivitySolves;
     }
     if (useTangent) { // the inherited tangent, θ held: M ∂w/∂s·t = −D_s F[t]
@@ -348,18 +370,9 @@ private:
       dQgeomInh_.assign(fc_.disc.bcs.numRcr, 0.0);
       if (inhMax > 0) {
         const PetscReal eps = 1e-6 * PetscMax(stateMax, PETSC_SMALL) / inhMax;
-        PetscCall(pert_.SetLocalsCombination(st, eps, inh_));
-        PetscCall(pert_.LoadAux(fc_.disc, n));
-        PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
-        const std::vector<PetscReal> Qp = sys.ResidualFluxes(); // as for the sensitivities: the Windkessel's geometric flux part
-        PetscCall(pert_.SetLocalsCombination(st, -eps, inh_));
-        PetscCall(pert_.LoadAux(fc_.disc, n));
-        PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
-        PetscCall(VecAXPY(Fp_, -1.0, Fm_));
-        PetscCall(VecAXPY(rhs_, -0.5 / eps, Fp_));
-        for (size_t r = 0; r < Qp.size(); ++r) dQgeomInh_[r] = 0.5 / eps * (Qp[r] - sys.ResidualFluxes()[r]);
+        PetscCall(geometricPart(inh_, eps, -1.0, dQgeomInh_));
       }
-      PetscCall(sys.SolveSensitivity(rhs_, inh_.w, "inherited-tangent"));
+      PetscCall(sys.SolveSensitivity(rhs_, inh_.w, "inherited-tangent", inh_.wPrev));
       ++sensitivitySolves;
     }
     PetscCall(PetscLogStagePop());
