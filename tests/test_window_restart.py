@@ -10,7 +10,7 @@ between the deformed nodes, 2 % noise), one window of 10 frames from E0 = 1e5 wi
 continuation (1, 2, 4, 8 frames, then all), then the re-linearised pass. Killed three times, each
 time as soon as the partial summary shows the point to interrupt, each run resuming the last:
   1. after an accepted Gauss–Newton step of the first pass;
-  2. in a later stage of the first pass;
+  2. after its next checkpoint (a later step or stage of the first pass);
   3. in the re-linearised pass;
 then resumed to its end. Each resumed run says where it resumes, and it is where the killed one
 was. The first pass (finished by run 3) and the estimate are the uninterrupted run's to 1e-4 of
@@ -124,7 +124,8 @@ def resumes(so):
 ref = outdir("ref")
 _, so_ref, _ = run(est + ["-output_dir", ref], ranks=2, command="estimate")
 with open(f"{ref}/estimate.json") as f:
-    w_ref = json.load(f)["windows"][0]
+    j_ref = json.load(f)
+w_ref = j_ref["windows"][0]
 first_ref = window_lines(so_ref)[0]  # the first pass's
 check(len(window_lines(so_ref)) == 2 and "re-linearised" in so_ref, "the uninterrupted run: a first pass and a re-linearised one")
 
@@ -132,14 +133,13 @@ part = outdir("killed")
 pass0 = lambda s: s.get("relinearise_pass", 0) == 0 and "fit_in_progress" in s  # noqa: E731
 s1, _ = run_until(part, lambda s: pass0(s) and s["fit_in_progress"]["stage_iterations"] >= 1, name="run1")
 check(s1 is not None, f"run 1 killed after an accepted step of the first pass: {where(s1)}" if s1 else "run 1 killed after an accepted step")
-stage1 = s1["fit_in_progress"]["stage"] if s1 else 0
-s2, so2 = run_until(part, lambda s: pass0(s) and s["fit_in_progress"]["stage"] > stage1, ["-restart"], name="run2")
+s2, so2 = run_until(part, lambda s: pass0(s) and s != s1, ["-restart"], name="run2")  # (s1: what run 2 resumed from; it writes nothing before it has moved on)
 r2 = resumes(so2)
 print("run 2: " + " | ".join(r2))
-ok = s1 is not None and any(f"(stage {stage1 + 1}, {s1['fit_in_progress']['iterations_before'] + s1['fit_in_progress']['stage_iterations']} iterations made)" in l for l in r2)
+ok = s1 is not None and any(f"(stage {s1['fit_in_progress']['stage'] + 1}, {s1['fit_in_progress']['iterations_before'] + s1['fit_in_progress']['stage_iterations']} iterations made)" in l for l in r2)
 check(ok and continues(so2, s1), "run 2 resumes where run 1 was killed (its stage, iteration, iterate and damping)")
-check(s2 is not None, f"run 2 killed in a later stage of the first pass: {where(s2)}" if s2 else "run 2 killed in a later stage")
-s3, so3 = run_until(part, lambda s: s.get("relinearise_pass", 0) == 1 and "fit_in_progress" in s, ["-restart"], name="run3")
+check(s2 is not None, f"run 2 killed after it moved on in the first pass: {where(s2)}" if s2 else "run 2 killed after it moved on")
+s3, so3 = run_until(part, lambda s: s.get("relinearise_pass", 0) == 1 and "fit_in_progress" in s and s != s2, ["-restart"], name="run3")
 check(s2 is not None and continues(so3, s2), "run 3 resumes where run 2 was killed")
 check(s3 is not None, "run 3 killed in the re-linearised pass")
 lines3 = window_lines(so3)
@@ -152,7 +152,10 @@ r4 = resumes(so)
 print("run 4: " + " | ".join(r4))
 check(any("re-linearisation pass 1 of 1" in l for l in r4) and any("resuming window 1's fit" in l for l in r4) and len(window_lines(so)) == 1, "run 4 resumes in the re-linearised pass, inside its fit, and makes only that pass")
 with open(f"{part}/estimate.json") as f:
-    w = json.load(f)["windows"][0]
+    j = json.load(f)
+w = j["windows"][0]
+h, h_ref = np.array(j["first_window_history"], float), np.array(j_ref["first_window_history"], float)
+check(h.shape == h_ref.shape and np.allclose(h, h_ref, rtol=1e-9), f"the resumed pass's iterates (first_window_history, {len(h)}) are the uninterrupted pass's")
 z = abs(w["theta"][0] - w_ref["theta"][0]) / w_ref["theta_std"][0]
 print(f"E = {w['theta'][0]:.8e} against {w_ref['theta'][0]:.8e} uninterrupted: {z:.1e} of the Laplace std {w_ref['theta_std'][0]:.3g}")
 check(z < 1e-4 and w["iterations"] == w_ref["iterations"], "killed three times and resumed, the estimate is the uninterrupted run's (to 1e-4 of its std, the same iterations)")

@@ -74,11 +74,13 @@ PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOpe
     PetscFunctionBeginUser;
     if (f) out.inFit = *f;
     else out.inFit.reset();
-    // (not before the run has made its output directory, after its first step: nothing to resume then)
-    if (f && eo.checkpointEvery > 0 && FileExists(comm, eo.dir)) PetscCall(WriteSummary(comm, partial, out));
+    // with the window's record when it ends (a restart then replays it, not refits its last
+    // stage); not before the run has made its output directory (after its first step)
+    if (eo.checkpointEvery > 0 && FileExists(comm, eo.dir)) PetscCall(WriteSummary(comm, partial, out));
     PetscFunctionReturn(0);
   };
   out.inFit.reset();
+  rs.passStart = out.pass > 0;
   FitInProgress inFit;
   if (resume) {
     const std::string from = RestartSummary(comm, eo.dir);

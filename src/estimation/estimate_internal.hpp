@@ -191,6 +191,7 @@ struct Resume {
   // the window fit in progress (null: none, its window recorded); with checkpoints on
   // (-checkpoint_every > 0) the partial summary is rewritten with it
   std::function<PetscErrorCode(const FitInProgress *)> progress;
+  bool passStart = false; // a re-linearised pass: its start is checkpointed (its first evaluation may take hours)
   // after an estimate has been recorded (count: the records now)
   PetscErrorCode Recorded(size_t count) const { return every > 0 && count % (size_t)every == 0 && save ? save() : 0; }
 };

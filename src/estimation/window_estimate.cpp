@@ -447,7 +447,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
         PetscCall(MakeOutputDirectory(comm, eo.dir));
         PetscFunctionReturn(0);
       });
-      if (eo.taylor && !replay) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, vars.scale));
+      if (eo.taylor && !replay && !(rs.inFit && rs.inFit->window == 0)) PetscCall(SensitivityTaylorTest(comm, prob, theta, n1, (PetscInt)win.size(), eo.E0, vars.scale));
     }
     if (replay) { // a window of the interrupted run: its θ through the window's steps
       WindowEval ev;
@@ -481,7 +481,6 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     if (resumed) {
       PetscCheck((size_t)resumed->stage < stages.size() && (size_t)resumed->stageSize == stages[resumed->stage], comm, PETSC_ERR_USER_INPUT, "-restart: the interrupted fit was in a continuation stage of %d instants, which this run does not make (other -window_continuation or -window_stages?)", (int)resumed->stageSize);
       si0 = resumed->stage, theta = resumed->theta, its = resumed->itsBefore, sSaved = resumed->stateSolves, qSaved = resumed->sensitivitySolves;
-      if (first && !history.empty()) history.pop_back(); // (the fit pushes its start, the restored iterate, again)
     }
     FitInProgress progress; // this window's fit, for a checkpoint at every accepted step
     progress.window = (PetscInt)wi;
@@ -491,7 +490,9 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       progress.stateSolves = sSaved + prob.stateSolves - s0, progress.sensitivitySolves = qSaved + prob.sensitivitySolves - q0;
       return rs.progress ? rs.progress(&progress) : PetscErrorCode(0);
     };
-    PetscCall(saveProgress(si0, theta, resumed ? resumed->lambda : lsq::FitControl().lambda0, resumed ? resumed->stageIts : 0)); // (a kill before the first accepted step resumes here)
+    // a re-linearised pass's start (a kill before its first accepted step resumes here; a first
+    // pass has nothing to resume before its first step, a resumed fit is on disk as it was)
+    if (!resumed && rs.passStart) PetscCall(saveProgress(si0, theta, lsq::FitControl().lambda0, 0));
     for (size_t si = si0; si < stages.size(); ++si) {
       const size_t stage = stages[si];
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
@@ -506,7 +507,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       // last stage's evaluation is the estimate's, its fit, misfit and std)
       const bool last = stage == win.size();
       ctl.linearisedStep = eo.linearisedStep && m == 1 && !last;
-      if (resumed && si == si0) ctl.lambda0 = resumed->lambda, ctl.its0 = resumed->stageIts;
+      if (resumed && si == si0) ctl.lambda0 = resumed->lambda, ctl.its0 = resumed->stageIts, ctl.startInHistory = first && resumed->stageIts > 0; // (a stage's start is pushed again, as in the uninterrupted fit)
       ctl.accepted = [&, si](const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) { return saveProgress(si, th, lambda, stageIts); };
       PetscCall(lsq::BoundedFit(comm, prob, win[stage - 1], vars, std::vector<bool>(m, true), theta, ctl, gn));
       // accepted steps only decrease f: the last accepted iterate is the best; a large-residual fit

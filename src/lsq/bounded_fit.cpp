@@ -133,7 +133,7 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
     ++out.evaluations;
   }
   lastEvaluated = theta;
-  if (ctl.history) ctl.history->push_back(theta);
+  if (ctl.history && !ctl.startInHistory) ctl.history->push_back(theta);
   ModelX              md = MakeModel(out.ev, v, F, ctl.reg);
   std::vector<double> sx = MisfitStdX(out.ev, v, F, ctl.haveSigma);
   for (out.its = ctl.its0;; ++out.its) {

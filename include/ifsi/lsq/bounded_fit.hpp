@@ -56,6 +56,7 @@ struct FitControl {
   // interrupted fit had reached at θ0, its last accepted iterate
   double   lambda0 = 1e-3;
   PetscInt its0    = 0;
+  bool     startInHistory = false; // θ0 is already history's last entry (an accepted iterate resumed)
   // after every accepted step: θ, the damping for the next step, the iterations made (a
   // checkpoint of the fit; null: none)
   std::function<PetscErrorCode(const std::vector<PetscReal> &theta, double lambda, PetscInt its)> accepted;
