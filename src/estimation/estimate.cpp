@@ -28,8 +28,6 @@ bool FileExists(MPI_Comm comm, const std::string &path)
 
 namespace {
 
-// The fit in the mode the options and the instants ask for: records, fit and history into out.
-// What was fitted before a failure is kept on disk (estimate.partial.json).
 // What a summary says of the fit besides its records (names, bounds, Δt, h, ...)
 PetscErrorCode DescribeFit(const FsiCase &fc, const FsiStepper &fs, const Measurements &meas, EstimateOutcome &out)
 {
@@ -53,7 +51,9 @@ std::string RestartSummary(MPI_Comm comm, const std::string &dir)
   return FileExists(comm, partial) || !FileExists(comm, dir + "/estimate.json") ? partial : dir + "/estimate.json";
 }
 
-// resume: restore the records (and a fit in progress) of the interrupted run's summary
+// The fit in the mode the options and the instants ask for: records, fit and history into out.
+// What was fitted before a failure is kept on disk (estimate.partial.json). resume: first restore
+// the records (and a fit in progress) of the interrupted run's summary
 PetscErrorCode FitAll(MPI_Comm comm, FsiCase &fc, FsiStepper &fs, ObservationOperator &obs, const Measurements &meas, const InstantMap &instantOfStep, EstimateOutcome &out, bool resume)
 {
   const EstimateOptions &eo = out.eo;

@@ -165,12 +165,6 @@ struct EstimateRecord {
   std::vector<double>    sFit = {};
 };
 
-// Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records
-// so far go to <output_dir>/estimate.partial.json (atomically; as on a failure). A resumed run
-// reads them back and replays their θ through the state — one state solve per step (with the
-// window's sensitivities in the stepped and window paths), no fitting — to where the run
-// stopped, then fits on. The replayed state is the interrupted run's up to the direct solver's
-// round-off (a fresh factorisation), so the resumed estimates agree to that level.
 // A window's Gauss–Newton fit in progress (window mode): its continuation stage and last accepted
 // iterate, kept in the partial summary (estimate.partial.json, "fit_in_progress") at every
 // accepted step, so -restart resumes inside a fit of hours (a 3D window), not from its start
@@ -183,6 +177,12 @@ struct FitInProgress {
   PetscInt               stateSolves = 0, sensitivitySolves = 0; // the window's so far
 };
 
+// Restart of a long estimation (-restart, -checkpoint_every k): every k-th estimate the records
+// so far go to <output_dir>/estimate.partial.json (atomically; as on a failure). A resumed run
+// reads them back and replays their θ through the state — one state solve per step (with the
+// window's sensitivities in the stepped and window paths), no fitting — to where the run
+// stopped, then fits on. The replayed state is the interrupted run's up to the direct solver's
+// round-off (a fresh factorisation), so the resumed estimates agree to that level.
 struct Resume {
   size_t                          done = 0; // estimates restored: replayed, not refitted
   PetscInt                        every = 0;

@@ -308,18 +308,18 @@ private:
     PetscReal stateMax;
     PetscCall(st.MaxAbs(&stateMax));
     PetscCall(PetscLogStagePush(stages->sensitivities));
-    // D_s F[δ] (times scale, into out) by differences of the step residual at the new state with
+    // D_s F[δ] (times scale, added to rhs_) by differences of the step residual at the new state with
     // the aux fields moved along δ (a relative perturbation 1e-6 of the state), and the
     // Windkessel fluxes' geometric part (∂b[δ])ᵀ w: central (two residuals per direction), or,
     // -fwd_sens_dsf_difference forward, one per direction from F at the state itself, assembled once
     // per step for all directions (first order in ε: an error ≈ 1e-6 relative, for the
     // sensitivities of an iterative solve at -fwd_sens_rtol)
-    const bool             dsfForward_ = sys.ForwardDsF();
-    bool                   haveF0      = false;
+    const bool             forward = sys.ForwardDsF();
+    bool                   haveF0  = false;
     std::vector<PetscReal> Q0;
     auto geometricPart = [&](const FsiState &dir, PetscReal eps, PetscReal scale, std::vector<PetscReal> &dQ) -> PetscErrorCode {
       PetscFunctionBeginUser;
-      if (dsfForward_ && !haveF0) { // F(s) into Fm_, kept for the step's other directions
+      if (forward && !haveF0) { // F(s) into Fm_, kept for the step's other directions
         PetscCall(st.LoadAux(fc_.disc, n));
         PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
         Q0 = sys.ResidualFluxes(), haveF0 = true;
@@ -328,13 +328,13 @@ private:
       PetscCall(pert_.LoadAux(fc_.disc, n));
       PetscCall(sys.Residual(theta, wNewLoc_, Fp_));
       const std::vector<PetscReal> Qp = sys.ResidualFluxes();
-      if (!dsfForward_) {
+      if (!forward) {
         PetscCall(pert_.SetLocalsCombination(st, -eps, dir));
         PetscCall(pert_.LoadAux(fc_.disc, n));
         PetscCall(sys.Residual(theta, wNewLoc_, Fm_));
       }
-      const std::vector<PetscReal> &Qm = dsfForward_ ? Q0 : sys.ResidualFluxes();
-      const PetscReal               h  = dsfForward_ ? eps : 2 * eps;
+      const std::vector<PetscReal> &Qm = forward ? Q0 : sys.ResidualFluxes();
+      const PetscReal               h  = forward ? eps : 2 * eps;
       PetscCall(VecAXPY(Fp_, -1.0, Fm_));
       PetscCall(VecAXPY(rhs_, scale / h, Fp_));
       for (size_t r = 0; r < Qp.size(); ++r) dQ[r] = (Qp[r] - Qm[r]) / h;
