@@ -16,7 +16,12 @@ then resumed to its end. Each resumed run says where it resumes, and it is where
 was. The first pass (finished by run 3) and the estimate are the uninterrupted run's to 1e-4 of
 the Laplace std (a resumed fit re-evaluates its last iterate: round-off of the 2-rank LU only),
 with the same Gauss–Newton iterations; a resume that restarted a stage from its start, or
-repeated a pass, makes more. A fit in progress of another estimation (E0 differs) is refused."""
+repeated a pass, makes more. Runs 1 and 2 also checkpoint inside their evaluations
+(-window_checkpoint_interval 0: after every step); run 2 is killed in the middle of one. Run 2
+takes the accepted iterate's evaluation whole from the file run 1 wrote at its end, run 3 resumes
+the evaluation run 2 was killed in at its step (a 3D window's evaluation takes hours): the same
+numbers, so the checks above hold unchanged. A fit in progress of another estimation (E0 differs)
+is refused."""
 import json
 import os
 import signal
@@ -102,6 +107,33 @@ def fit_E(line):
     return float(line.split("E = ")[1].split()[0])
 
 
+def evaluation_files(out):
+    """the evaluation checkpoints in out: {path: (step, n1, mtime)} (each renamed into place complete)"""
+    found = {}
+    for name in os.listdir(out) if os.path.isdir(out) else []:
+        if name.startswith("evaluation-") and name.endswith(".h5"):
+            p = f"{out}/{name}"
+            try:
+                with h5py.File(p, "r") as f:
+                    found[p] = (int(f.attrs["step"]), int(f["array_scalars"][3]), os.path.getmtime(p))
+            except (OSError, KeyError):
+                pass  # (replaced while read)
+    return found
+
+
+def in_flight(out):
+    """an evaluation begun after the fit's last checkpoint, a few steps into its window"""
+    t = os.path.getmtime(f"{out}/estimate.partial.json")
+    return any(0 < step <= n1 - 2 and mt > t for step, n1, mt in evaluation_files(out).values())
+
+
+def evaluations_from_files(so):
+    """the evaluations a run took from checkpoint files: 'resumed from PATH at step k of n'"""
+    ev = [l.split("evaluation: ", 1)[1].strip() for l in so.splitlines() if "evaluation: resumed from" in l]
+    print("  evaluations from files: " + (" | ".join(ev) or "(none)"))
+    return ev
+
+
 def where(s):
     f = s["fit_in_progress"]
     return f"pass {s.get('relinearise_pass', 0)}, stage {f['stage'] + 1} ({f['stage_instants']} instants), {f['iterations_before'] + f['stage_iterations']} iterations, E = {f['theta'][0]:.6e}"
@@ -131,16 +163,25 @@ check(len(window_lines(so_ref)) == 2 and "re-linearised" in so_ref, "the uninter
 
 part = outdir("killed")
 pass0 = lambda s: s.get("relinearise_pass", 0) == 0 and "fit_in_progress" in s  # noqa: E731
-s1, _ = run_until(part, lambda s: pass0(s) and s["fit_in_progress"]["stage_iterations"] >= 1, name="run1")
+ck = ["-window_checkpoint_interval", 0]  # runs 1 and 2 also checkpoint inside every evaluation (after every step)
+s1, _ = run_until(part, lambda s: pass0(s) and s["fit_in_progress"]["stage_iterations"] >= 1, ck, name="run1")
 check(s1 is not None, f"run 1 killed after an accepted step of the first pass: {where(s1)}" if s1 else "run 1 killed after an accepted step")
-s2, so2 = run_until(part, lambda s: pass0(s) and s != s1, ["-restart"], name="run2")  # (s1: what run 2 resumed from; it writes nothing before it has moved on)
+left1 = evaluation_files(part)
+s2, so2 = run_until(part, lambda s: pass0(s) and s != s1 and in_flight(part), ["-restart"] + ck, name="run2")  # (s1: what run 2 resumed from; it writes nothing before it has moved on)
 r2 = resumes(so2)
 print("run 2: " + " | ".join(r2))
 ok = s1 is not None and any(f"(stage {s1['fit_in_progress']['stage'] + 1}, {s1['fit_in_progress']['iterations_before'] + s1['fit_in_progress']['stage_iterations']} iterations made)" in l for l in r2)
 check(ok and continues(so2, s1), "run 2 resumes where run 1 was killed (its stage, iteration, iterate and damping)")
-check(s2 is not None, f"run 2 killed after it moved on in the first pass: {where(s2)}" if s2 else "run 2 killed after it moved on")
+ev2 = evaluations_from_files(so2)
+check(bool(ev2) and any(ev2[0] == f"resumed from {p} at step {st} of {n1} (complete)" for p, (st, n1, _) in left1.items() if st == n1), "run 2 takes the accepted iterate's evaluation from the file run 1 wrote at its end (nothing to step)")
+check(s2 is not None, f"run 2 killed after it moved on in the first pass, in the middle of an evaluation: {where(s2)}" if s2 else "run 2 killed after it moved on")
+left2 = evaluation_files(part)
+print("run 2 left: " + ", ".join(f"{os.path.basename(p)} at step {st} of {n1}" for p, (st, n1, _) in sorted(left2.items())))
 s3, so3 = run_until(part, lambda s: s.get("relinearise_pass", 0) == 1 and "fit_in_progress" in s and s != s2, ["-restart"], name="run3")
 check(s2 is not None and continues(so3, s2), "run 3 resumes where run 2 was killed")
+want = [f"resumed from {p} at step {st} of {n1}" for p, (st, n1, _) in left2.items() if 0 < st < n1]
+ev3 = evaluations_from_files(so3)
+check(len(want) == 1 and want[0] in ev3 and all(l.endswith("(complete)") for l in ev3[: ev3.index(want[0])]), "run 3 resumes the evaluation run 2 was killed in at its step (any before it taken whole from their files)")
 check(s3 is not None, "run 3 killed in the re-linearised pass")
 lines3 = window_lines(so3)
 if lines3:
@@ -159,7 +200,7 @@ check(h.shape == h_ref.shape and np.allclose(h, h_ref, rtol=1e-9), f"the resumed
 z = abs(w["theta"][0] - w_ref["theta"][0]) / w_ref["theta_std"][0]
 print(f"E = {w['theta'][0]:.8e} against {w_ref['theta'][0]:.8e} uninterrupted: {z:.1e} of the Laplace std {w_ref['theta_std'][0]:.3g}")
 check(z < 1e-4 and w["iterations"] == w_ref["iterations"], "killed three times and resumed, the estimate is the uninterrupted run's (to 1e-4 of its std, the same iterations)")
-check(not os.path.exists(f"{part}/estimate.partial.json"), "the partial summary is removed once the results are written")
+check(not os.path.exists(f"{part}/estimate.partial.json") and not evaluation_files(part), "the partial summary and the evaluation checkpoints are removed once the results are written")
 
 # a fit in progress of another estimation is refused
 bad = outdir("bad")

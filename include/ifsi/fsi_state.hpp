@@ -52,9 +52,11 @@ struct FsiState {
   // restart support: the global vectors by name, and rebuilding the local ones at time t
   std::vector<std::pair<std::string, Vec>> Named() const;
   PetscErrorCode                           RestoreLocals(Discretization &disc, PetscReal t);
+  // every vector, local ones included, in one fixed order (Zero, CopyFrom; a window evaluation's
+  // checkpoint keeps each one's local part)
+  std::vector<Vec> All() const;
 
 private:
-  std::vector<Vec> All() const; // every vector, in one fixed order (Zero, CopyFrom)
   PetscErrorCode   WindkesselHistory(const Physics::Bdf &b, std::vector<PetscReal> &hist) const;
   Physics          ph_;
   std::vector<const Windkessel *> wk_; // per RCR outlet (in disc.bcs)

@@ -74,6 +74,7 @@ struct EstimateOptions {
   std::string errorCheckRefit = "linearised"; // -error_check_refit: linearised (one forward run of the refined model along the fit, through the fit's sensitivities) | full (a refit)
   PetscBool   restart = PETSC_FALSE;        // resume from <dir>/estimate.partial.json (Resume)
   PetscInt    checkpointEvery = 10;         // write it every k estimates (0: only on a failure)
+  PetscReal   evaluationCheckpointInterval = 600; // window mode, k > 0: an evaluation's checkpoint every S seconds (WindowProblem::SetEvaluationCheckpoints; < 0: none)
   Regularization Reg() const { return {xi, xiLog, Ereg, 1.0, xiW, hatNodes, pLog}; }
 
   PetscReal ToX(PetscReal e) const { return variable == "log" ? std::log(e / Eref) : e / Eref; }

@@ -179,6 +179,7 @@ PetscErrorCode ReadEstimateOptions(MPI_Comm comm, EstimateOptions &eo)
   PetscCall(PetscOptionsBool("-error_check_h", "with -error_check: also refit on the mesh refined once (-dm_refine + 1; 4x the unknowns in 2D, 8x in 3D) and, when the mesh is itself refined (-dm_refine >= 1), on the coarser level: an observed order in h and a Richardson estimate", "", eo.errorCheckH, &eo.errorCheckH, NULL));
   PetscCall(PetscOptionsBool("-restart", "resume an interrupted estimation from <output_dir>/estimate.partial.json (its estimates are replayed, not refitted)", "", eo.restart, &eo.restart, NULL));
   PetscCall(PetscOptionsInt("-checkpoint_every", "write <output_dir>/estimate.partial.json every k estimates, for -restart (0: only on a failure)", "", eo.checkpointEvery, &eo.checkpointEvery, NULL));
+  PetscCall(PetscOptionsReal("-window_checkpoint_interval", "window mode with -checkpoint_every > 0: inside an evaluation that runs long, its state and sensitivities to <output_dir>/evaluation-<j>.h5 every S seconds, for -restart (< 0: none)", "", eo.evaluationCheckpointInterval, &eo.evaluationCheckpointInterval, NULL));
   PetscCall(PetscOptionsBool("-taylor_test", "check the adjoint gradient at the first instant (Taylor remainders)", "", eo.taylor, &eo.taylor, NULL));
   PetscOptionsEnd();
   PetscCheck(set && data[0], comm, PETSC_ERR_USER_INPUT, "no measurements given: use -data FILE.h5");

@@ -423,6 +423,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
   PetscCheck(!fs.sys.cellwise(), comm, PETSC_ERR_SUP, "window mode needs the affine parameterisations (constant, groups, hat): one sensitivity per parameter and step is too many for -E_param cells");
   PetscCall(prob.Setup(obsTemplate));
   prob.SetScales(OptimiserVariables(eo, fs).scale); // (the steady start's convergence measure)
+  if (eo.checkpointEvery > 0) PetscCall(prob.SetEvaluationCheckpoints(lsq::EvaluationCheckpointPrefix(eo.dir), eo.evaluationCheckpointInterval, eo.restart)); // (a 3D window's evaluation takes hours)
   const std::vector<std::vector<PetscInt>> windows = GroupWindows(instants, eo.windowInstants);
   prob.KeepSensitivities(KeepsSensitivities(eo, windows.size(), instants.size())); // each window's record keeps them (linearised refits)
   const std::vector<std::string>           names   = fs.ParameterNames();
@@ -484,11 +485,14 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     FitInProgress progress; // this window's fit, for a checkpoint at every accepted step
     progress.window = (PetscInt)wi;
-    auto saveProgress = [&](size_t si, const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) {
+    auto saveProgress = [&](size_t si, const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) -> PetscErrorCode {
       progress.stage = (PetscInt)si, progress.stageSize = (PetscInt)stages[si], progress.theta = th, progress.lambda = lambda;
       progress.stageIts = stageIts, progress.itsBefore = its;
       progress.stateSolves = sSaved + prob.stateSolves - s0, progress.sensitivitySolves = qSaved + prob.sensitivitySolves - q0;
-      return rs.progress ? rs.progress(&progress) : PetscErrorCode(0);
+      PetscFunctionBeginUser;
+      PetscCall(prob.KeepEvaluationOf(th)); // (a resumed fit evaluates th first: from its file, if it ran long)
+      if (rs.progress) PetscCall(rs.progress(&progress));
+      PetscFunctionReturn(0);
     };
     // a re-linearised pass's start (a kill before its first accepted step resumes here; a first
     // pass has nothing to resume before its first step, a resumed fit is on disk as it was)

@@ -23,9 +23,22 @@ PetscErrorCode PlainLike(Vec v, const std::string &name, Vec *plain)
   PetscCall(PetscObjectSetName((PetscObject)*plain, name.c_str()));
   PetscFunctionReturn(0);
 }
+// a per-rank array as two plain vectors: "length_<name>" (one entry per rank) and
+// "array_<name>" (each rank's values and one pad entry: no rank's part, and no dataset, is empty)
+PetscErrorCode ArrayVecs(MPI_Comm comm, const std::string &name, PetscInt n, Vec *len, Vec *arr)
+{
+  PetscFunctionBeginUser;
+  PetscCall(VecCreateMPI(comm, 1, PETSC_DETERMINE, len));
+  PetscCall(PetscObjectSetName((PetscObject)*len, ("length_" + name).c_str()));
+  if (n >= 0) {
+    PetscCall(VecCreateMPI(comm, n + 1, PETSC_DETERMINE, arr));
+    PetscCall(PetscObjectSetName((PetscObject)*arr, ("array_" + name).c_str()));
+  }
+  PetscFunctionReturn(0);
+}
 } // namespace
 
-PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const CheckpointHeader &h, const std::vector<std::pair<std::string, Vec>> &vecs)
+PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const CheckpointHeader &h, const std::vector<std::pair<std::string, Vec>> &vecs, const NamedArrays &arrays)
 {
   PetscMPIInt size, rank;
   PetscFunctionBeginUser;
@@ -44,6 +57,25 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
       PetscCall(VecGetSize(nv.second, &n));
       PetscCall(PetscViewerHDF5WriteAttribute(v, "/", ("size_" + nv.first).c_str(), PETSC_INT, &n));
     }
+    for (const NamedArray &na : arrays) {
+      const PetscScalar *a;
+      PetscInt           n;
+      VecHandle          len, arr;
+      PetscScalar       *p;
+      if (na.local) {
+        PetscCall(VecGetLocalSize(na.local, &n));
+        PetscCall(VecGetArrayRead(na.local, &a));
+      } else n = (PetscInt)na.values->size();
+      PetscCall(ArrayVecs(comm, na.name, n, len.out(), arr.out()));
+      PetscCall(VecSet(len, (PetscScalar)n));
+      PetscCall(VecGetArray(arr, &p));
+      for (PetscInt i = 0; i < n; ++i) p[i] = na.local ? a[i] : (*na.values)[i];
+      p[n] = 0;
+      PetscCall(VecRestoreArray(arr, &p));
+      if (na.local) PetscCall(VecRestoreArrayRead(na.local, &a));
+      PetscCall(VecView(len, v));
+      PetscCall(VecView(arr, v));
+    }
     PetscInt ranks = size;
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "step", PETSC_INT, &h.step));
     PetscCall(PetscViewerHDF5WriteAttribute(v, "/", "time", PETSC_REAL, &h.time));
@@ -55,7 +87,7 @@ PetscErrorCode WriteCheckpoint(MPI_Comm comm, const std::string &path, const Che
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode ReadCheckpoint(MPI_Comm comm, const std::string &path, CheckpointHeader *h, const std::vector<std::pair<std::string, Vec>> &vecs)
+PetscErrorCode ReadCheckpoint(MPI_Comm comm, const std::string &path, CheckpointHeader *h, const std::vector<std::pair<std::string, Vec>> &vecs, const NamedArrays &arrays)
 {
   PetscMPIInt size;
   struct stat st;
@@ -78,6 +110,36 @@ PetscErrorCode ReadCheckpoint(MPI_Comm comm, const std::string &path, Checkpoint
     PetscCheck(nFile == nHere, comm, PETSC_ERR_USER_INPUT, "checkpoint %s does not match this run (%s: %d unknowns, here %d): same mesh and options needed", path.c_str(), nv.first.c_str(), (int)nFile, (int)nHere);
     PetscCall(VecLoad(p, v));
     PetscCall(VecCopy(p, nv.second));
+  }
+  for (const NamedArray &na : arrays) {
+    VecHandle          len, arr;
+    const PetscScalar *p;
+    PetscBool          has;
+    PetscCall(PetscViewerHDF5HasDataset(v, ("array_" + na.name).c_str(), &has));
+    PetscCheck(has, comm, PETSC_ERR_USER_INPUT, "checkpoint %s does not match this run (no %s)", path.c_str(), na.name.c_str());
+    PetscCall(ArrayVecs(comm, na.name, -1, len.out(), NULL));
+    PetscCall(VecLoad(len, v));
+    PetscCall(VecGetArrayRead(len, &p));
+    const PetscInt n = (PetscInt)PetscRealPart(p[0]);
+    PetscCall(VecRestoreArrayRead(len, &p));
+    PetscInt nHere = n, bad = 0;
+    if (na.local) PetscCall(VecGetLocalSize(na.local, &nHere));
+    bad = nHere != n;
+    PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &bad, 1, MPIU_INT, MPI_MAX, comm));
+    PetscCheck(!bad, comm, PETSC_ERR_USER_INPUT, "checkpoint %s does not match this run (%s has another layout): same mesh, options and ranks needed", path.c_str(), na.name.c_str());
+    PetscCall(ArrayVecs(comm, na.name, n, len.out(), arr.out()));
+    PetscCall(VecLoad(arr, v)); // (the global size is checked against the file's)
+    PetscCall(VecGetArrayRead(arr, &p));
+    if (na.local) {
+      PetscScalar *q;
+      PetscCall(VecGetArray(na.local, &q));
+      for (PetscInt i = 0; i < n; ++i) q[i] = p[i];
+      PetscCall(VecRestoreArray(na.local, &q));
+    } else {
+      na.values->assign(n, 0.0);
+      for (PetscInt i = 0; i < n; ++i) (*na.values)[i] = PetscRealPart(p[i]);
+    }
+    PetscCall(VecRestoreArrayRead(arr, &p));
   }
   PetscFunctionReturn(0);
 }

@@ -16,6 +16,7 @@
 // Beyond the step system's parameters θ_1..θ_P the problem may carry combined parameters, each a
 // direction c in θ-space (θ = θ_pieces + Σ_e x_e c_e): a run of stiffness patches with one value
 // (diagnose's located effect). Its sensitivity is one solve, with ∂F/∂x_e = Σ_p c_ep ∂F/∂θ_p.
+#include "ifsi/checkpoint.hpp"
 #include "ifsi/fsi_state.hpp"
 #include "ifsi/log.hpp"
 #include "ifsi/lsq/observed.hpp"
@@ -207,6 +208,21 @@ public:
   // of its own
   void AfterFirstStep(std::function<PetscErrorCode()> f) { afterFirstStep_ = std::move(f); }
 
+  // Checkpoints inside an evaluation (window mode with -restart: one evaluation of a 3D window
+  // takes hours, and a session's end must not cost it). With a prefix set, an evaluation writes
+  // what it has reached to <prefix>-<j>.h5 — its identity (θ, the window's start, the data and
+  // observation operator, the active parameters, Δt), the step, the state and every sensitivity
+  // there with their Bη, the misfit's sums so far and the warm steady start — after a step (or
+  // its steady start) once `interval` seconds [600] have passed since its start or its last
+  // write, and once more at its end if it ran that long (interval < 0: never). resume: an
+  // Evaluate whose identity a file holds, at a step up to its n1, goes on from there (at n1:
+  // nothing to step), the same numbers as the uninterrupted evaluation. KeepEvaluationOf(θ) (an
+  // accepted iterate) removes every file but θ's: a resumed fit re-evaluates its accepted
+  // iterate, then the trials after it, each from its file. Not used with the per-instant mode's
+  // schedules, spans, snapshots and inherited tangents.
+  PetscErrorCode SetEvaluationCheckpoints(const std::string &prefix, PetscReal interval, bool resume);
+  PetscErrorCode KeepEvaluationOf(const std::vector<PetscReal> &theta);
+
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
   // matrix over the instants in (n0, n1]. Leaves the stepper at t^{n1}.
   // parameters without sensitivities (held at their value: zero rows of g and H); all by default
@@ -256,9 +272,25 @@ public:
       PetscCall(bInh_.CopyFrom(bInhStart_));
     }
     PetscCall(PetscTime(&lastLine_));
-    if (n0_ == 0 && ph.steadyStart()) PetscCall(SteadyStart(x, useTangent)); // the run's start: s*(θ) and ∂s*/∂θ
-    Progress progress(n1 - n0_);
-    for (PetscInt n = n0_; n < n1; ++n) {
+    // SetEvaluationCheckpoints: this evaluation's identity, and where an earlier run left it
+    const bool          ckpt = !ckptPrefix_.empty() && schedule_.empty() && spans_.empty() && !useTangent && snapAt_ < 0;
+    std::vector<double> key;
+    PetscInt            nFrom   = n0_;
+    bool                resumed = false;
+    if (ckpt) {
+      PetscCall(EvaluationKey(x, key));
+      PetscCall(PetscTime(&evalStart_));
+      lastWrite_ = evalStart_, curPath_.clear();
+      if (ckptResume_) PetscCall(ResumeEvaluation(key, n1, ev, &nFrom, &resumed));
+    }
+    if (!resumed && n0_ == 0 && ph.steadyStart()) { // the run's start: s*(θ) and ∂s*/∂θ
+      PetscCall(SteadyStart(x, useTangent));
+      bool due = false;
+      if (ckpt) PetscCall(CheckpointDue(false, &due));
+      if (due) PetscCall(WriteEvaluation(key, n0_, n1, ev));
+    }
+    Progress progress(n1 - nFrom);
+    for (PetscInt n = nFrom; n < n1; ++n) {
       const Scheduled *now = nullptr; // (the schedule's entries in the order of their steps)
       for (const Scheduled &sc : schedule_)
         if (sc.first <= n) now = &sc;
@@ -273,15 +305,21 @@ public:
         PetscCall(f());
       }
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
+      bool due = false;
+      if (ckpt && n + 1 < n1) PetscCall(CheckpointDue(false, &due));
+      if (due) PetscCall(WriteEvaluation(key, n + 1, n1, ev));
       if (ProgressDue()) {
         PetscBool direct;
         char      its[48] = "";
         PetscCall(PetscObjectTypeCompare((PetscObject)fs_.sys.ksp(), KSPPREONLY, &direct));
         if (!direct) PetscCall(PetscSNPrintf(its, sizeof(its), ", state solve %d outer its", (int)fs_.sys.lastIterations()));
         PetscCall(PetscPrintf(PetscObjectComm((PetscObject)st.w.get()), "  evaluation: step %d of %d (t = %.5f), %d sensitivities%s, %s\n", (int)(n + 1 - n0_), (int)(n1 - n0_), (double)((n + 1) * ph.dt),
-                              (int)NumActiveSensitivities(n), its, progress.Eta(n + 1 - n0_).c_str()));
+                              (int)NumActiveSensitivities(n), its, progress.Eta(n + 1 - nFrom).c_str()));
       }
     }
+    bool due = false; // its end, if it ran long
+    if (ckpt && nFrom < n1) PetscCall(CheckpointDue(true, &due));
+    if (due) PetscCall(WriteEvaluation(key, n1, n1, ev));
     PetscFunctionReturn(0);
   }
 
@@ -526,6 +564,17 @@ private:
     PetscFunctionReturn(0);
   }
 
+  // SetEvaluationCheckpoints: an evaluation's identity (θ, its window's start, the data, the
+  // observation operator, the active parameters, Δt; compared exactly), and whether a write is
+  // due (rank 0's clock decides for all; only where the output directory exists, i.e. not before
+  // the first evaluation's first step; atEnd: an evaluation that ran `interval` since its start)
+  PetscErrorCode EvaluationKey(const std::vector<PetscReal> &x, std::vector<double> &key);
+  PetscErrorCode CheckpointDue(bool atEnd, bool *due);
+  PetscErrorCode WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev); // (n1: where the evaluation goes)
+  PetscErrorCode ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed);
+  // what an evaluation's checkpoint holds beside its identity (for reading and writing alike)
+  NamedArrays    EvaluationArrays(WindowEval &ev, std::vector<double> &scalars, std::vector<double> &steadyX, std::vector<double> &steadyActive, bool withSteady);
+
   // θ of the step system's pieces from the problem's parameters (the pieces' own, plus the combined ones)
   std::vector<PetscReal> PieceValues(const std::vector<PetscReal> &x) const
   {
@@ -689,6 +738,19 @@ private:
   std::vector<PetscReal>  steadyX_;       // x of the kept steady start
   std::vector<bool>       steadyActive_;  // whose ∂s*/∂x_i it holds
   std::vector<PetscReal>  scales_;        // SetScales
+  struct SavedEvaluation { // SetEvaluationCheckpoints: a file, its evaluation's identity and step
+    std::string         path;
+    std::vector<double> key;
+    PetscInt            step;
+    bool                steady; // it holds a warm steady start
+  };
+  std::string             ckptPrefix_;          // none: no checkpoints
+  PetscReal               ckptInterval_ = 600;  // [s]
+  bool                    ckptResume_ = false;
+  std::vector<SavedEvaluation> saved_;
+  PetscInt                nextSeq_ = 0;
+  std::string             curPath_;             // the running evaluation's file (none yet)
+  PetscLogDouble          evalStart_ = 0, lastWrite_ = 0;
   PetscReal               progressEvery_ = 30; // -window_progress [s]
   PetscLogDouble          lastLine_ = 0;
   ObservedDisplacement    bInh_, bInhStart_;
@@ -698,6 +760,11 @@ private:
   std::vector<bool>       active_;
   VecHandle               base_, res_, wres_, inc_, dataK_, weightK_, rhs_, dF_, Fp_, Fm_, wNewLoc_;
 };
+
+// SetEvaluationCheckpoints's files of an estimation (<output_dir>/evaluation-<j>.h5), and their
+// removal once its results are written (rank 0; collective)
+std::string    EvaluationCheckpointPrefix(const std::string &dir);
+PetscErrorCode RemoveEvaluationCheckpoints(MPI_Comm comm, const std::string &prefix);
 
 // Taylor remainders of the window misfit along a direction from θ (J0 = J(θ), gd = ∇J·dir):
 // J(θ + h dir) − J0 − h gd = O(h²) when the gradient is right
