@@ -85,7 +85,7 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
   MPI_Comm                                      comm = PetscObjectComm((PetscObject)fs_.st.w.get());
   std::vector<std::pair<PetscInt, std::string>> files;
   PetscFunctionBeginUser;
-  ckptPrefix_ = prefix, ckptInterval_ = interval, ckptResume_ = resume;
+  ckptPrefix_ = prefix, ckptInterval_ = interval;
   saved_.clear();
   PetscCall(ListEvaluationFiles(comm, prefix, files));
   for (const auto &f : files) {

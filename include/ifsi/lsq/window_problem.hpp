@@ -214,12 +214,14 @@ public:
   // observation operator, the active parameters, Δt), the step, the state and every sensitivity
   // there with their Bη, the misfit's sums so far and the warm steady start — after a step (or
   // its steady start) once `interval` seconds [600] have passed since its start or its last
-  // write, and once more at its end if it ran that long (interval < 0: never). resume: an
-  // Evaluate whose identity a file holds, at a step up to its n1, goes on from there (at n1:
-  // nothing to step), the same numbers as the uninterrupted evaluation. KeepEvaluationOf(θ) (an
-  // accepted iterate) removes every file but θ's: a resumed fit re-evaluates its accepted
-  // iterate, then the trials after it, each from its file. Not used with the per-instant mode's
-  // schedules, spans, snapshots and inherited tangents.
+  // write, and once more at its end if it ran that long (interval < 0: never). An Evaluate
+  // whose identity a file holds, at a step up to its n1, goes on from there (at n1: nothing to
+  // step), with the same numbers as the evaluation from the start: this run's files (a longer
+  // stage of the window from the last one's θ, the fit's final return to its accepted iterate)
+  // and, resume, those an earlier run left. KeepEvaluationOf(θ) (an accepted iterate) removes
+  // every file but θ's: a resumed fit re-evaluates its accepted iterate, then the trials after
+  // it, each from its file. Not used with the per-instant mode's schedules, spans, snapshots and
+  // inherited tangents.
   PetscErrorCode SetEvaluationCheckpoints(const std::string &prefix, PetscReal interval, bool resume);
   PetscErrorCode KeepEvaluationOf(const std::vector<PetscReal> &theta);
 
@@ -281,7 +283,7 @@ public:
       PetscCall(EvaluationKey(x, key));
       PetscCall(PetscTime(&evalStart_));
       lastWrite_ = evalStart_, curPath_.clear();
-      if (ckptResume_) PetscCall(ResumeEvaluation(key, n1, ev, &nFrom, &resumed));
+      PetscCall(ResumeEvaluation(key, n1, ev, &nFrom, &resumed)); // (this run's files, and with resume an earlier run's)
     }
     if (!resumed && n0_ == 0 && ph.steadyStart()) { // the run's start: s*(θ) and ∂s*/∂θ
       PetscCall(SteadyStart(x, useTangent));
@@ -746,7 +748,6 @@ private:
   };
   std::string             ckptPrefix_;          // none: no checkpoints
   PetscReal               ckptInterval_ = 600;  // [s]
-  bool                    ckptResume_ = false;
   std::vector<SavedEvaluation> saved_;
   PetscInt                nextSeq_ = 0;
   std::string             curPath_;             // the running evaluation's file (none yet)
