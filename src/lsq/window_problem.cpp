@@ -201,7 +201,11 @@ PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, Pe
   if (curPath_.empty()) curPath_ = ckptPrefix_ + "-" + std::to_string(nextSeq_++) + ".h5";
   NamedArrays a = EvaluationArrays(e, scalars, steadyX, steadyActive, steady);
   a.insert(a.begin(), {"key", &k});
+  PetscLogDouble t0, t1;
+  PetscCall(PetscTime(&t0));
   PetscCall(WriteCheckpoint(comm, curPath_, {step, step * fc_.ph.dt}, {}, a));
+  PetscCall(PetscTime(&t1));
+  if (ckptInterval_ > 0 && progressEvery_ >= 0) PetscCall(PetscPrintf(comm, "  evaluation: checkpoint at step %d of %d in %s (%.1f s)\n", (int)(step - n0_), (int)(n1 - n0_), curPath_.c_str(), (double)(t1 - t0))); // (a long evaluation's: every S seconds)
   bool found = false;
   for (SavedEvaluation &s : saved_)
     if (s.path == curPath_) s.key = key, s.step = step, s.steady = steady, found = true;
