@@ -19,7 +19,9 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 5. -restart continues the run without repeating the steady start (the checkpoint holds it);
 6. `ifsi estimate -estimate_mode window` differentiates the steady start (Taylor test, recovery);
    each evaluation's steady start warm from the last one's (fewer state solves, the same E);
-   per-instant estimation refuses it with a one-line error;
+   a fit killed inside its first evaluation's steady start (checkpoints after every pseudo-step)
+   resumes there with -restart, to the same E and iterations; per-instant estimation refuses it
+   with a one-line error;
 7. `ifsi diagnose` takes it: the Taylor test of its candidates' sensitivities through it;
 8. and diagnoses from it with its defect model (-diagnose_defect h, data of the refined mesh): a
    hidden wall viscosity under an oscillating inflow is named.
@@ -27,9 +29,13 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 import json
 import os
 import re
+import signal
+import subprocess
+import time
 
 import numpy as np
-from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_fields, run
+import h5py
+from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, read_fields, run
 
 Q0, Rp, C, Rd, Pd = 10.0, 20.0, 1e-3, 200.0, 0.0
 mu, L, H, hs, E, nu, R = 1.0, 2.0, 1.0, 0.1, 1.3e6, 0.3, 0.5
@@ -141,14 +147,55 @@ check(rc == 0 and len(rates_cs) >= 3 and min(rates_cs) > 1.9, "6. window mode: (
 solves = {}
 for warm in (1, 0):
     dw = outdir("steady-warm")
-    run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e5, "-E_min", 1e4, "-E_max", 1e8,
-                       "-estimate_steady_warm", warm, "-output_dir", dw], ranks=2, command="estimate")
+    _, so_w, _ = run(case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e5, "-E_min", 1e4, "-E_max", 1e8,
+                                    "-estimate_steady_warm", warm, "-output_dir", dw], ranks=2, command="estimate")
+    if warm:
+        gn_warm = [l.split(" it ", 1)[1] for l in so_w.splitlines() if " it " in l and "lambda" in l]  # (its Gauss-Newton lines: iterate, f, |g|)
     with open(f"{dw}/estimate.json") as f:
         w = json.load(f)["windows"][0]
-    solves[warm] = (w["theta"][0], w["state_solves"])
+    solves[warm] = (w["theta"][0], w["state_solves"], w["iterations"])
 print(f"6. from E0 = 1e5: warm pseudo-steps E = {solves[1][0]:.10e} in {solves[1][1]} state solves, from rest each time {solves[0][0]:.10e} in {solves[0][1]}")
 check(abs(solves[1][0] / solves[0][0] - 1) < 1e-8 and abs(solves[1][0] / E - 1) < 1e-6 and solves[1][1] < 0.8 * solves[0][1],
       "6. the warm steady starts give the cold ones' E in fewer state solves")
+# killed (SIGKILL) inside the first evaluation's steady start, after its second pseudo-step's
+# checkpoint (-window_checkpoint_interval 0: after every pseudo-step), before any Gauss-Newton
+# step: the fit's start is saved with the checkpoint, and -restart resumes the pseudo-steps there
+dk = outdir("steady-killed")
+est_k = case + ramp + ["-data", f"{d6}/interface.h5", "-estimate_mode", "window", "-E0", 1e5, "-E_min", 1e4, "-E_max", 1e8, "-output_dir", dk]
+
+
+def pseudo_steps_saved():
+    for name in os.listdir(dk) if os.path.isdir(dk) else []:
+        if name.startswith("evaluation-") and name.endswith(".h5"):
+            try:
+                with h5py.File(f"{dk}/{name}", "r") as f:
+                    return int(f["array_scalars"][4])  # (its pseudo-steps done; 0: the steady start finished)
+            except (OSError, KeyError):
+                pass
+    return 0
+
+
+cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(x) for x in est_k + ["-window_checkpoint_interval", 0]]
+p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+while p.poll() is None and pseudo_steps_saved() < 2:
+    time.sleep(0.002)
+killed = p.poll() is None
+for pid in subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split() if killed else []:
+    os.kill(int(pid), signal.SIGKILL)
+p.wait()
+k_saved = pseudo_steps_saved()
+rc, so, se = run(est_k + ["-restart"], ranks=2, check=False, command="estimate")
+E_k, its_k = float("nan"), -1
+if rc == 0:
+    with open(f"{dk}/estimate.json") as f:
+        w = json.load(f)["windows"][0]
+    E_k, its_k = w["theta"][0], w["iterations"]
+resumed = [l.strip() for l in so.splitlines() if "resumed from" in l]
+gn_k = [l.split(" it ", 1)[1] for l in so.splitlines() if " it " in l and "lambda" in l]  # (the first: the evaluation resumed in its steady start)
+print(f"6. killed after pseudo-step {k_saved} of the first steady start: {resumed[0] if resumed else '(not resumed)'}; E = {E_k:.10e} in {its_k} iterations, uninterrupted {solves[1][0]:.10e} in {solves[1][2]}" + ("" if rc == 0 else se[-400:]))
+print(f"   first Gauss-Newton line: {gn_k[:1]}, uninterrupted {gn_warm[:1]}")
+check(killed and k_saved >= 2 and any(f"in its steady start, after pseudo-step {k_saved}" in l for l in resumed) and abs(E_k / solves[1][0] - 1) < 1e-12 and its_k == solves[1][2] and gn_k[:1] == gn_warm[:1],
+      "6. a fit killed in its first steady start resumes there (-restart): the uninterrupted first Gauss-Newton line (f, |g| of the evaluation resumed, as printed), E (1e-12) and iterations")
 rc, so, se = run(case + ramp + ["-data", f"{d6}/interface.h5", "-output_dir", outdir("steady-refused")], ranks=2, check=False, command="estimate")
 msg = [l for l in se.splitlines() if l.startswith("ifsi: error:")]
 print(f"6. estimate (per-instant) -initial_state steady: exit {rc}, {msg[0].strip() if msg else se.strip()[-200:]}")

@@ -173,7 +173,10 @@ print("run 2: " + " | ".join(r2))
 ok = s1 is not None and any(f"(stage {s1['fit_in_progress']['stage'] + 1}, {s1['fit_in_progress']['iterations_before'] + s1['fit_in_progress']['stage_iterations']} iterations made)" in l for l in r2)
 check(ok and continues(so2, s1), "run 2 resumes where run 1 was killed (its stage, iteration, iterate and damping)")
 ev2 = evaluations_from_files(so2)
-check(bool(ev2) and any(ev2[0] == f"resumed from {p} at step {st} of {n1} (complete)" for p, (st, n1, _) in left1.items() if st == n1), "run 2 takes the accepted iterate's evaluation from the file run 1 wrote at its end (nothing to step)")
+# (its first evaluation is the checkpoint's iterate: the accepted one's, written whole at its end; a
+# kill that landed just after the next stage began leaves that stage's start, the same θ, whose
+# evaluation goes on from the shorter stage's file)
+check(bool(ev2) and any(ev2[0].startswith(f"resumed from {p} at step {st} of ") for p, (st, n1, _) in left1.items() if st == n1), "run 2 takes its first evaluation, the accepted iterate's, from the file run 1 wrote at its end")
 check(s2 is not None, f"run 2 killed after it moved on in the first pass, in the middle of an evaluation: {where(s2)}" if s2 else "run 2 killed after it moved on")
 left2 = evaluation_files(part)
 print("run 2 left: " + ", ".join(f"{os.path.basename(p)} at step {st} of {n1}" for p, (st, n1, _) in sorted(left2.items())))

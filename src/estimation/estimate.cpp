@@ -308,7 +308,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
     PetscFunctionReturn(0);
   }
   PetscCall(WriteResults(comm, fc, meas, fs.par, out));
-  PetscCall(lsq::RemoveEvaluationCheckpoints(comm, lsq::EvaluationCheckpointPrefix(eo.dir))); // (the results are written)
+  if (!eo.errorCheck) PetscCall(lsq::RemoveEvaluationCheckpoints(comm, lsq::EvaluationCheckpointPrefix(eo.dir))); // (the results are written; with -error_check after the refits: a -restart in them replays the fit from its files)
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json, estimate.h5\n", par.names[0].c_str(), (int)out.results.size(), out.ThetaMean()[0], eo.dir.c_str()));
   // the sequence's spread against its stds: one line when they do not explain it (with
   // -error_check, after the refits, against the noise and discretisation bars together)
@@ -325,6 +325,7 @@ PetscErrorCode RunEstimate(MPI_Comm comm)
   PetscFunctionBeginUser;
   PetscCall(RunEstimateCase(comm, o));
   if (o.eo.errorCheck && o.eo.gradientCheck == 0) PetscCall(DiscretisationCheck(comm, o));
+  if (o.eo.errorCheck) PetscCall(lsq::RemoveEvaluationCheckpoints(comm, lsq::EvaluationCheckpointPrefix(o.eo.dir)));
   PetscFunctionReturn(0);
 }
 

@@ -485,20 +485,32 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     }
     FitInProgress progress; // this window's fit, for a checkpoint at every accepted step
     progress.window = (PetscInt)wi;
+    bool   progressSaved = resumed || rs.passStart; // (a partial summary holds this fit)
+    size_t stageNow      = si0;
     auto saveProgress = [&](size_t si, const std::vector<PetscReal> &th, double lambda, PetscInt stageIts) -> PetscErrorCode {
       progress.stage = (PetscInt)si, progress.stageSize = (PetscInt)stages[si], progress.theta = th, progress.lambda = lambda;
       progress.stageIts = stageIts, progress.itsBefore = its;
       progress.stateSolves = sSaved + prob.stateSolves - s0, progress.sensitivitySolves = qSaved + prob.sensitivitySolves - q0;
       PetscFunctionBeginUser;
-      PetscCall(prob.KeepEvaluationOf(th)); // (a resumed fit evaluates th first: from its file, if it ran long)
       if (rs.progress) PetscCall(rs.progress(&progress));
+      progressSaved = true;
+      PetscCall(prob.KeepEvaluationOf(th)); // (after the summary that names th: a resumed fit evaluates th first, from its file if it ran long)
       PetscFunctionReturn(0);
     };
+    // an evaluation's checkpoint before the fit's first accepted step (a 3D window's first
+    // evaluation, its steady start from rest, takes hours): the stage's start is saved first, so
+    // that -restart resumes it (and then the evaluation from its file)
+    prob.BeforeCheckpoint([&]() -> PetscErrorCode {
+      PetscFunctionBeginUser;
+      if (!progressSaved) PetscCall(saveProgress(stageNow, theta, lsq::FitControl().lambda0, 0));
+      PetscFunctionReturn(0);
+    });
     // a re-linearised pass's start (a kill before its first accepted step resumes here; a first
     // pass has nothing to resume before its first step, a resumed fit is on disk as it was)
     if (!resumed && rs.passStart) PetscCall(saveProgress(si0, theta, lsq::FitControl().lambda0, 0));
     for (size_t si = si0; si < stages.size(); ++si) {
       const size_t stage = stages[si];
+      stageNow           = si;
       PetscReal dataNorm = 0; // J's natural scale for the stopping test: ½ Σ_k |d_k|²_W
       for (size_t j = 0; j < stage; ++j) dataNorm += lsq::DataNorm(meas, instants.at(win[j]).k);
       std::ostringstream label;
@@ -521,6 +533,7 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
       its += gn.its;
       if (!last) PetscCall(saveProgress(si + 1, theta, lsq::FitControl().lambda0, 0)); // the next stage starts here
     }
+    prob.BeforeCheckpoint(nullptr); // (it refers to this window's fit)
     const WindowEval &ev = gn.ev;
     // Laplace: covariance σ² (SᵀWS)⁻¹ at the optimum (misfit part), σ² = 1 with σ from the data
     const std::vector<PetscReal> stdv = lsq::LaplaceStd(ev.H, m, ev.J, ev.nObs, meas.hasSigma);

@@ -1,6 +1,7 @@
 #include "ifsi/lsq/window_problem.hpp"
 
 #include "ifsi/lsq/taylor.hpp"
+#include "ifsi/options.hpp"
 
 #include <petscmat.h>
 
@@ -18,7 +19,8 @@ namespace ifsi::lsq {
 namespace {
 static_assert(sizeof(PetscReal) == sizeof(double) && sizeof(PetscScalar) == sizeof(double), "checkpoints keep PetscReal as double");
 
-// the files <prefix>-<j>.h5 (rank 0 lists them, every rank learns them), with their j
+// the files <prefix>-<j>.h5 (rank 0 lists them, every rank learns them), with their j; a
+// <prefix>-<j>.h5.tmp, what a write killed part-way leaves (no write is in flight here), is removed
 PetscErrorCode ListEvaluationFiles(MPI_Comm comm, const std::string &prefix, std::vector<std::pair<PetscInt, std::string>> &files)
 {
   PetscMPIInt rank;
@@ -31,6 +33,10 @@ PetscErrorCode ListEvaluationFiles(MPI_Comm comm, const std::string &prefix, std
     if (DIR *d = opendir(dir.c_str())) {
       while (const dirent *e = readdir(d)) {
         const std::string n = e->d_name;
+        if (n.size() > base.size() + 7 && n.compare(0, base.size(), base) == 0 && n.compare(n.size() - 7, 7, ".h5.tmp") == 0) {
+          unlink((dir + "/" + n).c_str());
+          continue;
+        }
         if (n.size() <= base.size() + 3 || n.compare(0, base.size(), base) != 0 || n.compare(n.size() - 3, 3, ".h5") != 0) continue;
         const std::string j = n.substr(base.size(), n.size() - base.size() - 3);
         if (j.find_first_not_of("0123456789") != std::string::npos) continue;
@@ -52,17 +58,46 @@ PetscErrorCode ListEvaluationFiles(MPI_Comm comm, const std::string &prefix, std
   PetscFunctionReturn(0);
 }
 
-// FNV-1a over the bytes of the arrays (the data's identity), as two exact doubles
-void HashInto(const std::vector<const std::vector<double> *> &arrays, std::vector<double> &key)
-{
+// FNV-1a over bytes (the data's, the options' identity), appended to a key as two exact doubles
+struct Fnv {
   std::uint64_t h = 1469598103934665603ull;
-  for (const std::vector<double> *a : arrays) {
-    const unsigned char *p = reinterpret_cast<const unsigned char *>(a->data());
-    for (size_t i = 0; i < a->size() * sizeof(double); ++i) h = (h ^ p[i]) * 1099511628211ull;
-    h = (h ^ a->size()) * 1099511628211ull;
+  void          Add(const void *data, size_t n)
+  {
+    const unsigned char *p = static_cast<const unsigned char *>(data);
+    for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+    h = (h ^ n) * 1099511628211ull;
   }
-  key.push_back((double)(h >> 32));
-  key.push_back((double)(h & 0xffffffffull));
+  void Into(std::vector<double> &key) const
+  {
+    key.push_back((double)(h >> 32));
+    key.push_back((double)(h & 0xffffffffull));
+  }
+};
+
+// the options database without the options that only steer the run, not its numbers (where it
+// writes, whether it resumes, how often it reports or checkpoints, how long the fit may go on)
+PetscErrorCode OptionsIdentity(std::string &out)
+{
+  char *all;
+  PetscFunctionBeginUser;
+  PetscCall(PetscOptionsGetAll(NULL, &all));
+  const std::string text(all);
+  PetscCall(PetscFree(all));
+  static const char *steer[] = {"restart", "output_dir", "checkpoint_every", "window_checkpoint_interval", "window_progress", "window_max_it", "options_left", "allow_unused_options", "max_steps"};
+  out.clear();
+  bool skip = false;
+  for (size_t a = text.find_first_not_of(' '); a != std::string::npos;) {
+    const size_t      b   = text.find(' ', a);
+    const std::string tok = text.substr(a, b == std::string::npos ? std::string::npos : b - a);
+    a                     = b == std::string::npos ? b : text.find_first_not_of(' ', b);
+    if (tok.size() > 1 && tok[0] == '-' && std::isalpha((unsigned char)tok[1])) { // an option's name (a value may be a negative number)
+      const std::string name = tok.substr(1);
+      skip                   = name.rfind("log_", 0) == 0;
+      for (const char *s : steer) skip = skip || name == s;
+    }
+    if (!skip) out += tok + " ";
+  }
+  PetscFunctionReturn(0);
 }
 } // namespace
 
@@ -90,19 +125,22 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
   PetscCall(ListEvaluationFiles(comm, prefix, files));
   for (const auto &f : files) {
     nextSeq_ = PetscMax(nextSeq_, f.first + 1);
-    if (!resume) continue;
-    SavedEvaluation     s{f.second, {}, 0, false};
+    if (!resume) { // an earlier run's, not resumed: removed once this run writes or accepts (not by a run that stops at once)
+      saved_.push_back({f.second, {}, 0, false, 0});
+      continue;
+    }
+    SavedEvaluation     s{f.second, {}, 0, false, 0};
     std::vector<double> scalars;
     CheckpointHeader    h;
     PetscErrorCode      ierr;
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // another run's file (ranks, layout): passed over
     ierr = ReadCheckpoint(comm, f.second, &h, {}, {{"key", &s.key}, {"scalars", &scalars}});
     PetscCall(PetscPopErrorHandler());
-    if (ierr || scalars.size() < 4) {
+    if (ierr || scalars.size() < 5) {
       PetscCall(PetscPrintf(comm, "ifsi estimate: %s is not a checkpoint of this run (ranks or layout): not resumed from\n", f.second.c_str()));
       continue;
     }
-    s.step = h.step, s.steady = scalars[2] != 0;
+    s.step = h.step, s.steady = scalars[2] != 0, s.steadyK = (PetscInt)scalars[4];
     saved_.push_back(s);
   }
   PetscFunctionReturn(0);
@@ -143,10 +181,37 @@ PetscErrorCode WindowProblem::EvaluationKey(const std::vector<PetscReal> &x, std
   key.push_back(fc_.ph.dt);
   PetscCall(MatNorm(Bw_, NORM_FROBENIUS, &nrm)); // the observation operator (re-linearised surfaces move it)
   key.push_back(nrm);
-  HashInto({&meas_.disp, &meas_.weight, &meas_.times}, key);
+  {
+    Fnv f;
+    for (const std::vector<double> *a : {&meas_.disp, &meas_.weight, &meas_.times}) f.Add(a->data(), a->size() * sizeof(double));
+    f.Into(key);
+  }
   for (Vec v : {start_.w.get(), start_.eta.get(), bEtaStart_.cur.get()}) {
     PetscCall(VecNorm(v, NORM_2, &nrm)); // (a later window's start state)
     key.push_back(nrm);
+  }
+  { // the options (physics, solvers) and the partition: each rank's ownership, local sizes and coordinates
+    std::string opts;
+    Fnv         f;
+    PetscCall(OptionsIdentity(opts));
+    f.Add(opts.data(), opts.size());
+    f.Into(key);
+    MPI_Comm    comm = PetscObjectComm((PetscObject)fs_.st.w.get());
+    PetscMPIInt size;
+    PetscInt    lw, le, nw, ne;
+    Vec         coords;
+    PetscScalar csum = 0;
+    PetscCallMPI(MPI_Comm_size(comm, &size));
+    PetscCall(VecGetOwnershipRange(fs_.st.w, &lw, NULL));
+    PetscCall(VecGetOwnershipRange(fs_.st.eta, &le, NULL));
+    PetscCall(VecGetLocalSize(fs_.st.wLoc, &nw));
+    PetscCall(VecGetLocalSize(fs_.st.etaLoc, &ne));
+    PetscCall(DMGetCoordinatesLocal(fc_.disc.dm, &coords));
+    if (coords) PetscCall(VecSum(coords, &csum));
+    const double mine[5] = {(double)lw, (double)le, (double)nw, (double)ne, PetscRealPart(csum)};
+    std::vector<double> all(5 * size);
+    PetscCallMPI(MPI_Allgather(mine, 5, MPI_DOUBLE, all.data(), 5, MPI_DOUBLE, comm));
+    key.insert(key.end(), all.begin(), all.end());
   }
   PetscFunctionReturn(0);
 }
@@ -161,9 +226,7 @@ PetscErrorCode WindowProblem::CheckpointDue(bool atEnd, bool *due)
   PetscCallMPI(MPI_Comm_rank(comm, &rank));
   if (!rank && ckptInterval_ >= 0) { // rank 0's clock decides for all (a write is collective)
     PetscCall(PetscTime(&now));
-    const size_t slash = ckptPrefix_.rfind('/');
-    struct stat  st;
-    d = (atEnd ? now - evalStart_ : now - lastWrite_) >= ckptInterval_ && (slash == std::string::npos || stat(ckptPrefix_.substr(0, slash).c_str(), &st) == 0); // (the output directory is made after the first step)
+    d = (atEnd ? now - evalStart_ : now - lastWrite_) >= ckptInterval_;
   }
   PetscCallMPI(MPI_Bcast(&d, 1, MPI_INT, 0, comm));
   *due = d != 0;
@@ -190,38 +253,68 @@ NamedArrays WindowProblem::EvaluationArrays(WindowEval &ev, std::vector<double> 
   return a;
 }
 
-PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev)
+PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK)
 {
   MPI_Comm            comm   = PetscObjectComm((PetscObject)fs_.st.w.get());
   const bool          steady = steadyCached_;
-  std::vector<double> k(key), scalars = {ev.J, (double)ev.nObs, steady ? 1.0 : 0.0, (double)n1}, steadyX(steadyX_.begin(), steadyX_.end()), steadyActive;
+  std::vector<double> k(key), scalars = {ev.J, (double)ev.nObs, steady ? 1.0 : 0.0, (double)n1, (double)steadyK}, steadyX(steadyX_.begin(), steadyX_.end()), steadyActive;
   WindowEval          e(ev);
   PetscFunctionBeginUser;
   for (bool b : steadyActive_) steadyActive.push_back(b ? 1 : 0);
+  {
+    const size_t slash = ckptPrefix_.rfind('/'); // (the output directory is otherwise made after the first step: a steady start may take hours)
+    if (slash != std::string::npos) PetscCall(MakeOutputDirectory(comm, ckptPrefix_.substr(0, slash)));
+  }
+  if (beforeCheckpoint_) PetscCall(beforeCheckpoint_());
+  {
+    PetscMPIInt                  rank;
+    std::vector<SavedEvaluation> kept; // an earlier run's files (not resumed) go once this run writes its own
+    PetscCallMPI(MPI_Comm_rank(comm, &rank));
+    for (const SavedEvaluation &s : saved_)
+      if (!s.key.empty()) kept.push_back(s);
+      else if (!rank) unlink(s.path.c_str());
+    saved_ = std::move(kept);
+  }
   if (curPath_.empty()) curPath_ = ckptPrefix_ + "-" + std::to_string(nextSeq_++) + ".h5";
   NamedArrays a = EvaluationArrays(e, scalars, steadyX, steadyActive, steady);
   a.insert(a.begin(), {"key", &k});
   PetscLogDouble t0, t1;
+  PetscErrorCode ierr;
   PetscCall(PetscTime(&t0));
-  PetscCall(WriteCheckpoint(comm, curPath_, {step, step * fc_.ph.dt}, {}, a));
+  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // a failed write (disk full) costs the checkpoint, not the fit
+  ierr = WriteCheckpoint(comm, curPath_, {step, step * fc_.ph.dt}, {}, a);
+  PetscCall(PetscPopErrorHandler());
   PetscCall(PetscTime(&t1));
-  if (ckptInterval_ > 0 && progressEvery_ >= 0) PetscCall(PetscPrintf(comm, "  evaluation: checkpoint at step %d of %d in %s (%.1f s)\n", (int)(step - n0_), (int)(n1 - n0_), curPath_.c_str(), (double)(t1 - t0))); // (a long evaluation's: every S seconds)
+  {
+    int bad = ierr != 0;
+    PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &bad, 1, MPI_INT, MPI_MAX, comm));
+    if (bad) {
+      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: cannot write the evaluation's checkpoint %s (disk full?): the evaluation goes on without it\n", curPath_.c_str()));
+      PetscCall(PetscTime(&lastWrite_));
+      PetscFunctionReturn(0);
+    }
+  }
+  if (ckptInterval_ > 0 && progressEvery_ >= 0) { // (a long evaluation's: every S seconds)
+    if (steadyK > 0) PetscCall(PetscPrintf(comm, "  evaluation: checkpoint after pseudo-step %d of its steady start in %s (%.1f s)\n", (int)steadyK, curPath_.c_str(), (double)(t1 - t0)));
+    else PetscCall(PetscPrintf(comm, "  evaluation: checkpoint at step %d of %d in %s (%.1f s)\n", (int)(step - n0_), (int)(n1 - n0_), curPath_.c_str(), (double)(t1 - t0)));
+  }
   bool found = false;
   for (SavedEvaluation &s : saved_)
-    if (s.path == curPath_) s.key = key, s.step = step, s.steady = steady, found = true;
-  if (!found) saved_.push_back({curPath_, key, step, steady});
+    if (s.path == curPath_) s.key = key, s.step = step, s.steady = steady, s.steadyK = steadyK, found = true;
+  if (!found) saved_.push_back({curPath_, key, step, steady, steadyK});
   PetscCall(PetscTime(&lastWrite_));
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed)
+PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed, PetscInt *steadyFrom, bool *tried)
 {
   MPI_Comm               comm = PetscObjectComm((PetscObject)fs_.st.w.get());
   const SavedEvaluation *best = nullptr;
   PetscFunctionBeginUser;
-  *resumed = false;
+  *resumed = false, *steadyFrom = 0, *tried = false;
+  auto later = [](const SavedEvaluation &a, const SavedEvaluation &b) { return a.step != b.step ? a.step > b.step : (a.steadyK == 0) != (b.steadyK == 0) ? a.steadyK == 0 : a.steadyK > b.steadyK; }; // (a finished steady start after one in progress)
   for (const SavedEvaluation &s : saved_)
-    if (s.key == key && s.step >= n0_ && s.step <= n1 && (!best || s.step > best->step)) best = &s;
+    if (s.key == key && s.step >= n0_ && s.step <= n1 && (!best || later(s, *best))) best = &s;
   if (!best) PetscFunctionReturn(0);
   const PetscInt m = NumParameters();
   if (best->steady) { // (set up as CopyStart does)
@@ -237,7 +330,17 @@ PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, P
   std::vector<double> scalars, steadyX, steadyActive;
   CheckpointHeader    h;
   const std::vector<PetscReal> theta(ev.theta);
-  PetscCall(ReadCheckpoint(comm, best->path, &h, {}, EvaluationArrays(ev, scalars, steadyX, steadyActive, best->steady)));
+  PetscErrorCode               ierr;
+  *tried = true;
+  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // a file of another layout (its scan read only the key): passed over
+  ierr = ReadCheckpoint(comm, best->path, &h, {}, EvaluationArrays(ev, scalars, steadyX, steadyActive, best->steady));
+  PetscCall(PetscPopErrorHandler());
+  if (ierr) { // (the state, the sensitivities and the steady start's cache may be part-read: Evaluate starts afresh, the cache cold)
+    PetscCall(PetscPrintf(comm, "ifsi estimate: %s does not match this run's layout: the evaluation starts from its window's start\n", best->path.c_str()));
+    steadyCached_ = false;
+    saved_.erase(saved_.begin() + (best - saved_.data()));
+    PetscFunctionReturn(0);
+  }
   ev.J = scalars[0], ev.nObs = (PetscInt)scalars[1], ev.theta = theta;
   if (best->steady) {
     steadyX_.assign(steadyX.begin(), steadyX.end());
@@ -245,8 +348,9 @@ PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, P
     for (size_t i = 0; i < steadyActive.size(); ++i) steadyActive_[i] = steadyActive[i] != 0;
   }
   steadyCached_ = best->steady;
-  *nFrom = best->step, *resumed = true, curPath_ = best->path;
-  PetscCall(PetscPrintf(comm, "  evaluation: resumed from %s at step %d of %d%s\n", best->path.c_str(), (int)(best->step - n0_), (int)(n1 - n0_), best->step == n1 ? " (complete)" : ""));
+  *nFrom = best->step, *resumed = true, *steadyFrom = best->steadyK, curPath_ = best->path;
+  if (best->steadyK > 0) PetscCall(PetscPrintf(comm, "  evaluation: resumed from %s in its steady start, after pseudo-step %d\n", best->path.c_str(), (int)best->steadyK));
+  else PetscCall(PetscPrintf(comm, "  evaluation: resumed from %s at step %d of %d%s\n", best->path.c_str(), (int)(best->step - n0_), (int)(n1 - n0_), best->step == n1 ? " (complete)" : ""));
   PetscFunctionReturn(0);
 }
 

@@ -223,6 +223,9 @@ public:
   // it, each from its file. Not used with the per-instant mode's schedules, spans, snapshots and
   // inherited tangents.
   PetscErrorCode SetEvaluationCheckpoints(const std::string &prefix, PetscReal interval, bool resume);
+  // called before each checkpoint is written (the estimate's partial summary: a fit whose first
+  // evaluation runs for hours is resumable from it); none: nothing
+  void           BeforeCheckpoint(std::function<PetscErrorCode()> f) { beforeCheckpoint_ = std::move(f); }
   PetscErrorCode KeepEvaluationOf(const std::vector<PetscReal> &theta);
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
@@ -256,17 +259,22 @@ public:
     FsiState      &st = fs_.st;
     PetscFunctionBeginUser;
     PetscCheck(spans_.empty() || (PetscInt)spans_.size() == m, PETSC_COMM_SELF, PETSC_ERR_PLIB, "%d spans for %d parameters", (int)spans_.size(), (int)m);
-    ev = WindowEval();
-    ev.theta = x, lastTheta_ = x;
-    ev.g.assign(m, 0.0);
-    ev.H.assign(m * m, 0.0);
-    PetscCall(st.CopyFrom(start_));
-    PetscCall(bEta_.CopyFrom(bEtaStart_));
-    snapTaken_ = false;
-    for (PetscInt i = 0; i < m; ++i) { // θ acts from the window's start: zero sensitivities (and histories) there
-      PetscCall(sens_[i].Zero());
-      PetscCall(bsEta_[i].Zero());
-    }
+    auto fromWindowStart = [&]() -> PetscErrorCode { // (again after a checkpoint that could not be read)
+      PetscFunctionBeginUser;
+      ev       = WindowEval();
+      ev.theta = x;
+      ev.g.assign(m, 0.0);
+      ev.H.assign(m * m, 0.0);
+      PetscCall(st.CopyFrom(start_));
+      PetscCall(bEta_.CopyFrom(bEtaStart_));
+      for (PetscInt i = 0; i < m; ++i) { // θ acts from the window's start: zero sensitivities (and histories) there
+        PetscCall(sens_[i].Zero());
+        PetscCall(bsEta_[i].Zero());
+      }
+      PetscFunctionReturn(0);
+    };
+    PetscCall(fromWindowStart());
+    lastTheta_ = x, snapTaken_ = false;
     const bool useTangent = inherit_ && tangentOn_;
     ev.inherited = usedTangent_ = useTangent;
     if (useTangent) {
@@ -277,16 +285,18 @@ public:
     // SetEvaluationCheckpoints: this evaluation's identity, and where an earlier run left it
     const bool          ckpt = !ckptPrefix_.empty() && schedule_.empty() && spans_.empty() && !useTangent && snapAt_ < 0;
     std::vector<double> key;
-    PetscInt            nFrom   = n0_;
+    PetscInt            nFrom = n0_, steadyFrom = 0; // (steadyFrom: resumed inside the steady start, after its pseudo-steps 1..steadyFrom)
     bool                resumed = false;
     if (ckpt) {
       PetscCall(EvaluationKey(x, key));
       PetscCall(PetscTime(&evalStart_));
       lastWrite_ = evalStart_, curPath_.clear();
-      PetscCall(ResumeEvaluation(key, n1, ev, &nFrom, &resumed)); // (this run's files, and with resume an earlier run's)
+      bool tried = false;
+      PetscCall(ResumeEvaluation(key, n1, ev, &nFrom, &resumed, &steadyFrom, &tried)); // (this run's files, and with resume an earlier run's)
+      if (tried && !resumed) PetscCall(fromWindowStart());
     }
-    if (!resumed && n0_ == 0 && ph.steadyStart()) { // the run's start: s*(θ) and ∂s*/∂θ
-      PetscCall(SteadyStart(x, useTangent));
+    if ((!resumed || steadyFrom > 0) && n0_ == 0 && ph.steadyStart()) { // the run's start: s*(θ) and ∂s*/∂θ
+      PetscCall(SteadyStart(x, useTangent, ckpt ? &key : nullptr, n1, &ev, steadyFrom));
       bool due = false;
       if (ckpt) PetscCall(CheckpointDue(false, &due));
       if (due) PetscCall(WriteEvaluation(key, n0_, n1, ev));
@@ -477,7 +487,9 @@ private:
   // Warm (-estimate_steady_warm, default on): the pseudo-steps start from the last evaluation's
   // steady state moved along its sensitivities, and from its sensitivities, instead of from rest
   // (the same fixed point to -steady_rtol).
-  PetscErrorCode SteadyStart(const std::vector<PetscReal> &x, bool useTangent)
+  // key (checkpoints on: Evaluate's): the pseudo-steps are checkpointed too, and kFrom > 0
+  // resumes after pseudo-step kFrom (the state and sensitivities restored from its file)
+  PetscErrorCode SteadyStart(const std::vector<PetscReal> &x, bool useTangent, const std::vector<double> *key = nullptr, PetscInt n1 = 0, const WindowEval *ev = nullptr, PetscInt kFrom = 0)
   {
     const PetscInt m  = NumParameters();
     const Physics &ph = fc_.ph;
@@ -495,7 +507,7 @@ private:
     bool warm = steadyWarm_ && steadyCached_ && steadyX_.size() == x.size() && (PetscInt)x.size() >= m;
     for (PetscInt i = 0; warm && i < m; ++i) // a large step (the first Gauss–Newton steps) starts from rest: a first-order move of a 1/E response would overshoot
       if (steadyActive_[i] && PetscAbsReal(x[i] - steadyX_[i]) > 0.2 * size(i, steadyX_)) warm = false;
-    if (warm) {
+    if (warm && kFrom == 0) {
       // from the last steady start s*(x0), moved to first order, s*(x0) + Σ_i (x_i − x0_i) ∂s*/∂x_i:
       // the same fixed point in fewer pseudo-steps, and a start error of second order in x − x0
       // (a start at s*(x0) would leave an error ∝ x − x0 after a pseudo-step or two, which a
@@ -521,7 +533,7 @@ private:
     // sensitivities a round-off floor of about 1e-12
     const PetscReal rtol = PetscMax(1e-2 * ph.steady_rtol, 1e-11);
     PetscReal       change = 1;
-    PetscInt        k      = 0;
+    PetscInt        k      = kFrom;
     while (change >= rtol && k < ph.steady_max_steps) {
       ++k;
       for (PetscInt i = 0; i <= m; ++i) PetscCall(VecCopy(i == 0 ? fs_.st.w.get() : sens_[i - 1].w.get(), old[i]));
@@ -547,6 +559,9 @@ private:
       }
       PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
       if (ProgressDue()) PetscCall(PetscPrintf(comm, "  evaluation: steady start, pseudo-step %d, relative change %.2e (tolerance %.1e)%s\n", (int)k, (double)change, (double)rtol, warm ? ", warm" : ""));
+      bool due = false; // (a cold steady start of a 3D window's state and sensitivities takes hours)
+      if (key && change >= rtol) PetscCall(CheckpointDue(false, &due));
+      if (due) PetscCall(WriteEvaluation(*key, n0_, n1, *ev, k));
     }
     PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, tolerance %.1e from -steady_rtol): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)rtol);
     PetscCall(fs_.st.SettleSteady());
@@ -568,12 +583,13 @@ private:
 
   // SetEvaluationCheckpoints: an evaluation's identity (θ, its window's start, the data, the
   // observation operator, the active parameters, Δt; compared exactly), and whether a write is
-  // due (rank 0's clock decides for all; only where the output directory exists, i.e. not before
-  // the first evaluation's first step; atEnd: an evaluation that ran `interval` since its start)
+  // due (rank 0's clock decides for all; atEnd: an evaluation that ran `interval` since its start)
   PetscErrorCode EvaluationKey(const std::vector<PetscReal> &x, std::vector<double> &key);
   PetscErrorCode CheckpointDue(bool atEnd, bool *due);
-  PetscErrorCode WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev); // (n1: where the evaluation goes)
-  PetscErrorCode ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed);
+  // (n1: where the evaluation goes; steadyK > 0: inside its steady start, after pseudo-step steadyK)
+  PetscErrorCode WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK = 0);
+  // (tried: a file was read, perhaps part-way: without resumed, the caller starts afresh)
+  PetscErrorCode ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed, PetscInt *steadyFrom, bool *tried);
   // what an evaluation's checkpoint holds beside its identity (for reading and writing alike)
   NamedArrays    EvaluationArrays(WindowEval &ev, std::vector<double> &scalars, std::vector<double> &steadyX, std::vector<double> &steadyActive, bool withSteady);
 
@@ -744,11 +760,13 @@ private:
     std::string         path;
     std::vector<double> key;
     PetscInt            step;
-    bool                steady; // it holds a warm steady start
+    bool                steady;  // it holds a warm steady start
+    PetscInt            steadyK; // > 0: written inside the steady start, after pseudo-step steadyK
   };
   std::string             ckptPrefix_;          // none: no checkpoints
   PetscReal               ckptInterval_ = 600;  // [s]
   std::vector<SavedEvaluation> saved_;
+  std::function<PetscErrorCode()> beforeCheckpoint_;
   PetscInt                nextSeq_ = 0;
   std::string             curPath_;             // the running evaluation's file (none yet)
   PetscLogDouble          evalStart_ = 0, lastWrite_ = 0;
