@@ -16,7 +16,8 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 4. it is a fixed point of the time-stepping: five BDF2 steps of Δt = 1e-3 from it keep η, Q and P
    (to the steady start's tolerance); the same five steps from rest stay far from it (the
    Windkessel charges with R_d C = 0.2 s), so the check can fail;
-5. -restart continues the run without repeating the steady start (the checkpoint holds it);
+5. -restart continues the run without repeating the steady start (the checkpoint holds it), also
+   from the steady start's own checkpoint (step 0), of a run killed before its first step's;
 6. `ifsi estimate -estimate_mode window` differentiates the steady start (Taylor test, recovery);
    each evaluation's steady start warm from the last one's (fewer state solves, the same E);
    a fit killed inside its first evaluation's steady start (checkpoints after every pseudo-step)
@@ -115,6 +116,26 @@ both = np.vstack([r1[r1[:, 0] > 0], r2])
 diff = np.max(np.abs(both[:, 2:] - steps[:, 2:]) / np.abs(steps[:, 2:])) if both.shape == steps.shape else np.inf
 print(f"5. restart: {len(r1) - 1} + {len(r2)} steps, the second without a steady start: {'steady state after' not in so2}; max relative difference {diff:.1e}")
 check("steady state after" not in so2 and diff < 1e-10, "5. -restart goes on from the checkpoint without a second steady start")
+# the steady state is checkpointed as step 0 (a 3D steady start takes tens of minutes): a run
+# killed (SIGKILL) after it and before any step's checkpoint resumes at step 0 without a second
+# steady start, to the uninterrupted history (the killed run longer, so that it is caught mid-way)
+d0 = outdir("steady-killed-start")
+start0 = ["-initial_state", "steady", "-steady_rtol", 1e-8, "-steady_max_steps", 60]
+cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "forward"] + [str(x) for x in case + start0 + ["-T", 0.2, "-checkpoint_every", 1000, "-output_fields", 0, "-output_dir", d0]]
+p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+while p.poll() is None and not os.path.exists(f"{d0}/checkpoint.h5"):
+    time.sleep(0.002)
+for pid in subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split() if p.poll() is None else []:
+    os.kill(int(pid), signal.SIGKILL)
+p.wait()
+step0 = -1  # (none: the run ended first, or wrote no checkpoint of its steady start)
+if os.path.exists(f"{d0}/checkpoint.h5"):
+    with h5py.File(f"{d0}/checkpoint.h5", "r") as f:
+        step0 = int(f.attrs["step"])
+_, so3, r3, _ = forward(start0 + ["-restart"], out=d0)
+diff0 = np.max(np.abs(r3[:, 2:] - steps[:, 2:]) / np.abs(steps[:, 2:])) if r3.shape == steps.shape else np.inf
+print(f"5. killed after its steady start (checkpoint at step {step0}): resumed {'at step 0' if 'resuming at step 0' in so3 else '(not at step 0)'}, {len(r3)} steps, max relative difference {diff0:.1e}")
+check(step0 == 0 and "resuming at step 0" in so3 and "steady state after" not in so3 and diff0 < 1e-10, "5. the steady start's checkpoint (step 0): a run killed after it resumes without a second steady start")
 
 # 6. window mode differentiates the steady start: s*(θ) and ∂s*/∂θ, the fixed point of the
 # pseudo-steps' sensitivity recursion. Data of a ramped inflow (the state moves after t = 0, and

@@ -107,10 +107,16 @@ PetscErrorCode RunForward(MPI_Comm comm)
     PetscCheck(std::abs(hdr.time - n0 * ph.dt) <= 1e-9 * ph.dt, comm, PETSC_ERR_USER_INPUT, "checkpoint %s is at t = %g, step %d: written with another -dt", ckptPath.c_str(), (double)hdr.time, (int)n0);
     PetscCheck(n0 < N, comm, PETSC_ERR_USER_INPUT, "checkpoint is at step %d, the run has %d steps (raise -T)", (int)n0, (int)N);
     PetscCall(st.RestoreLocals(disc, n0 * ph.dt));
-    if (!syn.path.empty()) PetscCall(rec.Restore(obsPath + ".partial.ckpt", n0 * ph.dt)); // synthetic data need the whole history in memory
+    if (!syn.path.empty() && n0 > 0) PetscCall(rec.Restore(obsPath + ".partial.ckpt", n0 * ph.dt)); // synthetic data need the whole history in memory (none at the steady start's checkpoint)
     PetscCall(PetscPrintf(comm, "ifsi forward: resuming at step %d (t = %g) from %s\n", (int)n0, (double)(n0 * ph.dt), ckptPath.c_str()));
   }
-  if (ph.steadyStart() && !ro.restart) PetscCall(SteadyStart(fc, fs, theta)); // the state at t = 0 (a restart has it in its checkpoint)
+  if (ph.steadyStart() && !ro.restart) {
+    PetscCall(SteadyStart(fc, fs, theta)); // the state at t = 0 (a restart has it in its checkpoint)
+    if (ro.checkpointEvery > 0) { // (a 3D steady start takes tens of minutes: a kill before the first step's checkpoint does not repeat it)
+      PetscCall(MakeOutputDirectory(comm, ro.dir));
+      PetscCall(WriteCheckpoint(comm, ckptPath, {0, 0.0}, state));
+    }
+  }
   const bool writeInitial = ph.steadyStart() && n0 == 0; // fields at t = 0: the steady state (from rest: zero)
   // the history is streamed to interface.h5.partial (renamed at the end); in memory too only when
   // synthetic data are written from it
