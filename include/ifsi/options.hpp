@@ -84,6 +84,8 @@ PetscErrorCode GetStringOption(const std::string &name, std::string *value, Pets
 
 // Create `dir` (and parents) on rank 0; an error on every rank if that fails.
 PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir);
+// whether rank 0 can read the file (the answer on every rank: a collective decision)
+bool FileExists(MPI_Comm comm, const std::string &path);
 
 // KSP with the project's default direct solver (preonly + LU from MUMPS), prefix, options applied
 PetscErrorCode CreateDirectSolver(MPI_Comm comm, const char *prefix, KSP *ksp);

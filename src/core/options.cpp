@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <sstream>
 #include <string>
+#include <unistd.h>
 
 namespace ifsi {
 
@@ -96,6 +97,16 @@ std::vector<std::string> SplitList(const std::string &s)
   while (std::getline(ss, item, ','))
     if (!item.empty()) out.push_back(item);
   return out;
+}
+
+bool FileExists(MPI_Comm comm, const std::string &path)
+{
+  PetscMPIInt rank;
+  int         ok = 0;
+  MPI_Comm_rank(comm, &rank);
+  if (!rank) ok = access(path.c_str(), R_OK) == 0;
+  MPI_Bcast(&ok, 1, MPI_INT, 0, comm);
+  return ok != 0;
 }
 
 PetscErrorCode MakeOutputDirectory(MPI_Comm comm, const std::string &dir)

@@ -16,16 +16,6 @@
 
 namespace ifsi {
 
-bool FileExists(MPI_Comm comm, const std::string &path)
-{
-  PetscMPIInt rank;
-  int         ok = 0;
-  MPI_Comm_rank(comm, &rank);
-  if (!rank) ok = access(path.c_str(), R_OK) == 0;
-  MPI_Bcast(&ok, 1, MPI_INT, 0, comm);
-  return ok != 0;
-}
-
 namespace {
 
 // What a summary says of the fit besides its records (names, bounds, Δt, h, ...)
@@ -308,7 +298,7 @@ PetscErrorCode RunEstimateCase(MPI_Comm comm, EstimateOutcome &out)
     PetscFunctionReturn(0);
   }
   PetscCall(WriteResults(comm, fc, meas, fs.par, out));
-  if (!eo.errorCheck) PetscCall(lsq::RemoveEvaluationCheckpoints(comm, lsq::EvaluationCheckpointPrefix(eo.dir))); // (the results are written; with -error_check after the refits: a -restart in them replays the fit from its files)
+  if (!eo.errorCheck) PetscCall(lsq::RemoveEvaluationCheckpoints(comm, lsq::EvaluationCheckpointPrefix(eo.dir))); // (the results are written; with -error_check after the refits: a -restart in them replays the fit's last window from its file)
   PetscCall(PetscPrintf(comm, "ifsi estimate: mean %s over %d estimates = %.8e; wrote %s/estimate.json, estimate.h5\n", par.names[0].c_str(), (int)out.results.size(), out.ThetaMean()[0], eo.dir.c_str()));
   // the sequence's spread against its stds: one line when they do not explain it (with
   // -error_check, after the refits, against the noise and discretisation bars together)

@@ -196,8 +196,6 @@ struct Resume {
   // after an estimate has been recorded (count: the records now)
   PetscErrorCode Recorded(size_t count) const { return every > 0 && count % (size_t)every == 0 && save ? save() : 0; }
 };
-// whether rank 0 can read the file (the answer on every rank: a collective decision)
-bool FileExists(MPI_Comm comm, const std::string &path);
 // a restored record belongs to the instant (or window ending) at t: else the data or -dt differ
 PetscErrorCode CheckReplayed(MPI_Comm comm, const EstimateRecord &r, PetscReal t);
 

@@ -500,9 +500,9 @@ PetscErrorCode RunWindowMode(FsiCase &fc, FsiStepper &fs, Mat Bw, Vec obsTemplat
     // an evaluation's checkpoint before the fit's first accepted step (a 3D window's first
     // evaluation, its steady start from rest, takes hours): the stage's start is saved first, so
     // that -restart resumes it (and then the evaluation from its file)
-    prob.BeforeCheckpoint([&]() -> PetscErrorCode {
+    prob.BeforeCheckpoint([&](bool optionsChecked) -> PetscErrorCode {
       PetscFunctionBeginUser;
-      if (!progressSaved) PetscCall(saveProgress(stageNow, theta, lsq::FitControl().lambda0, 0));
+      if (!progressSaved && (optionsChecked || !FileExists(comm, eo.dir + "/estimate.partial.json"))) PetscCall(saveProgress(stageNow, theta, lsq::FitControl().lambda0, 0)); // (an earlier run's summary not overwritten by a run whose options are unchecked)
       PetscFunctionReturn(0);
     });
     // a re-linearised pass's start (a kill before its first accepted step resumes here; a first

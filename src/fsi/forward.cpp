@@ -112,7 +112,10 @@ PetscErrorCode RunForward(MPI_Comm comm)
   }
   if (ph.steadyStart() && !ro.restart) {
     PetscCall(SteadyStart(fc, fs, theta)); // the state at t = 0 (a restart has it in its checkpoint)
-    if (ro.checkpointEvery > 0) { // (a 3D steady start takes tens of minutes: a kill before the first step's checkpoint does not repeat it)
+    // (a 3D steady start takes tens of minutes: a kill before the first step's checkpoint does not
+    // repeat it; written before the first step's unknown-option check, so never over an earlier
+    // run's checkpoint)
+    if (ro.checkpointEvery > 0 && !FileExists(comm, ckptPath)) {
       PetscCall(MakeOutputDirectory(comm, ro.dir));
       PetscCall(WriteCheckpoint(comm, ckptPath, {0, 0.0}, state));
     }

@@ -83,7 +83,7 @@ PetscErrorCode OptionsIdentity(std::string &out)
   PetscCall(PetscOptionsGetAll(NULL, &all));
   const std::string text(all);
   PetscCall(PetscFree(all));
-  static const char *steer[] = {"restart", "output_dir", "checkpoint_every", "window_checkpoint_interval", "window_progress", "window_max_it", "options_left", "allow_unused_options", "max_steps"};
+  static const char *steer[] = {"restart", "output_dir", "checkpoint_every", "window_checkpoint_interval", "window_progress", "window_max_it", "steady_max_steps", "max_steps", "options_left", "options_view", "allow_unused_options", "memory_view", "info"};
   out.clear();
   bool skip = false;
   for (size_t a = text.find_first_not_of(' '); a != std::string::npos;) {
@@ -92,7 +92,7 @@ PetscErrorCode OptionsIdentity(std::string &out)
     a                     = b == std::string::npos ? b : text.find_first_not_of(' ', b);
     if (tok.size() > 1 && tok[0] == '-' && std::isalpha((unsigned char)tok[1])) { // an option's name (a value may be a negative number)
       const std::string name = tok.substr(1);
-      skip                   = name.rfind("log_", 0) == 0;
+      skip                   = name.rfind("log_", 0) == 0 || name.rfind("malloc", 0) == 0 || name.rfind("on_error", 0) == 0;
       for (const char *s : steer) skip = skip || name == s;
     }
     if (!skip) out += tok + " ";
@@ -120,7 +120,7 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
   MPI_Comm                                      comm = PetscObjectComm((PetscObject)fs_.st.w.get());
   std::vector<std::pair<PetscInt, std::string>> files;
   PetscFunctionBeginUser;
-  ckptPrefix_ = prefix, ckptInterval_ = interval;
+  ckptPrefix_ = prefix, ckptInterval_ = interval, announce_ = resume;
   saved_.clear();
   PetscCall(ListEvaluationFiles(comm, prefix, files));
   for (const auto &f : files) {
@@ -136,7 +136,9 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
     PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // another run's file (ranks, layout): passed over
     ierr = ReadCheckpoint(comm, f.second, &h, {}, {{"key", &s.key}, {"scalars", &scalars}});
     PetscCall(PetscPopErrorHandler());
-    if (ierr || scalars.size() < 5) {
+    int bad = ierr != 0 || scalars.size() < 5;
+    PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &bad, 1, MPI_INT, MPI_MAX, comm)); // (every rank passes it over, or none)
+    if (bad) {
       PetscCall(PetscPrintf(comm, "ifsi estimate: %s is not a checkpoint of this run (ranks or layout): not resumed from\n", f.second.c_str()));
       continue;
     }
@@ -261,12 +263,17 @@ PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, Pe
   WindowEval          e(ev);
   PetscFunctionBeginUser;
   for (bool b : steadyActive_) steadyActive.push_back(b ? 1 : 0);
-  {
-    const size_t slash = ckptPrefix_.rfind('/'); // (the output directory is otherwise made after the first step: a steady start may take hours)
+  if (!dirMade_) { // (the output directory is otherwise made after the first step: a steady start may take hours)
+    const size_t slash = ckptPrefix_.rfind('/');
     if (slash != std::string::npos) PetscCall(MakeOutputDirectory(comm, ckptPrefix_.substr(0, slash)));
+    dirMade_ = true;
   }
-  if (beforeCheckpoint_) PetscCall(beforeCheckpoint_());
-  {
+  // Before the first step's unknown-option check (afterFirstStep_ pending: a run with a typo may
+  // be hours into its steady start) nothing of an earlier run is touched: its files stay, and the
+  // fit's start is saved only where no partial summary exists
+  const bool checked = !afterFirstStep_;
+  if (beforeCheckpoint_) PetscCall(beforeCheckpoint_(checked));
+  if (checked) {
     PetscMPIInt                  rank;
     std::vector<SavedEvaluation> kept; // an earlier run's files (not resumed) go once this run writes its own
     PetscCallMPI(MPI_Comm_rank(comm, &rank));
@@ -279,21 +286,9 @@ PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, Pe
   NamedArrays a = EvaluationArrays(e, scalars, steadyX, steadyActive, steady);
   a.insert(a.begin(), {"key", &k});
   PetscLogDouble t0, t1;
-  PetscErrorCode ierr;
   PetscCall(PetscTime(&t0));
-  PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // a failed write (disk full) costs the checkpoint, not the fit
-  ierr = WriteCheckpoint(comm, curPath_, {step, step * fc_.ph.dt}, {}, a);
-  PetscCall(PetscPopErrorHandler());
+  PetscCall(WriteCheckpoint(comm, curPath_, {step, step * fc_.ph.dt}, {}, a)); // (a failed write stops the run: a rank's HDF5 error mid-way would leave the others in a collective call)
   PetscCall(PetscTime(&t1));
-  {
-    int bad = ierr != 0;
-    PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &bad, 1, MPI_INT, MPI_MAX, comm));
-    if (bad) {
-      PetscCall(PetscPrintf(comm, "ifsi estimate: WARNING: cannot write the evaluation's checkpoint %s (disk full?): the evaluation goes on without it\n", curPath_.c_str()));
-      PetscCall(PetscTime(&lastWrite_));
-      PetscFunctionReturn(0);
-    }
-  }
   if (ckptInterval_ > 0 && progressEvery_ >= 0) { // (a long evaluation's: every S seconds)
     if (steadyK > 0) PetscCall(PetscPrintf(comm, "  evaluation: checkpoint after pseudo-step %d of its steady start in %s (%.1f s)\n", (int)steadyK, curPath_.c_str(), (double)(t1 - t0)));
     else PetscCall(PetscPrintf(comm, "  evaluation: checkpoint at step %d of %d in %s (%.1f s)\n", (int)(step - n0_), (int)(n1 - n0_), curPath_.c_str(), (double)(t1 - t0)));
@@ -315,6 +310,12 @@ PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, P
   auto later = [](const SavedEvaluation &a, const SavedEvaluation &b) { return a.step != b.step ? a.step > b.step : (a.steadyK == 0) != (b.steadyK == 0) ? a.steadyK == 0 : a.steadyK > b.steadyK; }; // (a finished steady start after one in progress)
   for (const SavedEvaluation &s : saved_)
     if (s.key == key && s.step >= n0_ && s.step <= n1 && (!best || later(s, *best))) best = &s;
+  if (!best && announce_) { // (-restart's first evaluation: why the files an earlier run left are not used)
+    PetscInt others = 0;
+    for (const SavedEvaluation &s : saved_) others += !s.key.empty();
+    if (others) PetscCall(PetscPrintf(comm, "ifsi estimate: none of the %d evaluation checkpoints in the output directory is of this evaluation (another θ, window, data or options): it runs from its window's start\n", (int)others));
+  }
+  announce_ = false;
   if (!best) PetscFunctionReturn(0);
   const PetscInt m = NumParameters();
   if (best->steady) { // (set up as CopyStart does)
@@ -335,7 +336,9 @@ PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, P
   PetscCall(PetscPushErrorHandler(PetscReturnErrorHandler, NULL)); // a file of another layout (its scan read only the key): passed over
   ierr = ReadCheckpoint(comm, best->path, &h, {}, EvaluationArrays(ev, scalars, steadyX, steadyActive, best->steady));
   PetscCall(PetscPopErrorHandler());
-  if (ierr) { // (the state, the sensitivities and the steady start's cache may be part-read: Evaluate starts afresh, the cache cold)
+  int bad = ierr != 0;
+  PetscCallMPI(MPI_Allreduce(MPI_IN_PLACE, &bad, 1, MPI_INT, MPI_MAX, comm)); // (every rank starts afresh, or none)
+  if (bad) { // (the state, the sensitivities and the steady start's cache may be part-read: Evaluate starts afresh, the cache cold)
     PetscCall(PetscPrintf(comm, "ifsi estimate: %s does not match this run's layout: the evaluation starts from its window's start\n", best->path.c_str()));
     steadyCached_ = false;
     saved_.erase(saved_.begin() + (best - saved_.data()));

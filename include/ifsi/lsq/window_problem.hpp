@@ -224,8 +224,9 @@ public:
   // inherited tangents.
   PetscErrorCode SetEvaluationCheckpoints(const std::string &prefix, PetscReal interval, bool resume);
   // called before each checkpoint is written (the estimate's partial summary: a fit whose first
-  // evaluation runs for hours is resumable from it); none: nothing
-  void           BeforeCheckpoint(std::function<PetscErrorCode()> f) { beforeCheckpoint_ = std::move(f); }
+  // evaluation runs for hours is resumable from it), with whether the run's options have been
+  // checked (the first step taken: until then nothing of an earlier run may be overwritten)
+  void           BeforeCheckpoint(std::function<PetscErrorCode(bool)> f) { beforeCheckpoint_ = std::move(f); }
   PetscErrorCode KeepEvaluationOf(const std::vector<PetscReal> &theta);
 
   // Run steps n0 → n1 from the window's start state at θ: misfit, gradient and Gauss–Newton
@@ -766,7 +767,8 @@ private:
   std::string             ckptPrefix_;          // none: no checkpoints
   PetscReal               ckptInterval_ = 600;  // [s]
   std::vector<SavedEvaluation> saved_;
-  std::function<PetscErrorCode()> beforeCheckpoint_;
+  std::function<PetscErrorCode(bool)> beforeCheckpoint_;
+  bool                    dirMade_ = false, announce_ = false; // announce_: -restart's first evaluation says why no file matches
   PetscInt                nextSeq_ = 0;
   std::string             curPath_;             // the running evaluation's file (none yet)
   PetscLogDouble          evalStart_ = 0, lastWrite_ = 0;
