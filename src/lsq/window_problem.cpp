@@ -5,12 +5,11 @@
 
 #include <petscmat.h>
 
+#include <cctype>
 #include <cstdint>
 #include <cstdlib>
-#include <cstring>
 #include <dirent.h>
 #include <string>
-#include <sys/stat.h>
 #include <unistd.h>
 #include <utility>
 
