@@ -120,6 +120,7 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
   std::vector<std::pair<PetscInt, std::string>> files;
   PetscFunctionBeginUser;
   ckptPrefix_ = prefix, ckptInterval_ = interval, announce_ = resume;
+  PetscCall(RunKey(comm, runKey_));
   saved_.clear();
   PetscCall(ListEvaluationFiles(comm, prefix, files));
   for (const auto &f : files) {
@@ -147,18 +148,14 @@ PetscErrorCode WindowProblem::SetEvaluationCheckpoints(const std::string &prefix
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode WindowProblem::KeepEvaluationOf(const std::vector<PetscReal> &theta)
+PetscErrorCode WindowProblem::PruneSaved(const std::function<bool(const SavedEvaluation &)> &keep)
 {
-  MPI_Comm            comm = PetscObjectComm((PetscObject)fs_.st.w.get());
-  PetscMPIInt         rank;
-  std::vector<double> key;
-  PetscFunctionBeginUser;
-  if (ckptPrefix_.empty()) PetscFunctionReturn(0);
-  PetscCallMPI(MPI_Comm_rank(comm, &rank));
-  PetscCall(EvaluationKey(theta, key));
+  PetscMPIInt                  rank;
   std::vector<SavedEvaluation> kept;
-  for (SavedEvaluation &s : saved_) {
-    if (s.key == key) kept.push_back(s);
+  PetscFunctionBeginUser;
+  PetscCallMPI(MPI_Comm_rank(PetscObjectComm((PetscObject)fs_.st.w.get()), &rank));
+  for (const SavedEvaluation &s : saved_) {
+    if (keep(s)) kept.push_back(s);
     else {
       if (!rank) unlink(s.path.c_str());
       if (s.path == curPath_) curPath_.clear();
@@ -168,18 +165,21 @@ PetscErrorCode WindowProblem::KeepEvaluationOf(const std::vector<PetscReal> &the
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode WindowProblem::EvaluationKey(const std::vector<PetscReal> &x, std::vector<double> &key)
+PetscErrorCode WindowProblem::KeepEvaluationOf(const std::vector<PetscReal> &theta)
 {
-  const PetscInt m = NumParameters();
-  PetscReal      nrm;
+  std::vector<double> key;
   PetscFunctionBeginUser;
-  key.assign(x.begin(), x.end());
-  key.push_back((double)x.size());
-  key.push_back((double)n0_);
-  key.push_back((double)m);
-  for (PetscInt i = 0; i < m; ++i) key.push_back(Active(i) ? 1 : 0);
-  key.push_back(keepAll_ ? 1 : 0);
-  key.push_back(fc_.ph.dt);
+  if (ckptPrefix_.empty()) PetscFunctionReturn(0);
+  PetscCall(EvaluationKey(theta, key));
+  PetscCall(PruneSaved([&](const SavedEvaluation &s) { return s.key == key; }));
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode WindowProblem::RunKey(MPI_Comm comm, std::vector<double> &key)
+{
+  PetscReal nrm;
+  PetscFunctionBeginUser;
+  key.assign(1, fc_.ph.dt);
   PetscCall(MatNorm(Bw_, NORM_FROBENIUS, &nrm)); // the observation operator (re-linearised surfaces move it)
   key.push_back(nrm);
   {
@@ -187,17 +187,12 @@ PetscErrorCode WindowProblem::EvaluationKey(const std::vector<PetscReal> &x, std
     for (const std::vector<double> *a : {&meas_.disp, &meas_.weight, &meas_.times}) f.Add(a->data(), a->size() * sizeof(double));
     f.Into(key);
   }
-  for (Vec v : {start_.w.get(), start_.eta.get(), bEtaStart_.cur.get()}) {
-    PetscCall(VecNorm(v, NORM_2, &nrm)); // (a later window's start state)
-    key.push_back(nrm);
-  }
   { // the options (physics, solvers) and the partition: each rank's ownership, local sizes and coordinates
     std::string opts;
     Fnv         f;
     PetscCall(OptionsIdentity(opts));
     f.Add(opts.data(), opts.size());
     f.Into(key);
-    MPI_Comm    comm = PetscObjectComm((PetscObject)fs_.st.w.get());
     PetscMPIInt size;
     PetscInt    lw, le, nw, ne;
     Vec         coords;
@@ -217,7 +212,30 @@ PetscErrorCode WindowProblem::EvaluationKey(const std::vector<PetscReal> &x, std
   PetscFunctionReturn(0);
 }
 
-PetscErrorCode WindowProblem::CheckpointDue(bool atEnd, bool *due)
+PetscErrorCode WindowProblem::EvaluationKey(const std::vector<PetscReal> &x, std::vector<double> &key)
+{
+  const PetscInt m = NumParameters();
+  PetscReal      nrm;
+  PetscFunctionBeginUser;
+  key.assign(x.begin(), x.end());
+  key.push_back((double)x.size());
+  key.push_back((double)n0_);
+  key.push_back((double)m);
+  for (PetscInt i = 0; i < m; ++i) key.push_back(Active(i) ? 1 : 0);
+  key.push_back(keepAll_ ? 1 : 0);
+  // runKey_'s first part (Δt, |B_w|, the data's hash), the start's norms, then the rest (the
+  // order of the files written since 25 Dec 2026)
+  const auto mid = runKey_.begin() + 4;
+  key.insert(key.end(), runKey_.begin(), mid);
+  for (Vec v : {start_.w.get(), start_.eta.get(), bEtaStart_.cur.get()}) {
+    PetscCall(VecNorm(v, NORM_2, &nrm)); // (a later window's start state)
+    key.push_back(nrm);
+  }
+  key.insert(key.end(), mid, runKey_.end());
+  PetscFunctionReturn(0);
+}
+
+PetscErrorCode WindowProblem::CheckpointIfDue(bool atEnd, const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK)
 {
   MPI_Comm       comm = PetscObjectComm((PetscObject)fs_.st.w.get());
   PetscMPIInt    rank;
@@ -230,7 +248,7 @@ PetscErrorCode WindowProblem::CheckpointDue(bool atEnd, bool *due)
     d = (atEnd ? now - evalStart_ : now - lastWrite_) >= ckptInterval_;
   }
   PetscCallMPI(MPI_Bcast(&d, 1, MPI_INT, 0, comm));
-  *due = d != 0;
+  if (d) PetscCall(WriteEvaluation(key, step, n1, ev, steadyK));
   PetscFunctionReturn(0);
 }
 
@@ -272,15 +290,7 @@ PetscErrorCode WindowProblem::WriteEvaluation(const std::vector<double> &key, Pe
   // fit's start is saved only where no partial summary exists
   const bool checked = !afterFirstStep_;
   if (beforeCheckpoint_) PetscCall(beforeCheckpoint_(checked));
-  if (checked) {
-    PetscMPIInt                  rank;
-    std::vector<SavedEvaluation> kept; // an earlier run's files (not resumed) go once this run writes its own
-    PetscCallMPI(MPI_Comm_rank(comm, &rank));
-    for (const SavedEvaluation &s : saved_)
-      if (!s.key.empty()) kept.push_back(s);
-      else if (!rank) unlink(s.path.c_str());
-    saved_ = std::move(kept);
-  }
+  if (checked) PetscCall(PruneSaved([](const SavedEvaluation &s) { return !s.key.empty(); })); // an earlier run's files (not resumed) go once this run writes its own
   if (curPath_.empty()) curPath_ = ckptPrefix_ + "-" + std::to_string(nextSeq_++) + ".h5";
   NamedArrays a = EvaluationArrays(e, scalars, steadyX, steadyActive, steady);
   a.insert(a.begin(), {"key", &k});
@@ -317,15 +327,10 @@ PetscErrorCode WindowProblem::ResumeEvaluation(const std::vector<double> &key, P
   announce_ = false;
   if (!best) PetscFunctionReturn(0);
   const PetscInt m = NumParameters();
-  if (best->steady) { // (set up as CopyStart does)
+  if (best->steady) {
     steadySens_.resize(m);
-    std::vector<WindowStart *> starts = {&steady_};
-    for (WindowStart &w : steadySens_) starts.push_back(&w);
-    for (WindowStart *w : starts)
-      if (!w->st.w) {
-        PetscCall(w->st.Setup(fc_.disc, fc_.ph));
-        PetscCall(w->bEta.Setup(base_, fc_.ph));
-      }
+    PetscCall(SetUpStart(steady_));
+    for (WindowStart &w : steadySens_) PetscCall(SetUpStart(w));
   }
   std::vector<double> scalars, steadyX, steadyActive;
   CheckpointHeader    h;

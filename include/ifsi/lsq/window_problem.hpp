@@ -298,9 +298,7 @@ public:
     }
     if ((!resumed || steadyFrom > 0) && n0_ == 0 && ph.steadyStart()) { // the run's start: s*(θ) and ∂s*/∂θ
       PetscCall(SteadyStart(x, useTangent, ckpt ? &key : nullptr, n1, &ev, steadyFrom));
-      bool due = false;
-      if (ckpt) PetscCall(CheckpointDue(false, &due));
-      if (due) PetscCall(WriteEvaluation(key, n0_, n1, ev));
+      if (ckpt) PetscCall(CheckpointIfDue(false, key, n0_, n1, ev));
     }
     Progress progress(n1 - nFrom);
     for (PetscInt n = nFrom; n < n1; ++n) {
@@ -318,9 +316,7 @@ public:
         PetscCall(f());
       }
       if (n + 1 == snapAt_) PetscCall(KeepSnapshot(x));
-      bool due = false;
-      if (ckpt && n + 1 < n1) PetscCall(CheckpointDue(false, &due));
-      if (due) PetscCall(WriteEvaluation(key, n + 1, n1, ev));
+      if (ckpt && n + 1 < n1) PetscCall(CheckpointIfDue(false, key, n + 1, n1, ev));
       if (ProgressDue()) {
         PetscBool direct;
         char      its[48] = "";
@@ -330,9 +326,7 @@ public:
                               (int)NumActiveSensitivities(n), its, progress.Eta(n + 1 - nFrom).c_str()));
       }
     }
-    bool due = false; // its end, if it ran long
-    if (ckpt && nFrom < n1) PetscCall(CheckpointDue(true, &due));
-    if (due) PetscCall(WriteEvaluation(key, n1, n1, ev));
+    if (ckpt && nFrom < n1) PetscCall(CheckpointIfDue(true, key, n1, n1, ev)); // (its end, if it ran long)
     PetscFunctionReturn(0);
   }
 
@@ -560,9 +554,7 @@ private:
       }
       PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
       if (ProgressDue()) PetscCall(PetscPrintf(comm, "  evaluation: steady start, pseudo-step %d, relative change %.2e (tolerance %.1e)%s\n", (int)k, (double)change, (double)rtol, warm ? ", warm" : ""));
-      bool due = false; // (a cold steady start of a 3D window's state and sensitivities takes hours)
-      if (key && change >= rtol) PetscCall(CheckpointDue(false, &due));
-      if (due) PetscCall(WriteEvaluation(*key, n0_, n1, *ev, k));
+      if (key && change >= rtol) PetscCall(CheckpointIfDue(false, *key, n0_, n1, *ev, k)); // (a cold steady start of a 3D window's state and sensitivities takes hours)
     }
     PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, tolerance %.1e from -steady_rtol): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)rtol);
     PetscCall(fs_.st.SettleSteady());
@@ -582,13 +574,17 @@ private:
     PetscFunctionReturn(0);
   }
 
-  // SetEvaluationCheckpoints: an evaluation's identity (θ, its window's start, the data, the
-  // observation operator, the active parameters, Δt; compared exactly), and whether a write is
-  // due (rank 0's clock decides for all; atEnd: an evaluation that ran `interval` since its start)
+  // SetEvaluationCheckpoints: an evaluation's identity (θ, its window's start, the active
+  // parameters, then runKey_; compared exactly), and its checkpoint at `step` if one is due
+  // (rank 0's clock decides for all; atEnd: an evaluation that ran `interval` since its start;
+  // n1: where the evaluation goes; steadyK > 0: inside its steady start, after pseudo-step steadyK)
   PetscErrorCode EvaluationKey(const std::vector<PetscReal> &x, std::vector<double> &key);
-  PetscErrorCode CheckpointDue(bool atEnd, bool *due);
-  // (n1: where the evaluation goes; steadyK > 0: inside its steady start, after pseudo-step steadyK)
-  PetscErrorCode WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK = 0);
+  PetscErrorCode RunKey(MPI_Comm comm, std::vector<double> &key); // (runKey_, once)
+  PetscErrorCode CheckpointIfDue(bool atEnd, const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK = 0);
+  PetscErrorCode WriteEvaluation(const std::vector<double> &key, PetscInt step, PetscInt n1, const WindowEval &ev, PetscInt steadyK);
+  // saved_ without the files keep() refuses (removed from the disk by rank 0)
+  struct SavedEvaluation;
+  PetscErrorCode PruneSaved(const std::function<bool(const SavedEvaluation &)> &keep);
   // (tried: a file was read, perhaps part-way: without resumed, the caller starts afresh)
   PetscErrorCode ResumeEvaluation(const std::vector<double> &key, PetscInt n1, WindowEval &ev, PetscInt *nFrom, bool *resumed, PetscInt *steadyFrom, bool *tried);
   // what an evaluation's checkpoint holds beside its identity (for reading and writing alike)
@@ -622,14 +618,21 @@ private:
     PetscFunctionReturn(0);
   }
 
-  // a window start (state and Bη history) into s, set up on first use
-  PetscErrorCode CopyStart(const FsiState &st, const ObservedDisplacement &b, WindowStart &s)
+  // a window start's vectors, made on first use
+  PetscErrorCode SetUpStart(WindowStart &s)
   {
     PetscFunctionBeginUser;
     if (!s.st.w) {
       PetscCall(s.st.Setup(fc_.disc, fc_.ph));
       PetscCall(s.bEta.Setup(base_, fc_.ph));
     }
+    PetscFunctionReturn(0);
+  }
+  // a window start (state and Bη history) into s
+  PetscErrorCode CopyStart(const FsiState &st, const ObservedDisplacement &b, WindowStart &s)
+  {
+    PetscFunctionBeginUser;
+    PetscCall(SetUpStart(s));
     PetscCall(s.st.CopyFrom(st));
     PetscCall(s.bEta.CopyFrom(b));
     PetscFunctionReturn(0);
@@ -765,6 +768,7 @@ private:
     PetscInt            steadyK; // > 0: written inside the steady start, after pseudo-step steadyK
   };
   std::string             ckptPrefix_;          // none: no checkpoints
+  std::vector<double>     runKey_;              // the identity's part fixed for the run: Δt, the data, the observation operator, the options, the partition
   PetscReal               ckptInterval_ = 600;  // [s]
   std::vector<SavedEvaluation> saved_;
   std::function<PetscErrorCode(bool)> beforeCheckpoint_;
