@@ -5,9 +5,11 @@ options, reads its HDF5 output and compares with something independent (an analy
 solution, a rate, another run). Numbers are checked with explicit tolerances.
 """
 import os
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 try:
     import h5py  # noqa: F401
@@ -54,6 +56,31 @@ def run(args, ranks=1, cwd=None, check=True, command="forward"):
                 sys.stderr.write("%s reported by: %s\n%s\n" % (marker, " ".join(cmd), out[max(0, i - 500):i + 2500]))
                 sys.exit(1)
     return p.returncode, p.stdout, p.stderr
+
+
+def run_until(args, stop, ranks=2, command="forward", log=None, poll=0.002):
+    """Start `ifsi COMMAND ARGS` on `ranks` MPI ranks in a session of its own and SIGKILL its ranks
+    (mpirun's children: mpirun then aborts the job) as soon as stop() holds. True if it was killed
+    before it ended. log: a file for its output, line-buffered, so a killed run's is kept."""
+    cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none"] + (["stdbuf", "-oL"] if log else []) + [BIN, command] + [str(a) for a in args]
+    out = open(log, "w") if log else subprocess.DEVNULL
+    try:
+        p = subprocess.Popen(cmd, env=ENV, stdout=out, stderr=subprocess.STDOUT if log else subprocess.DEVNULL, start_new_session=True)
+        while p.poll() is None and not stop():
+            time.sleep(poll)
+        killed = p.poll() is None
+        if killed:
+            for pid in subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split():
+                os.kill(int(pid), signal.SIGKILL)
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+    finally:
+        if log:
+            out.close()
+    return killed
 
 
 def outdir(name):

@@ -30,13 +30,10 @@ P_d = 0), the wall ends tethered axially, 2 ranks. The steady state has exact pa
 import json
 import os
 import re
-import signal
-import subprocess
-import time
 
 import numpy as np
 import h5py
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, read_fields, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, read_fields, run, run_until
 
 Q0, Rp, C, Rd, Pd = 10.0, 20.0, 1e-3, 200.0, 0.0
 mu, L, H, hs, E, nu, R = 1.0, 2.0, 1.0, 0.1, 1.3e6, 0.3, 0.5
@@ -121,13 +118,7 @@ check("steady state after" not in so2 and diff < 1e-10, "5. -restart goes on fro
 # steady start, to the uninterrupted history (the killed run longer, so that it is caught mid-way)
 d0 = outdir("steady-killed-start")
 start0 = ["-initial_state", "steady", "-steady_rtol", 1e-8, "-steady_max_steps", 60]
-cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "forward"] + [str(x) for x in case + start0 + ["-T", 0.2, "-checkpoint_every", 1000, "-output_fields", 0, "-output_dir", d0]]
-p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-while p.poll() is None and not os.path.exists(f"{d0}/checkpoint.h5"):
-    time.sleep(0.002)
-for pid in subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split() if p.poll() is None else []:
-    os.kill(int(pid), signal.SIGKILL)
-p.wait()
+run_until(case + start0 + ["-T", 0.2, "-checkpoint_every", 1000, "-output_fields", 0, "-output_dir", d0], lambda: os.path.exists(f"{d0}/checkpoint.h5"))
 step0 = -1  # (none: the run ended first, or wrote no checkpoint of its steady start)
 if os.path.exists(f"{d0}/checkpoint.h5"):
     with h5py.File(f"{d0}/checkpoint.h5", "r") as f:
@@ -196,14 +187,7 @@ def pseudo_steps_saved():
     return 0
 
 
-cmd = ["mpirun", "-n", "2", "--bind-to", "none", BIN, "estimate"] + [str(x) for x in est_k + ["-window_checkpoint_interval", 0]]
-p = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-while p.poll() is None and pseudo_steps_saved() < 2:
-    time.sleep(0.002)
-killed = p.poll() is None
-for pid in subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split() if killed else []:
-    os.kill(int(pid), signal.SIGKILL)
-p.wait()
+killed = run_until(est_k + ["-window_checkpoint_interval", 0], lambda: pseudo_steps_saved() >= 2, command="estimate")
 k_saved = pseudo_steps_saved()
 rc, so, se = run(est_k + ["-restart"], ranks=2, check=False, command="estimate")
 E_k, its_k = float("nan"), -1

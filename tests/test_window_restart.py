@@ -24,13 +24,10 @@ numbers, so the checks above hold unchanged. A fit in progress of another estima
 is refused."""
 import json
 import os
-import signal
-import subprocess
-import time
 
 import h5py
 import numpy as np
-from ifsi_testlib import BIN, ENV, MESHES, OPTIONS, check, finish, outdir, run
+from ifsi_testlib import MESHES, OPTIONS, check, finish, outdir, run, run_until
 
 case = ["-options_file", f"{OPTIONS}/pipe2d-paper.opts", "-mesh", f"{MESHES}/pipe2d.geo", "-mesh_h", 0.1]
 d = outdir("data")
@@ -64,35 +61,19 @@ def summary(path):
         return None
 
 
-def run_until(out, stop, extra=(), name="run"):
+def killed_when(out, stop, extra=(), name="run"):
     """run the estimate, SIGKILL it as soon as its partial summary satisfies stop(summary): the
     summary it was killed at (None: it finished first) and its output"""
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", "stdbuf", "-oL", BIN, "estimate"]  # (line-buffered: a killed run's output is kept)
-    cmd += [str(x) for x in est + ["-output_dir", out, *extra]]
     log = f"{out}-{name}.log"
-    with open(log, "w") as fo:
-        p = subprocess.Popen(cmd, env=ENV, stdout=fo, stderr=subprocess.STDOUT, start_new_session=True)
-        seen = None
-        while p.poll() is None:  # (the summary is renamed into place when complete)
-            time.sleep(0.005)
-            s = summary(f"{out}/estimate.partial.json")
-            if s is not None and stop(s):
-                seen = s
-                break
-        if p.poll() is None:  # SIGKILL to the ranks (mpirun's children): mpirun then aborts the job, its output so far kept
-            ranks = subprocess.run(["pgrep", "-P", str(p.pid)], stdout=subprocess.PIPE, text=True).stdout.split()
-            for pid in ranks:
-                os.kill(int(pid), signal.SIGKILL)
-            try:
-                p.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
-    if os.path.exists(f"{out}/estimate.json"):
-        seen = None
-    elif seen is not None:  # where the next run resumes: a later checkpoint may have landed before the kill did
-        seen = summary(f"{out}/estimate.partial.json")
-    return seen, open(log).read()
+
+    def seen():  # (the summary is renamed into place when complete)
+        s = summary(f"{out}/estimate.partial.json")
+        return s is not None and stop(s)
+
+    killed = run_until(est + ["-output_dir", out, *extra], seen, command="estimate", log=log, poll=0.005)
+    # where the next run resumes: a later checkpoint may have landed before the kill did
+    s = summary(f"{out}/estimate.partial.json") if killed and not os.path.exists(f"{out}/estimate.json") else None
+    return s, open(log).read()
 
 
 def window_lines(so):
@@ -164,10 +145,10 @@ check(len(window_lines(so_ref)) == 2 and "re-linearised" in so_ref, "the uninter
 part = outdir("killed")
 pass0 = lambda s: s.get("relinearise_pass", 0) == 0 and "fit_in_progress" in s  # noqa: E731
 ck = ["-window_checkpoint_interval", 0]  # runs 1 and 2 also checkpoint inside every evaluation (after every step)
-s1, _ = run_until(part, lambda s: pass0(s) and s["fit_in_progress"]["stage_iterations"] >= 1, ck, name="run1")
+s1, _ = killed_when(part, lambda s: pass0(s) and s["fit_in_progress"]["stage_iterations"] >= 1, ck, name="run1")
 check(s1 is not None, f"run 1 killed after an accepted step of the first pass: {where(s1)}" if s1 else "run 1 killed after an accepted step")
 left1 = evaluation_files(part)
-s2, so2 = run_until(part, lambda s: pass0(s) and s != s1 and in_flight(part), ["-restart"] + ck, name="run2")  # (s1: what run 2 resumed from; it writes nothing before it has moved on)
+s2, so2 = killed_when(part, lambda s: pass0(s) and s != s1 and in_flight(part), ["-restart"] + ck, name="run2")  # (s1: what run 2 resumed from; it writes nothing before it has moved on)
 r2 = resumes(so2)
 print("run 2: " + " | ".join(r2))
 ok = s1 is not None and any(f"(stage {s1['fit_in_progress']['stage'] + 1}, {s1['fit_in_progress']['iterations_before'] + s1['fit_in_progress']['stage_iterations']} iterations made)" in l for l in r2)
@@ -180,7 +161,7 @@ check(bool(ev2) and any(ev2[0].startswith(f"resumed from {p} at step {st} of ") 
 check(s2 is not None, f"run 2 killed after it moved on in the first pass, in the middle of an evaluation: {where(s2)}" if s2 else "run 2 killed after it moved on")
 left2 = evaluation_files(part)
 print("run 2 left: " + ", ".join(f"{os.path.basename(p)} at step {st} of {n1}" for p, (st, n1, _) in sorted(left2.items())))
-s3, so3 = run_until(part, lambda s: s.get("relinearise_pass", 0) == 1 and "fit_in_progress" in s and s != s2, ["-restart"], name="run3")
+s3, so3 = killed_when(part, lambda s: s.get("relinearise_pass", 0) == 1 and "fit_in_progress" in s and s != s2, ["-restart"], name="run3")
 check(s2 is not None and continues(so3, s2), "run 3 resumes where run 2 was killed")
 want = [f"resumed from {p} at step {st} of {n1}" for p, (st, n1, _) in left2.items() if 0 < st < n1]
 ev3 = evaluations_from_files(so3)
@@ -207,7 +188,7 @@ check(not os.path.exists(f"{part}/estimate.partial.json") and not evaluation_fil
 
 # a fit in progress of another estimation is refused
 bad = outdir("bad")
-s, _ = run_until(bad, pass0)
+s, _ = killed_when(bad, pass0)
 rc, _, se = run(est + ["-output_dir", bad, "-restart", "-E0", 2e5], ranks=2, command="estimate", check=False)
 check(s is not None and rc != 0 and "written by another estimation" in se, "-restart from another estimation's fit in progress (E0 differs): a clear error")
 finish()
