@@ -8,6 +8,9 @@
 
 #include <petscsys.h>
 
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -35,23 +38,68 @@ PetscErrorCode OneLineErrorHandler(MPI_Comm comm, int line, const char *fun, con
 
 using Command = PetscErrorCode (*)(MPI_Comm);
 
-// PETSc opens every -options_file inside PetscInitialize and reports a missing one in a
-// multi-line message, before our handler is in place: check them first, and the files they name
-// in turn (PETSc's format: an option and its value per line, '#' starts a comment; relative paths
-// are relative to the working directory). Empty when all are readable, else the one-line error.
-std::string MissingOptionsFile(const std::vector<std::string> &files, const std::string &from, int depth)
+// PETSc opens every -options_file inside PetscInitialize and reports a missing or malformed one
+// in a multi-line message (then aborts), before our handler is in place: check them first, and
+// the files they name in turn, with PETSc's rules (PetscOptionsInsertFilePetsc, 3.18: '#' starts
+// a comment; per line an option and at most one value, or `alias -a -b`; "..." is one token;
+// relative paths are relative to the working directory; a name ending in ":yaml" is YAML, only
+// checked for existence). Empty when all are readable, else the one-line error.
+bool ValidKey(const std::string &k) // PetscOptionsValidKey: "-x...", "--x...", not a number ("-1e3")
 {
-  for (const std::string &f : files) {
+  if (k.size() < 2 || k[0] != '-') return false;
+  const size_t a = k[1] == '-' ? 2 : 1;
+  if (a >= k.size() || !std::isalpha((unsigned char)k[a])) return false;
+  char *end; // "-inf", "-nan" are values
+  (void)std::strtod(k.c_str() + a - 1, &end);
+  return end == k.c_str() + a - 1 || *end == '_' || std::isalnum((unsigned char)*end);
+}
+
+std::vector<std::string> OptionTokens(const std::string &line) // split at blanks, "..." one token
+{
+  std::vector<std::string> t;
+  for (size_t i = 0; i < line.size();) {
+    if (line[i] == ' ' || line[i] == '\t' || line[i] == '\r') {
+      ++i;
+      continue;
+    }
+    if (line[i] == '"') { // (without its quotes, as PetscTokenFind gives it)
+      const size_t j = std::min(line.find('"', i + 1), line.size());
+      t.push_back(line.substr(i + 1, j - i - 1));
+      i = j + 1;
+      continue;
+    }
+    size_t j = i;
+    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
+    t.push_back(line.substr(i, j - i));
+    i = j;
+  }
+  return t;
+}
+
+std::string OptionsFileError(const std::vector<std::string> &files, const std::string &from, int depth)
+{
+  for (std::string f : files) {
+    const bool yaml = f.size() > 5 && f.compare(f.size() - 5, 5, ":yaml") == 0;
+    if (yaml) f.resize(f.size() - 5);
     std::ifstream in(f);
     if (!in) return "cannot open options file '" + f + "'" + (from.empty() ? "" : " (named in '" + from + "'; relative paths are relative to the working directory)");
+    if (yaml) continue;
     if (depth > 16) return "options files name each other more than 16 deep (at '" + f + "')";
     std::vector<std::string> named;
+    int                      n = 0;
     for (std::string line; std::getline(in, line);) {
-      std::istringstream tok(line.substr(0, line.find('#')));
-      std::string key, value;
-      if (tok >> key >> value && key == "-options_file") named.push_back(value);
+      const std::vector<std::string> t   = OptionTokens(line.substr(0, line.find('#')));
+      const std::string              at  = "options file '" + f + "', line " + std::to_string(++n) + ": ";
+      const bool                     ali = !t.empty() && (t[0] == "alias" || t[0] == "ALIAS" || t[0] == "Alias");
+      if (t.empty()) continue;
+      if (!ali && !ValidKey(t[0])) return at + "'" + t[0] + "' is not an option (an option starts with '-' and a letter; '#' starts a comment)";
+      if (ali && (t.size() != 3 || !ValidKey(t[1]) || !ValidKey(t[2]))) return at + "an alias line is 'alias -name -other'";
+      const auto key = std::find_if(t.begin() + 1, t.end(), ValidKey);
+      if (!ali && key != t.end()) return at + "two options on one line ('" + t[0] + "', '" + *key + "'): one per line";
+      if (!ali && t.size() > 2) return at + "'" + t[0] + "' has more than one value ('" + t[2] + "'): quote a value with blanks";
+      if (t[0] == "-options_file" && t.size() == 2) named.push_back(t[1]);
     }
-    const std::string err = MissingOptionsFile(named, f, depth + 1);
+    const std::string err = OptionsFileError(named, f, depth + 1);
     if (!err.empty()) return err;
   }
   return "";
@@ -78,7 +126,7 @@ int main(int argc, char **argv)
     std::vector<std::string> files;
     for (int i = 1; i < argc - 1; ++i)
       if (!std::strcmp(argv[i], "-options_file")) files.push_back(argv[i + 1]);
-    const std::string err = MissingOptionsFile(files, "", 0);
+    const std::string err = OptionsFileError(files, "", 0);
     if (!err.empty()) { // before PETSc: one line from the first rank
       if (!rank) fprintf(stderr, "ifsi: error: %s\n", err.c_str());
       fflush(stderr);

@@ -24,6 +24,12 @@ before = {f: os.path.getsize(os.path.join(good, f)) for f in os.listdir(good)}
 nested = os.path.join(outdir("nested"), "case.opts")
 with open(nested, "w") as f:
     f.write("# a case built on another\n-options_file options/no-such-case.opts\n-dt 5e-5\n")
+# options files PETSc refuses inside PetscInitialize (then aborts, in many lines): each gets its line
+malformed = {}
+for tag, text in (("word", "-dt 5e-5\nmesh_h 0.2\n"), ("two", "-dt 5e-5 -T 0.002\n"), ("values", "-E_regions a b\n")):
+    malformed[tag] = os.path.join(os.path.dirname(nested), f"{tag}.opts")
+    with open(malformed[tag], "w") as f:
+        f.write("# -dt 1 -T 2: a comment\n-E_min -1e3\n-E_regions \"a b\"\n" + text)
 
 # flow-rate files with an error each
 bad_flow = {}
@@ -59,6 +65,9 @@ cases = [
     ("effect group not in mesh", ["-effects", "tissue_damping", "-tissue_damping", 10, "-tissue_boundary", "adventitia"], "no physical group 'adventitia'"),
     ("missing options file", ["-options_file", "/nonexistent/case.opts"], "cannot open options file '/nonexistent/case.opts'"),
     ("options file naming a missing one", ["-options_file", nested], "cannot open options file 'options/no-such-case.opts' (named in"),
+    ("options file with a word for an option", ["-options_file", malformed["word"]], f"options file '{malformed['word']}', line 5: 'mesh_h' is not an option"),
+    ("options file with two options on a line", ["-options_file", malformed["two"]], f"options file '{malformed['two']}', line 4: two options on one line ('-dt', '-T')"),
+    ("options file with two values", ["-options_file", malformed["values"]], f"options file '{malformed['values']}', line 4: '-E_regions' has more than one value ('b')"),
     ("negative Windkessel resistance", rcr + ["-bc_outlet_rcr_Rp", -1], "-bc_outlet_rcr_Rp must be >= 0"),
     ("negative Windkessel compliance", rcr + ["-bc_outlet_rcr_C", -1e-6], "-bc_outlet_rcr_C must be >= 0"),
     ("Windkessel parameter not a number", rcr + ["-bc_outlet_rcr_Rd", "nan"], "-bc_outlet_rcr_Rd must be finite"),
