@@ -155,7 +155,16 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
     bool                   accepted = false, belowStd = false, belowXtol = false; // of a (nearly) undamped step
     double                 stepNorm = 0;
     std::vector<PetscReal> thetaT(theta);
-    for (int attempt = 0; attempt < 12 && !accepted; ++attempt) {
+    // damped (λ > 1e-2: steps were rejected), the undamped step still says whether θ is converged:
+    // |H⁻¹g| below stdFraction of the Laplace std is the gradient within the data's resolution,
+    // however far λ has grown. Where f is flat to round-off (an ill-conditioned instant), ρ is
+    // noise and λ grows on every trial: a fit 1e-7 (relative) from its optimum took 8 evaluations
+    // more, or stopped "without converging", from one run to the next (test error_check)
+    if (lambda > 1e-2) {
+      const Trial un = DampedStep(v, F, md, held, sx, 0.0, theta);
+      belowStd       = un.solved && un.rel < ctl.stdFraction;
+    }
+    for (int attempt = 0; attempt < 12 && !accepted && !belowStd; ++attempt) {
       const Trial tr = DampedStep(v, F, md, held, sx, lambda, theta);
       PetscCheck(tr.solved, comm, PETSC_ERR_NOT_CONVERGED, "%s: the damped Gauss-Newton matrix is singular (the data do not see every parameter)", ctl.label.c_str());
       const double pred = tr.pred, rel = tr.rel;
