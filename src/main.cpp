@@ -7,11 +7,13 @@
 #include "ifsi/forward.hpp"
 
 #include <petscsys.h>
+#include <strings.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -42,8 +44,10 @@ using Command = PetscErrorCode (*)(MPI_Comm);
 // in a multi-line message (then aborts), before our handler is in place: check them first, and
 // the files they name in turn, with PETSc's rules (PetscOptionsInsertFilePetsc, 3.18: '#' starts
 // a comment; per line an option and at most one value, or `alias -a -b`; "..." is one token;
-// relative paths are relative to the working directory; a name ending in ":yaml" is YAML, only
-// checked for existence). Empty when all are readable, else the one-line error.
+// relative paths are relative to the working directory). YAML files (PetscOptionsFilename: a
+// name ending in ":yaml", ".yaml", ".yml" or ".json", or a file that starts with "%YAML " or
+// "---") are only checked for existence, names with ${VAR} (which PETSc expands) not at all.
+// Empty when all are readable, else the one-line error.
 bool ValidKey(const std::string &k) // PetscOptionsValidKey: "-x...", "--x...", not a number ("-1e3")
 {
   if (k.size() < 2 || k[0] != '-') return false;
@@ -78,26 +82,34 @@ std::vector<std::string> OptionTokens(const std::string &line) // split at blank
 
 std::string OptionsFileError(const std::vector<std::string> &files, const std::string &from, int depth)
 {
+  auto endsWith = [](const std::string &a, const char *b) { const size_t n = std::strlen(b); return a.size() >= n && a.compare(a.size() - n, n, b) == 0; };
   for (std::string f : files) {
-    const bool yaml = f.size() > 5 && f.compare(f.size() - 5, 5, ":yaml") == 0;
+    if (f.find("${") != std::string::npos) continue; // (PETSc's to expand)
+    bool yaml = endsWith(f, ":yaml");
     if (yaml) f.resize(f.size() - 5);
     std::ifstream in(f);
-    if (!in) return "cannot open options file '" + f + "'" + (from.empty() ? "" : " (named in '" + from + "'; relative paths are relative to the working directory)");
+    std::error_code dir;
+    if (!in || std::filesystem::is_directory(f, dir)) return "cannot open options file '" + f + "'" + (from.empty() ? "" : " (named in '" + from + "'; relative paths are relative to the working directory)");
+    char head[6] = {0};
+    in.read(head, 6);
+    in.clear(), in.seekg(0);
+    yaml = yaml || endsWith(f, ".yaml") || endsWith(f, ".yml") || endsWith(f, ".json") || !std::strncmp(head, "%YAML ", 6) || !std::strncmp(head, "---", 3);
     if (yaml) continue;
     if (depth > 16) return "options files name each other more than 16 deep (at '" + f + "')";
     std::vector<std::string> named;
     int                      n = 0;
     for (std::string line; std::getline(in, line);) {
-      const std::vector<std::string> t   = OptionTokens(line.substr(0, line.find('#')));
-      const std::string              at  = "options file '" + f + "', line " + std::to_string(++n) + ": ";
-      const bool                     ali = !t.empty() && (t[0] == "alias" || t[0] == "ALIAS" || t[0] == "Alias");
+      std::vector<std::string> t  = OptionTokens(line.substr(0, line.find('#')));
+      const std::string        at = "options file '" + f + "', line " + std::to_string(++n) + ": ";
+      if (!t.empty() && t[0].empty()) t.erase(t.begin()); // (an empty first token, "", is read again)
       if (t.empty()) continue;
+      const bool ali = !strcasecmp(t[0].c_str(), "alias");
       if (!ali && !ValidKey(t[0])) return at + "'" + t[0] + "' is not an option (an option starts with '-' and a letter; '#' starts a comment)";
       if (ali && (t.size() != 3 || !ValidKey(t[1]) || !ValidKey(t[2]))) return at + "an alias line is 'alias -name -other'";
       const auto key = std::find_if(t.begin() + 1, t.end(), ValidKey);
       if (!ali && key != t.end()) return at + "two options on one line ('" + t[0] + "', '" + *key + "'): one per line";
       if (!ali && t.size() > 2) return at + "'" + t[0] + "' has more than one value ('" + t[2] + "'): quote a value with blanks";
-      if (t[0] == "-options_file" && t.size() == 2) named.push_back(t[1]);
+      if (!strcasecmp(t[0].c_str(), "-options_file") && t.size() == 2) named.push_back(t[1]);
     }
     const std::string err = OptionsFileError(named, f, depth + 1);
     if (!err.empty()) return err;
@@ -125,7 +137,7 @@ int main(int argc, char **argv)
   {
     std::vector<std::string> files;
     for (int i = 1; i < argc - 1; ++i)
-      if (!std::strcmp(argv[i], "-options_file")) files.push_back(argv[i + 1]);
+      if (!strcasecmp(argv[i], "-options_file")) files.push_back(argv[i + 1]);
     const std::string err = OptionsFileError(files, "", 0);
     if (!err.empty()) { // before PETSc: one line from the first rank
       if (!rank) fprintf(stderr, "ifsi: error: %s\n", err.c_str());

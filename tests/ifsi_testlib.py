@@ -46,8 +46,8 @@ def run(args, ranks=1, cwd=None, check=True, command="forward"):
         cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none"] + cmd
     t0 = time.time()
     p = subprocess.run(cmd, cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if os.environ.get("IFSI_TEST_TIMES"):  # where a test's time goes (docs/verification.md "Suite time")
-        print(f"[time] {time.time() - t0:6.1f} s  {command} x{ranks}  {' '.join(str(a) for a in args)[:160]}", flush=True)
+    if os.environ.get("IFSI_TEST_TIMES"):  # where a test's time goes (docs/verification.md, top)
+        print(f"[time] {time.time() - t0:6.1f} s  {command} x{ranks}  {' '.join(str(a) for a in args)[-200:]}", flush=True)
     if check and p.returncode != 0:
         sys.stderr.write("command failed: %s\n%s\n%s\n" % (" ".join(cmd), p.stdout[-3000:], p.stderr[-3000:]))
         sys.exit(1)

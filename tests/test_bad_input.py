@@ -31,6 +31,18 @@ for tag, text in (("word", "-dt 5e-5\nmesh_h 0.2\n"), ("two", "-dt 5e-5 -T 0.002
     with open(malformed[tag], "w") as f:
         f.write("# -dt 1 -T 2: a comment\n-E_min -1e3\n-E_regions \"a b\"\n" + text)
 
+# options files PETSc takes that the check must not refuse: YAML (by its name, by its first
+# line), an alias in any case, a quoted value, an empty "" first token, -Options_File in any case
+accepted = {}
+for tag, text in (("case.yaml", "mesh_h: 0.2\n"), ("doc", "---\nmesh_h: 0.2\n"), ("alias", 'aLias -ifsi_test_alias -mesh_h\n"" -E_regions "a b"\n'),
+                  ("outer", f"-Options_File {os.path.dirname(nested)}/alias\n")):
+    accepted[tag] = os.path.join(os.path.dirname(nested), tag)
+    with open(accepted[tag], "w") as f:
+        f.write(text)
+for tag in ("case.yaml", "doc", "outer"):
+    rc, _, se = run(base + ["-options_file", accepted[tag], "-output_dir", outdir("accepted")], ranks=2, check=False)
+    check(rc == 0 and "ifsi: error" not in se, f"an options file PETSc takes is not refused ({tag}): " + se.strip()[-300:])
+
 # flow-rate files with an error each
 bad_flow = {}
 for tag, rows in (("unsorted", "0 1\n0.002 2\n0.001 3\n"), ("nan", "0 1\n0.002 nan\n"), ("open", "0 1\n0.002 2\n")):

@@ -51,7 +51,7 @@ bool AtBoundPushed(const Variables &v, int i, PetscReal theta, double gx) { retu
 struct Trial {
   std::vector<PetscReal> theta;
   double                 pred = 0, stepNorm = 0, rel = 0;
-  bool                   solved = true;
+  bool                   solved = true, clipped = false; // clipped: a component cut at its bound
 };
 
 Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md, const std::vector<bool> &held, const std::vector<double> &sx, double lambda, const std::vector<PetscReal> &theta)
@@ -75,7 +75,8 @@ Trial DampedStep(const Variables &v, const std::vector<int> &F, const ModelX &md
   for (int a = 0; a < k; ++a) {
     const int    i  = F[a];
     const double x  = v.X(i, theta[i]);
-    const double th = std::min(v.hi[i], std::max(v.lo[i], v.Theta(i, x + d[a]))); // projected on the bounds, in θ: a bound is met exactly
+    const double tu = v.Theta(i, x + d[a]), th = std::min(v.hi[i], std::max(v.lo[i], tu)); // projected on the bounds, in θ: a bound is met exactly
+    tr.clipped      = tr.clipped || (!held[a] && th != tu);
     dx[a]       = v.X(i, th) - x;
     tr.theta[i] = th;
     tr.stepNorm = std::max(tr.stepNorm, std::abs(dx[a]) / std::max(1.0, std::abs(x)));
@@ -160,9 +161,11 @@ PetscErrorCode BoundedFit(MPI_Comm comm, WindowProblem &prob, PetscInt nEnd, con
     // however far λ has grown. Where f is flat to round-off (an ill-conditioned instant), ρ is
     // noise and λ grows on every trial: a fit 1e-7 (relative) from its optimum took 8 evaluations
     // more, or stopped "without converging", from one run to the next (test error_check)
-    if (lambda > 1e-2) {
+    // (not where the step was cut at a bound: the other components assumed its whole move; not
+    // where every parameter is held: no step at all)
+    if (lambda > 1e-2 && std::count(held.begin(), held.end(), false) > 0) {
       const Trial un = DampedStep(v, F, md, held, sx, 0.0, theta);
-      belowStd       = un.solved && un.rel < ctl.stdFraction;
+      belowStd       = un.solved && !un.clipped && un.rel < ctl.stdFraction;
     }
     for (int attempt = 0; attempt < 12 && !accepted && !belowStd; ++attempt) {
       const Trial tr = DampedStep(v, F, md, held, sx, lambda, theta);
