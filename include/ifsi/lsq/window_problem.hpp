@@ -499,21 +499,27 @@ private:
     // a parameter's size, to measure its sensitivity's change as a change of the state: |x_i|,
     // at least its scale (SetScales: an effect whose null value 0 is its start)
     auto size = [&](PetscInt i, const std::vector<PetscReal> &at) { return PetscMax((size_t)i < at.size() ? PetscAbsReal(at[i]) : 0.0, (size_t)i < scales_.size() ? scales_[i] : 0.0); };
-    bool warm = steadyWarm_ && steadyCached_ && steadyX_.size() == x.size() && (PetscInt)x.size() >= m;
-    for (PetscInt i = 0; warm && i < m; ++i) // a large step (the first Gauss–Newton steps) starts from rest: a first-order move of a 1/E response would overshoot
-      if (steadyActive_[i] && PetscAbsReal(x[i] - steadyX_[i]) > 0.2 * size(i, steadyX_)) warm = false;
+    const bool warm = steadyWarm_ && steadyCached_ && steadyX_.size() == x.size() && (PetscInt)x.size() >= m;
+    bool       move = warm; // a large step (the first Gauss–Newton steps) is not moved: a first-order move of a 1/E response would overshoot
+    for (PetscInt i = 0; move && i < m; ++i)
+      if (steadyActive_[i] && PetscAbsReal(x[i] - steadyX_[i]) > 0.2 * size(i, steadyX_)) move = false;
     if (warm && kFrom == 0) {
       // from the last steady start s*(x0), moved to first order, s*(x0) + Σ_i (x_i − x0_i) ∂s*/∂x_i:
       // the same fixed point in fewer pseudo-steps, and a start error of second order in x − x0
       // (a start at s*(x0) would leave an error ∝ x − x0 after a pseudo-step or two, which a
       // Taylor test sees as a first-order remainder). Each kept ∂s*/∂x_i moves the start; the
-      // sensitivities start from the kept ones (zero where none was kept, as from rest)
+      // sensitivities start from the kept ones (zero where none was kept, as from rest). A large
+      // step starts at s*(x0) itself: the slow part of the pseudo-steps is the flow's (the
+      // carotid's cold starts at E = 3e6 and at its first trial step: the same relative changes to
+      // three digits), which s*(x0) already holds; until Dec 25 2026 it started from rest
       PetscCall(fs_.st.CopyFrom(steady_.st));
       PetscCall(bEta_.CopyFrom(steady_.bEta));
       for (PetscInt i = 0; i < m; ++i) {
         if (!steadyActive_[i]) continue; // (zero, from Evaluate)
-        PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i].st));
-        PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadySens_[i].bEta));
+        if (move) {
+          PetscCall(fs_.st.AXPY(x[i] - steadyX_[i], steadySens_[i].st));
+          PetscCall(bEta_.AXPY(x[i] - steadyX_[i], steadySens_[i].bEta));
+        }
         if (!Active(i)) continue;
         PetscCall(sens_[i].CopyFrom(steadySens_[i].st));
         PetscCall(bsEta_[i].CopyFrom(steadySens_[i].bEta));
@@ -553,7 +559,7 @@ private:
         change = PetscMax(change, vn > 0 ? dv / vn : dv);
       }
       PetscCheck(std::isfinite(change), comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the pseudo-time steps diverged (relative change %g at pseudo-step %d)", (double)change, (int)k);
-      if (ProgressDue()) PetscCall(PetscPrintf(comm, "  evaluation: steady start, pseudo-step %d, relative change %.2e (tolerance %.1e)%s\n", (int)k, (double)change, (double)rtol, warm ? ", warm" : ""));
+      if (ProgressDue()) PetscCall(PetscPrintf(comm, "  evaluation: steady start, pseudo-step %d, relative change %.2e (tolerance %.1e)%s\n", (int)k, (double)change, (double)rtol, warm ? (move ? ", warm" : ", warm (not moved: a large step)") : ""));
       if (key && change >= rtol) PetscCall(CheckpointIfDue(false, *key, n0_, n1, *ev, k)); // (a cold steady start of a 3D window's state and sensitivities takes hours)
     }
     PetscCheck(change < rtol, comm, PETSC_ERR_NOT_CONVERGED, "-initial_state steady: the state and its sensitivities not steady within %d pseudo-steps of %g (relative change %.2e, tolerance %.1e from -steady_rtol): raise -steady_max_steps or -steady_dt", (int)ph.steady_max_steps, (double)ph.steady_dt, (double)change, (double)rtol);
