@@ -5,6 +5,7 @@
 #include "ifsi/diagnose.hpp"
 #include "ifsi/estimate.hpp"
 #include "ifsi/forward.hpp"
+#include "ifsi/options.hpp"
 
 #include <petscsys.h>
 #include <strings.h>
@@ -81,10 +82,9 @@ std::vector<std::string> OptionTokens(const std::string &line) // split at blank
 
 std::string OptionsFileError(const std::vector<std::string> &files, const std::string &from, int depth)
 {
-  auto endsWith = [](const std::string &a, const char *b) { const size_t n = std::strlen(b); return a.size() >= n && a.compare(a.size() - n, n, b) == 0; };
   for (std::string f : files) {
     if (f.find("${") != std::string::npos) continue; // (PETSc's to expand)
-    bool yaml = endsWith(f, ":yaml");
+    bool yaml = ifsi::EndsWith(f, ":yaml");
     if (yaml) f.resize(f.size() - 5);
     std::ifstream in(f);
     std::error_code dir;
@@ -92,7 +92,7 @@ std::string OptionsFileError(const std::vector<std::string> &files, const std::s
     char head[6] = {0};
     in.read(head, 6);
     in.clear(), in.seekg(0);
-    yaml = yaml || endsWith(f, ".yaml") || endsWith(f, ".yml") || endsWith(f, ".json") || !std::strncmp(head, "%YAML ", 6) || !std::strncmp(head, "---", 3);
+    yaml = yaml || ifsi::EndsWith(f, ".yaml") || ifsi::EndsWith(f, ".yml") || ifsi::EndsWith(f, ".json") || !std::strncmp(head, "%YAML ", 6) || !std::strncmp(head, "---", 3);
     if (yaml) continue;
     if (depth > 16) return "options files name each other more than 16 deep (at '" + f + "')";
     std::vector<std::string> named;

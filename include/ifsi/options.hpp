@@ -77,6 +77,8 @@ PetscErrorCode ReadLabels(MPI_Comm comm, Labels &lb);
 
 // "a,b,,c" → {a, b, c}: the comma lists of options (-bc_list, -E_groups, ...)
 std::vector<std::string> SplitList(const std::string &s);
+// whether s ends in suffix (file names: ".geo", ".yaml")
+bool EndsWith(const std::string &s, const std::string &suffix);
 
 // The value of the string option `name` into *value, left as is (the default) when absent;
 // *set (if given) says which. PETSc errors are reported, not swallowed.

@@ -99,6 +99,11 @@ std::vector<std::string> SplitList(const std::string &s)
   return out;
 }
 
+bool EndsWith(const std::string &s, const std::string &suffix)
+{
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
 bool FileExists(MPI_Comm comm, const std::string &path)
 {
   PetscMPIInt rank;

@@ -1,4 +1,5 @@
 #include "ifsi/mesh.hpp"
+#include "ifsi/options.hpp"
 
 #include <metis.h>
 #include <petscsf.h>
@@ -21,11 +22,6 @@ bool FileExists(const std::string &p)
 {
   struct stat st;
   return stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode);
-}
-
-bool EndsWith(const std::string &s, const std::string &suffix)
-{
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
 bool IsSurface(const std::string &f)
